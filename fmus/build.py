@@ -1,0 +1,103 @@
+"""Build every unit into build/fmus/<Name>.fmu, incrementally.
+
+A unit is rebuilt when its FMU is missing or when the fingerprint of what it
+is built from changed: its declaration and sources, the shared layers, the
+build code itself, the project version and (native units) the compiler.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+from fmus.spec import FMUS_DIR, UnitSpec, all_specs
+
+PROJECT_ROOT = FMUS_DIR.parent
+DEFAULT_OUT = PROJECT_ROOT / "build" / "fmus"
+# the project's own packages bundled into Python-backed FMUs
+PROJECT_PACKAGES = [PROJECT_ROOT / "models"]
+
+
+def project_version() -> str:
+    try:
+        return metadata.version("telecosim")
+    except metadata.PackageNotFoundError:
+        return "0.0.0+source"
+
+
+def _compiler_id() -> str:
+    cc = os.environ.get("CC", "cc")
+    try:
+        return subprocess.run([cc, "--version"], capture_output=True, text=True, check=True).stdout.splitlines()[0]
+    except (OSError, subprocess.CalledProcessError, IndexError):
+        return f"{cc} (unknown version)"
+
+
+def _inputs(spec: UnitSpec) -> list[Path]:
+    builders = [FMUS_DIR / "build.py", FMUS_DIR / "spec.py", FMUS_DIR / "modeldescription.py", FMUS_DIR / "units.yaml"]
+    if spec.kind == "native":
+        from fmus import native_build
+        return builders + [FMUS_DIR / "native_build.py"] + native_build.native_inputs(spec)
+    from fmus import python_build
+    return builders + [FMUS_DIR / "python_build.py"] + python_build.python_inputs(spec, PROJECT_PACKAGES)
+
+
+def fingerprint(spec: UnitSpec) -> str:
+    h = hashlib.sha256()
+    h.update(f"{spec.name}|{spec.kind}|{project_version()}".encode())
+    if spec.kind == "native":
+        h.update(_compiler_id().encode())
+    for path in sorted(set(_inputs(spec))):
+        h.update(str(path.relative_to(PROJECT_ROOT)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+@dataclass
+class BuildResult:
+    name: str
+    path: Path
+    rebuilt: bool
+
+
+def build_unit(spec: UnitSpec, out_dir: Path = DEFAULT_OUT, force: bool = False) -> BuildResult:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu = out_dir / f"{spec.name}.fmu"
+    stamp = out_dir / ".stamps" / f"{spec.name}.sha256"
+    digest = fingerprint(spec)
+    if not force and fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
+        return BuildResult(spec.name, fmu, False)
+    if spec.kind == "native":
+        from fmus.native_build import build_native
+        build_native(spec, fmu, project_version())
+    else:
+        from fmus.python_build import build_python
+        build_python(spec, fmu, project_version(), PROJECT_PACKAGES)
+    stamp.parent.mkdir(exist_ok=True)
+    stamp.write_text(digest + "\n")
+    return BuildResult(spec.name, fmu, True)
+
+
+def build_all(out_dir: Path = DEFAULT_OUT, names=None, force: bool = False, log=print) -> list[BuildResult]:
+    specs = all_specs()
+    if names:
+        unknown = set(names) - {s.name for s in specs}
+        if unknown:
+            raise KeyError(f"unknown unit(s): {', '.join(sorted(unknown))}; known: {', '.join(s.name for s in specs)}")
+        specs = [s for s in specs if s.name in names]
+    results = []
+    for spec in specs:
+        result = build_unit(spec, out_dir, force)
+        if log:
+            log(f"{'built   ' if result.rebuilt else 'current '} {result.path}")
+        results.append(result)
+    return results
+
+
+def clean(out_dir: Path = DEFAULT_OUT) -> None:
+    shutil.rmtree(out_dir, ignore_errors=True)

@@ -1,0 +1,246 @@
+"""One declaration per unit: ``fmus/<kind>/<Name>/unit.yaml``.
+
+The declaration is the single source of a unit's interface. The build chain
+derives from it the ``modelDescription.xml`` (both kinds), the C header with
+the variable struct and value references (native units) and the variable
+registration (Python-backed units), so code and XML cannot disagree.
+
+Format (YAML)::
+
+    name: MasterDevice            # model identifier, also the .fmu file name
+    kind: native                  # native | python
+    description: ...
+    default_step: 0.001           # s, the rate the unit is designed for
+    default_stop: 10.0            # s, default experiment stop time
+    variables:
+      - name: x_M                 # vector -> x_M[1] .. x_M[size] (FMI structured names)
+        type: Real                # Real | Integer | Boolean
+        causality: output         # parameter | input | output | local
+        size: 4                   # optional, default scalar
+        start: 0.0                # scalar (broadcast) or list of `size`
+        unit: m                   # a name from fmus/units.yaml, or a list of `size`
+        description: device position
+
+Value references are assigned in declaration order over all scalars
+(one global counter), which is also the registration order pythonfmu uses.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+FMUS_DIR = Path(__file__).resolve().parent
+UNITS_FILE = FMUS_DIR / "units.yaml"
+
+TYPES = ("Real", "Integer", "Boolean")
+CAUSALITIES = ("parameter", "input", "output", "local")
+KINDS = ("native", "python")
+
+
+class SpecError(ValueError):
+    """A unit declaration is malformed; the message names file and field."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Scalar:
+    """One FMI scalar variable, after vector expansion."""
+
+    name: str            # FMI name, e.g. "x_M[2]"
+    base: str            # declared name, e.g. "x_M"
+    index: int | None    # 0-based element index into the vector, None for scalars
+    vr: int
+    type: str
+    causality: str
+    variability: str
+    initial: str | None
+    start: Any
+    unit: str | None
+    description: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Variable:
+    """A declared (possibly vector) variable."""
+
+    name: str
+    type: str
+    causality: str
+    size: int | None
+    start: tuple | None
+    unit: tuple | None
+    description: str
+
+    @property
+    def length(self) -> int:
+        return self.size or 1
+
+
+@dataclasses.dataclass(frozen=True)
+class UnitSpec:
+    name: str
+    kind: str
+    description: str
+    default_step: float
+    default_stop: float
+    variables: tuple[Variable, ...]
+    source_dir: Path
+
+    @property
+    def scalars(self) -> tuple[Scalar, ...]:
+        return expand(self.variables)
+
+    def variable(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(name)
+
+
+def _fail(path, field, expected, got):
+    raise SpecError(f"{path}: field '{field}': expected {expected}, got {got!r}")
+
+
+def variability_of(type_: str, causality: str) -> str:
+    """FMI 2.0 variability implied by type and causality.
+
+    Parameters are 'fixed' (set before initialization only); non-Real signals
+    are 'discrete' (FMI forbids 'continuous' for them — pythonfmu gets this wrong).
+    """
+    if causality == "parameter":
+        return "fixed"
+    return "continuous" if type_ == "Real" else "discrete"
+
+
+def initial_of(causality: str, has_start: bool) -> str | None:
+    if causality in ("parameter", "input"):
+        return "exact" if causality == "parameter" else None
+    return "exact" if has_start else "calculated"
+
+
+def _as_tuple(value, size, path, field, kind):
+    length = size or 1
+    if isinstance(value, list):
+        if len(value) != length:
+            _fail(path, field, f"{length} values", value)
+        values = tuple(value)
+    else:
+        values = (value,) * length
+    for v in values:
+        if not isinstance(v, kind):
+            _fail(path, field, f"{kind.__name__ if isinstance(kind, type) else 'a value'}", v)
+    return values
+
+
+def _parse_variable(raw, path, i, known_units):
+    where = f"variables[{i}]"
+    if not isinstance(raw, dict):
+        _fail(path, where, "a mapping", raw)
+    name = raw.get("name")
+    if not isinstance(name, str) or not name.isidentifier():
+        _fail(path, f"{where}.name", "an identifier", name)
+    type_ = raw.get("type", "Real")
+    if type_ not in TYPES:
+        _fail(path, f"{where}.type", f"one of {TYPES}", type_)
+    causality = raw.get("causality")
+    if causality not in CAUSALITIES:
+        _fail(path, f"{where}.causality", f"one of {CAUSALITIES}", causality)
+    size = raw.get("size")
+    if size is not None and (not isinstance(size, int) or size < 1):
+        _fail(path, f"{where}.size", "a positive integer", size)
+    description = raw.get("description")
+    if not isinstance(description, str) or not description.strip():
+        _fail(path, f"{where}.description", "a non-empty description", description)
+    start = raw.get("start")
+    if causality in ("parameter", "input") and start is None:
+        _fail(path, f"{where}.start", f"a start value (required for {causality}s)", None)
+    if start is not None:
+        kind = {"Real": (int, float), "Integer": int, "Boolean": bool}[type_]
+        start = _as_tuple(start, size, path, f"{where}.start", kind)
+        if type_ == "Real":
+            start = tuple(float(s) for s in start)
+    unit = raw.get("unit")
+    if type_ == "Real":
+        if unit is None:
+            _fail(path, f"{where}.unit", "an SI unit (Real variables need one; use '1' if dimensionless)", None)
+        unit = _as_tuple(unit, size, path, f"{where}.unit", str)
+        for u in unit:
+            if u not in known_units:
+                _fail(path, f"{where}.unit", f"a unit defined in {UNITS_FILE.name}", u)
+    elif unit is not None:
+        _fail(path, f"{where}.unit", "no unit (only Real variables carry units)", unit)
+    extra = set(raw) - {"name", "type", "causality", "size", "start", "unit", "description"}
+    if extra:
+        _fail(path, where, "only name/type/causality/size/start/unit/description", sorted(extra))
+    return Variable(name, type_, causality, size, start, unit, description.strip())
+
+
+def load_units() -> dict[str, dict[str, int]]:
+    """SI unit table: name -> base-unit exponents (FMI 2.0 BaseUnit attributes)."""
+    with open(UNITS_FILE) as f:
+        return yaml.safe_load(f)
+
+
+def load_spec(path: Path) -> UnitSpec:
+    path = Path(path)
+    try:
+        with open(path) as f:
+            raw = yaml.safe_load(f)
+    except yaml.YAMLError as e:
+        raise SpecError(f"{path}: malformed YAML: {e}") from None
+    if not isinstance(raw, dict):
+        _fail(path, "(top level)", "a mapping", raw)
+    name = raw.get("name")
+    if not isinstance(name, str) or not name.isidentifier() or name != path.parent.name:
+        _fail(path, "name", f"an identifier equal to the folder name '{path.parent.name}'", name)
+    kind = raw.get("kind")
+    if kind not in KINDS:
+        _fail(path, "kind", f"one of {KINDS}", kind)
+    for field in ("default_step", "default_stop"):
+        if not isinstance(raw.get(field), (int, float)) or raw[field] <= 0:
+            _fail(path, field, "a positive number of seconds", raw.get(field))
+    if not isinstance(raw.get("description"), str):
+        _fail(path, "description", "a text", raw.get("description"))
+    units = load_units()
+    raws = raw.get("variables")
+    if not isinstance(raws, list) or not raws:
+        _fail(path, "variables", "a non-empty list", raws)
+    variables = tuple(_parse_variable(v, path, i, units) for i, v in enumerate(raws))
+    names = [v.name for v in variables]
+    dupes = {n for n in names if names.count(n) > 1}
+    if dupes:
+        _fail(path, "variables", "unique names", sorted(dupes))
+    return UnitSpec(name, kind, raw["description"].strip(), float(raw["default_step"]),
+                    float(raw["default_stop"]), variables, path.parent)
+
+
+def expand(variables) -> tuple[Scalar, ...]:
+    """Vector variables -> FMI scalars named ``name[1]..name[n]``, vr in order."""
+    scalars = []
+    for var in variables:
+        variability = variability_of(var.type, var.causality)
+        initial = initial_of(var.causality, var.start is not None)
+        for k in range(var.length):
+            scalars.append(Scalar(
+                name=f"{var.name}[{k + 1}]" if var.size else var.name,
+                base=var.name,
+                index=k if var.size else None,
+                vr=len(scalars),
+                type=var.type,
+                causality=var.causality,
+                variability=variability,
+                initial=initial,
+                start=var.start[k] if var.start is not None else None,
+                unit=var.unit[k] if var.unit is not None else None,
+                description=var.description,
+            ))
+    return tuple(scalars)
+
+
+def all_specs() -> list[UnitSpec]:
+    """Every unit declared under fmus/native and fmus/python, sorted by name."""
+    paths = sorted(FMUS_DIR.glob("native/*/unit.yaml")) + sorted(FMUS_DIR.glob("python/*/unit.yaml"))
+    specs = [load_spec(p) for p in paths]
+    return sorted(specs, key=lambda s: s.name)

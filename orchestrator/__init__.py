@@ -1,0 +1,1 @@
+"""FMI co-simulation master: scenarios, scheduling, network channels, results."""

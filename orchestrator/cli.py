@@ -1,0 +1,185 @@
+"""``telecosim``: run, validate, build and list co-simulation units.
+
+Exit codes: 0 success, 1 a run failed (unit error, NaN, interrupted),
+2 bad input (scenario, unit names, output folder).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from orchestrator.yamlsource import ScenarioError
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _err(msg):
+    print(f"telecosim: error: {msg}", file=sys.stderr)
+
+
+def load_scenario(path, build=True, log=None):
+    """Parse, build the project FMUs it names (if missing or stale), resolve."""
+    from orchestrator.scenario import parse_scenario, resolve_scenario
+    scenario = parse_scenario(path)
+    if build:
+        from fmus.build import build_unit
+        from fmus.spec import FMUS_DIR, load_spec
+        for unit in scenario.units.values():
+            if unit.project_unit:
+                spec = load_spec(next(FMUS_DIR.glob(f"*/{unit.project_unit}/unit.yaml")))
+                result = build_unit(spec, unit.fmu_path.parent)
+                if result.rebuilt and log:
+                    log(f"built {result.path}")
+    return resolve_scenario(scenario)
+
+
+def cmd_validate(args) -> int:
+    scenario = load_scenario(args.scenario, log=print)
+    unconnected = _unconnected_inputs(scenario)
+    print(f"{args.scenario}: valid — {len(scenario.units)} units, {len(scenario.connections)} connections, "
+          f"{len(scenario.channels)} channels, {len(scenario.inputs)} scripted inputs, "
+          f"base tick {scenario.base_step} s, {scenario.duration_ticks} ticks")
+    for name, u in scenario.units.items():
+        print(f"  {name:<12} {u.fmu:<20} every {u.step} s ({u.step_ticks} ticks)")
+    if unconnected:
+        print("  inputs left at their start values: " + ", ".join(unconnected))
+    return EXIT_OK
+
+
+def _unconnected_inputs(scenario):
+    driven = set(getattr(scenario, "_taken", {}))
+    out = []
+    for u in scenario.units.values():
+        for v in u.interface.md.modelVariables:
+            if v.causality == "input" and f"{u.name}.{v.name}" not in driven:
+                out.append(f"{u.name}.{v.name}")
+    return out
+
+
+def cmd_run(args) -> int:
+    from tqdm import tqdm
+
+    from orchestrator import analysis, plots
+    from orchestrator.master import run
+    from orchestrator.recorder import (METADATA_FILE, Recorder, base_metadata, load_signals, new_run_dir,
+                                       write_json_atomic)
+    log_lines = []
+
+    def log(unit, level, text):
+        log_lines.append(f"[{unit}] {level}: {text}")
+        if level in ("ERROR", "FATAL", "WARNING"):
+            tqdm.write(f"[{unit}] {level}: {text}", file=sys.stderr)
+
+    scenario = load_scenario(args.scenario, log=print)
+    try:
+        run_dir = new_run_dir(Path(args.runs_dir), scenario.name, Path(args.out) if args.out else None)
+    except (FileExistsError, OSError) as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    meta = base_metadata(scenario, sys.argv)
+    meta_path = run_dir / METADATA_FILE
+    write_json_atomic(meta_path, meta)
+    recorder = Recorder(run_dir, scenario)
+    bar = tqdm(total=scenario.duration_ticks, unit="tick", unit_scale=True, disable=args.quiet,
+               desc=scenario.name, file=sys.stderr, mininterval=0.5)
+    last = [0]
+
+    def progress(ticks):
+        bar.update(ticks - last[0])
+        last[0] = ticks
+
+    summary = run(scenario, recorder, log, progress)
+    bar.close()
+    meta.update(summary)
+    meta["log"] = log_lines[-200:]
+    files = []
+    if recorder.rows_written:
+        columns, data = load_signals(run_dir)
+        meta["summary"] = analysis.summarize(scenario, columns, data)
+        if not args.no_plots:
+            files = plots.scenario_plots(scenario, columns, data, run_dir) + plots.unit_overviews(columns, data, run_dir)
+    meta["plots"] = [f.name for f in files]
+    write_json_atomic(meta_path, meta)
+    _print_summary(scenario, run_dir, meta)
+    return EXIT_OK if summary["completed"] else EXIT_RUN_FAILED
+
+
+def _print_summary(scenario, run_dir, meta):
+    state = "completed" if meta["completed"] else "INCOMPLETE"
+    print(f"{scenario.name}: {state} — {meta['simulated_time_s']:.3f} s simulated in {meta['wall_time_s']:.2f} s "
+          f"(real-time factor {meta['real_time_factor']:.2f})")
+    if meta.get("error"):
+        print(f"  error: {meta['error']}")
+    for name, st in meta["channels"].items():
+        print(f"  link {name}: sent {st['sent']}, delivered {st['delivered']}, lost {st['lost']}, "
+              f"reordered {st['reordered']}, max age {st['max_age_s'] * 1e3:.1f} ms")
+    for name, result in meta.get("summary", {}).items():
+        print(f"  {name}: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
+                                       for k, v in result.items()))
+    print(f"  results: {run_dir}")
+
+
+def cmd_build(args) -> int:
+    from fmus.build import DEFAULT_OUT, build_all
+    try:
+        build_all(Path(args.out) if args.out else DEFAULT_OUT, names=args.units or None, force=args.force)
+    except KeyError as e:
+        _err(e.args[0])
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def cmd_list(args) -> int:
+    from fmus.build import DEFAULT_OUT, build_all
+    from orchestrator.scenario import read_interface
+    try:
+        results = build_all(DEFAULT_OUT, names=args.units or None, log=None)
+    except KeyError as e:
+        _err(e.args[0])
+        return EXIT_BAD_INPUT
+    for r in results:
+        md = read_interface(r.path).md
+        step = md.defaultExperiment.stepSize if md.defaultExperiment else "?"
+        print(f"{md.modelName} — {md.description} (default step {step} s)")
+        for v in md.modelVariables:
+            unit = v.unit or (v.declaredType.unit if v.declaredType else "") or ""
+            print(f"  {v.causality:<10} {v.type:<8} {v.name:<18} [{unit}] {v.description or ''}")
+    return EXIT_OK
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="telecosim", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scenario, writing signals, metadata and plots to a new run folder")
+    r.add_argument("scenario")
+    r.add_argument("--out", help="run folder (must not exist or be empty); default runs/<name>-<time>")
+    r.add_argument("--runs-dir", default="runs", help="parent of the default run folder (default: runs)")
+    r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_run)
+    v = sub.add_parser("validate", help="check a scenario against its units without running it")
+    v.add_argument("scenario")
+    v.set_defaults(func=cmd_validate)
+    b = sub.add_parser("build", help="build the project's FMUs into build/fmus (incremental)")
+    b.add_argument("units", nargs="*")
+    b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--out", help="output folder (default build/fmus)")
+    b.set_defaults(func=cmd_build)
+    ls = sub.add_parser("list", help="list the units and their variables")
+    ls.add_argument("units", nargs="*")
+    ls.set_defaults(func=cmd_list)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""Load an FMU safely and drive it through fmpy's FMI 2.0 C interface.
+
+An FMU is code: only the FMUs a scenario names are loaded, and the archive is
+extracted by ``safe_extract``, which refuses absolute paths, ``..`` components
+and links instead of silently rewriting them.
+"""
+from __future__ import annotations
+
+import stat
+from ctypes import byref
+import zipfile
+from pathlib import Path, PurePosixPath
+
+import numpy as np
+
+
+class UnsafeArchive(ValueError):
+    pass
+
+
+class UnitFailure(RuntimeError):
+    """A unit failed during a run: names the unit, the time and what failed."""
+
+    def __init__(self, unit: str, time: float, what: str):
+        self.unit, self.time, self.what = unit, time, what
+        super().__init__(f"unit '{unit}' failed at t = {time:.6f} s: {what}")
+
+
+def safe_extract(fmu_path: Path, target: Path) -> Path:
+    """Extract `fmu_path` into `target` (must be empty or absent), refusing traversal."""
+    target = Path(target)
+    target.mkdir(parents=True, exist_ok=True)
+    root = target.resolve()
+    with zipfile.ZipFile(fmu_path) as zf:
+        for info in zf.infolist():
+            name = info.filename
+            pure = PurePosixPath(name.replace("\\", "/"))
+            if pure.is_absolute() or ".." in pure.parts or (pure.parts and pure.parts[0].endswith(":")):
+                raise UnsafeArchive(f"{fmu_path}: entry '{name}' escapes the extraction folder")
+            mode = info.external_attr >> 16
+            if stat.S_ISLNK(mode):
+                raise UnsafeArchive(f"{fmu_path}: entry '{name}' is a symbolic link")
+            dest = (root / pure).resolve()
+            if root != dest and root not in dest.parents:
+                raise UnsafeArchive(f"{fmu_path}: entry '{name}' escapes the extraction folder")
+        zf.extractall(root)
+    return root
+
+
+class LoadedUnit:
+    """One instantiated FMU with vectorised get/set by value reference."""
+
+    def __init__(self, name: str, interface, extract_dir: Path, log):
+        from fmpy.fmi2 import FMU2Slave
+        md = interface.md
+        self.name = name
+        self.md = md
+        self._log = log
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(extract_dir),
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.instantiated = False
+        self.initialized = False
+        self.messages: list[str] = []
+
+    def _logger(self, component, instance_name, status, category, message):
+        label = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"][status] if 0 <= status <= 5 else status
+        text = message.decode("utf-8", errors="replace") if message else ""
+        self.messages.append(f"{label}: {text}")
+        self._log(self.name, label, text)
+
+    def instantiate(self):
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+        callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        callbacks.freeMemory = defaultCallbacks.freeMemory
+        try:   # fmpy's C proxy formats the printf-style varargs of FMU log calls
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(callbacks))
+        except Exception:  # noqa: BLE001 — without it, messages arrive unformatted
+            pass
+        self._callbacks = callbacks   # keep alive: the FMU holds a pointer to it
+        self.slave.instantiate(loggingOn=False, callbacks=callbacks)
+        self.instantiated = True
+
+    def setup(self, start: float, stop: float, values: dict):
+        """setupExperiment, initialization mode with parameters and start values."""
+        s = self.slave
+        s.setupExperiment(startTime=start, stopTime=stop)
+        s.enterInitializationMode()
+        self.set_named(values)
+        s.exitInitializationMode()
+        self.initialized = True
+
+    def set_named(self, values: dict):
+        by_name = {v.name: v for v in self.md.modelVariables}
+        groups: dict[str, tuple[list, list]] = {"Real": ([], []), "Integer": ([], []), "Boolean": ([], [])}
+        for name, value in values.items():
+            var = by_name[name]
+            vrs, vals = groups[var.type]
+            vrs.append(var.valueReference)
+            vals.append(value)
+        for type_, (vrs, vals) in groups.items():
+            if vrs:
+                getattr(self.slave, f"set{type_}")(vrs, vals)
+
+    def block(self, type_: str, vrs: list[int]) -> "Block":
+        return Block(self.slave, type_, vrs)
+
+    def do_step(self, t: float, h: float):
+        self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def close(self):
+        """Terminate and free, tolerating a unit that already failed."""
+        try:
+            if self.initialized:
+                self.slave.terminate()
+        except Exception:  # noqa: BLE001 — a failed unit may refuse terminate; free it anyway
+            pass
+        try:
+            if self.instantiated:
+                self.slave.freeInstance()
+        except Exception:  # noqa: BLE001
+            pass
+        self.instantiated = self.initialized = False
+
+
+class Block:
+    """Preallocated buffers for getting/setting a fixed set of same-typed variables.
+
+    Calls the FMI C functions directly with ctypes arrays made once, so the
+    per-step cost is one foreign call, not a list-to-array conversion.
+    """
+
+    def __init__(self, slave, type_: str, vrs: list[int]):
+        from ctypes import c_double, c_int, c_uint
+        self.slave = slave
+        self.type = type_
+        self.n = len(vrs)
+        self.vr = (c_uint * self.n)(*vrs)
+        self.buf = ((c_double if type_ == "Real" else c_int) * self.n)()
+        self.view = np.ctypeslib.as_array(self.buf)
+        self._get = getattr(slave, f"fmi2Get{type_}")
+        self._set = getattr(slave, f"fmi2Set{type_}")
+
+    def get(self) -> np.ndarray:
+        """Current values as float64 (a fresh array)."""
+        self._get(self.slave.component, self.vr, self.n, self.buf)
+        return self.view.astype(float)
+
+    def set(self, values) -> None:
+        self.view[:] = values
+        self._set(self.slave.component, self.vr, self.n, self.buf)

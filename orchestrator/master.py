@@ -1,0 +1,231 @@
+"""The co-simulation master: integer ticks, per-unit rates, Gauss–Seidel order.
+
+Time is an integer count of base ticks (t = n * base_step), so an hour at
+1 kHz has no float drift. At tick n, each unit whose period divides n is, in
+the order the scenario lists the units:
+  1. fed: its inputs are set from the values currently held by its sources
+     (outputs of other units, network receivers, scripted signals);
+  2. stepped from t_n to t_n + h;
+  3. read: its outputs (values at t_n + h) are stored and sent on its links.
+A unit listed after its source therefore sees the value the source produced in
+the same tick (no added latency); a unit listed before its source sees the
+previous one (one step of the consumer's latency). Inputs are held between a
+unit's steps (sample and hold). docs/orchestrator.md states this in full.
+"""
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.fmu_loader import LoadedUnit, UnitFailure, safe_extract
+from orchestrator.network import Link
+from orchestrator.scenario import Port, Scenario
+
+
+@dataclass
+class Feed:
+    """One input port of a unit and where its value comes from."""
+
+    target: object                # Block on the consuming unit
+    source: callable              # () -> array of values
+
+
+@dataclass
+class UnitRuntime:
+    config: object
+    loaded: LoadedUnit
+    feeds: list = field(default_factory=list)
+    out_blocks: list = field(default_factory=list)   # (Block, slice into outputs)
+    outputs: np.ndarray | None = None                # current output values, float64
+    out_names: list = field(default_factory=list)
+    port_slices: dict = field(default_factory=dict)  # port name -> slice into outputs
+    sends: list = field(default_factory=list)        # (Link, slice)
+
+
+class Simulation:
+    """Builds the runtime from a resolved scenario and steps it tick by tick."""
+
+    def __init__(self, scenario: Scenario, recorder, log):
+        self.scenario = scenario
+        self.recorder = recorder
+        self.log = log
+        self.units: dict[str, UnitRuntime] = {}
+        self.links: dict[str, Link] = {}
+        self.tick = 0
+        self._tmp = tempfile.TemporaryDirectory(prefix="telecosim-fmus-")
+        self._scripted = []
+
+    # ------------------------------------------------------------ set-up
+
+    def load(self):
+        sc = self.scenario
+        for name, cfg in sc.units.items():
+            extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
+            loaded = LoadedUnit(name, cfg.interface, extract_dir, self.log)
+            self.units[name] = UnitRuntime(cfg, loaded)
+            try:
+                loaded.instantiate()
+            except Exception as e:  # noqa: BLE001 — fmpy raises plain Exception here
+                raise UnitFailure(name, 0.0, f"instantiate: {e}; {self._last_message(name)}") from None
+        for name, rt in self.units.items():
+            try:
+                rt.loaded.setup(0.0, sc.duration, rt.config.values)
+            except Exception as e:  # noqa: BLE001
+                raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
+            self._prepare_outputs(rt)
+        self._wire()
+
+    def _prepare_outputs(self, rt):
+        """Read every output once after initialization; set up per-type blocks."""
+        variables = [v for v in rt.loaded.md.modelVariables if v.causality == "output"]
+        rt.out_names = [v.name for v in variables]
+        index = {v.name: i for i, v in enumerate(variables)}
+        for type_ in ("Real", "Integer", "Boolean"):
+            members = [v for v in variables if v.type == type_]
+            if members:
+                positions = np.array([index[v.name] for v in members])
+                rt.out_blocks.append((rt.loaded.block(type_, [v.valueReference for v in members]), positions))
+        rt.outputs = np.zeros(len(variables))
+        rt.out_index = index
+        self._read_outputs(rt, 0.0)
+
+    def _slice(self, rt, port: Port):
+        return np.array([rt.out_index[s.name] for s in port.scalars])
+
+    def _block_for(self, unit: str, port: Port):
+        return self.units[unit].loaded.block(port.scalars[0].type, port.vrs)
+
+    def _wire(self):
+        sc = self.scenario
+        for k, c in enumerate(sc.connections):
+            src = self.units[c.source.unit]
+            positions = self._slice(src, c.source)
+            target = self._block_for(c.target.unit, c.target)
+            if c.channel is None:
+                self.units[c.target.unit].feeds.append(Feed(target, lambda s=src, p=positions: s.outputs[p]))
+                continue
+            link = self._link(f"{c.channel}.{c.target.label}", c.channel, src.outputs[positions])
+            src.sends.append((link, positions))
+            self._feed_link(c.target.unit, target, link, c.counter)
+        for k, inp in enumerate(sc.inputs):
+            target = self._block_for(inp.target.unit, inp.target)
+            held = {"value": inp.signal.value(0.0, 0), "samples": 0}
+            link = None
+            if inp.channel is not None:
+                link = self._link(f"{inp.channel}.{inp.target.label}", inp.channel, held["value"])
+                self._feed_link(inp.target.unit, target, link, inp.counter)
+            else:
+                self.units[inp.target.unit].feeds.append(Feed(target, lambda h=held: h["value"]))
+            self._scripted.append((inp, held, link))
+
+    def _link(self, name, channel, initial):
+        link = Link(name, self.scenario.channels[channel], self.scenario.base_step, self.scenario.rng(name), initial)
+        self.links[name] = link
+        return link
+
+    def _feed_link(self, unit, target, link, counter):
+        def receive(link=link):
+            link.deliver(self.tick)
+            return link.held
+        self.units[unit].feeds.append(Feed(target, receive))
+        if counter is not None:
+            block = self._block_for(counter.unit, counter)
+            self.units[counter.unit].feeds.append(Feed(block, lambda link=link: (link.count,)))
+
+    # ------------------------------------------------------------ stepping
+
+    def _last_message(self, unit):
+        msgs = self.units[unit].loaded.messages if unit in self.units else []
+        return msgs[-1] if msgs else "no message from the unit"
+
+    def _read_outputs(self, rt, t):
+        try:
+            for block, positions in rt.out_blocks:
+                rt.outputs[positions] = block.get()
+        except Exception as e:  # noqa: BLE001 — FMICallException or ctypes errors
+            raise UnitFailure(rt.config.name, t, f"reading outputs: {e}; {self._last_message(rt.config.name)}") from None
+        if not np.all(np.isfinite(rt.outputs)):
+            bad = rt.out_names[int(np.flatnonzero(~np.isfinite(rt.outputs))[0])]
+            raise UnitFailure(rt.config.name, t, f"output '{bad}' is not finite ({rt.outputs[rt.out_index[bad]]})")
+
+    def _sample_scripted(self, n):
+        t = n * self.scenario.base_step
+        for inp, held, link in self._scripted:
+            if n % inp.rate_ticks == 0:
+                held["value"] = inp.signal.value(t, held["samples"])
+                held["samples"] += 1
+                if link is not None:
+                    link.send(n, held["value"])
+
+    def step_tick(self, n):
+        self.tick = n
+        base = self.scenario.base_step
+        t = n * base
+        self._sample_scripted(n)
+        for name, rt in self.units.items():
+            period = rt.config.step_ticks
+            if n % period:
+                continue
+            h = period * base
+            try:
+                for feed in rt.feeds:
+                    feed.target.set(feed.source())
+                rt.loaded.do_step(t, h)
+            except UnitFailure:
+                raise
+            except Exception as e:  # noqa: BLE001 — FMICallException: error/fatal status
+                raise UnitFailure(name, t, f"doStep: {e}; {self._last_message(name)}") from None
+            self._read_outputs(rt, t + h)
+            for link, positions in rt.sends:
+                link.send(n, rt.outputs[positions])
+
+    def channel_stats(self) -> dict:
+        return {name: link.stats.as_dict(link.in_flight) for name, link in self.links.items()}
+
+    def close(self):
+        for rt in self.units.values():
+            rt.loaded.close()
+        self._tmp.cleanup()
+
+
+def run(scenario: Scenario, recorder, log, progress=None) -> dict:
+    """Run to the end or to the first failure; always closes units and recorder.
+
+    Returns the run summary (completed flag, error, timing, channel statistics).
+    """
+    sim = Simulation(scenario, recorder, log)
+    summary = {"completed": False, "error": None, "failed_unit": None, "failed_time": None}
+    wall0 = time.perf_counter()
+    ticks_done = 0
+    try:
+        sim.load()
+        recorder.open(sim)
+        recorder.sample(sim, 0)
+        every = scenario.record_ticks
+        report_every = max(1, scenario.duration_ticks // 200)
+        for n in range(scenario.duration_ticks):
+            sim.step_tick(n)
+            ticks_done = n + 1
+            if ticks_done % every == 0:
+                recorder.sample(sim, ticks_done)
+            if progress is not None and ticks_done % report_every == 0:
+                progress(ticks_done)
+        summary["completed"] = True
+    except UnitFailure as e:
+        summary.update(error=str(e), failed_unit=e.unit, failed_time=e.time)
+    except KeyboardInterrupt:
+        summary.update(error="interrupted by the user")
+    finally:
+        wall = time.perf_counter() - wall0
+        sim_time = ticks_done * scenario.base_step
+        summary.update(wall_time_s=wall, simulated_time_s=sim_time,
+                       real_time_factor=(sim_time / wall) if wall > 0 else math.inf,
+                       channels=sim.channel_stats())
+        recorder.close()
+        sim.close()
+    return summary

@@ -1,0 +1,86 @@
+"""PNG plots of a run: the scenario's panels plus one overview per unit."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from orchestrator.analysis import column_block, passivity  # noqa: E402
+
+_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+
+
+def _signal_groups(columns):
+    """Column indices grouped by vector signal: 'unit.var' -> [indices]."""
+    groups: dict[str, list[int]] = {}
+    for i, c in enumerate(columns[1:], start=1):
+        m = _ELEMENT.match(c)
+        groups.setdefault(m["base"] if m else c, []).append(i)
+    return groups
+
+
+def _lines(ax, columns, data, label):
+    block = column_block(columns, data, label)
+    names = [c for c in columns if c == label or c.startswith(label + "[")]
+    for k in range(block.shape[1]):
+        ax.plot(data[:, 0], block[:, k], lw=1.0, label=names[k].split(".", 1)[1])
+
+
+def _passivity_panel(ax, columns, data, labels):
+    result = passivity(columns, data, labels)
+    t = data[:, 0]
+    ax.plot(t, column_block(columns, data, labels[0])[:, 0], lw=1.2, label="∫ τ_h·ẋ_M dt (human work)")
+    ax.axhline(result["bound_J"], color="r", ls="--", lw=1.0,
+               label=f"bound −(KE₀+spring₀+E₀) = {result['bound_J']:.3g} J")
+    ax.plot(t, column_block(columns, data, labels[3])[:, 0], lw=1.0, alpha=0.7, label="PSPM reservoir E")
+    ax.set_ylabel("J")
+    ax.set_title(f"min margin {result['min_margin_J']:.3g} J at t = {result['min_margin_time_s']:.2f} s", fontsize=9)
+
+
+def scenario_plots(scenario, columns, data, out_dir: Path) -> list[Path]:
+    files = []
+    for panel in scenario.plots:
+        fig, ax = plt.subplots(figsize=(9, 4), constrained_layout=True)
+        if panel.kind == "passivity":
+            _passivity_panel(ax, columns, data, [p.label for p in panel.signals])
+        else:
+            for port in panel.signals:
+                _lines(ax, columns, data, port.label)
+        ax.set_xlabel("time [s]")
+        fig.suptitle(panel.title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2, loc="best")
+        path = Path(out_dir) / panel.file
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path)
+    return files
+
+
+def unit_overviews(columns, data, out_dir: Path, max_panels: int = 12) -> list[Path]:
+    """One figure per unit: a subplot per recorded vector signal."""
+    by_unit: dict[str, list[str]] = {}
+    for label in _signal_groups(columns):
+        by_unit.setdefault(label.split(".", 1)[0], []).append(label)
+    files = []
+    for unit, labels in by_unit.items():
+        labels = labels[:max_panels]
+        fig, axes = plt.subplots(len(labels), 1, figsize=(9, 1.9 * len(labels) + 0.6), sharex=True,
+                                 squeeze=False, constrained_layout=True)
+        for ax, label in zip(axes[:, 0], labels):
+            _lines(ax, columns, data, label)
+            ax.set_ylabel(label.split(".", 1)[1], fontsize=8)
+            ax.grid(alpha=0.3)
+            if len(ax.get_lines()) > 1:
+                ax.legend(fontsize=6, ncol=4, loc="upper right")
+        axes[-1, 0].set_xlabel("time [s]")
+        fig.suptitle(f"{unit}: recorded signals")
+        path = Path(out_dir) / f"unit_{re.sub(r'[^A-Za-z0-9_-]', '_', unit)}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        files.append(path)
+    return files
