@@ -9,7 +9,7 @@ the order the scenario lists the units:
   3. read: its outputs (values at t_n + h) are stored and sent on its links.
 A unit listed after its source therefore sees the value the source produced in
 the same tick (no added latency); a unit listed before its source sees the
-previous one (one step of the consumer's latency). Inputs are held between a
+value of the source's previous step (a latency of one source period). Inputs are held between a
 unit's steps (sample and hold). docs/orchestrator.md states this in full.
 """
 from __future__ import annotations

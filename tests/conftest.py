@@ -1,0 +1,23 @@
+"""Suite-wide options: the quick subset runs by default (CI); --full adds the long campaigns."""
+import pytest
+
+
+def pytest_addoption(parser):
+    parser.addoption("--full", action="store_true", default=False,
+                     help="also run tests marked slow (full randomized campaigns)")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--full"):
+        return
+    skip = pytest.mark.skip(reason="long campaign: run with --full")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def project_fmus():
+    """Every project unit built into build/fmus (incremental: a no-op when current)."""
+    from fmus.build import DEFAULT_OUT, build_all
+    return {r.name: r.path for r in build_all(DEFAULT_OUT, log=None)}

@@ -1,0 +1,166 @@
+"""The master through real FMUs: rates, exchange order and latency, failures, determinism."""
+import json
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmus.native_build import build_native
+from fmus.spec import load_spec
+from orchestrator.cli import main
+from orchestrator.fmu_loader import UnsafeArchive, safe_extract
+from orchestrator.recorder import load_signals
+
+HERE = Path(__file__).resolve().parent
+SCENARIOS = HERE.parents[1] / "scenarios"
+
+
+@pytest.fixture(scope="module")
+def probe_fmu(tmp_path_factory):
+    spec = load_spec(HERE.parent / "fixtures" / "units" / "Probe" / "unit.yaml")
+    return build_native(spec, tmp_path_factory.mktemp("probe") / "Probe.fmu", "0.0.0-test")
+
+
+def probe_scenario(tmp_path, probe_fmu, extra_units="", connections="", duration=0.03, inputs=None):
+    text = textwrap.dedent(f"""\
+        name: probe
+        duration: {duration}
+        base_step: 0.001
+        units:
+          c: {{fmu: {probe_fmu}, step: 0.003}}
+          a: {{fmu: {probe_fmu}, step: 0.001}}
+          b: {{fmu: {probe_fmu}, step: 0.002}}
+        {extra_units}
+        connections:
+          - a.y -> b.u
+          - a.y -> c.u
+        {connections}
+        inputs:
+          - to: a.u
+            signal: {{type: table, times: [0.0, 10.0], values: [0.0, 10.0]}}   # u(t) = t
+        record: {{every: 0.001}}
+        """)
+    path = tmp_path / "probe.yaml"
+    path.write_text(text)
+    return path
+
+
+def run_ok(path, out):
+    code = main(["run", str(path), "--out", str(out), "--quiet", "--no-plots"])
+    meta = json.loads((out / "metadata.json").read_text())
+    return code, meta
+
+
+def col(columns, data, name):
+    return data[:, columns.index(name)]
+
+
+def test_rates_and_exchange_order(tmp_path, probe_fmu):
+    path = probe_scenario(tmp_path, probe_fmu)
+    code, meta = run_ok(path, tmp_path / "run")
+    assert code == 0 and meta["completed"]
+    columns, data = load_signals(tmp_path / "run")
+    t = data[:, 0]
+    ticks = np.rint(t / 0.001).astype(int)          # row k is recorded after tick k-1
+    assert np.array_equal(ticks, np.arange(31))
+    # each unit steps at its own rate: number of steps taken by time t
+    for unit, period in (("a", 1), ("b", 2), ("c", 3)):
+        expected = -(-ticks // period)               # ceil
+        assert np.array_equal(col(columns, data, f"{unit}.steps"), expected), unit
+        last_start = (expected - 1) * period
+        assert np.allclose(col(columns, data, f"{unit}.t_end")[1:], ((last_start + period) * 0.001)[1:])
+    # a samples the scripted u(t) = t at the start of its step
+    y_a = col(columns, data, "a.y")
+    assert np.allclose(y_a[1:], (ticks[1:] - 1) * 0.001)
+    # b is listed after a: it sees a's output of the same tick (no added latency)
+    y_b = col(columns, data, "b.y")
+    b_start = (-(-ticks // 2) - 1) * 2
+    assert np.allclose(y_b[1:], b_start[1:] * 0.001)
+    # c is listed before a: it sees a's output of the previous tick (one source period)
+    y_c = col(columns, data, "c.y")
+    c_start = (-(-ticks // 3) - 1) * 3
+    assert np.allclose(y_c[1:], np.maximum(c_start[1:] - 1, 0) * 0.001)
+
+
+def test_unit_error_stops_cleanly_and_keeps_data(tmp_path, probe_fmu):
+    path = probe_scenario(tmp_path, probe_fmu, duration=0.1)
+    text = path.read_text().replace("b: {fmu: " + str(probe_fmu) + ", step: 0.002}",
+                                    "b: {fmu: " + str(probe_fmu) + ", step: 0.002, parameters: {fail_at: 0.05}}")
+    path.write_text(text)
+    code, meta = run_ok(path, tmp_path / "run")
+    assert code == 1
+    assert meta["completed"] is False
+    assert meta["failed_unit"] == "b" and meta["failed_time"] == pytest.approx(0.05)
+    assert "requested failure" in meta["error"]
+    columns, data = load_signals(tmp_path / "run")
+    assert data[-1, 0] == pytest.approx(0.05), "everything up to the failure is kept"
+
+
+def test_nan_output_stops_the_run_naming_the_variable(tmp_path, probe_fmu):
+    path = probe_scenario(tmp_path, probe_fmu, duration=0.1)
+    text = path.read_text().replace("a: {fmu: " + str(probe_fmu) + ", step: 0.001}",
+                                    "a: {fmu: " + str(probe_fmu) + ", step: 0.001, parameters: {nan_at: 0.02}}")
+    path.write_text(text)
+    code, meta = run_ok(path, tmp_path / "run")
+    assert code == 1 and not meta["completed"]
+    assert meta["failed_unit"] == "a" and "'y'" in meta["error"] and "not finite" in meta["error"]
+    assert meta["failed_time"] == pytest.approx(0.021)
+
+
+def test_haptic_loop_is_deterministic(tmp_path, project_fmus):
+    text = (SCENARIOS / "haptic_loop.yaml").read_text().replace("duration: 20.0", "duration: 3.0")
+    path = tmp_path / "short.yaml"
+    path.write_text(text)
+    for out in ("one", "two"):
+        code, meta = run_ok(path, tmp_path / out)
+        assert code == 0
+    one = (tmp_path / "one" / "signals.csv").read_bytes()
+    two = (tmp_path / "two" / "signals.csv").read_bytes()
+    assert one == two and len(one) > 10000
+    # a different seed changes the network realisation
+    path.write_text(text.replace("seed: 42", "seed: 43"))
+    run_ok(path, tmp_path / "three")
+    assert (tmp_path / "three" / "signals.csv").read_bytes() != one
+
+
+def test_run_folder_never_overwritten(tmp_path, probe_fmu):
+    path = probe_scenario(tmp_path, probe_fmu)
+    runs = tmp_path / "runs"
+    for _ in range(2):
+        assert main(["run", str(path), "--runs-dir", str(runs), "--quiet", "--no-plots"]) == 0
+    folders = sorted(p.name for p in runs.iterdir())
+    assert len(folders) == 2 and folders[0] != folders[1]
+
+
+def test_metadata_contents(tmp_path, probe_fmu):
+    path = probe_scenario(tmp_path, probe_fmu)
+    code, meta = run_ok(path, tmp_path / "run")
+    assert meta["seed"] == 0 and meta["scenario_text"] == path.read_text()
+    assert meta["packages"]["fmpy"] and meta["real_time_factor"] > 0
+    assert set(meta["fmus"]) == {"a", "b", "c"} and len(meta["fmus"]["a"]["sha256"]) == 64
+
+
+@pytest.mark.parametrize("entry", ["../evil.txt", "/abs/evil.txt", "a/../../evil.txt"])
+def test_safe_extract_refuses_traversal(tmp_path, entry):
+    import zipfile
+    fmu = tmp_path / "evil.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.writestr("modelDescription.xml", "<x/>")
+        zf.writestr(entry, "gotcha")
+    with pytest.raises(UnsafeArchive):
+        safe_extract(fmu, tmp_path / "out")
+    assert not (tmp_path / "evil.txt").exists()
+    assert not any((tmp_path / "out").rglob("evil.txt"))
+
+
+def test_safe_extract_refuses_symlinks(tmp_path):
+    import stat
+    import zipfile
+    fmu = tmp_path / "link.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        info = zipfile.ZipInfo("resources/link")
+        info.external_attr = (stat.S_IFLNK | 0o777) << 16
+        zf.writestr(info, "/etc/passwd")
+    with pytest.raises(UnsafeArchive):
+        safe_extract(fmu, tmp_path / "out")

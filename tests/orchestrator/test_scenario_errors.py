@@ -1,0 +1,129 @@
+"""Every bad input is rejected before any FMU is loaded, naming file, line and field (exit 2)."""
+import re
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from orchestrator.cli import main
+from orchestrator.yamlsource import ScenarioError
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+HAPTIC = (SCENARIOS / "haptic_loop.yaml").read_text()
+
+
+def write(tmp_path, text, name="bad.yaml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def mutate(old, new, count=1):
+    assert old in HAPTIC, old
+    return HAPTIC.replace(old, new, count)
+
+
+def error_of(tmp_path, text, capsys):
+    path = write(tmp_path, text)
+    code = main(["validate", str(path)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    return path, err
+
+
+def line_of(text, fragment):
+    for i, line in enumerate(text.splitlines(), start=1):
+        if fragment in line:
+            return i
+    raise AssertionError(fragment)
+
+
+# (description, mutated text, fragment on the offending line or None, words the message must contain)
+CASES = [
+    ("malformed yaml", "units: [a, b\n", None, ["well-formed YAML"]),
+    ("missing duration", mutate("duration: 20.0\n", ""), None, ["duration"]),
+    ("unknown top field", mutate("seed: 42", "seed: 42\nsede: 1"), "sede: 1", ["sede"]),
+    ("unknown fmu", mutate("fmu: PSPM", "fmu: PSPMX"), "fmu: PSPMX", ["units.pspm.fmu", "PSPMX"]),
+    ("missing fmu file", mutate("fmu: PSPM", "fmu: nowhere/PSPM.fmu"), "nowhere/PSPM.fmu", ["existing .fmu"]),
+    ("negative delay", mutate("delay: 0.150", "delay: -0.150"), "delay: -0.150", ["channels.downlink.delay", "non-negative"]),
+    ("jitter above delay", mutate("jitter: 0.020", "jitter: 0.200"), "jitter: 0.200", ["jitter"]),
+    ("probability above 1", mutate("p_bad_to_good: 0.2", "p_bad_to_good: 1.2"), "p_bad_to_good: 1.2", ["[0.0, 1.0]"]),
+    ("probability below 0", mutate("loss_good: 0.0", "loss_good: -0.1"), "loss_good: -0.1", ["loss_good"]),
+    ("step not a multiple of base tick", mutate("duration: 20.0", "duration: 20.0\nbase_step: 0.0004"), "step: 0.001",
+     ["multiple of the base tick"]),
+    ("unknown variable", mutate("master.x_M -> pspm.x_M", "master.x_MM -> pspm.x_M"), "master.x_MM", ["x_MM"]),
+    ("unknown unit in connection", mutate("master.x_M -> pspm.x_M", "mastr.x_M -> pspm.x_M"), "mastr.x_M", ["mastr"]),
+    ("causality mismatch", mutate("master.x_M -> pspm.x_M", "pspm.x_M -> master.x_M"), "pspm.x_M -> master.x_M",
+     ["causality output"]),
+    ("unit mismatch", mutate("master.v_M -> operator.v_M", "master.tau -> operator.v_M"), "master.tau -> operator.v_M",
+     ["matching units", "'N'", "'m/s'"]),
+    ("length mismatch", mutate("master.x_M -> pspm.x_M", "master.kinetic_energy -> pspm.x_M"), "master.kinetic_energy",
+     ["equal length"]),
+    ("input driven twice", mutate("  - pspm.y_bar -> master.y_bar", "  - pspm.y_bar -> master.y_bar\n  - pspm.y -> master.y_bar"),
+     "pspm.y -> master.y_bar", ["driven once"]),
+    ("unknown parameter", mutate("E_init: 0.0", "E_initial: 0.0"), "E_initial", ["E_initial"]),
+    ("parameter of wrong length", mutate("K_lambda: [1.0, 5.0, 1.0, 1.0]", "K_lambda: [1.0, 5.0]"), "K_lambda",
+     ["list of 4"]),
+    ("boolean parameter given a number", mutate("enabled: true", "enabled: 3"), "enabled: 3", ["true or false"]),
+    ("unknown channel", mutate("channel: downlink", "channel: uplink"), "channel: uplink", ["uplink"]),
+    ("unknown signal type", mutate("{type: sine,", "{type: sinus,"), "type: sinus", ["sinus"]),
+    ("segments out of order", mutate("{t: 2.0,  axis: 1", "{t: 0.1,  axis: 1"), "t: 0.1,", ["time order"]),
+    ("bad axis", mutate("axis: 4, move: 0.05}", "axis: 5, move: 0.05}"), "axis: 5", ["axis"]),
+    ("record signal not plotted", mutate("pspm.scale, ", ""), None, []),  # valid: removing a recorded signal is fine
+    ("plot of unrecorded signal", mutate("signals: [pspm.y, pspm.y_bar]", "signals: [pspm.y, pspm.f]"), None,
+     ["record.signals"]),
+    ("record every not multiple", mutate("every: 0.001", "every: 0.0015"), "every: 0.0015", ["multiple"]),
+    ("negative seed", mutate("seed: 42", "seed: -1"), "seed: -1", ["non-negative integer"]),
+    ("unknown analysis", mutate("  passivity: [master.work_human", "  passivty: [master.work_human"), "passivty",
+     ["analyses"]),
+]
+
+
+@pytest.mark.parametrize("name,text,fragment,words", CASES, ids=[c[0] for c in CASES])
+def test_bad_input(tmp_path, capsys, project_fmus, name, text, fragment, words):
+    path = write(tmp_path, text)
+    code = main(["validate", str(path)])
+    err = capsys.readouterr().err
+    if not words:
+        assert code == 0, err
+        return
+    assert code == 2, f"expected exit 2, got {code}: {err}"
+    assert str(path) in err, "the message names the file"
+    for w in words:
+        assert w in err, f"{w!r} not in {err!r}"
+    if fragment is not None:
+        m = re.search(rf"{re.escape(str(path))}:(\d+):", err)
+        assert m, f"no line number in {err!r}"
+        assert int(m.group(1)) == line_of(text, fragment), err
+
+
+def test_missing_scenario_file(tmp_path, capsys):
+    assert main(["validate", str(tmp_path / "none.yaml")]) == 2
+    assert "existing scenario file" in capsys.readouterr().err
+
+
+def test_yaml_tags_are_not_executed(tmp_path, capsys):
+    marker = tmp_path / "pwned"
+    text = f"name: x\nduration: !!python/object/apply:os.system ['touch {marker}']\nunits: {{}}\n"
+    path = write(tmp_path, text)
+    assert main(["validate", str(path)]) == 2
+    assert not marker.exists()
+    assert "well-formed YAML" in capsys.readouterr().err
+
+
+def test_run_refuses_nonempty_out_and_writes_nothing(tmp_path, capsys, project_fmus):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("precious")
+    assert main(["run", str(SCENARIOS / "haptic_loop.yaml"), "--out", str(out), "--quiet"]) == 2
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert "not empty" in capsys.readouterr().err
+
+
+def test_error_is_scenario_error_with_fields(tmp_path):
+    from orchestrator.scenario import parse_scenario
+    path = write(tmp_path, mutate("delay: 0.150", "delay: -1"))
+    with pytest.raises(ScenarioError) as e:
+        parse_scenario(path)
+    assert e.value.field == "channels.downlink.delay"
+    assert e.value.line == line_of(mutate("delay: 0.150", "delay: -1"), "delay: -1")
