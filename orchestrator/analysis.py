@@ -30,7 +30,7 @@ def passivity(columns, data, labels) -> dict:
     Returns the bound, the smallest margin (work − bound) and when it occurs.
     """
     work, kinetic, spring, reservoir = (column_block(columns, data, lab)[:, 0] for lab in labels)
-    bound = -(kinetic[0] + spring[0] + reservoir[0])
+    bound = 0.0 - (kinetic[0] + spring[0] + reservoir[0])
     margin = work - bound
     k = int(np.argmin(margin))
     return {"bound_J": float(bound), "min_margin_J": float(margin[k]), "min_margin_time_s": float(data[k, 0]),

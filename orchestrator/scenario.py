@@ -23,7 +23,7 @@ from orchestrator.yamlsource import Mapping, ScenarioError, Sequence, load_yaml
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 TOP_FIELDS = {"name", "description", "duration", "base_step", "seed", "units", "connections",
               "channels", "inputs", "record", "plots", "summary"}
-UNIT_FIELDS = {"fmu", "step", "parameters", "start", "script"}
+UNIT_FIELDS = {"fmu", "step", "rate", "parameters", "start", "script"}
 _ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 
 
@@ -37,6 +37,7 @@ class UnitConfig:
     project_unit: str | None      # name of a project unit (built on demand), else None
     step: float
     line: int
+    step_fraction: Fraction
     parameters: Mapping
     start: Mapping
     script: Sequence | None
@@ -228,14 +229,19 @@ def _parse_units(scenario, units):
         else:
             raise _err(path, u, "fmu", f"{where}.fmu",
                        f"a project unit ({', '.join(sorted(known))}) or a path ending in .fmu", fmu)
-        if "step" not in u:
-            raise ScenarioError(path, u.line, f"{where}.step", "a communication step in seconds (missing)")
-        step = _number(u, "step", path, f"{where}.step", positive=True)
+        if ("step" in u) == ("rate" in u):
+            raise ScenarioError(path, u.line, f"{where}.step",
+                                "either a communication step in seconds or a rate in Hz (exactly one)")
+        if "step" in u:
+            step = Fraction(_number(u, "step", path, f"{where}.step", positive=True)).limit_denominator(10**9)
+        else:   # rate in Hz: 30 Hz is exactly 1/30 s, which no decimal step could say
+            step = 1 / Fraction(_number(u, "rate", path, f"{where}.rate", positive=True)).limit_denominator(10**6)
         script = u.get("script")
         if script is not None and not isinstance(script, list):
             raise _err(path, u, "script", f"{where}.script", "a list of segments", script)
         scenario.units[uname] = UnitConfig(
-            name=uname, fmu=fmu, fmu_path=fmu_path, project_unit=project_unit, step=step, line=u.line,
+            name=uname, fmu=fmu, fmu_path=fmu_path, project_unit=project_unit, step=float(step), line=u.line,
+            step_fraction=step,
             parameters=_mapping(u, "parameters", path, f"{where}.parameters"),
             start=_mapping(u, "start", path, f"{where}.start"), script=script)
 
@@ -282,7 +288,8 @@ def _parse_loss(c, path, where):
 
 
 def _ticks(value, base, path, node, key, field_name):
-    ratio = Fraction(value).limit_denominator(10**9) / base
+    value = value if isinstance(value, Fraction) else Fraction(value).limit_denominator(10**9)
+    ratio = value / base
     n = round(ratio)
     if n < 1 or abs(float(ratio) - n) > 1e-9 * max(1, n):
         raise _err(path, node, key, field_name, f"a multiple of the base tick {float(base)} s", value)
@@ -291,7 +298,7 @@ def _ticks(value, base, path, node, key, field_name):
 
 def _parse_base_step(scenario, root):
     path = scenario.path
-    steps = [Fraction(u.step).limit_denominator(10**9) for u in scenario.units.values()]
+    steps = [u.step_fraction for u in scenario.units.values()]
     if "base_step" in root:
         base = Fraction(_number(root, "base_step", path, "base_step", positive=True)).limit_denominator(10**9)
     else:
@@ -301,7 +308,8 @@ def _parse_base_step(scenario, root):
                             base.denominator * s.denominator)
     scenario.base_step = float(base)
     for u in scenario.units.values():
-        u.step_ticks = _ticks(u.step, base, path, scenario.raw["units"][u.name], "step", f"units.{u.name}.step")
+        key = "step" if "step" in scenario.raw["units"][u.name] else "rate"
+        u.step_ticks = _ticks(u.step_fraction, base, path, scenario.raw["units"][u.name], key, f"units.{u.name}.{key}")
     scenario.duration_ticks = round(Fraction(scenario.duration).limit_denominator(10**9) / base)
     scenario._base_fraction = base
 

@@ -3,7 +3,7 @@
 # joint limits would send) reaching PSPM through a bad network link:
 # 150 ms ± 20 ms, Gilbert–Elliott burst loss of 20 % on average.
 name: haptic_loop_pspm_off
-description: Operator + MasterDevice + PSPM with a delayed, jittered, bursty-lossy cue link (PSPM OFF: the set-position passes through unmodulated)
+description: Operator + MasterDevice + PSPM with a delayed, jittered, bursty-lossy cue link (PSPM off, set-position passed through unmodulated)
 duration: 20.0
 seed: 42
 

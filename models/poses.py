@@ -1,0 +1,108 @@
+"""Small rigid-pose helpers used across the project (numpy only).
+
+Conventions: a pose is a 4x4 homogeneous matrix ``T = [[R, p], [0, 1]]`` mapping coordinates in the child
+frame to the parent frame. Quaternions are unit, **scalar first** ``(w, x, y, z)``, with the canonical sign
+``w >= 0`` (for a rotation by exactly pi, where w = 0, the first nonzero of x, y, z is made positive), so
+that one rotation has one quaternion. A pose vector is 7 numbers ``(px, py, pz, w, x, y, z)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _canonical(q: np.ndarray) -> np.ndarray:
+    q = q / np.linalg.norm(q)
+    if q[0] < 0.0:
+        return -q
+    if q[0] == 0.0:
+        nonzero = np.flatnonzero(q[1:])
+        if nonzero.size and q[1 + nonzero[0]] < 0.0:
+            return -q
+    return q
+
+
+def quat_from_matrix(R) -> np.ndarray:
+    """Unit quaternion (w, x, y, z), w >= 0, of the rotation matrix R (Shepperd's method: the largest of
+    w, x, y, z is computed from the diagonal, the others from off-diagonal sums, so it is accurate for
+    every rotation, including angles near pi)."""
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3):
+        raise ValueError(f"expected a 3x3 rotation, got shape {R.shape}")
+    m00, m11, m22 = R[0, 0], R[1, 1], R[2, 2]
+    trace = m00 + m11 + m22
+    k = int(np.argmax([trace, m00, m11, m22]))
+    if k == 0:
+        r = np.sqrt(1.0 + trace) * 2.0  # r = 4w
+        q = [0.25 * r, (R[2, 1] - R[1, 2]) / r, (R[0, 2] - R[2, 0]) / r, (R[1, 0] - R[0, 1]) / r]
+    elif k == 1:
+        r = np.sqrt(1.0 + m00 - m11 - m22) * 2.0  # r = 4x
+        q = [(R[2, 1] - R[1, 2]) / r, 0.25 * r, (R[0, 1] + R[1, 0]) / r, (R[0, 2] + R[2, 0]) / r]
+    elif k == 2:
+        r = np.sqrt(1.0 + m11 - m00 - m22) * 2.0  # r = 4y
+        q = [(R[0, 2] - R[2, 0]) / r, (R[0, 1] + R[1, 0]) / r, 0.25 * r, (R[1, 2] + R[2, 1]) / r]
+    else:
+        r = np.sqrt(1.0 + m22 - m00 - m11) * 2.0  # r = 4z
+        q = [(R[1, 0] - R[0, 1]) / r, (R[0, 2] + R[2, 0]) / r, (R[1, 2] + R[2, 1]) / r, 0.25 * r]
+    return _canonical(np.array(q))
+
+
+def matrix_from_quat(q) -> np.ndarray:
+    """Rotation matrix of the quaternion (w, x, y, z); q is normalized first (any nonzero scale)."""
+    q = np.asarray(q, dtype=float)
+    n = np.linalg.norm(q)
+    if q.shape != (4,) or not n > 0.0:
+        raise ValueError(f"expected a nonzero 4-vector (w, x, y, z), got {q!r}")
+    w, x, y, z = q / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def pose_vector(T) -> np.ndarray:
+    """7-vector (px, py, pz, w, x, y, z) of the 4x4 pose T."""
+    T = np.asarray(T, dtype=float)
+    return np.concatenate([T[:3, 3], quat_from_matrix(T[:3, :3])])
+
+
+def transform_from_pose(p, quat) -> np.ndarray:
+    """4x4 pose from a position p (3) and a quaternion (w, x, y, z) (normalized here)."""
+    T = np.eye(4)
+    T[:3, :3] = matrix_from_quat(quat)
+    T[:3, 3] = np.asarray(p, dtype=float)
+    return T
+
+
+def homogeneous(R=None, p=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """4x4 pose from a rotation R (default identity) and a position p."""
+    T = np.eye(4)
+    if R is not None:
+        T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def inverse(T) -> np.ndarray:
+    """Inverse of a rigid pose: ``[[R^T, -R^T p], [0, 1]]`` (exact transpose, no general inversion)."""
+    T = np.asarray(T, dtype=float)
+    R, p = T[:3, :3], T[:3, 3]
+    Ti = np.eye(4)
+    Ti[:3, :3] = R.T
+    Ti[:3, 3] = -R.T @ p
+    return Ti
+
+
+def rotation_angle(R1, R2) -> float:
+    """Geodesic distance on SO(3): the angle in [0, pi] of ``R1^T R2``.
+
+    Computed as ``atan2(|vee(R - R^T)| / 2, (trace R - 1) / 2)``, which keeps full relative accuracy for
+    small angles (``arccos`` of the trace loses half the digits there).
+    """
+    R = np.asarray(R1, dtype=float).T @ np.asarray(R2, dtype=float)
+    s = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    c = 0.5 * (np.trace(R) - 1.0)
+    return float(np.arctan2(s, c))

@@ -1,0 +1,328 @@
+"""The shared-control equations, each checked against the kinematics it is meant to produce."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from models import shared_control as sc
+from models import viper850 as vp
+from models.kinematics import ArmKinematics
+
+E_X, E_Y, E_Z = np.eye(3)
+
+
+# ------------------------------------------------------------------------------------------ helpers
+
+
+def random_unit(rng):
+    v = rng.normal(size=3)
+    return v / np.linalg.norm(v)
+
+
+def P_dot(P, twist):
+    """Static object seen from the moving gripper: P_dot = -v - omega x P (DESIGN.md §2)."""
+    return -twist[:3] - np.cross(twist[3:], P)
+
+
+def rk4_P(P, twist_of_P, dt, steps):
+    """Integrate P under a (state-dependent) gripper twist; returns the trajectory, P0 included."""
+    traj = [np.array(P, dtype=float)]
+    f = lambda P: P_dot(P, twist_of_P(P))  # noqa: E731
+    for _ in range(steps):
+        P = traj[-1]
+        k1 = f(P)
+        k2 = f(P + dt / 2 * k1)
+        k3 = f(P + dt / 2 * k2)
+        k4 = f(P + dt * k3)
+        traj.append(P + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+    return np.array(traj)
+
+
+def step_pose(R, p, twist, dt):
+    """World pose after applying a body twist [v; omega] for dt (exact for a constant body twist)."""
+    M = pin.exp6(pin.Motion(np.asarray(twist[:3]), np.asarray(twist[3:])) * dt)
+    return R @ M.rotation, p + R @ M.translation
+
+
+def null_space_twist(lam):
+    """Gripper twist N(s, d) lambda as a function of the current P."""
+    return lambda P: sc.null_space_basis(*sc.direction_and_distance(P)) @ np.asarray(lam, dtype=float)
+
+
+def fly_gripper(R, p, p_O, twist_of_P, dt, steps):
+    """World trajectory of the gripper when its twist is computed from the current P = R^T (p_O - p)."""
+    poses = [(R, p)]
+    for _ in range(steps):
+        R, p = step_pose(R, p, twist_of_P(R.T @ (p_O - p)), dt)
+        poses.append((R, p))
+    return poses
+
+
+# ------------------------------------------------------------------------------- geometry, (2), (3)
+
+
+def test_skew_and_relative_pose():
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=(2, 3))
+    np.testing.assert_allclose(sc.skew(a) @ b, np.cross(a, b), atol=1e-15)
+    # World poses of camera, gripper, object; the camera-frame measurements; the gripper-frame result.
+    (R_C, R_G, R_O), (p_C, p_G, p_O) = [pin.exp3(rng.normal(size=3)) for _ in range(3)], rng.normal(size=(3, 3))
+    gR_O, gP_O = sc.relative_pose(R_C.T @ R_G, R_C.T @ (p_G - p_C), R_C.T @ R_O, R_C.T @ (p_O - p_C))
+    np.testing.assert_allclose(gR_O, R_G.T @ R_O, atol=1e-12)
+    np.testing.assert_allclose(gP_O, R_G.T @ (p_O - p_G), atol=1e-12)
+    s, d = sc.direction_and_distance(gP_O)
+    np.testing.assert_allclose(s * d, gP_O, atol=1e-15)
+    assert np.linalg.norm(s) == pytest.approx(1.0, abs=1e-15)
+
+
+def test_interaction_matrix_s_matches_the_kinematics():
+    rng = np.random.default_rng(3)
+    h = 1e-6
+    for _ in range(20):
+        P, twist = rng.normal(size=3), rng.normal(size=6)
+        s, d = sc.direction_and_distance(P)
+        Pd = P_dot(P, twist)
+        s_dot_fd = (sc.direction_and_distance(P + h * Pd)[0] - sc.direction_and_distance(P - h * Pd)[0]) / (2 * h)
+        np.testing.assert_allclose(sc.interaction_matrix_s(s, d) @ twist, s_dot_fd, atol=1e-7)
+
+
+def test_null_space_basis_spans_kernel_and_pinv_closed_form():
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        s, d = random_unit(rng), rng.uniform(0.05, 3.0)
+        L, N = sc.interaction_matrix_s(s, d), sc.null_space_basis(s, d)
+        np.testing.assert_allclose(L @ N, 0.0, atol=1e-12)
+        assert np.linalg.matrix_rank(N, tol=1e-9) == 4
+        assert np.linalg.matrix_rank(L, tol=1e-9) == 2
+        np.testing.assert_allclose(sc.interaction_matrix_s_pinv(s, d), np.linalg.pinv(L, rcond=1e-10), atol=1e-12)
+
+
+# --------------------------------------------------------------------- null-space motions, (4)-(5)
+
+
+def test_n1_approaches_at_rate_lambda1_with_s_fixed():
+    """Sign convention: d_dot = -lambda_1 (the paper prints +lambda_1)."""
+    rng = np.random.default_rng(11)
+    lam1, dt, steps = 0.2, 0.01, 100
+    for _ in range(5):
+        P0 = random_unit(rng) * rng.uniform(0.5, 1.5)
+        s0, d0 = sc.direction_and_distance(P0)
+        traj = rk4_P(P0, null_space_twist([lam1, 0, 0, 0]), dt, steps)
+        t = dt * np.arange(steps + 1)
+        np.testing.assert_allclose(np.linalg.norm(traj, axis=1), d0 - lam1 * t, atol=1e-12)
+        np.testing.assert_allclose(traj / np.linalg.norm(traj, axis=1)[:, None], [s0] * (steps + 1), atol=1e-12)
+
+
+def test_n2_rotates_about_s_in_place():
+    rng = np.random.default_rng(12)
+    lam2, dt, steps = 0.5, 0.01, 100
+    R0, p0, p_O = pin.exp3(rng.normal(size=3)), rng.normal(size=3), rng.normal(size=3)
+    s, d = sc.direction_and_distance(R0.T @ (p_O - p0))
+    poses = fly_gripper(R0, p0, p_O, null_space_twist([0, lam2, 0, 0]), dt, steps)
+    R_T, p_T = poses[-1]
+    np.testing.assert_allclose(p_T, p0, atol=1e-12)
+    np.testing.assert_allclose(R0.T @ R_T, pin.exp3(lam2 * dt * steps * s), atol=1e-12)
+    np.testing.assert_allclose(R_T.T @ (p_O - p_T), s * d, atol=1e-12)  # s, d unchanged in F_G
+
+
+@pytest.mark.parametrize("i, axis, rotation_axis", [(2, E_X, -E_Y), (3, E_Y, E_X)])
+def test_n3_n4_move_on_the_sphere(i, axis, rotation_axis):
+    """At s = e_z, n3 moves along +X_G (rotation -lambda/d about Y_G), n4 along +Y_G (+lambda/d about X_G),
+    the object stays on Z_G at distance d. At any s, s and d stay constant in F_G."""
+    rng = np.random.default_rng(13 + i)
+    lam, dt, steps, d = 0.1, 0.01, 200, 0.6
+    twist_of_P = null_space_twist(lam * np.eye(4)[i])
+    for P0 in (d * E_Z, d * random_unit(rng)):  # P is exactly stationary in F_G: check with RK4
+        np.testing.assert_allclose(rk4_P(P0, twist_of_P, dt, steps), np.tile(P0, (steps + 1, 1)), atol=1e-12)
+    R0, p_O = pin.exp3(rng.normal(size=3)), rng.normal(size=3)
+    p0 = p_O - R0 @ (d * E_Z)  # object straight ahead on Z_G
+    poses = fly_gripper(R0, p0, p_O, twist_of_P, dt, steps)
+    for R, p in poses:
+        assert np.linalg.norm(p_O - p) == pytest.approx(d, abs=1e-12)
+        np.testing.assert_allclose(R.T @ (p_O - p) / d, E_Z, atol=1e-12)
+    R1, p1 = poses[1]
+    np.testing.assert_allclose(R0.T @ (p1 - p0) / dt, lam * axis, atol=1e-3)  # initial velocity along +X_G / +Y_G
+    np.testing.assert_allclose(R0.T @ poses[-1][0], pin.exp3(lam / d * dt * steps * rotation_axis), atol=1e-12)
+
+
+def test_s_converges_to_s_d_under_law_4():
+    """lambda = 0: s_dot = k_G P_s s_d, i.e. the angle to s_d obeys tan(theta/2) = tan(theta_0/2) e^{-k_G t}
+    (the rate checks the pseudo-inverse scaling), and d does not change."""
+    rng = np.random.default_rng(4)
+    k_G, dt, steps = 1.0, 0.02, 600
+    n = 0
+    while n < 20:
+        s_d = E_Z if n < 10 else random_unit(rng)
+        P0 = random_unit(rng) * rng.uniform(0.3, 1.5)
+        if P0 @ s_d / np.linalg.norm(P0) < -0.9:  # s = -s_d is the one unstable equilibrium
+            continue
+        n += 1
+        traj = rk4_P(P0, lambda P: sc.gripper_twist(*sc.direction_and_distance(P), s_d, k_G, np.zeros(4)), dt, steps)
+        d = np.linalg.norm(traj, axis=1)
+        theta = np.arccos(np.clip(traj @ s_d / d, -1.0, 1.0))
+        t = dt * np.arange(steps + 1)
+        np.testing.assert_allclose(d, d[0], atol=1e-10)
+        expected = np.tan(theta[0] / 2) * np.exp(-k_G * t[:200])
+        np.testing.assert_allclose(np.tan(theta[:200] / 2), expected, rtol=1e-6, atol=1e-9)
+        assert np.all(np.diff(theta) <= 1e-12)
+        assert theta[-1] < 1e-4
+
+
+# -------------------------------------------------------------------------------- camera law (6)
+
+
+def test_point_interaction_matrix_matches_the_kinematics():
+    """Static point: p_dot = L_p [v_C; w_C]; point moving at c_v_G: p_dot = L_p [v_C - c_v_G; w_C]."""
+    rng = np.random.default_rng(6)
+    h = 1e-6
+    for _ in range(20):
+        P = rng.normal(size=3) * [0.3, 0.3, 0.1] + [0, 0, 1.0]
+        twist, c_v_G = rng.normal(size=6), rng.normal(size=3)
+        Pd = -twist[:3] - np.cross(twist[3:], P) + c_v_G
+        (x, y), Z = sc.project_point(P)
+        p_dot_fd = (sc.project_point(P + h * Pd)[0] - sc.project_point(P - h * Pd)[0]) / (2 * h)
+        L_p = sc.point_interaction_matrix(x, y, Z)
+        np.testing.assert_allclose(L_p @ (twist - np.r_[c_v_G, 0, 0, 0]), p_dot_fd, atol=1e-6)
+
+
+def printed_camera_twist(p, p_d, Z_O, Z_G, c_v_G, k_C):
+    """(6) as printed: L^+ k_C (p_d - p) + [c_v_G; 0]. Kept here only as the counter-example."""
+    L = np.vstack([sc.point_interaction_matrix(p[0], p[1], Z_O), sc.point_interaction_matrix(p[2], p[3], Z_G)])
+    return np.linalg.pinv(L) @ (k_C * (p_d - p)) + np.r_[c_v_G, 0, 0, 0]
+
+
+def run_camera(law, p_d=None, T=2.0, dt=1e-3, k_C=2.0):
+    """Camera servoing the object point and the moving gripper origin; returns the feature trajectory."""
+    R_C, p_C = np.eye(3), np.zeros(3)
+    X_O, X_G = np.array([0.10, -0.05, 1.0]), np.array([-0.10, 0.05, 0.8])
+    u = np.array([0.05, 0.03, -0.02])  # gripper velocity, world frame
+
+    def features():
+        (pO, Z_O), (pG, Z_G) = sc.project_point(R_C.T @ (X_O - p_C)), sc.project_point(R_C.T @ (X_G - p_C))
+        return np.r_[pO, pG], Z_O, Z_G
+
+    p, _, _ = features()
+    p_d = p.copy() if p_d is None else np.asarray(p_d)
+    history = [p]
+    for _ in range(int(round(T / dt))):
+        p, Z_O, Z_G = features()
+        R_C, p_C = step_pose(R_C, p_C, law(p, p_d, Z_O, Z_G, R_C.T @ u, k_C), dt)
+        X_G = X_G + u * dt
+        history.append(features()[0])
+    return np.array(history), p_d
+
+
+def test_corrected_camera_law_regulates_p_while_the_gripper_moves():
+    k_C, dt = 2.0, 1e-3
+    hist, p_d = run_camera(sc.camera_twist, p_d=[0.05, 0.0, -0.05, 0.02], k_C=k_C, dt=dt)
+    e = p_d - hist
+    t = dt * np.arange(len(hist))
+    # e_dot = -k_C e: exponential decay along a straight line in feature space.
+    np.testing.assert_allclose(np.linalg.norm(e, axis=1), np.linalg.norm(e[0]) * np.exp(-k_C * t), rtol=0.02, atol=2e-4)
+    np.testing.assert_allclose(e[1000] / np.linalg.norm(e[1000]), e[0] / np.linalg.norm(e[0]), atol=1e-2)
+
+
+def test_p_stays_at_p_d_with_corrected_law_but_not_with_the_printed_one():
+    corrected, _ = run_camera(sc.camera_twist)
+    printed, _ = run_camera(printed_camera_twist)
+    err_corrected = np.abs(corrected - corrected[0]).max()
+    err_printed = np.abs(printed - printed[0]).max()
+    assert err_corrected < 1e-4
+    assert err_printed > 1e-2 > 100 * err_corrected
+
+
+# ------------------------------------------------------------------------- joint limits and cues
+
+
+def test_joint_limit_cost_gradient_and_fig6_values():
+    q_min, q_max, q_th, k_H = np.full(6, np.deg2rad(-50)), np.full(6, np.deg2rad(50)), np.deg2rad(10), 3.0
+    h_5deg = np.deg2rad(5) ** 2
+    q = np.deg2rad([45, -45, 35, -35, 0, 40])
+    assert sc.joint_limit_cost(q, q_min, q_max, q_th, k_H) == pytest.approx(k_H * 2 * h_5deg, rel=1e-12)
+    rng = np.random.default_rng(9)
+    kinks = np.deg2rad([-40, 40])
+    H = lambda q: sc.joint_limit_cost(q, q_min, q_max, q_th, k_H)  # noqa: E731
+    for q in rng.uniform(np.deg2rad(-60), np.deg2rad(60), size=(50, 6)):
+        q = np.where(np.min(np.abs(q[:, None] - kinks), axis=1) < 1e-4, q + 1e-3, q)  # keep FD off the kinks
+        g_fd = [(H(q + dq) - H(q - dq)) / 2e-6 for dq in np.eye(6) * 1e-6]
+        np.testing.assert_allclose(sc.joint_limit_gradient(q, q_min, q_max, q_th, k_H), g_fd, atol=1e-7)
+
+
+@pytest.fixture(scope="module")
+def gripper_arm():
+    return ArmKinematics(vp.URDF_PATH, ["gripper_tcp"])
+
+
+SIM_MIN, SIM_MAX = np.deg2rad(vp.SIMULATOR_LIMITS_DEG)
+Q_TH, K_H = np.deg2rad(10.0), 1.0
+Q_NOMINAL = np.deg2rad([0.0, -90.0, 150.0, 0.0, 45.0, 0.0])  # well inside the simulator limits
+
+
+def test_cost_and_cues_vanish_inside_thresholds(gripper_arm):
+    J = gripper_arm.jacobian_local(Q_NOMINAL, "gripper_tcp")
+    assert sc.joint_limit_cost(Q_NOMINAL, SIM_MIN, SIM_MAX, Q_TH, K_H) == 0.0
+    g = sc.joint_limit_gradient(Q_NOMINAL, SIM_MIN, SIM_MAX, Q_TH, K_H)
+    assert np.all(g == 0.0)
+    assert np.all(sc.force_cues(g, J, sc.null_space_basis(E_Z, 0.4)) == 0.0)
+
+
+def test_following_the_cues_decreases_H(gripper_arm):
+    """Joint 1 near its upper limit: each lambda_i = f_i lowers H to first order (H_dot = -f_i^2), a finite
+    step lowers it, lambda_i = -f_i raises it, and letting the device follow f makes H fall (Experiment 2)."""
+    q = Q_NOMINAL + np.deg2rad([47.0, 0, 0, 0, 0, 0])
+    s, d = sc.direction_and_distance([0.05, -0.03, 0.4])
+    N = sc.null_space_basis(s, d)
+    H = lambda q: sc.joint_limit_cost(q, SIM_MIN, SIM_MAX, Q_TH, K_H)  # noqa: E731
+    grad = sc.joint_limit_gradient(q, SIM_MIN, SIM_MAX, Q_TH, K_H)
+    J = gripper_arm.jacobian_local(q, "gripper_tcp")
+    f = sc.force_cues(grad, J, N)
+    assert np.max(np.abs(f)) > 1e-3
+    for i in range(4):
+        q_dot = sc.joint_velocities(J, N[:, i] * f[i])
+        assert grad @ q_dot == pytest.approx(-f[i] ** 2, rel=1e-9, abs=1e-15)
+        if abs(f[i]) > 1e-6:
+            assert H(q + 1e-3 * q_dot) < H(q) < H(q - 1e-3 * q_dot)
+    H_trace = [H(q)]
+    for _ in range(200):  # device follows the cues: lambda = f, dt = 10 ms
+        J = gripper_arm.jacobian_local(q, "gripper_tcp")
+        f = sc.force_cues(sc.joint_limit_gradient(q, SIM_MIN, SIM_MAX, Q_TH, K_H), J, N)
+        q = q + 0.01 * sc.joint_velocities(J, N @ f)
+        H_trace.append(H(q))
+    assert np.all(np.diff(H_trace) <= 1e-15)
+    assert H_trace[-1] < 0.5 * H_trace[0]
+
+
+# --------------------------------------------------------------------------- damped inverse
+
+
+def test_joint_velocities_is_the_exact_inverse_away_from_singularities(gripper_arm):
+    rng = np.random.default_rng(10)
+    J_robot = gripper_arm.jacobian_local(Q_NOMINAL, "gripper_tcp")
+    for J in [J_robot] + [rng.normal(size=(6, 6)) for _ in range(20)]:
+        if np.linalg.svd(J, compute_uv=False)[-1] < 2 * sc.SINGULAR_EPS:
+            continue
+        twist = rng.normal(size=6)
+        np.testing.assert_allclose(sc.joint_velocities(J, twist), np.linalg.solve(J, twist), rtol=1e-10, atol=1e-12)
+
+
+def test_joint_velocities_stay_bounded_at_a_wrist_singularity(gripper_arm):
+    q = Q_NOMINAL.copy()
+    q[4] = 0.0  # q5 = 0 aligns axes 4 and 6
+    J = gripper_arm.jacobian_local(q, "gripper_tcp")
+    assert np.linalg.svd(J, compute_uv=False)[-1] < 1e-12
+    J_inv = sc.damped_inverse(J)
+    assert np.linalg.norm(J_inv, 2) <= (1 + 1e-9) / sc.SINGULAR_EPS
+    rng = np.random.default_rng(12)
+    x = rng.normal(size=6)
+    twist = J @ x  # a feasible twist is still reproduced (up to the damping of the weakest directions)
+    assert np.linalg.norm(J @ sc.joint_velocities(J, twist) - twist) < 0.02 * np.linalg.norm(twist)
+
+
+def test_damping_switches_on_continuously():
+    rng = np.random.default_rng(13)
+    U, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    build = lambda s_min: U @ np.diag([2.0, 1.5, 1.0, 0.5, 0.3, s_min]) @ V.T  # noqa: E731
+    eps = sc.SINGULAR_EPS
+    below, above = sc.damped_inverse(build(eps * (1 - 1e-9))), sc.damped_inverse(build(eps * (1 + 1e-9)))
+    np.testing.assert_allclose(below, above, atol=1e-6)
