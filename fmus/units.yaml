@@ -17,3 +17,5 @@ J: {kg: 1, m: 2, s: -2}
 W: {kg: 1, m: 2, s: -3}
 rad/(m.s): {rad: 1, m: -1, s: -1}
 px: {}
+J/rad: {kg: 1, m: 2, s: -2, rad: -1}
+J/rad2: {kg: 1, m: 2, s: -2, rad: -2}

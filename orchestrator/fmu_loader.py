@@ -83,14 +83,15 @@ class LoadedUnit:
         self.slave.instantiate(loggingOn=False, callbacks=callbacks)
         self.instantiated = True
 
-    def setup(self, start: float, stop: float, values: dict):
-        """setupExperiment, initialization mode with parameters and start values."""
-        s = self.slave
-        s.setupExperiment(startTime=start, stopTime=stop)
-        s.enterInitializationMode()
-        self.set_named(values)
-        s.exitInitializationMode()
+    def begin_initialization(self, start: float, stop: float, values: dict):
+        """setupExperiment, enter initialization mode, set parameters and start values."""
+        self.slave.setupExperiment(startTime=start, stopTime=stop)
+        self.slave.enterInitializationMode()
         self.initialized = True
+        self.set_named(values)
+
+    def end_initialization(self):
+        self.slave.exitInitializationMode()
 
     def set_named(self, values: dict):
         by_name = {v.name: v for v in self.md.modelVariables}

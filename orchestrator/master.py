@@ -33,6 +33,7 @@ class Feed:
 
     target: object                # Block on the consuming unit
     source: callable              # () -> array of values
+    producer: str | None = None   # unit whose outputs feed it (None: scripted)
 
 
 @dataclass
@@ -63,25 +64,41 @@ class Simulation:
     # ------------------------------------------------------------ set-up
 
     def load(self):
+        """Instantiate every unit, wire them, then initialize them in listed order.
+
+        Initialization propagates values: each unit's connected inputs are set, in
+        initialization mode, from the outputs of units initialized before it (and
+        from scripted signals at t = 0); inputs whose source comes later keep their
+        start values. A network receiver starts out holding its producer's value at t = 0.
+        """
         sc = self.scenario
         for name, cfg in sc.units.items():
             extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
             loaded = LoadedUnit(name, cfg.interface, extract_dir, self.log)
-            self.units[name] = UnitRuntime(cfg, loaded)
+            rt = self.units[name] = UnitRuntime(cfg, loaded)
             try:
                 loaded.instantiate()
             except Exception as e:  # noqa: BLE001 — fmpy raises plain Exception here
                 raise UnitFailure(name, 0.0, f"instantiate: {e}; {self._last_message(name)}") from None
-        for name, rt in self.units.items():
-            try:
-                rt.loaded.setup(0.0, sc.duration, rt.config.values)
-            except Exception as e:  # noqa: BLE001
-                raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
             self._prepare_outputs(rt)
         self._wire()
+        ready = set()
+        for name, rt in self.units.items():
+            try:
+                rt.loaded.begin_initialization(0.0, sc.duration, rt.config.values)
+                for feed in rt.feeds:
+                    if feed.producer is None or feed.producer in ready:
+                        feed.target.set(feed.source())
+                rt.loaded.end_initialization()
+            except Exception as e:  # noqa: BLE001
+                raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
+            self._read_outputs(rt, 0.0)
+            for link, positions in rt.sends:
+                link.held = rt.outputs[positions].copy()
+            ready.add(name)
 
     def _prepare_outputs(self, rt):
-        """Read every output once after initialization; set up per-type blocks."""
+        """Per-type blocks that read every output of a unit in one call each."""
         variables = [v for v in rt.loaded.md.modelVariables if v.causality == "output"]
         rt.out_names = [v.name for v in variables]
         index = {v.name: i for i, v in enumerate(variables)}
@@ -92,7 +109,6 @@ class Simulation:
                 rt.out_blocks.append((rt.loaded.block(type_, [v.valueReference for v in members]), positions))
         rt.outputs = np.zeros(len(variables))
         rt.out_index = index
-        self._read_outputs(rt, 0.0)
 
     def _slice(self, rt, port: Port):
         return np.array([rt.out_index[s.name] for s in port.scalars])
@@ -107,11 +123,12 @@ class Simulation:
             positions = self._slice(src, c.source)
             target = self._block_for(c.target.unit, c.target)
             if c.channel is None:
-                self.units[c.target.unit].feeds.append(Feed(target, lambda s=src, p=positions: s.outputs[p]))
+                self.units[c.target.unit].feeds.append(
+                    Feed(target, lambda s=src, p=positions: s.outputs[p], c.source.unit))
                 continue
             link = self._link(f"{c.channel}.{c.target.label}", c.channel, src.outputs[positions])
             src.sends.append((link, positions))
-            self._feed_link(c.target.unit, target, link, c.counter)
+            self._feed_link(c.target.unit, target, link, c.counter, c.source.unit)
         for k, inp in enumerate(sc.inputs):
             target = self._block_for(inp.target.unit, inp.target)
             held = {"value": inp.signal.value(0.0, 0), "samples": 0}
@@ -128,14 +145,14 @@ class Simulation:
         self.links[name] = link
         return link
 
-    def _feed_link(self, unit, target, link, counter):
+    def _feed_link(self, unit, target, link, counter, producer=None):
         def receive(link=link):
             link.deliver(self.tick)
             return link.held
-        self.units[unit].feeds.append(Feed(target, receive))
+        self.units[unit].feeds.append(Feed(target, receive, producer))
         if counter is not None:
             block = self._block_for(counter.unit, counter)
-            self.units[counter.unit].feeds.append(Feed(block, lambda link=link: (link.count,)))
+            self.units[counter.unit].feeds.append(Feed(block, lambda link=link: (link.count,), producer))
 
     # ------------------------------------------------------------ stepping
 

@@ -1,0 +1,28 @@
+"""Adapter of the corrected eq. (6) (models.shared_control) to an FMU."""
+import numpy as np
+
+from fmus.pyunit import ParameterError, PyUnit
+from models.kinematics import ArmKinematics
+from models.poses import matrix_from_quat
+from models.shared_control import camera_twist, joint_velocities, project_point, uniform_speed_scale
+
+
+class CameraController(PyUnit):
+    def setup(self):
+        if not self.k_C > 0:
+            raise ParameterError("k_C", f"must be > 0, got {self.k_C}")
+        self._arm = ArmKinematics()
+        self.step(0.0, 0.0)
+
+    def step(self, t, h):
+        p_O, Z_O = project_point(self.cam_p_O)
+        p_G, Z_G = project_point(self.cam_p_G)
+        p = np.concatenate([p_O, p_G])
+        c_v_G = matrix_from_quat(self.cam_q_G) @ self.v_G       # ^C v_G = ^C R_G v_G
+        twist = camera_twist(p, self.p_d, Z_O, Z_G, c_v_G, self.k_C)
+        qd = joint_velocities(self._arm.jacobian_local(self.q_C, "camera_optical"), twist)
+        scale = uniform_speed_scale(qd, self.qd_limit)
+        self.qd_C = scale * qd
+        self.v_C, self.w_C = scale * twist[:3], scale * twist[3:]
+        self.p = p
+        self.image_error = float(np.linalg.norm(self.p_d - p))

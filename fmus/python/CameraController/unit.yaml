@@ -1,0 +1,22 @@
+name: CameraController
+kind: python
+description: >-
+  Image-based visual servo of the camera arm, eq. (6) with the corrected feed-forward of
+  DESIGN.md 2: keeps the projections of the object and gripper positions at p_d while compensating
+  the gripper's own motion; joint velocities through the damped inverse of the LOCAL camera Jacobian.
+default_step: 0.002
+default_stop: 10.0
+variables:
+  - {name: k_C, type: Real, causality: parameter, start: 2.0, unit: 1/s, description: gain of the image task (p -> p_d)}
+  - {name: p_d, type: Real, causality: parameter, size: 4, start: [0.1, 0.0, -0.1, 0.0], unit: "1", description: "desired normalized image coordinates (x_O, y_O, x_G, y_G)"}
+  - {name: qd_limit, type: Real, causality: parameter, size: 6, start: [4.3633, 4.3633, 4.3633, 6.5450, 6.5450, 10.472], unit: rad/s, description: joint speed limits; the command is scaled down uniformly to respect them}
+  - {name: cam_p_G, type: Real, causality: input, size: 3, start: [0.0, 0.0, 1.0], unit: m, description: measured gripper (TCP) position in the camera frame}
+  - {name: cam_q_G, type: Real, causality: input, size: 4, start: [1.0, 0.0, 0.0, 0.0], unit: "1", description: "measured gripper orientation in the camera frame, quaternion (w, x, y, z)"}
+  - {name: cam_p_O, type: Real, causality: input, size: 3, start: [0.0, 0.0, 1.4], unit: m, description: measured object position in the camera frame}
+  - {name: v_G, type: Real, causality: input, size: 3, start: 0.0, unit: m/s, description: gripper linear velocity in the gripper frame (from the gripper controller)}
+  - {name: q_C, type: Real, causality: input, size: 6, start: 0.0, unit: rad, description: joint positions of the camera arm}
+  - {name: qd_C, type: Real, causality: output, size: 6, unit: rad/s, description: commanded joint velocities of the camera arm}
+  - {name: p, type: Real, causality: output, size: 4, unit: "1", description: "current normalized image coordinates (x_O, y_O, x_G, y_G)"}
+  - {name: image_error, type: Real, causality: output, unit: "1", description: "|p_d - p| in normalized coordinates"}
+  - {name: v_C, type: Real, causality: output, size: 3, unit: m/s, description: commanded camera linear velocity in the camera frame}
+  - {name: w_C, type: Real, causality: output, size: 3, unit: rad/s, description: commanded camera angular velocity in the camera frame}

@@ -1,0 +1,28 @@
+"""Adapter of eq. (10) and the joint-limit cost (models.shared_control) to an FMU."""
+import numpy as np
+
+from fmus.pyunit import ParameterError, PyUnit
+from models.kinematics import ArmKinematics
+from models.shared_control import force_cues, joint_limit_cost, joint_limit_gradient, null_space_basis
+
+
+class ForceCues(PyUnit):
+    def setup(self):
+        if not self.q_th >= 0:
+            raise ParameterError("q_th", f"must be >= 0, got {self.q_th}")
+        if not np.all(self.q_max - self.q_min > 2 * self.q_th):
+            raise ParameterError("q_th", "each joint range must exceed 2 q_th")
+        if not self.k_H >= 0:
+            raise ParameterError("k_H", f"must be >= 0, got {self.k_H}")
+        self._arm = ArmKinematics()
+        self.step(0.0, 0.0)
+
+    def step(self, t, h):
+        limits = (self.q_min, self.q_max, self.q_th, self.k_H)
+        self.H = joint_limit_cost(self.q_G, *limits)
+        self.grad_H = joint_limit_gradient(self.q_G, *limits)
+        if not np.any(self.grad_H):     # inside every threshold: no cue (and no Jacobian needed)
+            self.f = 0.0
+            return
+        J_G = self._arm.jacobian_local(self.q_G, "gripper_tcp")
+        self.f = force_cues(self.grad_H, J_G, null_space_basis(self.s, max(self.d, 1e-3)))

@@ -1,0 +1,38 @@
+"""Adapter of the DART cell (models.cell) to an FMU."""
+import dataclasses
+import math
+
+import numpy as np
+
+from fmus.pyunit import ParameterError, PyUnit
+from models.cell import CellConfig, CellSetupError, SlaveCellWorld
+from models.poses import pose_vector
+
+
+class SlaveCell(PyUnit):
+    def setup(self):
+        if not self.physics_dt > 0:
+            raise ParameterError("physics_dt", f"must be > 0, got {self.physics_dt}")
+        if not np.all(self.q_max_G > self.q_min_G):
+            raise ParameterError("q_max_G", "must exceed q_min_G for every joint")
+        limits = tuple(tuple(math.degrees(v) for v in row) for row in (self.q_min_G, self.q_max_G))
+        config = dataclasses.replace(CellConfig(), physics_dt=self.physics_dt, gripper_joint_limits=limits,
+                                     gripper_start_distance=self.start_distance)
+        try:
+            self._world = SlaveCellWorld(config)
+        except CellSetupError as e:
+            raise ParameterError("start_distance / q_min_G / q_max_G", str(e)) from None
+        self._publish()
+
+    def step(self, t, h):
+        self._world.step(self.qd_G_cmd, self.qd_C_cmd, h)
+        self._publish()
+
+    def _publish(self):
+        w = self._world
+        self.q_G, self.qd_G, self.q_C, self.qd_C = w.q_G, w.qd_G, w.q_C, w.qd_C
+        for suffix, T in (("G", w.T_world_gripper()), ("C", w.T_world_camera()), ("O", w.T_world_object())):
+            pose = pose_vector(T)
+            setattr(self, f"p_W{suffix}", pose[:3])
+            setattr(self, f"q_W{suffix}", pose[3:])
+        self.limit_G, self.limit_C = bool(w.limit_active.gripper), bool(w.limit_active.camera)

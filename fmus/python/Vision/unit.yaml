@@ -1,0 +1,34 @@
+name: Vision
+kind: python
+description: >-
+  Marker-based pose measurement at the camera rate (30 Hz): the fiducial markers of the gripper and
+  of the object are projected from the true poses into the calibrated camera (640x480, px 868,
+  py 869, u0 315, v0 254), pixel noise is added and both poses are estimated with OpenCV's PnP
+  (SQPnP + LM refinement). A body that is not seen keeps its last estimate (valid = false, age grows).
+  Each step measures the frame taken at its start: the estimate is one camera period old.
+default_step: 0.03333333333333333
+default_stop: 10.0
+variables:
+  - {name: noise_px, type: Real, causality: parameter, start: 0.3, unit: px, description: standard deviation of the corner noise per pixel coordinate}
+  - {name: seed, type: Integer, causality: parameter, start: 0, description: seed of the pixel noise (the orchestrator defaults it from the scenario seed)}
+  - {name: occlusion, type: Boolean, causality: parameter, start: true, description: hide markers occluded by the other body}
+  - {name: p_WC, type: Real, causality: input, size: 3, start: 0.0, unit: m, description: true camera position in the world}
+  - {name: q_WC, type: Real, causality: input, size: 4, start: [1.0, 0.0, 0.0, 0.0], unit: "1", description: "true camera orientation in the world, quaternion (w, x, y, z)"}
+  - {name: p_WG, type: Real, causality: input, size: 3, start: [0.0, 0.0, 1.0], unit: m, description: true gripper TCP position in the world}
+  - {name: q_WG, type: Real, causality: input, size: 4, start: [1.0, 0.0, 0.0, 0.0], unit: "1", description: "true gripper orientation in the world, quaternion (w, x, y, z)"}
+  - {name: p_WO, type: Real, causality: input, size: 3, start: [0.0, 0.0, 1.4], unit: m, description: true object position in the world}
+  - {name: q_WO, type: Real, causality: input, size: 4, start: [1.0, 0.0, 0.0, 0.0], unit: "1", description: "true object orientation in the world, quaternion (w, x, y, z)"}
+  - {name: cam_p_G, type: Real, causality: output, size: 3, unit: m, description: estimated gripper (TCP) position in the camera frame}
+  - {name: cam_q_G, type: Real, causality: output, size: 4, unit: "1", description: "estimated gripper orientation in the camera frame, quaternion (w, x, y, z)"}
+  - {name: cam_p_O, type: Real, causality: output, size: 3, unit: m, description: estimated object position in the camera frame}
+  - {name: cam_q_O, type: Real, causality: output, size: 4, unit: "1", description: "estimated object orientation in the camera frame, quaternion (w, x, y, z)"}
+  - {name: valid_G, type: Boolean, causality: output, description: the gripper was measured in the last frame}
+  - {name: valid_O, type: Boolean, causality: output, description: the object was measured in the last frame}
+  - {name: age_G, type: Real, causality: output, unit: s, description: age of the gripper estimate}
+  - {name: age_O, type: Real, causality: output, unit: s, description: age of the object estimate}
+  - {name: markers_G, type: Integer, causality: output, description: markers used for the gripper estimate}
+  - {name: markers_O, type: Integer, causality: output, description: markers used for the object estimate}
+  - {name: reprojection_G, type: Real, causality: output, unit: px, description: RMS reprojection error of the gripper estimate}
+  - {name: reprojection_O, type: Real, causality: output, unit: px, description: RMS reprojection error of the object estimate}
+  - {name: true_cam_p_G, type: Real, causality: output, size: 3, unit: m, description: ground truth gripper position in the camera frame (for results)}
+  - {name: true_cam_p_O, type: Real, causality: output, size: 3, unit: m, description: ground truth object position in the camera frame (for results)}

@@ -1,0 +1,505 @@
+/*
+ * FMI 2.0 Co-Simulation front end of the Python-backed units (telecosim).
+ *
+ * This library is binaries/linux64/<modelIdentifier>.so of every Python FMU.
+ * It loads pythonfmu's export library (shipped unchanged next to it as
+ * binaries/linux64/pythonfmu-export.so) and forwards every FMI call to it,
+ * fixing what that library gets wrong for a co-simulation master:
+ *
+ *  - Status. pythonfmu turns a Python `do_step` returning False into
+ *    fmi2Discard and a Python exception into fmi2Fatal, after which its
+ *    instance is corrupted (it drops its Python references without clearing
+ *    them: the next call, e.g. fmi2FreeInstance, crashes the host). PyUnit
+ *    (fmus/pyunit.py) therefore never lets an exception escape; it logs the
+ *    error with status fmi2Error instead. This library watches the log
+ *    messages of each call and returns at least the worst status logged
+ *    during it, so a failing unit yields fmi2Error, not Discard or OK.
+ *  - Fatal. After pythonfmu reported fmi2Fatal the inner instance is never
+ *    called again (not even freed: leaking beats crashing the host).
+ *  - Logging. pythonfmu forwards messages only when loggingOn, and passes the
+ *    text as the printf format of the FMI logger (a '%' in a message reads
+ *    garbage varargs). The inner instance always logs to us; we forward
+ *    messages of status >= fmi2Warning always, others only when the master
+ *    enabled logging, with '%' escaped and a category derived from the status
+ *    when pythonfmu gives none.
+ *  - Resource location. pythonfmu only strips "file://" and decodes "%20";
+ *    we decode the whole file URI (file:///p, file:/p, file://localhost/p).
+ *  - GUID. pythonfmu does not check it; we do (compiled in as TELECOSIM_GUID).
+ *  - FMU state. The units do not declare canGetAndSetFMUstate, so those calls
+ *    are refused with fmi2Error instead of pythonfmu's partial implementation.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifndef TELECOSIM_GUID
+#error "compile with -DTELECOSIM_GUID=\"{...}\""
+#endif
+#ifndef TELECOSIM_MODEL
+#error "compile with -DTELECOSIM_MODEL=\"<modelIdentifier>\""
+#endif
+#define INNER_LIBRARY "pythonfmu-export.so"
+
+#define EXPORT __attribute__((visibility("default")))
+
+/* ---- FMI 2.0 types (fmi2TypesPlatform.h / fmi2FunctionTypes.h) ---------- */
+typedef void* fmi2Component;
+typedef void* fmi2ComponentEnvironment;
+typedef void* fmi2FMUstate;
+typedef unsigned int fmi2ValueReference;
+typedef double fmi2Real;
+typedef int fmi2Integer;
+typedef int fmi2Boolean;
+typedef char fmi2Char;
+typedef const fmi2Char* fmi2String;
+typedef char fmi2Byte;
+#define fmi2True 1
+#define fmi2False 0
+
+typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
+typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
+typedef enum { fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated } fmi2StatusKind;
+
+typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
+typedef void* (*fmi2CallbackAllocateMemory)(size_t, size_t);
+typedef void (*fmi2CallbackFreeMemory)(void*);
+typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
+
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2CallbackAllocateMemory allocateMemory;
+    fmi2CallbackFreeMemory freeMemory;
+    fmi2StepFinished stepFinished;
+    fmi2ComponentEnvironment componentEnvironment;
+} fmi2CallbackFunctions;
+
+/* ---- the inner (pythonfmu) library --------------------------------------- */
+typedef struct {
+    fmi2Component (*Instantiate)(fmi2String, fmi2Type, fmi2String, fmi2String,
+                                 const fmi2CallbackFunctions*, fmi2Boolean, fmi2Boolean);
+    void (*FreeInstance)(fmi2Component);
+    fmi2Status (*SetupExperiment)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
+    fmi2Status (*EnterInitializationMode)(fmi2Component);
+    fmi2Status (*ExitInitializationMode)(fmi2Component);
+    fmi2Status (*Terminate)(fmi2Component);
+    fmi2Status (*Reset)(fmi2Component);
+    fmi2Status (*GetReal)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]);
+    fmi2Status (*GetInteger)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Integer[]);
+    fmi2Status (*GetBoolean)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Boolean[]);
+    fmi2Status (*GetString)(fmi2Component, const fmi2ValueReference[], size_t, fmi2String[]);
+    fmi2Status (*SetReal)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Real[]);
+    fmi2Status (*SetInteger)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Integer[]);
+    fmi2Status (*SetBoolean)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Boolean[]);
+    fmi2Status (*SetString)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2String[]);
+    fmi2Status (*DoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
+    fmi2Status (*GetRealStatus)(fmi2Component, const fmi2StatusKind, fmi2Real*);
+} Inner;
+
+static Inner inner;
+static char inner_error[1024];
+static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
+static int inner_ok = 0;
+
+#define LOAD(handle, name)                                                        \
+    do {                                                                          \
+        *(void**)(&inner.name) = dlsym(handle, "fmi2" #name);                     \
+        if (!inner.name) {                                                        \
+            snprintf(inner_error, sizeof inner_error, "%s lacks fmi2%s",          \
+                     INNER_LIBRARY, #name);                                       \
+            return;                                                               \
+        }                                                                         \
+    } while (0)
+
+static void load_inner(void) {
+    Dl_info info;
+    if (!dladdr((void*)&load_inner, &info) || !info.dli_fname) {
+        snprintf(inner_error, sizeof inner_error, "cannot locate the FMU binary (dladdr failed)");
+        return;
+    }
+    char path[4096];
+    const char* slash = strrchr(info.dli_fname, '/');
+    size_t dir = slash ? (size_t)(slash - info.dli_fname) : 0;
+    if (dir + 1 + sizeof INNER_LIBRARY > sizeof path) {
+        snprintf(inner_error, sizeof inner_error, "path of the FMU binary too long");
+        return;
+    }
+    if (dir) memcpy(path, info.dli_fname, dir);
+    else path[dir++] = '.';
+    snprintf(path + dir, sizeof path - dir, "/%s", INNER_LIBRARY);
+    /* Never dlclose'd: pythonfmu's library owns interpreter state. */
+    void* handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!handle) {
+        snprintf(inner_error, sizeof inner_error, "cannot load %s: %s", path, dlerror());
+        return;
+    }
+    LOAD(handle, Instantiate);
+    LOAD(handle, FreeInstance);
+    LOAD(handle, SetupExperiment);
+    LOAD(handle, EnterInitializationMode);
+    LOAD(handle, ExitInitializationMode);
+    LOAD(handle, Terminate);
+    LOAD(handle, Reset);
+    LOAD(handle, GetReal);
+    LOAD(handle, GetInteger);
+    LOAD(handle, GetBoolean);
+    LOAD(handle, GetString);
+    LOAD(handle, SetReal);
+    LOAD(handle, SetInteger);
+    LOAD(handle, SetBoolean);
+    LOAD(handle, SetString);
+    LOAD(handle, DoStep);
+    LOAD(handle, GetRealStatus);
+    inner_ok = 1;
+}
+
+/* ---- one instance --------------------------------------------------------- */
+typedef struct {
+    fmi2Component inner;
+    fmi2CallbackFunctions host;      /* the master's callbacks */
+    fmi2CallbackFunctions to_inner;  /* ours, handed to pythonfmu */
+    char* name;
+    int logging_on;                  /* the master's wish */
+    int dead;                        /* pythonfmu reported fmi2Fatal */
+    fmi2Status worst;                /* worst status logged during the current call */
+} Shim;
+
+static const char* status_category(fmi2Status s) {
+    switch (s) {
+    case fmi2Warning: return "logStatusWarning";
+    case fmi2Discard: return "logStatusDiscard";
+    case fmi2Error: return "logStatusError";
+    case fmi2Fatal: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+static void emit(Shim* s, fmi2Status status, const char* category, const char* message) {
+    if (!s->host.logger) return;
+    if (!(s->logging_on || status >= fmi2Warning)) return;
+    if (!category || !*category) category = status_category(status);
+    if (!message) message = "";
+    /* FMI: the message is a printf format; escape the '%' of the text. */
+    size_t percents = 0, n = 0;
+    for (const char* p = message; *p; p++, n++) percents += (*p == '%');
+    if (!percents) {
+        s->host.logger(s->host.componentEnvironment, s->name, status, category, message);
+        return;
+    }
+    char* escaped = malloc(n + percents + 1);
+    if (!escaped) return;
+    char* q = escaped;
+    for (const char* p = message; *p; p++) {
+        *q++ = *p;
+        if (*p == '%') *q++ = '%';
+    }
+    *q = '\0';
+    s->host.logger(s->host.componentEnvironment, s->name, status, category, escaped);
+    free(escaped);
+}
+
+static void inner_logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
+                         fmi2String category, fmi2String message, ...) {
+    (void)instanceName;
+    Shim* s = (Shim*)env;
+    if (!s) return;
+    if (status > s->worst && status <= fmi2Fatal) s->worst = status;
+    emit(s, status, category, message);
+}
+
+static void logf_(Shim* s, fmi2Status status, const char* fmt, ...) {
+    char buf[1200];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    emit(s, status, NULL, buf);
+}
+
+static fmi2Status finish(Shim* s, fmi2Status st) {
+    if (st == fmi2Fatal) s->dead = 1;
+    if (s->worst >= fmi2Error && st < s->worst) st = s->worst;
+    return st;
+}
+
+#define SHIM(c, fn)                                                              \
+    Shim* s = (Shim*)(c);                                                        \
+    if (!s) return fmi2Error;                                                    \
+    if (s->dead) {                                                               \
+        logf_(s, fmi2Fatal, "%s: the instance failed fatally before; "           \
+              "no further calls are possible", fn);                              \
+        return fmi2Fatal;                                                        \
+    }                                                                            \
+    s->worst = fmi2OK
+
+/* ---- FMI 2.0 API ---------------------------------------------------------- */
+EXPORT const char* fmi2GetTypesPlatform(void) { return "default"; }
+EXPORT const char* fmi2GetVersion(void) { return "2.0"; }
+
+static int hexval(char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+/* file URI (or plain path) -> malloc'ed plain path, NULL if not a local file */
+static char* uri_to_path(const char* uri) {
+    const char* p = uri;
+    if (strncmp(p, "file:", 5) == 0) {
+        p += 5;
+        if (strncmp(p, "//", 2) == 0) {
+            p += 2;
+            if (strncmp(p, "localhost/", 10) == 0) p += 9;
+            else if (*p != '/') return NULL; /* file://host/... */
+        }
+    }
+    char* out = malloc(strlen(p) + 1);
+    if (!out) return NULL;
+    char* q = out;
+    while (*p) {
+        if (p[0] == '%' && hexval(p[1]) >= 0 && hexval(p[2]) >= 0) {
+            *q++ = (char)(hexval(p[1]) * 16 + hexval(p[2]));
+            p += 3;
+        } else {
+            *q++ = *p++;
+        }
+    }
+    *q = '\0';
+    size_t n = strlen(out);
+    while (n > 1 && out[n - 1] == '/') out[--n] = '\0';
+    return out;
+}
+
+EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                                     fmi2String fmuResourceLocation,
+                                     const fmi2CallbackFunctions* functions, fmi2Boolean visible,
+                                     fmi2Boolean loggingOn) {
+    Shim* s = calloc(1, sizeof *s);
+    if (!s) return NULL;
+    if (functions) s->host = *functions;
+    s->name = strdup(instanceName ? instanceName : TELECOSIM_MODEL);
+    s->logging_on = loggingOn;
+    s->to_inner.logger = inner_logger;
+    s->to_inner.allocateMemory = calloc;
+    s->to_inner.freeMemory = free;
+    s->to_inner.stepFinished = NULL;
+    s->to_inner.componentEnvironment = s;
+
+    const char* why = NULL;
+    char* resources = NULL;
+    if (fmuType != fmi2CoSimulation) why = "only Co-Simulation is supported";
+    else if (!fmuGUID || strcmp(fmuGUID, TELECOSIM_GUID) != 0) why = "GUID mismatch";
+    else if (!fmuResourceLocation || !(resources = uri_to_path(fmuResourceLocation)))
+        why = "the resource location is not a local file URI";
+    if (why) {
+        logf_(s, fmi2Error, "fmi2Instantiate(%s): %s (GUID given %s, expected %s; resources %s)",
+              TELECOSIM_MODEL, why, fmuGUID ? fmuGUID : "(null)", TELECOSIM_GUID,
+              fmuResourceLocation ? fmuResourceLocation : "(null)");
+        free(resources);
+        free(s->name);
+        free(s);
+        return NULL;
+    }
+    pthread_once(&inner_once, load_inner);
+    if (!inner_ok) {
+        logf_(s, fmi2Error, "fmi2Instantiate(%s): %s", TELECOSIM_MODEL, inner_error);
+        free(resources);
+        free(s->name);
+        free(s);
+        return NULL;
+    }
+    s->inner = inner.Instantiate(s->name, fmuType, fmuGUID, resources, &s->to_inner, visible, fmi2True);
+    free(resources);
+    if (!s->inner) {
+        logf_(s, fmi2Error, "fmi2Instantiate(%s): the Python unit could not be instantiated",
+              TELECOSIM_MODEL);
+        free(s->name);
+        free(s);
+        return NULL;
+    }
+    return s;
+}
+
+EXPORT void fmi2FreeInstance(fmi2Component c) {
+    Shim* s = (Shim*)c;
+    if (!s) return;
+    if (!s->dead) inner.FreeInstance(s->inner);
+    free(s->name);
+    free(s);
+}
+
+EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                                      const fmi2String categories[]) {
+    (void)nCategories;
+    (void)categories; /* no LogCategories are declared: categories are not filtered */
+    Shim* s = (Shim*)c;
+    if (!s) return fmi2Error;
+    s->logging_on = loggingOn;
+    return fmi2OK;
+}
+
+EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                                      fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    SHIM(c, "fmi2SetupExperiment");
+    return finish(s, inner.SetupExperiment(s->inner, toleranceDefined, tolerance, startTime,
+                                           stopTimeDefined, stopTime));
+}
+
+EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    SHIM(c, "fmi2EnterInitializationMode");
+    return finish(s, inner.EnterInitializationMode(s->inner));
+}
+
+EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    SHIM(c, "fmi2ExitInitializationMode");
+    return finish(s, inner.ExitInitializationMode(s->inner));
+}
+
+EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
+    SHIM(c, "fmi2Terminate");
+    return finish(s, inner.Terminate(s->inner));
+}
+
+EXPORT fmi2Status fmi2Reset(fmi2Component c) {
+    SHIM(c, "fmi2Reset");
+    return finish(s, inner.Reset(s->inner));
+}
+
+#define GETSET(Name, T)                                                              \
+    EXPORT fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[],  \
+                                    size_t nvr, T value[]) {                         \
+        SHIM(c, "fmi2Get" #Name);                                                    \
+        if (nvr == 0) return fmi2OK;                                                 \
+        return finish(s, inner.Get##Name(s->inner, vr, nvr, value));                 \
+    }                                                                                \
+    EXPORT fmi2Status fmi2Set##Name(fmi2Component c, const fmi2ValueReference vr[],  \
+                                    size_t nvr, const T value[]) {                   \
+        SHIM(c, "fmi2Set" #Name);                                                    \
+        if (nvr == 0) return fmi2OK;                                                 \
+        return finish(s, inner.Set##Name(s->inner, vr, nvr, value));                 \
+    }
+
+GETSET(Real, fmi2Real)
+GETSET(Integer, fmi2Integer)
+GETSET(Boolean, fmi2Boolean)
+GETSET(String, fmi2String)
+
+EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                             fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    SHIM(c, "fmi2DoStep");
+    return finish(s, inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
+                                  noSetFMUStatePriorToCurrentPoint));
+}
+
+static fmi2Status unsupported(fmi2Component c, const char* fn) {
+    Shim* s = (Shim*)c;
+    if (s) logf_(s, fmi2Error, "%s is not supported by %s", fn, TELECOSIM_MODEL);
+    return fmi2Error;
+}
+
+EXPORT fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
+
+EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status* value) {
+    Shim* s = (Shim*)c;
+    if (s && value && k == fmi2DoStepStatus) { /* doStep is synchronous */
+        *value = fmi2OK;
+        return fmi2OK;
+    }
+    return unsupported(c, "fmi2GetStatus for this status kind");
+}
+
+EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real* value) {
+    SHIM(c, "fmi2GetRealStatus");
+    return finish(s, inner.GetRealStatus(s->inner, k, value));
+}
+
+EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer* value) {
+    (void)k;
+    (void)value;
+    return unsupported(c, "fmi2GetIntegerStatus");
+}
+
+EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean* value) {
+    Shim* s = (Shim*)c;
+    if (s && value && k == fmi2Terminated) { /* the units never request termination */
+        *value = fmi2False;
+        return fmi2OK;
+    }
+    return unsupported(c, "fmi2GetBooleanStatus for this status kind");
+}
+
+EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String* value) {
+    (void)k;
+    (void)value;
+    return unsupported(c, "fmi2GetStringStatus");
+}
+
+EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* state) {
+    (void)state;
+    return unsupported(c, "fmi2GetFMUstate (canGetAndSetFMUstate=false)");
+}
+
+EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    (void)state;
+    return unsupported(c, "fmi2SetFMUstate (canGetAndSetFMUstate=false)");
+}
+
+EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate* state) {
+    (void)state;
+    return unsupported(c, "fmi2FreeFMUstate (canGetAndSetFMUstate=false)");
+}
+
+EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t* size) {
+    (void)state;
+    (void)size;
+    return unsupported(c, "fmi2SerializedFMUstateSize (canSerializeFMUstate=false)");
+}
+
+EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
+    (void)state;
+    (void)bytes;
+    (void)size;
+    return unsupported(c, "fmi2SerializeFMUstate (canSerializeFMUstate=false)");
+}
+
+EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
+                                          fmi2FMUstate* state) {
+    (void)bytes;
+    (void)size;
+    (void)state;
+    return unsupported(c, "fmi2DeSerializeFMUstate (canSerializeFMUstate=false)");
+}
+
+EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                               const fmi2ValueReference z[], size_t nz,
+                                               const fmi2Real dv[], fmi2Real dz[]) {
+    (void)u;
+    (void)nu;
+    (void)z;
+    (void)nz;
+    (void)dv;
+    (void)dz;
+    return unsupported(c, "fmi2GetDirectionalDerivative");
+}
+
+EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                              const fmi2Integer order[], const fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    return unsupported(c, "fmi2SetRealInputDerivatives");
+}
+
+EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                               const fmi2Integer order[], fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    return unsupported(c, "fmi2GetRealOutputDerivatives");
+}

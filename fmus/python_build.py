@@ -1,0 +1,419 @@
+"""Build chain of the Python-backed units: ``fmus/python/<Name>/`` -> ``<Name>.fmu``.
+
+The FMU is assembled here from pythonfmu's shipped runtime, not with
+``pythonfmu.FmuBuilder`` (which imports and instantiates the unit in the build
+process, writes a timestamped, random-GUID modelDescription.xml and a
+non-deterministic zip)::
+
+    modelDescription.xml                 fmus.modeldescription.model_description(spec, ...)
+    documentation/index.html             generated table of the variables
+    binaries/linux64/<Name>.so           FMI front end, compiled from fmus/python/export_shim.c
+    binaries/linux64/pythonfmu-export.so pythonfmu's export library, unchanged
+    resources/slavemodule.txt            name of the entry module (read by pythonfmu)
+    resources/<entry>.py                 generated entry module (see BOOTSTRAP)
+    resources/telecosim_bundle.json      SHA-256 of every bundled file
+    resources/fmus/                      fmus/{spec.py, pyunit.py, units.yaml} + the unit:
+    resources/fmus/python/<Name>/          unit.py, unit.yaml (and any other files there)
+    resources/pythonfmu/                 pythonfmu's Python package (matches the binary)
+    resources/<package>/                 each of ``project_packages`` (e.g. models/)
+
+Import inside the FMU: the unit imports ``fmus.pyunit``, ``models...`` exactly
+as in the repository. The entry module imports them from the FMU's resources
+directory *in isolation*: the host's modules of the bundled top-level names
+(``fmus``, ``pythonfmu``, the project packages) are taken out of
+``sys.modules`` for the duration of the import and put back afterwards, each
+imported module is checked to come from the resources directory, and every
+file is first checked against the manifest. So an orchestrator that imported
+the repository's ``fmus``/``models`` always runs the FMU's bundled (built)
+code, two FMUs never share unit modules, and the host never picks up the
+FMU's copies (pythonfmu's resources entry on ``sys.path`` is removed again).
+Rule for unit code: import project modules at module level. Not bundled: the
+third-party packages (numpy, PyYAML, ...), which come from the host's Python.
+
+Fixes over pythonfmu's own output: our modelDescription.xml (InitialUnknowns,
+no ``continuous`` on Integer/Boolean, units, deterministic GUID, default
+experiment); the front end maps logged errors to fmi2Error (pythonfmu gives
+fmi2Discard, or fmi2Fatal followed by a crash of the host), always forwards
+warnings and errors (pythonfmu drops them unless loggingOn), escapes '%' in
+messages, decodes the resource URI fully and checks the GUID. Only linux64 is
+built (the front end is compiled with the C compiler ``$CC``, default ``cc``).
+"""
+from __future__ import annotations
+
+import ast
+import functools
+import hashlib
+import html
+import json
+import os
+import subprocess
+import tempfile
+import zipfile
+from pathlib import Path
+
+import pythonfmu
+
+from fmus.modeldescription import guid as model_guid
+from fmus.modeldescription import model_description
+from fmus.spec import FMUS_DIR, UnitSpec
+
+PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
+PYTHONFMU_BINARY = PYTHONFMU_DIR / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
+SHIM_SOURCE = FMUS_DIR / "python" / "export_shim.c"
+INNER_NAME = "pythonfmu-export.so"          # must match INNER_LIBRARY in export_shim.c
+MANIFEST = "telecosim_bundle.json"
+GENERATION_TOOL = f"telecosim fmus/python_build.py (pythonfmu {pythonfmu.__version__})"
+
+#: <CoSimulation> flags, as pythonfmu declares them, made true for our front end.
+COSIM_ATTRIBUTES = {
+    "needsExecutionTool": "true",               # runs in the host's Python interpreter
+    "canInterpolateInputs": "false",
+    "canBeInstantiatedOnlyOncePerProcess": "false",
+    "canGetAndSetFMUstate": "false",            # units keep state outside the FMI variables
+    "canSerializeFMUstate": "false",
+    "providesDirectionalDerivative": "false",
+}
+
+#: The repository's fmus files a Python unit needs at run time.
+FMUS_RUNTIME = ("pyunit.py", "spec.py", "units.yaml")
+_BUILD_FILES = (FMUS_DIR / "python_build.py", FMUS_DIR / "modeldescription.py", SHIM_SOURCE)
+
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+_SKIP_DIRS = {"__pycache__", ".git", ".pytest_cache", ".mypy_cache"}
+_SKIP_SUFFIXES = (".pyc", ".pyo", ".swp", "~", ".tmp")
+
+
+class BuildError(RuntimeError):
+    """The unit cannot be built; the message names the file and the problem."""
+
+
+# ------------------------------------------------------------------- inputs
+def _package_files(directory: Path) -> list[Path]:
+    """Files of a source tree to bundle: everything but caches, hidden and editor files."""
+    files = []
+    for root, dirs, names in os.walk(directory):
+        dirs[:] = sorted(d for d in dirs if d not in _SKIP_DIRS and not d.startswith("."))
+        for name in sorted(names):
+            if name.startswith(".") or name.endswith(_SKIP_SUFFIXES):
+                continue
+            path = Path(root) / name
+            if path.is_file():
+                files.append(path)
+    return files
+
+
+def _pythonfmu_files() -> list[Path]:
+    return sorted(PYTHONFMU_DIR.glob("*.py"))
+
+
+def _check_packages(project_packages) -> list[Path]:
+    packages = [Path(p).resolve() for p in project_packages]
+    names = set()
+    for pkg in packages:
+        if not (pkg / "__init__.py").is_file():
+            raise BuildError(f"project package {pkg}: not a regular package (no __init__.py); "
+                             f"namespace packages cannot be isolated inside the FMU")
+        if not pkg.name.isidentifier():
+            raise BuildError(f"project package {pkg}: '{pkg.name}' is not an importable name")
+        if pkg.name in ("fmus", "pythonfmu"):
+            raise BuildError(f"project package {pkg}: '{pkg.name}' is bundled by the build itself")
+        if pkg.name in names:
+            raise BuildError(f"project packages: two packages named '{pkg.name}'")
+        names.add(pkg.name)
+    return sorted(packages, key=lambda p: p.name)
+
+
+def python_inputs(spec: UnitSpec, project_packages=()) -> list[Path]:
+    """The files of the project whose content affects ``build_python(spec, ...)``
+    (sorted, absolute; all inside the repository). The build also depends on
+    :func:`python_external_inputs` and on the C compiler ``$CC``."""
+    files = set(_package_files(spec.source_dir))
+    files.update(FMUS_DIR / name for name in FMUS_RUNTIME)
+    files.update(_BUILD_FILES)
+    for pkg in _check_packages(project_packages):
+        files.update(_package_files(pkg))
+    return sorted(Path(f).resolve() for f in files)
+
+
+def python_external_inputs() -> list[Path]:
+    """The files outside the project that are copied into every Python FMU:
+    pythonfmu's Python package and export library (site-packages)."""
+    return sorted(_pythonfmu_files() + [PYTHONFMU_BINARY])
+
+
+# ----------------------------------------------------------------- the zip
+def _check_unit_source(spec: UnitSpec) -> None:
+    source = spec.source_dir / "unit.py"
+    if spec.kind != "python":
+        raise BuildError(f"{spec.source_dir / 'unit.yaml'}: kind is '{spec.kind}', not 'python'")
+    if not source.is_file():
+        raise BuildError(f"{source}: missing (a Python unit is unit.yaml + unit.py)")
+    try:
+        tree = ast.parse(source.read_bytes(), filename=str(source))
+    except SyntaxError as e:
+        raise BuildError(f"{source}: {e}") from None
+    if not any(isinstance(n, ast.ClassDef) and n.name == spec.name for n in tree.body):
+        raise BuildError(f"{source}: defines no class {spec.name}(PyUnit) (the class is named like the unit)")
+
+
+@functools.lru_cache(maxsize=32)
+def _compile_shim(source_digest: str, guid: str, model: str, cc: str) -> bytes:
+    del source_digest  # part of the cache key only
+    with tempfile.TemporaryDirectory(prefix="telecosim_shim_") as tmp:
+        out = Path(tmp) / "shim.so"
+        cmd = [cc, "-shared", "-fPIC", "-O2", "-s", "-std=gnu11", "-fvisibility=hidden",
+               "-Wall", "-Wextra", "-Werror", f'-DTELECOSIM_GUID="{guid}"', f'-DTELECOSIM_MODEL="{model}"',
+               "-o", str(out), str(SHIM_SOURCE), "-ldl", "-lpthread"]
+        try:
+            run = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        except OSError as e:
+            raise BuildError(f"cannot run the C compiler '{cc}' (set $CC): {e}") from None
+        if run.returncode != 0:
+            raise BuildError(f"compiling {SHIM_SOURCE} failed:\n{' '.join(cmd)}\n{run.stderr}")
+        return out.read_bytes()
+
+
+def _shim(spec: UnitSpec, version: str) -> bytes:
+    digest = hashlib.sha256(SHIM_SOURCE.read_bytes()).hexdigest()
+    return _compile_shim(digest, model_guid(spec, version), spec.name, os.environ.get("CC", "cc"))
+
+
+_GENERATED_INIT = b'"""Bundled by fmus/python_build.py: the part of telecosim\'s fmus package a Python unit runs on."""\n'
+
+BOOTSTRAP = '''\
+"""Entry module of the {unit} FMU, generated by telecosim's fmus/python_build.py.
+
+pythonfmu's export library puts the resources directory at sys.path[0],
+imports this module (named in slavemodule.txt), picks the class whose MRO
+holds a class *named* Fmi2Slave and calls it with instance_name, resources,
+logger, visible. That class, {unit} below, is a dispatcher: it returns an
+instance of the unit loaded from the instance's resources directory.
+
+Loading, once per resources directory and bundle: every file is checked
+against its SHA-256 in {manifest}; then {module} is imported with the host's
+modules of the packages {packages} moved out of sys.modules (and put back
+afterwards) and a finder first on sys.meta_path that takes those packages
+from the resources directory only; every module imported from them is
+checked to come from there. pythonfmu's sys.path entry is removed again. So
+the FMU always runs its bundled code and the host never sees it. Unit code
+must import at module level (a lazy import would see the host's modules).
+"""
+import hashlib
+import importlib
+import importlib.machinery
+import json
+import os
+import sys
+import threading
+
+_UNIT = {unit!r}
+_MODULE = {module!r}
+_PACKAGES = {packages!r}
+_MANIFEST = {manifest!r}
+# pythonfmu executes this file a second time in the module's globals (to look
+# for the class): keep the state in the globals.
+_STATE = globals().setdefault("_STATE", {{"lock": threading.RLock(), "units": {{}}}})
+
+
+def _sha256(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _import_unit(root, manifest):
+    for rel, digest in sorted(manifest["files"].items()):
+        path = os.path.join(root, *rel.split("/"))
+        try:
+            actual = _sha256(path)
+        except OSError as e:
+            raise ImportError(f"{{_UNIT}} FMU: bundled file resources/{{rel}} is unreadable: {{e}}") from None
+        if actual != digest:
+            raise ImportError(f"{{_UNIT}} FMU: bundled file resources/{{rel}} differs from the FMU's "
+                              f"manifest (modified after extraction?)")
+
+    def ours(name):
+        return name.partition(".")[0] in _PACKAGES
+
+    class BundleFinder:
+        """First on sys.meta_path during the import: the bundled packages come from
+        the resources directory only (whatever other finders, e.g. editable installs, say)."""
+
+        @staticmethod
+        def find_spec(name, path=None, target=None):
+            if not ours(name):
+                return None
+            spec = importlib.machinery.PathFinder.find_spec(name, [root] if path is None else path)
+            if spec is None:
+                raise ModuleNotFoundError(f"No module named {{name!r}} in the {{_UNIT}} FMU's resources "
+                                          f"(bundle it: project_packages)", name=name)
+            return spec
+
+    finder = BundleFinder()
+    saved = {{n: m for n, m in sys.modules.items() if ours(n)}}
+    for n in saved:
+        del sys.modules[n]
+    sys.meta_path.insert(0, finder)
+    importlib.invalidate_caches()
+    loaded = {{}}
+    try:
+        module = importlib.import_module(_MODULE)
+        loaded = {{n: m for n, m in sys.modules.items() if ours(n)}}
+    finally:
+        sys.meta_path.remove(finder)
+        for n in [n for n in sys.modules if ours(n)]:
+            del sys.modules[n]
+        sys.modules.update(saved)
+    prefix = os.path.join(root, "")
+    for name, mod in sorted(loaded.items()):
+        paths = [getattr(mod, "__file__", None)] + list(getattr(mod, "__path__", None) or [])
+        for p in paths:
+            if p and not os.path.realpath(p).startswith(prefix):
+                raise ImportError(f"{{_UNIT}} FMU: module {{name}} was imported from {{p}}, "
+                                  f"not from the FMU's resources {{root}}")
+    cls = getattr(module, _UNIT, None)
+    base = getattr(loaded.get("fmus.pyunit"), "PyUnit", None)
+    if not (isinstance(cls, type) and base is not None and issubclass(cls, base)):
+        raise ImportError(f"{{_UNIT}} FMU: {{_MODULE}} defines no class {{_UNIT}}(fmus.pyunit.PyUnit)")
+    return cls
+
+
+def _load(resources):
+    root = os.path.realpath(resources)
+    with open(os.path.join(root, _MANIFEST), "rb") as f:
+        raw = f.read()
+    key = (root, hashlib.sha256(raw).hexdigest())
+    with _STATE["lock"]:
+        cls = _STATE["units"].get(key)
+        if cls is None:
+            cls = _STATE["units"][key] = _import_unit(root, json.loads(raw))
+    return cls
+
+
+def _forget_sys_path(resources):
+    for p in {{resources, os.path.realpath(resources)}}:
+        while p in sys.path:
+            sys.path.remove(p)
+
+
+class Fmi2Slave:
+    """Marker for pythonfmu's class search (it matches the class name Fmi2Slave)."""
+
+
+class {unit}(Fmi2Slave):
+    """Dispatcher: ``{unit}(**kwargs)`` is the unit loaded from kwargs['resources']."""
+
+    def __new__(cls, **kwargs):
+        resources = kwargs.get("resources") or os.path.dirname(os.path.abspath(__file__))
+        _forget_sys_path(resources)
+        return _load(resources)(**kwargs)
+'''
+
+
+def _documentation(spec: UnitSpec, version: str) -> bytes:
+    e = html.escape
+    rows = []
+    for s in spec.scalars:
+        start = "" if s.start is None else (str(s.start).lower() if s.type == "Boolean" else repr(s.start))
+        cells = [s.name, str(s.vr), s.type, s.causality, s.variability, s.initial or "", start,
+                 s.unit or "", s.description]
+        rows.append("<tr>" + "".join(f"<td>{e(c)}</td>" for c in cells) + "</tr>")
+    head = ["name", "valueReference", "type", "causality", "variability", "initial", "start",
+            "unit", "description"]
+    text = f"""<!DOCTYPE html>
+<html lang="en">
+<head><meta charset="utf-8"><title>{e(spec.name)}</title>
+<style>body{{font-family:sans-serif}} table{{border-collapse:collapse}} td,th{{border:1px solid #999;padding:2px 6px;text-align:left}}</style>
+</head>
+<body>
+<h1>{e(spec.name)}</h1>
+<p>{e(spec.description)}</p>
+<p>Version {e(version)}; FMI 2.0 Co-Simulation, Python-backed (pythonfmu {e(pythonfmu.__version__)}, runs in
+the host's Python interpreter, which must provide numpy and PyYAML). Default experiment: step
+{spec.default_step!r} s, stop {spec.default_stop!r} s. Generated from <code>fmus/python/{e(spec.name)}/unit.yaml</code>
+by {e(GENERATION_TOOL)}.</p>
+<table>
+<tr>{"".join(f"<th>{e(h)}</th>" for h in head)}</tr>
+{chr(10).join(rows)}
+</table>
+</body>
+</html>
+"""
+    return text.encode()
+
+
+def _entries(spec: UnitSpec, version: str, packages: list[Path]) -> dict[str, bytes]:
+    """arcname -> content, for the whole FMU."""
+    resources: dict[str, bytes] = {}
+
+    def add_tree(directory: Path, prefix: str):
+        for f in _package_files(directory):
+            resources[f"{prefix}/{f.relative_to(directory).as_posix()}"] = f.read_bytes()
+
+    unit_prefix = f"fmus/python/{spec.name}"
+    add_tree(spec.source_dir, unit_prefix)
+    for init in ("fmus/__init__.py", "fmus/python/__init__.py", f"{unit_prefix}/__init__.py"):
+        resources.setdefault(init, _GENERATED_INIT)
+    for name in FMUS_RUNTIME:  # spec.py reads the units.yaml next to it
+        resources[f"fmus/{name}"] = (FMUS_DIR / name).read_bytes()
+    for f in _pythonfmu_files():
+        resources[f"pythonfmu/{f.name}"] = f.read_bytes()
+    for pkg in packages:
+        add_tree(pkg, pkg.name)
+
+    files = {rel: hashlib.sha256(data).hexdigest() for rel, data in sorted(resources.items())}
+    bundle_digest = hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()
+    entry = f"telecosim_{spec.name}_{bundle_digest[:16]}"
+    tops = ("fmus", "pythonfmu") + tuple(p.name for p in packages)
+    module = f"fmus.python.{spec.name}.unit"
+    manifest = {"unit": spec.name, "version": version, "module": module, "packages": list(tops),
+                "entry": entry, "files": files}
+    resources[MANIFEST] = (json.dumps(manifest, indent=1, sort_keys=True) + "\n").encode()
+    resources["slavemodule.txt"] = entry.encode()
+    resources[f"{entry}.py"] = BOOTSTRAP.format(unit=spec.name, module=module, packages=tops,
+                                                manifest=MANIFEST).encode()
+
+    entries = {f"resources/{rel}": data for rel, data in resources.items()}
+    entries["modelDescription.xml"] = model_description(spec, version, GENERATION_TOOL, COSIM_ATTRIBUTES)
+    entries["documentation/index.html"] = _documentation(spec, version)
+    entries[f"binaries/linux64/{spec.name}.so"] = _shim(spec, version)
+    entries[f"binaries/linux64/{INNER_NAME}"] = PYTHONFMU_BINARY.read_bytes()
+    return entries
+
+
+def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as raw:
+            with zipfile.ZipFile(raw, "w") as zf:
+                for name in sorted(entries):
+                    info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info.create_system = 3  # unix, so the permission bits below are meaningful
+                    mode = 0o755 if name.startswith("binaries/") else 0o644
+                    info.external_attr = (0o100000 | mode) << 16
+                    zf.writestr(info, entries[name], compresslevel=9)
+            raw.flush()
+            os.fsync(raw.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def build_python(spec: UnitSpec, fmu_path, version: str, project_packages=()) -> Path:
+    """Build the FMU of a Python unit at ``fmu_path`` (atomically; identical inputs give
+    identical bytes) and return its path. ``project_packages``: directories of
+    the project's own packages the unit imports (e.g. the repository's ``models``)."""
+    _check_unit_source(spec)
+    packages = _check_packages(project_packages)
+    fmu_path = Path(fmu_path)
+    _write_zip(fmu_path, _entries(spec, version, packages))
+    return fmu_path
