@@ -46,13 +46,23 @@ def _inputs(spec: UnitSpec) -> list[Path]:
     return builders + [FMUS_DIR / "python_build.py"] + python_build.python_inputs(spec, PROJECT_PACKAGES)
 
 
-def fingerprint(spec: UnitSpec) -> str:
-    h = hashlib.sha256()
-    h.update(f"{spec.name}|{spec.kind}|{project_version()}".encode())
+def _external_inputs(spec: UnitSpec) -> list[Path]:
+    """Files outside the repository that end up in the FMU (pythonfmu's runtime)."""
     if spec.kind == "native":
-        h.update(_compiler_id().encode())
+        return []
+    from fmus import python_build
+    return python_build.python_external_inputs()
+
+
+def fingerprint(spec: UnitSpec) -> str:
+    # both kinds compile C (native units; the front end of Python units)
+    h = hashlib.sha256()
+    h.update(f"{spec.name}|{spec.kind}|{project_version()}|{_compiler_id()}".encode())
     for path in sorted(set(_inputs(spec))):
         h.update(str(path.relative_to(PROJECT_ROOT)).encode())
+        h.update(path.read_bytes())
+    for path in sorted(set(_external_inputs(spec))):
+        h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()
 

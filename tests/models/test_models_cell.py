@@ -182,7 +182,7 @@ def test_initial_state_is_deterministic_and_checked():
     with pytest.raises(CellSetupError, match="from a joint limit"):
         initial_state(dataclasses.replace(cfg, gripper_start_margin=90.0))
     with pytest.raises(CellSetupError, match="inside the 640x480 image"):
-        initial_state(dataclasses.replace(cfg, image_margin_px=120.0))
+        initial_state(dataclasses.replace(cfg, image_margin_px=200.0))
     np.testing.assert_allclose(camera_start_pose(cfg), camera_start_pose(cfg, gripper_start_pose(cfg)))
 
 

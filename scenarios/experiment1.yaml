@@ -1,0 +1,101 @@
+# Experiment 1 of Abi-Farraj et al. (IROS 2016, Sect. IV-A, Fig. 7), ideal network.
+# 0-32 s the operator rests (lambda = 0); 32-105 s each null-space direction is commanded
+# alone in turn until the joint limits are approached and cues appear; after 105 s all at once.
+name: experiment1
+description: Shared-control experiment 1 - each null-space motion in turn, then all at once (ideal network)
+duration: 125.0
+seed: 7
+
+units:                      # stepped in this order every tick (Gauss-Seidel)
+  # ---- operator side, 1 kHz
+  master:
+    fmu: MasterDevice
+    step: 0.001
+    parameters: {M: 0.3, B_M: 2.0, K_M: 50.0, K_lambda: [1.0, 5.0, 1.0, 1.0]}
+  pspm:
+    fmu: PSPM
+    step: 0.001
+    parameters: {K_M: 50.0, B_M: 2.0, E_init: 0.0, E_min: 0.0, enabled: true}
+  operator:
+    fmu: Operator
+    step: 0.001
+    parameters: {K_h: 200.0, B_h: 5.0, letgo_scale: 0.01}
+    script:
+      - {t: 32.0,  axis: 1, move: 0.05, duration: 1.0}     # approach
+      - {t: 46.0,  axis: 1, move: 0.0,  duration: 1.0}
+      - {t: 50.0,  axis: 2, move: 0.05, duration: 1.0}     # roll about s
+      - {t: 64.0,  axis: 2, move: 0.0,  duration: 1.0}
+      - {t: 68.0,  axis: 3, move: 0.05, duration: 1.0}     # on the sphere, +X_G
+      - {t: 84.0,  axis: 3, move: 0.0,  duration: 1.0}
+      - {t: 88.0,  axis: 4, move: 0.05, duration: 1.0}     # on the sphere, +Y_G
+      - {t: 103.0, axis: 4, move: 0.0,  duration: 1.0}
+      - {t: 105.0, axis: 1, move: -0.03, duration: 2.0}    # all directions at once
+      - {t: 105.0, axis: 2, move: -0.04, duration: 2.0}
+      - {t: 105.0, axis: 3, move: -0.04, duration: 2.0}
+      - {t: 105.0, axis: 4, move: -0.04, duration: 2.0}
+      - {t: 121.0, axis: all, move: 0.0, duration: 2.0}
+  # ---- robot side, 500 Hz (vision 30 Hz)
+  cell:
+    fmu: SlaveCell
+    step: 0.002
+  vision:
+    fmu: Vision
+    rate: 30
+    parameters: {noise_px: 0.3}
+  gripper:
+    fmu: GripperController
+    step: 0.002
+    parameters: {k_G: 2.0, s_d: [0.0, 0.0, 1.0]}
+  camera:
+    fmu: CameraController
+    step: 0.002
+    parameters: {k_C: 2.0, p_d: [-0.13, 0.11, 0.15, -0.13]}
+  cues:
+    fmu: ForceCues
+    step: 0.002
+    parameters: {q_th: 0.17453, k_H: 20.0}
+
+channels:
+  uplink: {delay: 0.0}      # operator side -> robot side: lambda
+  downlink: {delay: 0.0}    # robot side -> operator side: f
+
+connections:
+  # operator side
+  - master.x_M -> pspm.x_M
+  - master.x_M -> operator.x_M
+  - master.v_M -> operator.v_M
+  - operator.tau_h -> master.tau_h
+  - pspm.y_bar -> master.y_bar
+  # the network
+  - {from: master.lambda, to: gripper.lambda, channel: uplink}
+  - {from: cues.f, to: pspm.f, channel: downlink, counter: pspm.packet_count}
+  # robot side
+  - cell.p_WC -> vision.p_WC
+  - cell.q_WC -> vision.q_WC
+  - cell.p_WG -> vision.p_WG
+  - cell.q_WG -> vision.q_WG
+  - cell.p_WO -> vision.p_WO
+  - cell.q_WO -> vision.q_WO
+  - vision.cam_p_G -> gripper.cam_p_G
+  - vision.cam_q_G -> gripper.cam_q_G
+  - vision.cam_p_O -> gripper.cam_p_O
+  - vision.cam_q_O -> gripper.cam_q_O
+  - vision.cam_p_G -> camera.cam_p_G
+  - vision.cam_q_G -> camera.cam_q_G
+  - vision.cam_p_O -> camera.cam_p_O
+  - cell.q_G -> gripper.q_G
+  - cell.q_C -> camera.q_C
+  - cell.q_G -> cues.q_G
+  - gripper.v_G -> camera.v_G
+  - gripper.s -> cues.s
+  - gripper.d -> cues.d
+  - gripper.qd_G -> cell.qd_G_cmd
+  - camera.qd_C -> cell.qd_C_cmd
+
+record:
+  every: 0.01
+  signals: [master.x_M, master.lambda, master.work_human, master.kinetic_energy, master.spring_energy,
+            pspm.y, pspm.y_bar, pspm.reservoir_energy, operator.x_d,
+            gripper.s, gripper.d, gripper.task_error, gripper.lambda, camera.p, camera.image_error,
+            cues.f, cues.H, cell.q_G, cell.q_C, cell.p_WG, cell.q_WG, cell.p_WO, cell.limit_G,
+            vision.true_cam_p_G, vision.true_cam_p_O, vision.valid_G, vision.valid_O]
