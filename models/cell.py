@@ -77,7 +77,7 @@ class CellConfig:
     # --- layout
     gripper_base: tuple = (0.0, 0.0, 0.0, 0.0)
     """Gripper arm base pose in the world: (x, y, z, yaw about world z). Defines the world origin."""
-    camera_base: tuple = (0.75, 1.2, 0.0, -90.0)
+    camera_base: tuple = (0.75, 1.5, 0.0, -90.0)
     """Camera arm base pose (x, y, z, yaw): 1.2 m to the +y side of the gripper arm, its x axis (the arm's
     'forward') pointing at the scene (-y)."""
     table_size: tuple = (0.6, 0.8, 0.25)
@@ -102,12 +102,15 @@ class CellConfig:
     above-behind the object)."""
     gripper_roll: float = 0.0
     """Rotation of F_G about Z_G from the reference roll in which Y_G is horizontal (Y_G = e_z x Z_G)."""
-    camera_distance: float = 1.0
-    """Distance of the camera centre from M, the midpoint of the initial TCP and the object centre."""
+    camera_distance: float = 1.2
+    """Distance of the camera centre from M, the midpoint of the object centre and the gripper aim point."""
+    camera_aim_back: float = 0.1
+    """The gripper aim point is this far behind the TCP along -Z_G (toward the marker housing), so that
+    the camera frames the gripper body rather than its fingertips."""
     camera_azimuth: float = 90.0
     """Direction from M to the camera: heading from world +x (90: from the +y side, across the approach
     ray, so TCP and object are well apart in the image) ..."""
-    camera_elevation: float = 30.0
+    camera_elevation: float = 20.0
     """... and elevation above the horizontal. Z_C points at M and X_C is horizontal (image upright)."""
 
     # --- camera intrinsics (DESIGN.md §4, the original setup)
@@ -204,7 +207,8 @@ def camera_start_pose(cfg: CellConfig, T_world_G: np.ndarray | None = None) -> n
     (horizontal, image right), Y_C = Z_C x X_C (image down)."""
     if T_world_G is None:
         T_world_G = gripper_start_pose(cfg)
-    M = 0.5 * (T_world_G[:3, 3] + np.asarray(cfg.object_position, dtype=float))
+    aim = T_world_G[:3, 3] - cfg.camera_aim_back * T_world_G[:3, 2]
+    M = 0.5 * (aim + np.asarray(cfg.object_position, dtype=float))
     C = M + cfg.camera_distance * _direction(cfg.camera_azimuth, cfg.camera_elevation)
     z = (M - C) / np.linalg.norm(M - C)
     x = np.cross(z, E_Z)

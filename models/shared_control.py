@@ -116,6 +116,12 @@ def point_interaction_matrix(x, y, Z) -> np.ndarray:
     )
 
 
+def camera_interaction_matrix(p, Z_O, Z_G) -> np.ndarray:
+    """L (4x6) stacking the point interaction matrices of the object and gripper points, p = [p_O; p_G]."""
+    p = np.asarray(p, dtype=float)
+    return np.vstack([point_interaction_matrix(p[0], p[1], Z_O), point_interaction_matrix(p[2], p[3], Z_G)])
+
+
 def camera_twist(p, p_d, Z_O, Z_G, c_v_G, k_C) -> np.ndarray:
     """Eq. (6), CORRECTED (DESIGN.md §2): ``[v_C; omega_C] = L^+ (k_C (p_d - p) + [0; L_v(p_G) c_v_G])``.
 
@@ -126,10 +132,20 @@ def camera_twist(p, p_d, Z_O, Z_G, c_v_G, k_C) -> np.ndarray:
     law instead adds ``[c_v_G; 0]`` to the camera twist, which drags the object point off its target.
     """
     p = np.asarray(p, dtype=float)
-    L_O = point_interaction_matrix(p[0], p[1], Z_O)
-    L_G = point_interaction_matrix(p[2], p[3], Z_G)
-    feed_forward = np.concatenate([np.zeros(2), L_G[:, :3] @ np.asarray(c_v_G, dtype=float)])
-    return np.linalg.pinv(np.vstack([L_O, L_G])) @ (k_C * (np.asarray(p_d, dtype=float) - p) + feed_forward)
+    L = camera_interaction_matrix(p, Z_O, Z_G)
+    feed_forward = np.concatenate([np.zeros(2), L[2:, :3] @ np.asarray(c_v_G, dtype=float)])
+    return np.linalg.pinv(L) @ (k_C * (np.asarray(p_d, dtype=float) - p) + feed_forward)
+
+
+def camera_rest_twist(L, J_C, q_C, q_rest, k_rest) -> np.ndarray:
+    """Secondary task of the camera arm in the 2-D null space of the image task (our extension).
+
+    Four image features leave two camera DOFs free; the min-norm law (6) lets the arm drift along them
+    into singularities. This adds ``(I - L^+ L) J_C (-k_rest (q_C - q_rest))``: the twist that pulls the
+    joints back to a rest configuration, projected so that ``L`` times it is zero — p_dot is unchanged.
+    """
+    projector = np.eye(6) - np.linalg.pinv(L) @ L
+    return projector @ (np.asarray(J_C, dtype=float) @ (-k_rest * (np.asarray(q_C) - np.asarray(q_rest))))
 
 
 # ------------------------------------------------------------------------- joint space and cues, (10)

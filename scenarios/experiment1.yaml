@@ -11,33 +11,38 @@ units:                      # stepped in this order every tick (Gauss-Seidel)
   master:
     fmu: MasterDevice
     step: 0.001
-    parameters: {M: 0.3, B_M: 2.0, K_M: 50.0, K_lambda: [1.0, 5.0, 1.0, 1.0]}
+    parameters: {M: 0.3, B_M: 5.0, K_M: 200.0, K_lambda: [2.0, 8.0, 1.0, 1.0]}
   pspm:
     fmu: PSPM
     step: 0.001
-    parameters: {K_M: 50.0, B_M: 2.0, E_init: 0.0, E_min: 0.0, enabled: true}
+    parameters: {K_M: 200.0, B_M: 5.0, E_init: 3.0, E_min: 0.0, enabled: true}   # a 3 J budget for the cues
   operator:
     fmu: Operator
     step: 0.001
-    parameters: {K_h: 200.0, B_h: 5.0, letgo_scale: 0.01}
-    script:
-      - {t: 32.0,  axis: 1, move: 0.05, duration: 1.0}     # approach
-      - {t: 46.0,  axis: 1, move: 0.0,  duration: 1.0}
-      - {t: 50.0,  axis: 2, move: 0.05, duration: 1.0}     # roll about s
-      - {t: 64.0,  axis: 2, move: 0.0,  duration: 1.0}
-      - {t: 68.0,  axis: 3, move: 0.05, duration: 1.0}     # on the sphere, +X_G
-      - {t: 84.0,  axis: 3, move: 0.0,  duration: 1.0}
-      - {t: 88.0,  axis: 4, move: 0.05, duration: 1.0}     # on the sphere, +Y_G
-      - {t: 103.0, axis: 4, move: 0.0,  duration: 1.0}
-      - {t: 105.0, axis: 1, move: -0.03, duration: 2.0}    # all directions at once
-      - {t: 105.0, axis: 2, move: -0.04, duration: 2.0}
-      - {t: 105.0, axis: 3, move: -0.04, duration: 2.0}
-      - {t: 105.0, axis: 4, move: -0.04, duration: 2.0}
-      - {t: 121.0, axis: all, move: 0.0, duration: 2.0}
+    parameters: {K_h: 300.0, B_h: 5.0, letgo_scale: 0.01}
+    script:                 # intended device position: push each axis until the cues resist, back off
+      - {t: 32.0,  axis: 1, move: 0.03,  duration: 1.0}    # approach the object
+      - {t: 40.0,  axis: 1, move: 0.0,   duration: 1.0}
+      - {t: 46.0,  axis: 2, move: 0.03,  duration: 1.0}    # roll about s
+      - {t: 54.0,  axis: 2, move: 0.0,   duration: 1.0}
+      - {t: 60.0,  axis: 3, move: 0.03,  duration: 1.0}    # on the sphere, toward +X_G
+      - {t: 68.0,  axis: 3, move: 0.0,   duration: 1.0}
+      - {t: 74.0,  axis: 3, move: -0.03, duration: 1.0}    # ... and toward -X_G
+      - {t: 82.0,  axis: 3, move: 0.0,   duration: 1.0}
+      - {t: 88.0,  axis: 4, move: 0.03,  duration: 1.0}    # on the sphere, toward +Y_G
+      - {t: 96.0,  axis: 4, move: 0.0,   duration: 1.0}
+      - {t: 105.0, axis: 1, move: -0.02, duration: 2.0}    # all directions at once
+      - {t: 105.0, axis: 2, move: -0.03, duration: 2.0}
+      - {t: 105.0, axis: 3, move: -0.03, duration: 2.0}
+      - {t: 105.0, axis: 4, move: -0.03, duration: 2.0}
+      - {t: 115.0, axis: all, move: 0.0, duration: 2.0}
   # ---- robot side, 500 Hz (vision 30 Hz)
   cell:
     fmu: SlaveCell
     step: 0.002
+    parameters:             # gripper-arm limits tightened to q(0) +- 35 deg (30 deg for the approach joints 2 up, 5 down; cf. Fig. 6), enforced
+      q_min_G: [-0.6109, -2.3951, 2.7580, -0.6109, 0.2480, -0.6109]
+      q_max_G: [0.6109, -1.2606, 3.9797, 0.6109, 1.3824, 0.6109]
   vision:
     fmu: Vision
     rate: 30
@@ -49,11 +54,15 @@ units:                      # stepped in this order every tick (Gauss-Seidel)
   camera:
     fmu: CameraController
     step: 0.002
-    parameters: {k_C: 2.0, p_d: [-0.13, 0.11, 0.15, -0.13]}
+    parameters: {k_C: 2.0, k_rest: 1.0, p_d: [-0.1402, 0.1318, 0.0911, -0.0856]}   # p_d: where they start
   cues:
     fmu: ForceCues
     step: 0.002
-    parameters: {q_th: 0.17453, k_H: 20.0}
+    parameters:             # the same limits; cues start 20 deg inside them
+      q_min: [-0.6109, -2.3951, 2.7580, -0.6109, 0.2480, -0.6109]
+      q_max: [0.6109, -1.2606, 3.9797, 0.6109, 1.3824, 0.6109]
+      q_th: 0.34907
+      k_H: 10.0
 
 channels:
   uplink: {delay: 0.0}      # operator side -> robot side: lambda
@@ -83,6 +92,10 @@ connections:
   - vision.cam_p_G -> camera.cam_p_G
   - vision.cam_q_G -> camera.cam_q_G
   - vision.cam_p_O -> camera.cam_p_O
+  - vision.age_G -> gripper.age_G
+  - vision.age_O -> gripper.age_O
+  - vision.age_G -> camera.age_G
+  - vision.age_O -> camera.age_O
   - cell.q_G -> gripper.q_G
   - cell.q_C -> camera.q_C
   - cell.q_G -> cues.q_G
@@ -96,6 +109,6 @@ record:
   every: 0.01
   signals: [master.x_M, master.lambda, master.work_human, master.kinetic_energy, master.spring_energy,
             pspm.y, pspm.y_bar, pspm.reservoir_energy, operator.x_d,
-            gripper.s, gripper.d, gripper.task_error, gripper.lambda, camera.p, camera.image_error,
+            gripper.s, gripper.d, gripper.task_error, gripper.lambda, gripper.holding, camera.p, camera.holding, camera.image_error,
             cues.f, cues.H, cell.q_G, cell.q_C, cell.p_WG, cell.q_WG, cell.p_WO, cell.limit_G,
             vision.true_cam_p_G, vision.true_cam_p_O, vision.valid_G, vision.valid_O]

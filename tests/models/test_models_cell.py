@@ -125,9 +125,10 @@ def test_gripper_start_pose_points_at_object(start):
 def test_camera_start_pose_looks_at_midpoint_with_horizontal_x(start):
     cfg = CellConfig()
     T = start.T_world_C
-    M = 0.5 * (start.T_world_G[:3, 3] + np.asarray(cfg.object_position))
+    aim = start.T_world_G[:3, 3] - cfg.camera_aim_back * start.T_world_G[:3, 2]   # toward the marker housing
+    M = 0.5 * (aim + np.asarray(cfg.object_position))
     assert np.linalg.norm(M - T[:3, 3]) == pytest.approx(cfg.camera_distance, abs=1e-12)
-    assert 0.7 <= cfg.camera_distance <= 1.0
+    assert 0.7 <= cfg.camera_distance <= 1.5
     np.testing.assert_allclose(T[:3, 2], (M - T[:3, 3]) / cfg.camera_distance, atol=1e-12)
     assert abs(T[2, 0]) < 1e-12  # X_C horizontal (image upright)
     assert T[2, 1] < 0  # Y_C (image down) has a downward component

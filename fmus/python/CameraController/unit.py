@@ -4,14 +4,18 @@ import numpy as np
 from fmus.pyunit import ParameterError, PyUnit
 from models.kinematics import ArmKinematics
 from models.poses import matrix_from_quat
-from models.shared_control import camera_twist, joint_velocities, project_point, uniform_speed_scale
+from models.shared_control import (camera_interaction_matrix, camera_rest_twist, camera_twist, joint_velocities,
+                                   project_point, uniform_speed_scale)
 
 
 class CameraController(PyUnit):
     def setup(self):
         if not self.k_C > 0:
             raise ParameterError("k_C", f"must be > 0, got {self.k_C}")
+        if not self.k_rest >= 0:
+            raise ParameterError("k_rest", f"must be >= 0, got {self.k_rest}")
         self._arm = ArmKinematics()
+        self._q_rest = self.q_C.copy()   # the configuration the cell starts in
         self.step(0.0, 0.0)
 
     def step(self, t, h):
@@ -19,10 +23,17 @@ class CameraController(PyUnit):
         p_G, Z_G = project_point(self.cam_p_G)
         p = np.concatenate([p_O, p_G])
         c_v_G = matrix_from_quat(self.cam_q_G) @ self.v_G       # ^C v_G = ^C R_G v_G
+        J_C = self._arm.jacobian_local(self.q_C, "camera_optical")
         twist = camera_twist(p, self.p_d, Z_O, Z_G, c_v_G, self.k_C)
-        qd = joint_velocities(self._arm.jacobian_local(self.q_C, "camera_optical"), twist)
+        if self.k_rest > 0:
+            twist = twist + camera_rest_twist(camera_interaction_matrix(p, Z_O, Z_G), J_C, self.q_C,
+                                              self._q_rest, self.k_rest)
+        qd = joint_velocities(J_C, twist)
         scale = uniform_speed_scale(qd, self.qd_limit)
         self.qd_C = scale * qd
         self.v_C, self.w_C = scale * twist[:3], scale * twist[3:]
         self.p = p
         self.image_error = float(np.linalg.norm(self.p_d - p))
+        self.holding = max(self.age_G, self.age_O) > self.max_age
+        if self.holding:
+            self.qd_C, self.v_C, self.w_C = 0.0, 0.0, 0.0

@@ -9,7 +9,11 @@ default_stop: 10.0
 variables:
   - {name: k_C, type: Real, causality: parameter, start: 2.0, unit: 1/s, description: gain of the image task (p -> p_d)}
   - {name: p_d, type: Real, causality: parameter, size: 4, start: [0.1, 0.0, -0.1, 0.0], unit: "1", description: "desired normalized image coordinates (x_O, y_O, x_G, y_G)"}
+  - {name: k_rest, type: Real, causality: parameter, start: 1.0, unit: 1/s, description: "gain pulling the camera arm back to its initial configuration inside the null space of the image task (0 = the paper's law alone)"}
   - {name: qd_limit, type: Real, causality: parameter, size: 6, start: [4.3633, 4.3633, 4.3633, 6.5450, 6.5450, 10.472], unit: rad/s, description: joint speed limits; the command is scaled down uniformly to respect them}
+  - {name: max_age, type: Real, causality: parameter, start: 0.5, unit: s, description: "if either pose estimate is older than this, the arm is held still (a controller that cannot see stops)"}
+  - {name: age_G, type: Real, causality: input, start: 0.0, unit: s, description: age of the gripper pose estimate (from the vision unit)}
+  - {name: age_O, type: Real, causality: input, start: 0.0, unit: s, description: age of the object pose estimate (from the vision unit)}
   - {name: cam_p_G, type: Real, causality: input, size: 3, start: [0.0, 0.0, 1.0], unit: m, description: measured gripper (TCP) position in the camera frame}
   - {name: cam_q_G, type: Real, causality: input, size: 4, start: [1.0, 0.0, 0.0, 0.0], unit: "1", description: "measured gripper orientation in the camera frame, quaternion (w, x, y, z)"}
   - {name: cam_p_O, type: Real, causality: input, size: 3, start: [0.0, 0.0, 1.4], unit: m, description: measured object position in the camera frame}
@@ -20,3 +24,4 @@ variables:
   - {name: image_error, type: Real, causality: output, unit: "1", description: "|p_d - p| in normalized coordinates"}
   - {name: v_C, type: Real, causality: output, size: 3, unit: m/s, description: commanded camera linear velocity in the camera frame}
   - {name: w_C, type: Real, causality: output, size: 3, unit: rad/s, description: commanded camera angular velocity in the camera frame}
+  - {name: holding, type: Boolean, causality: output, description: the arm is held still because a pose estimate is too old}

@@ -12,6 +12,8 @@ class ForceCues(PyUnit):
             raise ParameterError("q_th", f"must be >= 0, got {self.q_th}")
         if not np.all(self.q_max - self.q_min > 2 * self.q_th):
             raise ParameterError("q_th", "each joint range must exceed 2 q_th")
+        if not self.f_max > 0:
+            raise ParameterError("f_max", f"must be > 0, got {self.f_max}")
         if not self.k_H >= 0:
             raise ParameterError("k_H", f"must be >= 0, got {self.k_H}")
         self._arm = ArmKinematics()
@@ -25,4 +27,5 @@ class ForceCues(PyUnit):
             self.f = 0.0
             return
         J_G = self._arm.jacobian_local(self.q_G, "gripper_tcp")
-        self.f = force_cues(self.grad_H, J_G, null_space_basis(self.s, max(self.d, 1e-3)))
+        f = force_cues(self.grad_H, J_G, null_space_basis(self.s, max(self.d, 1e-3)))
+        self.f = np.clip(f, -self.f_max, self.f_max)   # what the device can render; signs are kept

@@ -31,3 +31,6 @@ class GripperController(PyUnit):
         self.v_G, self.w_G = scale * twist[:3], scale * twist[3:]
         self.s, self.d, self.speed_scale = s, d, scale
         self.task_error = float(np.arccos(np.clip(s @ self.s_d, -1.0, 1.0)))
+        self.holding = max(self.age_G, self.age_O) > self.max_age
+        if self.holding:
+            self.qd_G, self.v_G, self.w_G = 0.0, 0.0, 0.0

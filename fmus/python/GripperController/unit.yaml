@@ -12,6 +12,9 @@ variables:
   - {name: k_G, type: Real, causality: parameter, start: 2.0, unit: 1/s, description: gain of the primary task (s -> s_d)}
   - {name: s_d, type: Real, causality: parameter, size: 3, start: [0.0, 0.0, 1.0], unit: "1", description: desired direction of the object in the gripper frame (unit vector)}
   - {name: qd_limit, type: Real, causality: parameter, size: 6, start: [4.3633, 4.3633, 4.3633, 6.5450, 6.5450, 10.472], unit: rad/s, description: joint speed limits; the command is scaled down uniformly (direction kept) to respect them}
+  - {name: max_age, type: Real, causality: parameter, start: 0.5, unit: s, description: "if either pose estimate is older than this, the arm is held still (a controller that cannot see stops)"}
+  - {name: age_G, type: Real, causality: input, start: 0.0, unit: s, description: age of the gripper pose estimate (from the vision unit)}
+  - {name: age_O, type: Real, causality: input, start: 0.0, unit: s, description: age of the object pose estimate (from the vision unit)}
   - {name: cam_p_G, type: Real, causality: input, size: 3, start: [0.0, 0.0, 1.0], unit: m, description: measured gripper (TCP) position in the camera frame}
   - {name: cam_q_G, type: Real, causality: input, size: 4, start: [1.0, 0.0, 0.0, 0.0], unit: "1", description: "measured gripper orientation in the camera frame, quaternion (w, x, y, z)"}
   - {name: cam_p_O, type: Real, causality: input, size: 3, start: [0.0, 0.0, 1.4], unit: m, description: measured object position in the camera frame}
@@ -25,3 +28,4 @@ variables:
   - {name: w_G, type: Real, causality: output, size: 3, unit: rad/s, description: commanded gripper angular velocity in the gripper frame (after speed scaling)}
   - {name: task_error, type: Real, causality: output, unit: rad, description: angle between s and s_d}
   - {name: speed_scale, type: Real, causality: output, unit: "1", description: "factor applied to respect the joint speed limits (1 = none)"}
+  - {name: holding, type: Boolean, causality: output, description: the arm is held still because a pose estimate is too old}
