@@ -41,9 +41,49 @@ def _passivity_panel(ax, columns, data, labels):
     ax.set_title(f"min margin {result['min_margin_J']:.3g} J at t = {result['min_margin_time_s']:.2f} s", fontsize=9)
 
 
+def _stack(panel, columns, data, path):
+    """One subplot per signal, shared time axis (the paper's Fig. 7/8 layout)."""
+    n = len(panel.signals)
+    fig, axes = plt.subplots(n, 1, figsize=(9, 1.9 * n + 0.7), sharex=True, squeeze=False, constrained_layout=True)
+    for ax, port in zip(axes[:, 0], panel.signals):
+        _lines(ax, columns, data, port.label)
+        ax.set_ylabel(port.label, fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, ncol=4, loc="upper right")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(panel.title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _image_plane(panel, columns, data, path):
+    """Trajectories of point features (x, y pairs of a signal) on the normalized image plane."""
+    fig, ax = plt.subplots(figsize=(6, 4.8), constrained_layout=True)
+    for port in panel.signals:
+        block = column_block(columns, data, port.label)
+        for k in range(0, block.shape[1] - 1, 2):
+            line, = ax.plot(block[:, k], block[:, k + 1], lw=1.0, label=f"{port.label} point {k // 2 + 1}")
+            ax.plot(block[0, k], block[0, k + 1], "o", color=line.get_color(), ms=4)
+            ax.plot(block[-1, k], block[-1, k + 1], "s", color=line.get_color(), ms=4)
+    ax.set_xlabel("x (normalized)")
+    ax.set_ylabel("y (normalized, down)")
+    ax.invert_yaxis()
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{panel.title} (o start, s end)", fontsize=9)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def scenario_plots(scenario, columns, data, out_dir: Path) -> list[Path]:
     files = []
     for panel in scenario.plots:
+        if panel.kind in ("stack", "image_plane"):
+            path = Path(out_dir) / panel.file
+            (_stack if panel.kind == "stack" else _image_plane)(panel, columns, data, path)
+            files.append(path)
+            continue
         fig, ax = plt.subplots(figsize=(9, 4), constrained_layout=True)
         if panel.kind == "passivity":
             _passivity_panel(ax, columns, data, [p.label for p in panel.signals])

@@ -146,6 +146,8 @@ def base_metadata(scenario, argv) -> dict:
         "scenario": str(scenario.path),
         "scenario_name": scenario.name,
         "scenario_text": scenario.path.read_text(encoding="utf-8"),
+        "scenario_bases": {str(f): f.read_text(encoding="utf-8") for f in scenario.files
+                           if f.resolve() != scenario.path.resolve()},
         "seed": scenario.seed,
         "base_step_s": scenario.base_step,
         "duration_s": scenario.duration,

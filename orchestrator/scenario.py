@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+import zlib
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -18,13 +19,14 @@ import numpy as np
 
 from orchestrator.network import ChannelConfig, LossModel, link_rng
 from orchestrator.signals import Signal, parse_signal
-from orchestrator.yamlsource import Mapping, ScenarioError, Sequence, load_yaml
+from orchestrator.yamlsource import Mapping, ScenarioError, Sequence, load_scenario_tree
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
-TOP_FIELDS = {"name", "description", "duration", "base_step", "seed", "units", "connections",
+TOP_FIELDS = {"extends", "name", "description", "duration", "base_step", "seed", "units", "connections",
               "channels", "inputs", "record", "plots", "summary"}
 UNIT_FIELDS = {"fmu", "step", "rate", "parameters", "start", "script"}
 _ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+PLOT_KINDS = ("lines", "stack", "image_plane", "passivity")
 
 
 # ---------------------------------------------------------------- data model
@@ -105,6 +107,7 @@ class Scenario:
     units: dict                   # name -> UnitConfig, in step order
     channels: dict                # name -> ChannelConfig
     raw: Mapping
+    files: list = field(default_factory=list)     # this file and the bases it extends
     base_step: float = 0.0
     duration_ticks: int = 0
     connections: list = field(default_factory=list)
@@ -122,8 +125,10 @@ class Scenario:
 # ---------------------------------------------------------------- helpers
 
 def _err(scn_path, node, key, field_name, expected, got=None):
-    line = node.line_of(key) if isinstance(node, (Mapping, Sequence)) else 0
-    return ScenarioError(scn_path, line, field_name, expected, got)
+    """An error at `node[key]`, naming the file that value came from (extends: may merge files)."""
+    if isinstance(node, (Mapping, Sequence)):
+        return ScenarioError(node.file_of(key) or scn_path, node.line_of(key), field_name, expected, got)
+    return ScenarioError(scn_path, 0, field_name, expected, got)
 
 
 def _number(node, key, path, field_name, *, positive=False, nonneg=False, default=None, low=None, high=None):
@@ -180,7 +185,7 @@ def project_unit_names() -> set[str]:
 
 def parse_scenario(path) -> Scenario:
     path = Path(path)
-    root = load_yaml(path)
+    root, files = load_scenario_tree(path)
     if not isinstance(root, Mapping):
         raise ScenarioError(path, 1, "(top level)", "a mapping of scenario fields", type(root).__name__)
     _check_fields(root, TOP_FIELDS, path, "")
@@ -191,13 +196,13 @@ def parse_scenario(path) -> Scenario:
     if not isinstance(description, str):
         raise _err(path, root, "description", "description", "a text", description)
     if "duration" not in root:
-        raise ScenarioError(path, root.line, "duration", "a positive duration in seconds (missing)")
+        raise ScenarioError(root.file or path, root.line, "duration", "a positive duration in seconds (missing)")
     duration = _number(root, "duration", path, "duration", positive=True)
     seed = root.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _err(path, root, "seed", "seed", "a non-negative integer", seed)
     scenario = Scenario(path=path, name=name, description=description, duration=duration, seed=seed,
-                        units={}, channels={}, raw=root)
+                        units={}, channels={}, raw=root, files=files)
     _parse_units(scenario, _mapping(root, "units", path, "units", required=True))
     _parse_channels(scenario, _mapping(root, "channels", path, "channels"))
     _parse_base_step(scenario, root)
@@ -220,7 +225,7 @@ def _parse_units(scenario, units):
         if not isinstance(fmu, str) or not fmu:
             raise _err(path, u, "fmu", f"{where}.fmu", "a project unit name or a path to an .fmu file", fmu)
         if fmu.endswith(".fmu"):
-            fmu_path = (path.parent / fmu).resolve()
+            fmu_path = (Path(u.file_of("fmu") or path).parent / fmu).resolve()   # relative to its file
             if not fmu_path.is_file():
                 raise _err(path, u, "fmu", f"{where}.fmu", "an existing .fmu file", str(fmu_path))
             project_unit = None
@@ -230,7 +235,7 @@ def _parse_units(scenario, units):
             raise _err(path, u, "fmu", f"{where}.fmu",
                        f"a project unit ({', '.join(sorted(known))}) or a path ending in .fmu", fmu)
         if ("step" in u) == ("rate" in u):
-            raise ScenarioError(path, u.line, f"{where}.step",
+            raise ScenarioError(u.file or path, u.line, f"{where}.step",
                                 "either a communication step in seconds or a rate in Hz (exactly one)")
         if "step" in u:
             step = Fraction(_number(u, "step", path, f"{where}.step", positive=True)).limit_denominator(10**9)
@@ -381,12 +386,17 @@ def _resolve_summary(scenario, node):
         where = f"summary.{name}"
         if name not in ANALYSES:
             raise _err(path, node, name, where, f"one of the analyses {sorted(ANALYSES)}", name)
-        if not isinstance(labels, list) or not labels:
-            raise _err(path, node, name, where, "a list of recorded signals", labels)
-        for k, text in enumerate(labels):
-            port = _port(scenario, text, labels, k, f"{where}[{k}]", ("output", "input", "parameter", "local"))
+        if isinstance(labels, Mapping):     # named roles: strings are signals, the rest are options
+            items = [(key, labels.line_of(key), value) for key, value in labels.items() if isinstance(value, str)]
+        elif isinstance(labels, list) and labels:
+            items = [(k, labels.line_of(k), value) for k, value in enumerate(labels)]
+        else:
+            raise _err(path, node, name, where, "a list of recorded signals or a mapping of them", labels)
+        for key, line, text in items:
+            port = _port(scenario, text, labels, key, f"{where}.{key}", ("output", "input", "parameter", "local"))
             if not set(port.columns) <= recorded:
-                raise _err(path, labels, k, f"{where}[{k}]", "a signal listed under record.signals", text)
+                raise ScenarioError(labels.file_of(key) or path, line, f"{where}.{key}",
+                                    "a signal listed under record.signals", text)
     scenario.summary = node
 
 
@@ -538,8 +548,8 @@ def _resolve_plots(scenario, items):
             raise _err(path, items, i, where, "a mapping with 'title' and 'signals'", item)
         _check_fields(item, {"title", "signals", "kind", "file"}, path, f"{where}.")
         kind = item.get("kind", "lines")
-        if kind not in ("lines", "passivity"):
-            raise _err(path, item, "kind", f"{where}.kind", "'lines' or 'passivity'", kind)
+        if kind not in PLOT_KINDS:
+            raise _err(path, item, "kind", f"{where}.kind", f"one of {', '.join(PLOT_KINDS)}", kind)
         title = item.get("title", f"plot {i}")
         signals = item.get("signals")
         if not isinstance(signals, list) or not signals:
@@ -575,6 +585,11 @@ def _resolve_values(scenario, unit):
                 raise _err(path, node, key, where, f"a scalar or a list of {len(scalars)} values", value)
             for s, v in zip(scalars, values):
                 unit.values[s.name] = _typed(v, s.type, path, node, key, where)
+    seed = unit.interface.lookup("seed")
+    if seed and len(seed) == 1 and seed[0].causality == "parameter" and seed[0].type == "Integer" \
+            and "seed" not in unit.values:
+        # a unit's own random stream derives from the scenario seed unless the scenario sets it
+        unit.values["seed"] = (scenario.seed + zlib.crc32(unit.name.encode())) % 2**31
     if unit.script is not None:
         _resolve_script(scenario, unit)
 

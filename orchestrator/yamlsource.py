@@ -24,34 +24,44 @@ class ScenarioError(Exception):
 
 
 class Mapping(dict):
-    """A dict that knows the line of each key (1-based)."""
+    """A dict that knows the file it came from and the line of each key (1-based)."""
 
     line: int = 0
     key_lines: dict
+    file = None
+    key_files = None     # after a merge: key -> file it came from, where not `file`
 
     def line_of(self, key) -> int:
         return self.key_lines.get(key, self.line)
 
+    def file_of(self, key):
+        return (self.key_files or {}).get(key, self.file)
+
 
 class Sequence(list):
-    """A list that knows the line of each item (1-based)."""
+    """A list that knows the file it came from and the line of each item (1-based)."""
 
     line: int = 0
     item_lines: list
+    file = None
 
     def line_of(self, index) -> int:
         if 0 <= index < len(self.item_lines):
             return self.item_lines[index]
         return self.line
 
+    def file_of(self, index):
+        return self.file
+
 
 class _LineLoader(yaml.SafeLoader):
-    pass
+    source_file = None
 
 
 def _construct_mapping(loader, node):
     loader.flatten_mapping(node)
     result = Mapping()
+    result.file = loader.source_file
     result.line = node.start_mark.line + 1
     result.key_lines = {}
     for key_node, value_node in node.value:
@@ -71,6 +81,7 @@ def _construct_mapping(loader, node):
 
 def _construct_sequence(loader, node):
     result = Sequence(loader.construct_object(child, deep=True) for child in node.value)
+    result.file = loader.source_file
     result.line = node.start_mark.line + 1
     result.item_lines = [child.start_mark.line + 1 for child in node.value]
     return result
@@ -89,11 +100,61 @@ def load_yaml(path: Path):
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise ScenarioError(path, 0, "(file)", "a readable UTF-8 text file", str(e)) from None
+    loader = _LineLoader(text)
+    loader.source_file = path
     try:
-        return yaml.load(text, Loader=_LineLoader)  # noqa: S506 — SafeLoader subclass
+        return loader.get_single_data()
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         line = mark.line + 1 if mark else 0
         raise ScenarioError(path, line, "(syntax)", "well-formed YAML", str(e.problem or e)) from None
     except yaml.YAMLError as e:
         raise ScenarioError(path, 0, "(syntax)", "well-formed YAML", str(e)) from None
+    finally:
+        loader.dispose()
+
+
+MAX_EXTENDS = 5
+
+
+def load_scenario_tree(path: Path, _chain=()):
+    """Load a scenario, resolving ``extends: BASE.yaml`` (relative to the file).
+
+    The file's fields are merged over the base's: mappings key by key, recursively
+    (so one unit's parameter can be overridden alone), anything else replaced.
+    Every node keeps the file it came from, so errors point at the right file.
+    Returns (merged root, list of files read).
+    """
+    path = Path(path).resolve()
+    if path in _chain:
+        raise ScenarioError(path, 0, "extends", "no cycle of extends", " -> ".join(str(p) for p in _chain + (path,)))
+    if len(_chain) >= MAX_EXTENDS:
+        raise ScenarioError(path, 0, "extends", f"at most {MAX_EXTENDS} levels of extends")
+    root = load_yaml(path)
+    if not isinstance(root, Mapping) or "extends" not in root:
+        return root, [path]
+    base_name = root["extends"]
+    if not isinstance(base_name, str) or not base_name:
+        raise ScenarioError(path, root.line_of("extends"), "extends", "a path to a base scenario file", base_name)
+    base_path = path.parent / base_name
+    if not base_path.is_file():
+        raise ScenarioError(path, root.line_of("extends"), "extends", "an existing base scenario file", str(base_path))
+    base, files = load_scenario_tree(base_path, _chain + (path,))
+    if not isinstance(base, Mapping):
+        raise ScenarioError(base_path, 1, "(top level)", "a mapping of scenario fields", type(base).__name__)
+    del root["extends"]
+    return merge(base, root), files + [path]
+
+
+def merge(base: Mapping, over: Mapping) -> Mapping:
+    out = Mapping(base)
+    out.file, out.line, out.key_lines = base.file, base.line, dict(base.key_lines)
+    out.key_files = dict(base.key_files or {})
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(base.get(key), Mapping):
+            out[key] = merge(base[key], value)
+        else:
+            out[key] = value
+        out.key_lines[key] = over.line_of(key)
+        out.key_files[key] = over.file_of(key)
+    return out

@@ -112,3 +112,25 @@ record:
             gripper.s, gripper.d, gripper.task_error, gripper.lambda, gripper.holding, camera.p, camera.holding, camera.image_error,
             cues.f, cues.H, cell.q_G, cell.q_C, cell.p_WG, cell.q_WG, cell.p_WO, cell.limit_G,
             vision.true_cam_p_G, vision.true_cam_p_O, vision.valid_G, vision.valid_O]
+
+plots:
+  - {title: "Fig. 7: (a) s(t), (b) p(t), (c) lambda(t), (d) f(t), (e) H(q(t))", kind: stack, file: fig7.png,
+     signals: [gripper.s, camera.p, master.lambda, cues.f, cues.H]}
+  - {title: "Fig. 7(b) p on the image plane", kind: image_plane, signals: [camera.p], file: fig7_image_plane.png}
+  - {title: Passivity at the operator port, kind: passivity, file: passivity.png,
+     signals: [master.work_human, master.kinetic_energy, master.spring_energy, pspm.reservoir_energy]}
+
+summary:
+  shared_control:
+    q_WG: cell.q_WG
+    p_WG: cell.p_WG
+    p_WO: cell.p_WO
+    true_cam_p_G: vision.true_cam_p_G
+    true_cam_p_O: vision.true_cam_p_O
+    x_d: operator.x_d
+    f: cues.f
+    H: cues.H
+    p_d: [-0.1402, 0.1318, 0.0911, -0.0856]
+    s_d: [0.0, 0.0, 1.0]
+    settle: 2.0
+  passivity: [master.work_human, master.kinetic_energy, master.spring_energy, pspm.reservoir_energy]
