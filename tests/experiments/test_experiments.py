@@ -1,0 +1,110 @@
+"""The paper's two experiments end to end (every unit a real FMU), and their claims as numbers.
+
+Bounds, from the physics, with margin for the vision noise:
+- primary task: 0.3 px corner noise gives ~0.4° (1 σ) of pose noise with two gripper markers in
+  view, but several degrees when the roll leaves one marker facing the camera (a 33 px marker at
+  1.2 m); the loop (k_G = 2 s⁻¹, 33 ms vision latency) lags an operator motion of ~0.1 rad/s
+  line-of-sight rate by ~0.1·(1/k_G + 0.033) ≈ 3°. So p95 < 5°, max < 12°.
+- camera task: the feed-forward compensates the gripper motion exactly up to the same lag, so the
+  image error stays within ~0.05 normalized (≈ 45 px); bound 0.08.
+- cues are exactly zero where H = 0 (eq. 10 is linear in dH/dq).
+- near the limits, the cue on the commanded axis opposes the command (sign of eq. 10): > 95 % of
+  samples (the rest are the instants where the operator reverses).
+- after a let-go, H falls by more than 10× within 3 s (the device follows the cues).
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.analysis import column_block
+from orchestrator.cli import load_scenario
+from orchestrator.master import run
+from orchestrator.recorder import Recorder, load_signals
+from orchestrator.analysis import summarize
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+
+
+def run_scenario(name, out):
+    scenario = load_scenario(SCENARIOS / name)
+    out.mkdir()
+    summary = run(scenario, Recorder(out, scenario), log=lambda *a: None)
+    assert summary["completed"], summary["error"]
+    columns, data = load_signals(out)
+    return scenario, columns, data, summarize(scenario, columns, data)
+
+
+@pytest.fixture(scope="module")
+def experiment1(tmp_path_factory, project_fmus):
+    return run_scenario("experiment1.yaml", tmp_path_factory.mktemp("e1") / "run")
+
+
+@pytest.fixture(scope="module")
+def experiment2(tmp_path_factory, project_fmus):
+    return run_scenario("experiment2.yaml", tmp_path_factory.mktemp("e2") / "run")
+
+
+def limits_respected(scenario, columns, data):
+    params = scenario.units["cell"].values
+    q_min = np.array([params[f"q_min_G[{i}]"] for i in range(1, 7)])
+    q_max = np.array([params[f"q_max_G[{i}]"] for i in range(1, 7)])
+    q = column_block(columns, data, "cell.q_G")
+    return bool(np.all(q >= q_min - 1e-9) and np.all(q <= q_max + 1e-9))
+
+
+def test_experiment1_claims(experiment1):
+    scenario, columns, data, summary = experiment1
+    claims = summary["shared_control"]
+    assert claims["task_angle_p95_deg"] < 5.0, claims
+    assert claims["task_angle_max_deg"] < 12.0, claims
+    assert claims["image_error_max"] < 0.08, claims
+    assert claims["samples_H_zero"] > 1000 and claims["cue_max_where_H_zero_N"] == 0.0, claims
+    assert claims["samples_near_limits"] > 500, "the operator must actually reach the cue zone"
+    assert claims["cue_opposes_command_fraction"] > 0.95, claims
+    assert claims["cue_largest_on_commanded_axis_fraction"] > 0.6, claims
+    assert summary["passivity"]["holds"], summary["passivity"]
+
+
+def test_experiment1_robot_stays_sane(experiment1):
+    scenario, columns, data, _ = experiment1
+    assert np.all(np.isfinite(data))
+    assert limits_respected(scenario, columns, data), "joint limits are never crossed"
+    assert np.all(column_block(columns, data, "vision.valid_G") == 1), "the gripper stays in view"
+    assert np.all(column_block(columns, data, "vision.valid_O") == 1), "the object stays in view"
+    assert not np.any(column_block(columns, data, "gripper.holding")), "the controllers never lost sight"
+
+
+def test_experiment1_cues_appear_in_each_phase(experiment1):
+    """Every single-axis push reaches the cue zone (H > 0) and every rest phase starts from H ≈ 0."""
+    scenario, columns, data, _ = experiment1
+    t, H = data[:, 0], column_block(columns, data, "cues.H")[:, 0]
+    assert H[t < 32].max() == 0.0, "no cue while the operator rests"
+    for start, end in ((32, 40), (46, 54), (60, 68), (74, 82), (88, 96)):
+        assert H[(t > start) & (t < end + 1)].max() > 0.02, (start, end)
+
+
+def test_experiment2_letgo_lowers_H(experiment2):
+    scenario, columns, data, summary = experiment2
+    claims = summary["shared_control"]
+    for k in (1, 2):
+        assert claims[f"letgo{k}_H_before"] > 0.03, claims
+        assert claims[f"letgo{k}_H_ratio"] < 0.1, claims
+    assert claims["task_angle_max_deg"] < 12.0 and claims["image_error_max"] < 0.08, claims
+    assert claims["cue_opposes_command_fraction"] > 0.95, claims
+    assert summary["passivity"]["holds"]
+    assert limits_respected(scenario, columns, data)
+
+
+def test_experiment_runs_are_deterministic(experiment2, tmp_path, project_fmus):
+    """Same scenario, same seed: the same numbers (pixel noise and network draws are seeded)."""
+    _, columns, data, _ = experiment2
+    path = tmp_path / "short.yaml"
+    path.write_text(f"extends: {SCENARIOS / 'experiment2.yaml'}\nduration: 4.0\n")
+    scenario = load_scenario(path)
+    out = tmp_path / "short"
+    out.mkdir()
+    assert run(scenario, Recorder(out, scenario), log=lambda *a: None)["completed"]
+    short_columns, short = load_signals(out)
+    assert short_columns == columns
+    assert np.array_equal(short, data[: len(short)]), "a shorter run is a bit-exact prefix of the longer one"
