@@ -326,3 +326,33 @@ def test_damping_switches_on_continuously():
     eps = sc.SINGULAR_EPS
     below, above = sc.damped_inverse(build(eps * (1 - 1e-9))), sc.damped_inverse(build(eps * (1 + 1e-9)))
     np.testing.assert_allclose(below, above, atol=1e-6)
+
+
+# ------------------------------------------------------------------ additions: speed scaling, camera rest task
+from models.shared_control import camera_interaction_matrix, camera_rest_twist, uniform_speed_scale  # noqa: E402
+
+
+def test_uniform_speed_scale_keeps_direction_and_respects_limits():
+    rng = np.random.default_rng(3)
+    limit = np.array([4.0, 4.0, 4.0, 6.0, 6.0, 10.0])
+    for _ in range(50):
+        qd = rng.normal(0, 8, 6)
+        k = uniform_speed_scale(qd, limit)
+        assert 0 < k <= 1
+        assert np.all(np.abs(k * qd) <= limit + 1e-12)
+        if k < 1:
+            assert np.isclose(np.max(np.abs(k * qd) / limit), 1.0), "scaled exactly onto the tightest limit"
+    assert uniform_speed_scale(limit / 2, limit) == 1.0
+
+
+def test_camera_rest_twist_leaves_the_image_task_untouched_and_pulls_back():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        p = rng.uniform(-0.3, 0.3, 4)
+        L = camera_interaction_matrix(p, rng.uniform(0.5, 1.5), rng.uniform(0.5, 1.5))
+        J = rng.normal(0, 1, (6, 6))
+        q, q_rest = rng.normal(0, 0.3, 6), rng.normal(0, 0.3, 6)
+        twist = camera_rest_twist(L, J, q, q_rest, 1.0)
+        np.testing.assert_allclose(L @ twist, 0.0, atol=1e-10)      # p_dot unchanged
+        # in twist space it never opposes the return twist -J (q - q_rest) (orthogonal projection)
+        assert (J @ (q - q_rest)) @ twist <= 1e-12

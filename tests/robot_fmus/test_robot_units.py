@@ -1,0 +1,107 @@
+"""The robot-side FMUs through fmpy's C interface: validation, limits, parameter errors."""
+import math
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from models.cell import CellConfig, initial_state
+
+ROBOT_UNITS = ("SlaveCell", "Vision", "GripperController", "CameraController", "ForceCues")
+
+
+class Unit:
+    """A project FMU driven by variable name."""
+
+    def __init__(self, path, tmp_path, parameters=None):
+        self.md = read_model_description(str(path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.messages = []
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(path), str(tmp_path / path.stem)),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=path.stem)
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.set(parameters or {})
+
+    def names(self, base):
+        return [n for n in self.vars if n.startswith(base + "[")] or [base]
+
+    def set(self, values):
+        for base, value in values.items():
+            names = self.names(base)
+            vals = np.broadcast_to(np.asarray(value, dtype=float), (len(names),))
+            self.fmu.setReal([self.vars[n].valueReference for n in names], list(vals))
+
+    def get(self, base):
+        names = self.names(base)
+        kind = self.vars[names[0]].type
+        values = getattr(self.fmu, f"get{kind}")([self.vars[n].valueReference for n in names])
+        return np.array(values, dtype=float)
+
+    def close(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("name", ROBOT_UNITS)
+def test_robot_fmu_validates_and_documents_every_variable(project_fmus, name):
+    path = project_fmus[name]
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real":
+            assert v.unit, f"{v.name} has no unit"
+
+
+def test_slave_cell_respects_speed_and_position_limits(project_fmus, tmp_path):
+    q0 = initial_state(CellConfig()).q_G
+    q_max = q0 + 0.3        # the cell wants 15 deg of margin at the start
+    cell = Unit(project_fmus["SlaveCell"], tmp_path, {"q_max_G": q_max, "q_min_G": q0 - 1.0})
+    cell.fmu.exitInitializationMode()
+    try:
+        assert np.allclose(cell.get("q_G"), q0, atol=1e-9)
+        t = 0.0
+        cell.set({"qd_G_cmd": [10.0, 0, 0, 0, 0, 0]})      # far above joint 1's 250 deg/s
+        cell.fmu.doStep(t, 0.002)
+        t += 0.002
+        assert cell.get("qd_G")[0] == pytest.approx(math.radians(250.0))
+        for _ in range(200):
+            cell.fmu.doStep(t, 0.002)
+            t += 0.002
+        q = cell.get("q_G")
+        assert q[0] == pytest.approx(q_max[0], abs=1e-12), "stops exactly at the limit"
+        assert np.all(q <= q_max + 1e-12)
+        assert cell.get("limit_G")[0] == 1.0
+    finally:
+        cell.close()
+
+
+def test_controller_rejects_bad_parameter_with_a_message(project_fmus, tmp_path):
+    ctrl = Unit(project_fmus["GripperController"], tmp_path, {"k_G": -1.0})
+    with pytest.raises(Exception):
+        ctrl.fmu.exitInitializationMode()
+    ctrl.fmu.freeInstance()
+
+
+def test_cues_zero_inside_thresholds_and_saturated(project_fmus, tmp_path):
+    q0 = initial_state(CellConfig()).q_G
+    cues = Unit(project_fmus["ForceCues"], tmp_path, {"q_min": q0 - 0.6, "q_max": q0 + 0.6, "q_th": 0.3,
+                                                      "k_H": 1000.0, "f_max": 5.0})
+    cues.set({"q_G": q0, "d": 0.4, "s": [0.0, 0.0, 1.0]})
+    cues.fmu.exitInitializationMode()
+    try:
+        cues.fmu.doStep(0.0, 0.002)
+        assert cues.get("H")[0] == 0.0 and np.all(cues.get("f") == 0.0)
+        q = q0.copy()
+        q[5] += 0.55                       # joint 6 deep in its cue zone
+        cues.set({"q_G": q})
+        cues.fmu.doStep(0.002, 0.002)
+        f = cues.get("f")
+        assert cues.get("H")[0] > 0 and np.max(np.abs(f)) == pytest.approx(5.0)
+        assert f[1] < 0, "rolling back (negative lambda_2) lowers H: the roll cue points that way"
+    finally:
+        cues.close()
