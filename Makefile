@@ -1,10 +1,10 @@
 # Two entry points for a fresh machine (Python 3.11 and a C compiler):
-#   make demo   — install, build the FMUs, run the main scenario and write its plots
+#   make demo   — install, build the FMUs, run the paper's experiment 1 and write its plots
 #   make test   — install, build the FMUs, run the quick test suite
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
-SCENARIO ?= scenarios/haptic_loop.yaml
+SCENARIO ?= scenarios/experiment1.yaml
 PYTEST_ARGS ?=
 
 .PHONY: demo test test-full build install clean
