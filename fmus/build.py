@@ -38,7 +38,8 @@ def _compiler_id() -> str:
 
 
 def _inputs(spec: UnitSpec) -> list[Path]:
-    builders = [FMUS_DIR / "build.py", FMUS_DIR / "spec.py", FMUS_DIR / "modeldescription.py", FMUS_DIR / "units.yaml"]
+    builders = [FMUS_DIR / "build.py", FMUS_DIR / "spec.py", FMUS_DIR / "modeldescription.py", FMUS_DIR / "units.yaml",
+                FMUS_DIR / "archive.py"]
     if spec.kind == "native":
         from fmus import native_build
         return builders + [FMUS_DIR / "native_build.py"] + native_build.native_inputs(spec)

@@ -24,10 +24,10 @@ import shlex
 import shutil
 import subprocess
 import tempfile
-import zipfile
 from pathlib import Path
 
 from fmus.modeldescription import guid, model_description
+from fmus.archive import write_fmu_archive
 from fmus.spec import FMUS_DIR, UNITS_FILE, UnitSpec
 
 NATIVE_DIR = FMUS_DIR / "native"
@@ -41,7 +41,6 @@ CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
 LDLIBS = ("-lm",)
 # fmi2GetFMUstate & co. are implemented in fmus/native/common/fmu.c (memcpy snapshots).
 COSIM_ATTRIBUTES = {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"}
-ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 _C_TYPE = {"Real": "double", "Integer": "int", "Boolean": "int"}
 _VAR_TYPE = {"Real": "VAR_REAL", "Integer": "VAR_INTEGER", "Boolean": "VAR_BOOLEAN"}
@@ -249,17 +248,6 @@ def _compile(spec: UnitSpec, version: str, workdir: Path) -> tuple[dict[str, byt
     return sources, (workdir / f"{spec.name}.so").read_bytes()
 
 
-def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
-    with zipfile.ZipFile(path, "w") as zf:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.create_system = 3  # unix, so that the permissions below are meaningful
-            mode = 0o755 if name.endswith(".so") else 0o644
-            info.external_attr = (0o100000 | mode) << 16
-            zf.writestr(info, entries[name], compress_type=zipfile.ZIP_DEFLATED, compresslevel=9)
-
-
 def build_native(spec: UnitSpec, fmu_path: Path, version: str = DEFAULT_VERSION) -> Path:
     """Compile and package ``spec`` into ``fmu_path``; returns the .fmu path.
 
@@ -283,16 +271,7 @@ def build_native(spec: UnitSpec, fmu_path: Path, version: str = DEFAULT_VERSION)
         }
         for name, data in sources.items():
             entries[f"sources/{name}"] = data
-        fd, tmp_fmu = tempfile.mkstemp(prefix=f".{fmu_path.name}.", suffix=".tmp",
-                                       dir=fmu_path.parent)
-        os.close(fd)
-        try:
-            _write_zip(Path(tmp_fmu), entries)
-            os.chmod(tmp_fmu, 0o644)
-            os.replace(tmp_fmu, fmu_path)
-        except BaseException:
-            Path(tmp_fmu).unlink(missing_ok=True)
-            raise
+        write_fmu_archive(fmu_path, entries)
     return fmu_path
 
 

@@ -48,13 +48,13 @@ import json
 import os
 import subprocess
 import tempfile
-import zipfile
 from pathlib import Path
 
 import pythonfmu
 
 from fmus.modeldescription import guid as model_guid
 from fmus.modeldescription import model_description
+from fmus.archive import write_fmu_archive
 from fmus.spec import FMUS_DIR, UnitSpec
 
 PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
@@ -78,7 +78,6 @@ COSIM_ATTRIBUTES = {
 FMUS_RUNTIME = ("pyunit.py", "spec.py", "units.yaml")
 _BUILD_FILES = (FMUS_DIR / "python_build.py", FMUS_DIR / "modeldescription.py", SHIM_SOURCE)
 
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _SKIP_DIRS = {"__pycache__", ".git", ".pytest_cache", ".mypy_cache"}
 _SKIP_SUFFIXES = (".pyc", ".pyo", ".swp", "~", ".tmp")
 
@@ -383,31 +382,6 @@ def _entries(spec: UnitSpec, version: str, packages: list[Path]) -> dict[str, by
     return entries
 
 
-def _write_zip(path: Path, entries: dict[str, bytes]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as raw:
-            with zipfile.ZipFile(raw, "w") as zf:
-                for name in sorted(entries):
-                    info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
-                    info.compress_type = zipfile.ZIP_DEFLATED
-                    info.create_system = 3  # unix, so the permission bits below are meaningful
-                    mode = 0o755 if name.startswith("binaries/") else 0o644
-                    info.external_attr = (0o100000 | mode) << 16
-                    zf.writestr(info, entries[name], compresslevel=9)
-            raw.flush()
-            os.fsync(raw.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def build_python(spec: UnitSpec, fmu_path, version: str, project_packages=()) -> Path:
     """Build the FMU of a Python unit at ``fmu_path`` (atomically; identical inputs give
     identical bytes) and return its path. ``project_packages``: directories of
@@ -415,5 +389,5 @@ def build_python(spec: UnitSpec, fmu_path, version: str, project_packages=()) ->
     _check_unit_source(spec)
     packages = _check_packages(project_packages)
     fmu_path = Path(fmu_path)
-    _write_zip(fmu_path, _entries(spec, version, packages))
+    write_fmu_archive(fmu_path, _entries(spec, version, packages))
     return fmu_path

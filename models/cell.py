@@ -52,6 +52,7 @@ import pinocchio as pin
 from models import poses
 from models import viper850 as vp
 from models.kinematics import ArmKinematics
+from models.vision import CameraIntrinsics
 
 E_Z = np.array([0.0, 0.0, 1.0])
 
@@ -113,12 +114,8 @@ class CellConfig:
     camera_elevation: float = 20.0
     """... and elevation above the horizontal. Z_C points at M and X_C is horizontal (image upright)."""
 
-    # --- camera intrinsics (DESIGN.md §4, the original setup)
-    image_size: tuple = (640, 480)
-    px: float = 868.0
-    py: float = 869.0
-    u0: float = 315.0
-    v0: float = 254.0
+    # --- camera intrinsics (DESIGN.md §4, the original setup; one definition, in models.vision)
+    camera: CameraIntrinsics = CameraIntrinsics()
 
     # --- start checks
     gripper_start_margin: float = 15.0
@@ -168,7 +165,7 @@ class CellConfig:
         return np.deg2rad(np.asarray(self._per_arm(arm, self.gripper_speed_limits, self.camera_speed_limits)))
 
     def camera_matrix(self) -> np.ndarray:
-        return np.array([[self.px, 0.0, self.u0], [0.0, self.py, self.v0], [0.0, 0.0, 1.0]])
+        return self.camera.K
 
     @staticmethod
     def _per_arm(arm, gripper_value, camera_value):
@@ -221,7 +218,8 @@ def camera_start_pose(cfg: CellConfig, T_world_G: np.ndarray | None = None) -> n
 def project(cfg: CellConfig, T_world_camera: np.ndarray, p_world) -> tuple[np.ndarray, float]:
     """Pixel (u, v) of a world point with the configured pinhole intrinsics, and its depth Z in F_C."""
     P = poses.inverse(T_world_camera) @ np.append(np.asarray(p_world, dtype=float), 1.0)
-    return np.array([cfg.px * P[0] / P[2] + cfg.u0, cfg.py * P[1] / P[2] + cfg.v0]), float(P[2])
+    cam = cfg.camera
+    return np.array([cam.px * P[0] / P[2] + cam.u0, cam.py * P[1] / P[2] + cam.v0]), float(P[2])
 
 
 @dataclass(frozen=True)
@@ -324,7 +322,7 @@ def initial_state(cfg: CellConfig = CellConfig()) -> InitialState:
                                cfg.gripper_start_margin)
     q_C, margin_C = _solve_arm(cfg, "camera", "camera_optical", cfg.T_world_camera_base(), T_C,
                                cfg.camera_start_margin)
-    width, height = cfg.image_size
+    width, height = cfg.camera.width, cfg.camera.height
     pixels = {}
     for name, point in (("TCP", T_G[:3, 3]), ("object", cfg.object_position)):
         uv, depth = project(cfg, T_C, point)

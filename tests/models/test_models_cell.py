@@ -134,7 +134,7 @@ def test_camera_start_pose_looks_at_midpoint_with_horizontal_x(start):
     assert T[2, 1] < 0  # Y_C (image down) has a downward component
     assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0, abs=1e-14)
     uv_M, _ = project(cfg, T, M)
-    np.testing.assert_allclose(uv_M, [cfg.u0, cfg.v0], atol=1e-9)
+    np.testing.assert_allclose(uv_M, [cfg.camera.u0, cfg.camera.v0], atol=1e-9)
 
 
 def test_start_configurations_are_inside_limits_and_reach_the_poses(start):
@@ -163,8 +163,9 @@ def test_start_configurations_are_inside_limits_and_reach_the_poses(start):
 
 def test_tcp_and_object_project_inside_the_image(start):
     cfg = CellConfig()
-    width, height = cfg.image_size
-    assert (width, height, cfg.px, cfg.py, cfg.u0, cfg.v0) == (640, 480, 868, 869, 315, 254)
+    cam = cfg.camera
+    width, height = cam.width, cam.height
+    assert (width, height, cam.px, cam.py, cam.u0, cam.v0) == (640, 480, 868, 869, 315, 254)
     for uv, point in ((start.pixel_G, start.T_world_G[:3, 3]), (start.pixel_O, cfg.object_position)):
         got, depth = project(cfg, start.T_world_C, point)
         np.testing.assert_allclose(got, uv, atol=1e-12)
