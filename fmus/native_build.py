@@ -28,7 +28,7 @@ from pathlib import Path
 
 from fmus.modeldescription import guid, model_description
 from fmus.archive import write_fmu_archive
-from fmus.spec import FMUS_DIR, UNITS_FILE, UnitSpec
+from fmus.spec import FMUS_DIR, UNITS_FILE, BuildError, UnitSpec
 
 NATIVE_DIR = FMUS_DIR / "native"
 COMMON_DIR = NATIVE_DIR / "common"
@@ -49,10 +49,6 @@ _CAUSALITY = {"parameter": "CAUS_PARAMETER", "input": "CAUS_INPUT", "output": "C
 _C_KEYWORDS = set("""auto break case char const continue default do double else enum extern float
 for goto if inline int long register restrict return short signed sizeof static struct switch
 typedef union unsigned void volatile while _Bool _Complex _Imaginary""".split())
-
-
-class BuildError(RuntimeError):
-    """Compilation or packaging of a native unit failed; the message has the compiler output."""
 
 
 def fmi_include_dir() -> Path:

@@ -55,7 +55,7 @@ import pythonfmu
 from fmus.modeldescription import guid as model_guid
 from fmus.modeldescription import model_description
 from fmus.archive import write_fmu_archive
-from fmus.spec import FMUS_DIR, UnitSpec
+from fmus.spec import FMUS_DIR, BuildError, UnitSpec
 
 PYTHONFMU_DIR = Path(pythonfmu.__file__).resolve().parent
 PYTHONFMU_BINARY = PYTHONFMU_DIR / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
@@ -80,10 +80,6 @@ _BUILD_FILES = (FMUS_DIR / "python_build.py", FMUS_DIR / "modeldescription.py", 
 
 _SKIP_DIRS = {"__pycache__", ".git", ".pytest_cache", ".mypy_cache"}
 _SKIP_SUFFIXES = (".pyc", ".pyo", ".swp", "~", ".tmp")
-
-
-class BuildError(RuntimeError):
-    """The unit cannot be built; the message names the file and the problem."""
 
 
 # ------------------------------------------------------------------- inputs

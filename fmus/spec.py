@@ -44,6 +44,10 @@ class SpecError(ValueError):
     """A unit declaration is malformed; the message names file and field."""
 
 
+class BuildError(RuntimeError):
+    """A unit cannot be built (compiler output, missing file, packaging); the message says which."""
+
+
 @dataclasses.dataclass(frozen=True)
 class Scalar:
     """One FMI scalar variable, after vector expansion."""

@@ -173,12 +173,16 @@ def build_parser():
 
 
 def main(argv=None) -> int:
+    from fmus.spec import BuildError, SpecError
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except ScenarioError as e:
+    except (ScenarioError, SpecError) as e:
         _err(str(e))
         return EXIT_BAD_INPUT
+    except BuildError as e:
+        _err(f"building the FMUs failed: {e}")
+        return EXIT_RUN_FAILED
 
 
 if __name__ == "__main__":
