@@ -80,11 +80,38 @@ def test_slave_cell_respects_speed_and_position_limits(project_fmus, tmp_path):
         cell.close()
 
 
+PARAMETER_ERROR_SCRIPT = """
+import sys
+from pathlib import Path
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+path, tmp = sys.argv[1], sys.argv[2]
+md = read_model_description(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, tmp), modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="ctrl")
+fmu.instantiate()
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.setReal([vr["k_G"]], [-1.0])
+try:
+    fmu.exitInitializationMode()
+except Exception as e:
+    print("REJECTED", e)
+fmu.freeInstance()
+"""
+
+
 def test_controller_rejects_bad_parameter_with_a_message(project_fmus, tmp_path):
-    ctrl = Unit(project_fmus["GripperController"], tmp_path, {"k_G": -1.0})
-    with pytest.raises(Exception):
-        ctrl.fmu.exitInitializationMode()
-    ctrl.fmu.freeInstance()
+    # In a process of its own: pythonfmu can crash a host process in which other Python-backed
+    # instances failed before (see docs/units.md, known issues); the unit's behaviour is what we test.
+    import subprocess
+    import sys
+    run = subprocess.run([sys.executable, "-c", PARAMETER_ERROR_SCRIPT, str(project_fmus["GripperController"]),
+                          str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert "REJECTED fmi2ExitInitializationMode failed with status 3" in run.stdout
+    assert "parameter 'k_G': must be > 0, got -1.0" in run.stdout + run.stderr
 
 
 def test_cues_zero_inside_thresholds_and_saturated(project_fmus, tmp_path):
