@@ -89,7 +89,7 @@ def cmd_run(args) -> int:
         bar.update(ticks - last[0])
         last[0] = ticks
 
-    summary = run(scenario, recorder, log, progress)
+    summary = run(scenario, recorder, log, progress, realtime=args.realtime)
     bar.close()
     meta.update(summary)
     meta["log"] = log_lines[-200:]
@@ -111,6 +111,10 @@ def _print_summary(scenario, run_dir, meta):
           f"(real-time factor {meta['real_time_factor']:.2f})")
     if meta.get("error"):
         print(f"  error: {meta['error']}")
+    if "realtime" in meta:
+        rt = meta["realtime"]
+        print(f"  real time: {rt['deadline_misses']} of {rt['ticks']} ticks ({rt['tick_period_ms']:.3g} ms) "
+              f"missed their deadline; lateness p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms")
     for name, st in meta["channels"].items():
         print(f"  link {name}: sent {st['sent']}, delivered {st['delivered']}, lost {st['lost']}, "
               f"reordered {st['reordered']}, max age {st['max_age_s'] * 1e3:.1f} ms")
@@ -157,6 +161,8 @@ def build_parser():
     r.add_argument("--runs-dir", default="runs", help="parent of the default run folder (default: runs)")
     r.add_argument("--no-plots", action="store_true")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--realtime", action="store_true",
+                   help="pace the run to wall-clock time tick by tick and report missed deadlines")
     r.set_defaults(func=cmd_run)
     v = sub.add_parser("validate", help="check a scenario against its units without running it")
     v.add_argument("scenario")
@@ -169,11 +175,24 @@ def build_parser():
     ls = sub.add_parser("list", help="list the units and their variables")
     ls.add_argument("units", nargs="*")
     ls.set_defaults(func=cmd_list)
+    for name, (_, help_text) in DELEGATED.items():   # listed in --help; parsed by their own modules
+        sub.add_parser(name, help=help_text, add_help=False)
     return p
 
 
+# verbs with their own argument parsers: name -> (module, help)
+DELEGATED = {
+    "sweep": ("orchestrator.sweep", "run a parameter sweep over scenario fields on Dask (resumable)"),
+}
+
+
 def main(argv=None) -> int:
+    import importlib
+
     from fmus.spec import BuildError, SpecError
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in DELEGATED:
+        return importlib.import_module(DELEGATED[argv[0]][0]).main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -210,12 +210,53 @@ class Simulation:
         self._tmp.cleanup()
 
 
-def run(scenario: Scenario, recorder, log, progress=None) -> dict:
+class RealtimePacer:
+    """Holds each tick until its wall-clock time; measures how late ticks finish.
+
+    A tick whose work ends after its deadline (its end time on the wall clock) is a
+    miss; `lateness` is how far past the deadline the work ended (0 if on time).
+    Sleeps most of the wait and spins the last half millisecond for precision.
+    """
+
+    SPIN_S = 0.0005
+
+    def __init__(self, base_step: float, ticks: int):
+        self.base = base_step
+        self.late = np.zeros(ticks)
+        self.start = None
+
+    def wait(self, n: int) -> None:
+        now = time.perf_counter()
+        if self.start is None:
+            self.start = now - (n + 1) * self.base     # the first tick defines the clock
+            return
+        deadline = self.start + (n + 1) * self.base
+        if now > deadline:
+            self.late[n] = now - deadline
+            return
+        if deadline - now > self.SPIN_S:
+            time.sleep(deadline - now - self.SPIN_S)
+        while time.perf_counter() < deadline:
+            pass
+
+    def stats(self, ticks_done: int) -> dict:
+        late = self.late[:ticks_done]
+        return {"ticks": int(ticks_done), "deadline_misses": int(np.count_nonzero(late)),
+                "miss_fraction": float(np.count_nonzero(late) / max(ticks_done, 1)),
+                "max_lateness_ms": float(late.max() * 1e3) if ticks_done else 0.0,
+                "p99_lateness_ms": float(np.percentile(late, 99) * 1e3) if ticks_done else 0.0,
+                "tick_period_ms": self.base * 1e3}
+
+
+def run(scenario: Scenario, recorder, log, progress=None, realtime: bool = False) -> dict:
     """Run to the end or to the first failure; always closes units and recorder.
 
+    With `realtime`, every tick is held until its wall-clock time (a real device in the
+    loop needs that) and the deadline statistics go into the summary.
     Returns the run summary (completed flag, error, timing, channel statistics).
     """
     sim = Simulation(scenario, recorder, log)
+    pacer = RealtimePacer(scenario.base_step, scenario.duration_ticks) if realtime else None
     summary = {"completed": False, "error": None, "failed_unit": None, "failed_time": None}
     wall0 = time.perf_counter()
     ticks_done = 0
@@ -227,6 +268,8 @@ def run(scenario: Scenario, recorder, log, progress=None) -> dict:
         report_every = max(1, scenario.duration_ticks // 200)
         for n in range(scenario.duration_ticks):
             sim.step_tick(n)
+            if pacer is not None:
+                pacer.wait(n)
             ticks_done = n + 1
             if ticks_done % every == 0:
                 recorder.sample(sim, ticks_done)
@@ -243,6 +286,8 @@ def run(scenario: Scenario, recorder, log, progress=None) -> dict:
         summary.update(wall_time_s=wall, simulated_time_s=sim_time,
                        real_time_factor=(sim_time / wall) if wall > 0 else math.inf,
                        channels=sim.channel_stats())
+        if pacer is not None:
+            summary["realtime"] = pacer.stats(ticks_done)
         recorder.close()
         sim.close()
     return summary

@@ -30,6 +30,7 @@ class Mapping(dict):
     key_lines: dict
     file = None
     key_files = None     # after a merge: key -> file it came from, where not `file`
+    replace = False      # tagged !replace: an extending file replaces the base's mapping whole
 
     def line_of(self, key) -> int:
         return self.key_lines.get(key, self.line)
@@ -87,7 +88,15 @@ def _construct_sequence(loader, node):
     return result
 
 
+def _construct_replacing_mapping(loader, node):
+    """``!replace {..}``: in a scenario that extends another, replace the base's mapping whole."""
+    result = _construct_mapping(loader, node)
+    result.replace = True
+    return result
+
+
 _LineLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_LineLoader.add_constructor("!replace", _construct_replacing_mapping)
 _LineLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
 
 
@@ -121,7 +130,8 @@ def load_scenario_tree(path: Path, _chain=()):
     """Load a scenario, resolving ``extends: BASE.yaml`` (relative to the file).
 
     The file's fields are merged over the base's: mappings key by key, recursively
-    (so one unit's parameter can be overridden alone), anything else replaced.
+    (so one unit's parameter can be overridden alone), anything else replaced; a
+    mapping tagged ``!replace`` replaces the base's mapping whole.
     Every node keeps the file it came from, so errors point at the right file.
     Returns (merged root, list of files read).
     """
@@ -151,7 +161,7 @@ def merge(base: Mapping, over: Mapping) -> Mapping:
     out.file, out.line, out.key_lines = base.file, base.line, dict(base.key_lines)
     out.key_files = dict(base.key_files or {})
     for key, value in over.items():
-        if isinstance(value, Mapping) and isinstance(base.get(key), Mapping):
+        if isinstance(value, Mapping) and isinstance(base.get(key), Mapping) and not value.replace:
             out[key] = merge(base[key], value)
         else:
             out[key] = value

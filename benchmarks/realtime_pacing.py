@@ -1,0 +1,43 @@
+"""Deadline misses of the 1 kHz haptic loop paced to wall-clock time.
+
+    .venv/bin/python benchmarks/realtime_pacing.py [--seconds 60]
+
+Runs scenarios/haptic_loop.yaml with real-time pacing and prints how many 1 ms
+ticks finished after their deadline, and the lateness distribution. Figures
+depend on the load of this shared machine: run it alone.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seconds", type=float, default=60.0)
+    args = p.parse_args(argv)
+    from orchestrator.cli import load_scenario
+    from orchestrator.master import run
+    from orchestrator.recorder import Recorder
+    with tempfile.TemporaryDirectory() as tmp:
+        text = (ROOT / "scenarios" / "haptic_loop.yaml").read_text()
+        path = Path(tmp) / "haptic_loop.yaml"
+        path.write_text(re.sub(r"^duration:.*$", f"duration: {args.seconds}", text, count=1, flags=re.M))
+        scenario = load_scenario(path)
+        out = Path(tmp) / "run"
+        out.mkdir()
+        summary = run(scenario, Recorder(out, scenario), log=lambda *a: None, realtime=True)
+    rt = summary["realtime"]
+    print(f"haptic loop paced to wall clock for {args.seconds} s ({rt['ticks']} ticks of {rt['tick_period_ms']} ms)")
+    print(f"  deadline misses: {rt['deadline_misses']} ({100 * rt['miss_fraction']:.3f} %)")
+    print(f"  lateness: p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

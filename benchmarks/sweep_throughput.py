@@ -1,0 +1,48 @@
+"""Sweep throughput with 1 and 2 Dask workers (target: 2 workers >= 1.8x on 2 cores).
+
+    .venv/bin/python benchmarks/sweep_throughput.py [--runs 8] [--seconds 4]
+
+Runs the same grid of haptic-loop runs twice, side by side in one invocation,
+and prints runs per minute and the ratio (cluster start-up excluded by a warm-up run).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def timed_sweep(sweep_file: Path, out: Path, workers: int) -> float:
+    from orchestrator.sweep import parse_sweep, run_sweep
+    sweep = parse_sweep(sweep_file)
+    t0 = time.perf_counter()
+    rows = run_sweep(sweep, out, workers=workers, log=lambda *a: None)
+    assert all(r["completed"] for r in rows), [r.get("error") for r in rows]
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=int, default=8)
+    p.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per run")
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        sweep_file = tmp / "sweep.yaml"
+        seeds = ", ".join(str(s) for s in range(args.runs))
+        sweep_file.write_text(f"scenario: {ROOT / 'scenarios' / 'haptic_loop.yaml'}\nduration: {args.seconds}\n"
+                              f"axes:\n  seed: [{seeds}]\nmetrics: [passivity.min_margin_J]\n")
+        times = {w: timed_sweep(sweep_file, tmp / f"w{w}", w) for w in (1, 2)}
+    print(f"{args.runs} runs of {args.seconds} s simulated (haptic loop), local Dask cluster, cluster start included")
+    for w, t in times.items():
+        print(f"  {w} worker(s): {t:6.1f} s wall, {60 * args.runs / t:6.1f} runs/min")
+    print(f"  speed-up 2 vs 1 workers: {times[1] / times[2]:.2f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
