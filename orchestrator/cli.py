@@ -98,7 +98,8 @@ def cmd_run(args) -> int:
         columns, data = load_signals(run_dir)
         meta["summary"] = analysis.summarize(scenario, columns, data)
         if not args.no_plots:
-            files = plots.scenario_plots(scenario, columns, data, run_dir) + plots.unit_overviews(columns, data, run_dir)
+            files = (plots.scenario_plots(scenario, columns, data, run_dir) + plots.unit_overviews(columns, data, run_dir)
+                     + plots.camera_frames_sheet(run_dir))
     meta["plots"] = [f.name for f in files]
     write_json_atomic(meta_path, meta)
     _print_summary(scenario, run_dir, meta)

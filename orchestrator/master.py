@@ -15,6 +15,7 @@ unit's steps (sample and hold). docs/orchestrator.md states this in full.
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -25,6 +26,8 @@ import numpy as np
 from orchestrator.fmu_loader import LoadedUnit, UnitFailure, safe_extract
 from orchestrator.network import Link
 from orchestrator.scenario import Port, Scenario
+
+RUN_DIR_ENV = "TELECOSIM_RUN_DIR"   # the run folder, for units that write files of their own
 
 
 @dataclass
@@ -255,6 +258,8 @@ def run(scenario: Scenario, recorder, log, progress=None, realtime: bool = False
     loop needs that) and the deadline statistics go into the summary.
     Returns the run summary (completed flag, error, timing, channel statistics).
     """
+    if getattr(recorder, "run_dir", None) is not None:
+        os.environ[RUN_DIR_ENV] = str(recorder.run_dir)   # where units may write files (camera frames)
     sim = Simulation(scenario, recorder, log)
     pacer = RealtimePacer(scenario.base_step, scenario.duration_ticks) if realtime else None
     summary = {"completed": False, "error": None, "failed_unit": None, "failed_time": None}

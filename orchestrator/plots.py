@@ -5,6 +5,7 @@ import re
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -124,3 +125,22 @@ def unit_overviews(columns, data, out_dir: Path, max_panels: int = 12) -> list[P
         plt.close(fig)
         files.append(path)
     return files
+
+
+def camera_frames_sheet(run_dir: Path, count: int = 4) -> list[Path]:
+    """A few of the camera frames a Vision unit saved (frames/*.png), side by side."""
+    frames = sorted((Path(run_dir) / "frames").glob("*.png"))
+    if not frames:
+        return []
+    picks = [frames[k] for k in sorted(set(np.linspace(0, len(frames) - 1, min(count, len(frames))).round().astype(int)))]
+    fig, axes = plt.subplots(1, len(picks), figsize=(4.2 * len(picks), 3.4), squeeze=False, constrained_layout=True)
+    for ax, path in zip(axes[0], picks):
+        image = plt.imread(path)
+        ax.imshow(image)
+        ax.set_title(f"t = {float(path.stem.split('_t')[-1]):.2f} s", fontsize=9)
+        ax.axis("off")
+    fig.suptitle("camera frames: detected markers and estimated body axes")
+    out = Path(run_dir) / "camera_frames.png"
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return [out]

@@ -1,5 +1,7 @@
-"""Adapter of the marker-based pose measurement (models.vision) to an FMU."""
+"""Adapter of the marker-based pose measurement (models.vision, models.marker_detection) to an FMU."""
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -7,12 +9,30 @@ from fmus.pyunit import ParameterError, PyUnit
 from models.poses import inverse, pose_vector, transform_from_pose
 from models.vision import ProjectedCornerVision
 
+# the orchestrator names the run folder here, so that frames land next to the results
+RUN_DIR_ENV = "TELECOSIM_RUN_DIR"
+
 
 class Vision(PyUnit):
     def setup(self):
-        if not (math.isfinite(self.noise_px) and self.noise_px >= 0):
-            raise ParameterError("noise_px", f"must be >= 0, got {self.noise_px}")
-        self._vision = ProjectedCornerVision(noise_px=self.noise_px, seed=self.seed, occlusion=self.occlusion)
+        for name in ("noise_px", "blur_px", "noise_std"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ParameterError(name, f"must be >= 0, got {value}")
+        if self.mode not in (0, 1):
+            raise ParameterError("mode", f"must be 0 (projected corners) or 1 (rendered images), got {self.mode}")
+        if self.save_every < 0:
+            raise ParameterError("save_every", f"must be >= 0, got {self.save_every}")
+        if self.mode == 1:
+            from models.marker_detection import RenderedMarkerVision
+            self._vision = RenderedMarkerVision(blur_px=self.blur_px, noise_std=self.noise_std, seed=self.seed)
+        else:
+            self._vision = ProjectedCornerVision(noise_px=self.noise_px, seed=self.seed, occlusion=self.occlusion)
+        self._frames_dir = None
+        if self.mode == 1 and self.save_every > 0 and os.environ.get(RUN_DIR_ENV):
+            self._frames_dir = Path(os.environ[RUN_DIR_ENV]) / "frames"
+            self._frames_dir.mkdir(parents=True, exist_ok=True)
+        self._frame_count = 0
         # A model-based tracker is initialised on the scene before the run: prime it with the true
         # poses, then take the first frame.
         T_CG, T_CO = self._true_poses()
@@ -29,6 +49,7 @@ class Vision(PyUnit):
         T_CG, T_CO = self._true_poses()
         self.true_cam_p_G, self.true_cam_p_O = T_CG[:3, 3], T_CO[:3, 3]
         gripper, obj = self._vision.measure(T_CG, T_CO, t)
+        self._save_frame(t, gripper, obj)
         for suffix, m in (("G", gripper), ("O", obj)):
             pose = pose_vector(m.T_cam_body)
             setattr(self, f"cam_p_{suffix}", pose[:3])
@@ -38,3 +59,15 @@ class Vision(PyUnit):
             setattr(self, f"markers_{suffix}", int(m.n_markers))
             setattr(self, f"reprojection_{suffix}", float(m.reprojection_error_px)
                     if np.isfinite(m.reprojection_error_px) else 0.0)
+
+    def _save_frame(self, t, gripper, obj):
+        if self._frames_dir is None:
+            return
+        self._frame_count += 1
+        if (self._frame_count - 1) % self.save_every:
+            return
+        import cv2
+        from models.marker_detection import draw_detections
+        image = draw_detections(self._vision.last_frame, self._vision.last_detections, [gripper, obj],
+                                self._vision.intrinsics)
+        cv2.imwrite(str(self._frames_dir / f"frame_{self._frame_count - 1:06d}_t{t:08.3f}.png"), image)

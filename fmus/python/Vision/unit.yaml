@@ -1,15 +1,21 @@
 name: Vision
 kind: python
 description: >-
-  Marker-based pose measurement at the camera rate (30 Hz): the fiducial markers of the gripper and
-  of the object are projected from the true poses into the calibrated camera (640x480, px 868,
-  py 869, u0 315, v0 254), pixel noise is added and both poses are estimated with OpenCV's PnP
-  (SQPnP + LM refinement). A body that is not seen keeps its last estimate (valid = false, age grows).
-  Each step measures the frame taken at its start: the estimate is one camera period old.
+  Marker-based pose measurement at the camera rate (30 Hz) in the calibrated camera (640x480, px 868,
+  py 869, u0 315, v0 254). mode 1 (default): a grayscale frame is rendered from the true poses
+  (shaded bodies, printed ArUco markers, blur, sensor noise), the markers are detected with OpenCV's
+  ArucoDetector and refined to the true edges; mode 0: the marker corners are projected directly and
+  pixel noise is added (fast). Both poses are then estimated by multi-marker PnP (SQPnP + LM). A body
+  that is not seen keeps its last estimate (valid = false, age grows). Each step measures the frame
+  taken at its start: the estimate is one camera period old.
 default_step: 0.03333333333333333
 default_stop: 10.0
 variables:
-  - {name: noise_px, type: Real, causality: parameter, start: 0.3, unit: px, description: standard deviation of the corner noise per pixel coordinate}
+  - {name: mode, type: Integer, causality: parameter, start: 1, description: "1 = rendered images + ArUco detection, 0 = projected corners + pixel noise"}
+  - {name: noise_px, type: Real, causality: parameter, start: 0.3, unit: px, description: "mode 0: standard deviation of the corner noise per pixel coordinate"}
+  - {name: blur_px, type: Real, causality: parameter, start: 0.8, unit: px, description: "mode 1: optical blur (Gaussian sigma)"}
+  - {name: noise_std, type: Real, causality: parameter, start: 2.0, unit: "1", description: "mode 1: sensor noise, standard deviation in grey levels (0-255)"}
+  - {name: save_every, type: Integer, causality: parameter, start: 0, description: "mode 1: save every n-th frame with detections and estimated axes drawn as PNG into the run folder's frames/ (0 = none)"}
   - {name: seed, type: Integer, causality: parameter, start: 0, description: seed of the pixel noise (the orchestrator defaults it from the scenario seed)}
   - {name: occlusion, type: Boolean, causality: parameter, start: true, description: hide markers occluded by the other body}
   - {name: p_WC, type: Real, causality: input, size: 3, start: 0.0, unit: m, description: true camera position in the world}

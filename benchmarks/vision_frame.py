@@ -1,0 +1,228 @@
+"""Rendered-image vision: per-frame cost (render + detect + estimate) and accuracy against ground truth.
+
+    /tmp/venv/bin/python benchmarks/vision_frame.py                  # speed, ~200 frames of the cell scene
+    /tmp/venv/bin/python benchmarks/vision_frame.py --roi            # ... with ROI-restricted detection
+    /tmp/venv/bin/python benchmarks/vision_frame.py --accuracy 300   # accuracy over 300 random poses per body
+    /tmp/venv/bin/python benchmarks/vision_frame.py --sweep 100      # object accuracy vs marker size
+    /tmp/venv/bin/python benchmarks/vision_frame.py --bias 60        # ArUco corner bias vs the edge fit
+
+Speed scene: the start poses of ``models.cell.initial_state(CellConfig())`` (gripper housing ~1.16 m,
+cube ~1.26 m from the camera), both bodies moving smoothly (+-1 cm, +-3 deg) plus small random jitter,
+estimators primed with the start poses as a scenario does. Machines here are shared and noisy: compare
+figures from one invocation.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from models import vision as V  # noqa: E402
+from models.marker_detection import (  # noqa: E402
+    MarkerDetector,
+    RenderedMarkerVision,
+    random_facing_pose,
+)
+from models.render import MarkerSceneRenderer  # noqa: E402
+
+
+def _rot(rvec) -> np.ndarray:
+    return cv2.Rodrigues(np.asarray(rvec, dtype=float).reshape(3, 1))[0]
+
+
+def cell_scene():
+    from models import poses
+    from models.cell import CellConfig, initial_state
+
+    cfg = CellConfig()
+    s = initial_state(cfg)
+    T_cw = poses.inverse(s.T_world_C)
+    return T_cw @ s.T_world_G, T_cw @ cfg.T_world_object()
+
+
+def perturbed(T, k, rng, phase):
+    """Smooth motion (+-1 cm, +-3 deg, ~1 s period) + jitter (1 mm, 0.2 deg)."""
+    a = 2 * math.pi * k / 30.0 + phase
+    dp = 0.01 * np.array([math.sin(a), math.cos(1.3 * a), 0.5 * math.sin(0.7 * a)]) + rng.normal(0, 0.001, 3)
+    dr = math.radians(3.0) * np.array([math.sin(0.9 * a), math.cos(1.1 * a), math.sin(1.7 * a)])
+    dr = dr + rng.normal(0, math.radians(0.2), 3)
+    out = T.copy()
+    out[:3, :3] = _rot(dr) @ T[:3, :3]
+    out[:3, 3] = T[:3, 3] + dp
+    return out
+
+
+def speed(frames: int, roi: bool) -> None:
+    Tg0, To0 = cell_scene()
+    vis = RenderedMarkerVision(seed=0, roi_tracking=roi)
+    vis.prime(Tg0, To0, 0.0)
+    rng = np.random.default_rng(1)
+    parts = {"render": [], "detect": [], "estimate": [], "total": []}
+    rparts = {"draw": [], "blur": [], "noise": []}
+    errs = {"gripper": [], "object": []}
+    valid = {"gripper": 0, "object": 0}
+    nmark = {"gripper": [], "object": []}
+    for k in range(frames + 10):
+        t = (k + 1) / 30.0
+        Tg, To = perturbed(Tg0, k, rng, 0.0), perturbed(To0, k, rng, 1.0)
+        mg, mo = vis.measure(Tg, To, t)
+        if k < 10:  # warm-up (texture pyramids, caches)
+            continue
+        for key in parts:
+            parts[key].append(vis.last_timing[key])
+        for key in rparts:
+            rparts[key].append(vis.renderer.last_timing[key])
+        for name, m, T in (("gripper", mg, Tg), ("object", mo, To)):
+            nmark[name].append(m.n_markers)
+            if m.valid:
+                valid[name] += 1
+                errs[name].append(V.pose_error(m.T_cam_body, T))
+    med = {k: 1e3 * statistics.median(v) for k, v in parts.items()}
+    print(f"rendered vision, {frames} frames of the cell scene ({'ROI' if roi else 'full-frame'} detection), "
+          f"{cv2.getNumThreads()} OpenCV threads")
+    print(f"  median per frame: {med['total']:.2f} ms  = render {med['render']:.2f} + detect {med['detect']:.2f} "
+          f"+ estimate {med['estimate']:.2f} ms   (p95 total {1e3 * np.percentile(parts['total'], 95):.2f} ms)")
+    r = {k: 1e3 * statistics.median(v) for k, v in rparts.items()}
+    print(f"  render split (medians): draw {r['draw']:.2f}, blur {r['blur']:.2f}, noise+convert {r['noise']:.2f} ms")
+    for name in errs:
+        e = np.array(errs[name]) if errs[name] else np.zeros((0, 2))
+        print(f"  {name}: valid {valid[name]}/{frames}, markers used median {statistics.median(nmark[name])}, "
+              f"median error {1e3 * np.median(e[:, 0]):.2f} mm {math.degrees(np.median(e[:, 1])):.3f} deg")
+
+
+def _stats(E) -> str:
+    E = np.asarray(E)
+    if len(E) == 0:
+        return "-"
+    return (f"median {1e3 * np.median(E[:, 0]):.2f} mm {math.degrees(np.median(E[:, 1])):.3f} deg | "
+            f"p95 {1e3 * np.percentile(E[:, 0], 95):.2f} mm {math.degrees(np.percentile(E[:, 1], 95)):.3f} deg")
+
+
+def accuracy(n: int, seed: int = 7, vision_kwargs=None, layouts=None, quiet=False):
+    """Independent random poses (fresh estimators, no previous estimate), each body alone in the image."""
+    vis = RenderedMarkerVision(seed=seed, **(vision_kwargs or {}))
+    if layouts is not None:
+        vis = RenderedMarkerVision(gripper_layout=layouts[0], object_layout=layouts[1], seed=seed,
+                                   **(vision_kwargs or {}))
+    proj = V.ProjectedCornerVision(vis.intrinsics, vis.gripper_layout, vis.object_layout, noise_px=0.3, seed=seed,
+                                   occlusion=False)
+    far = np.eye(4)
+    far[2, 3] = -10.0  # the absent body, behind the camera
+    out = {}
+    for which, layout in (("gripper", vis.gripper_layout), ("object", vis.object_layout)):
+        rng = np.random.default_rng(seed)
+        E, E2, P, status = [], [], [], {}
+        for _ in range(n):
+            T = random_facing_pose(rng, layout, vis.intrinsics)
+            vis.reset()
+            proj.gripper_estimator.reset()
+            proj.object_estimator.reset()
+            args = (T, None) if which == "gripper" else (None, T)
+            m = vis.measure(*args, t=0.0)[0 if which == "gripper" else 1]
+            status[m.status] = status.get(m.status, 0) + 1
+            if m.valid:
+                e = V.pose_error(m.T_cam_body, T)
+                E.append(e)
+                if m.n_markers >= 2:
+                    E2.append(e)
+            q = proj.measure(*[a if a is not None else far for a in args], t=0.0)[0 if which == "gripper" else 1]
+            if q.valid and q.n_markers >= 2:
+                P.append(V.pose_error(q.T_cam_body, T))
+        out[which] = (E, E2, P, status)
+        if not quiet:
+            print(f"{which}: {n} poses at 0.5-1.5 m with >= 2 markers visible; statuses {status}")
+            print(f"  rendered, >= 2 markers used ({len(E2)}): {_stats(E2)}")
+            print(f"  rendered, all valid       ({len(E)}): {_stats(E)}")
+            print(f"  projected corners 0.3 px, >= 2 markers ({len(P)}): {_stats(P)}")
+    return out
+
+
+def sweep(n: int) -> None:
+    print("object cube accuracy vs marker size (cube = 4/3 marker, as the default 6 cm / 4.5 cm)")
+    for size in (0.03, 0.045, 0.06, 0.09):
+        lay = V.object_layout(marker_size=size, cube_size=size * 4.0 / 3.0)
+        res = accuracy(n, layouts=(V.gripper_layout(), lay), quiet=True)["object"]
+        E, E2, P, status = res
+        print(f"  marker {100 * size:.1f} cm: rendered >=2 ({len(E2)}/{n}) {_stats(E2)}")
+        print(f"  {'':13s} projected 0.3 px      {_stats(P)}")
+
+
+def bias(n: int) -> None:
+    """Detected minus true corners along the outward bisector [px] (negative: inward)."""
+    intr = V.CameraIntrinsics()
+    proj = V.ProjectedCornerVision(intr, noise_px=0.0, occlusion=False)
+    r = MarkerSceneRenderer(intr, seed=0)
+    variants = {"NONE": cv2.aruco.CORNER_REFINE_NONE, "SUBPIX": cv2.aruco.CORNER_REFINE_SUBPIX,
+                "CONTOUR": cv2.aruco.CORNER_REFINE_CONTOUR}
+    for blur, noise in ((0.0, 0.0), (0.8, 2.0)):
+        rows = {k: [] for k in list(variants) + ["edge fit"]}
+        errs = {k: [] for k in rows}
+        dets = {}
+        for k, method in variants.items():
+            d = MarkerDetector(refine=(k == "SUBPIX"))
+            d.parameters.cornerRefinementMethod = method
+            d._detector.setDetectorParameters(d.parameters)
+            dets[k] = d
+        for layout, slot in ((V.gripper_layout(), 0), (V.object_layout(), 1)):
+            rng = np.random.default_rng(3)
+            for _ in range(n):
+                T = random_facing_pose(rng, layout, intr)
+                poses = [None, None]
+                poses[slot] = T
+                img = r.render_bodies(poses, blur_px=blur, noise_std=noise)
+                true = proj.visible_corners(layout, T)
+                for k, d in dets.items():
+                    det = d.detect(img)
+                    for i, c in det.raw_corners.items():
+                        if i not in true or marker_cell_ok(true[i]) is False:
+                            continue
+                        sets = [(k, c)] + ([("edge fit", det.corners[i])] if k == "SUBPIX" and det.refined[i] else [])
+                        for name, cc in sets:
+                            tc = true[i]
+                            b = tc - tc.mean(axis=0)
+                            b /= np.linalg.norm(b, axis=1, keepdims=True)
+                            rows[name].extend(np.sum((cc - tc) * b, axis=1))
+                            errs[name].extend(np.linalg.norm(cc - tc, axis=1))
+        print(f"blur {blur} px, noise {noise} grey levels: corner - true along the outward bisector [px] "
+              f"(markers with cells >= 3 px)")
+        for name in rows:
+            a, e = np.array(rows[name]), np.array(errs[name])
+            print(f"  {name:8s} n={len(a):4d}  mean {a.mean():+.3f}  median {np.median(a):+.3f}  "
+                  f"|err| median {np.median(e):.3f}  p95 {np.percentile(e, 95):.3f}")
+
+
+def marker_cell_ok(true_corners) -> bool:
+    from models.marker_detection import marker_cell_px
+
+    return marker_cell_px(true_corners) >= 3.0
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--roi", action="store_true", help="detect in ROIs around the last estimates")
+    ap.add_argument("--accuracy", type=int, metavar="N", help="accuracy over N random poses per body")
+    ap.add_argument("--sweep", type=int, metavar="N", help="object accuracy vs marker size, N poses each")
+    ap.add_argument("--bias", type=int, metavar="N", help="corner bias over N random poses per body")
+    a = ap.parse_args(argv)
+    if a.accuracy:
+        accuracy(a.accuracy)
+    elif a.sweep:
+        sweep(a.sweep)
+    elif a.bias:
+        bias(a.bias)
+    else:
+        speed(a.frames, a.roi)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,494 @@
+"""Image-based marker vision: render -> ``cv2.aruco`` detection -> edge-fit corner refinement -> the same
+:class:`models.vision.MarkerPoseEstimator` as the projected-corner mode (interface ``corners_by_id``).
+
+:class:`RenderedMarkerVision` is a drop-in alternative to :class:`models.vision.ProjectedCornerVision`:
+``measure(T_cam_gripper_true, T_cam_object_true, t) -> (gripper PoseMeasurement, object PoseMeasurement)``;
+it renders the frame with :class:`models.render.MarkerSceneRenderer` (``last_frame``), detects the markers
+(``last_detections``: a :class:`Detections`), gives each body the corners of its layout's ids and estimates
+its pose (multi-marker SQPnP + LM, single-marker IPPE with the previous estimate, gating, hold).
+
+Corner bias and its correction
+------------------------------
+The corners ``cv2.aruco`` returns lie INSIDE the true black square: the contour of the thresholded blob
+runs along the centres of its boundary pixels (about half a pixel inside the edge), and
+``CORNER_REFINE_SUBPIX`` (``cornerSubPix``, a saddle-point model) only partly undoes it at an L-shaped
+corner. Measured on rendered markers against the exactly projected corners, along the outward corner
+bisector, mean over ~730 corners of markers with cells >= 3 px (``benchmarks/vision_frame.py --bias``):
+``NONE`` -0.53 / -0.62 px, ``SUBPIX`` -0.20 / -0.36 px, ``CONTOUR`` -0.68 / -0.76 px (noise-free /
+blur 0.8 px + noise 2 grey levels). A 39 px marker at 1 m shrinks by ~0.5 px per side with ``SUBPIX``:
+depth +0.7 to +1.3 cm. :func:`refine_corners` removes it: for each of the four edges it samples 24 intensity
+profiles across the edge (bilinear, 13 samples over +-w px, w = half a marker cell, clipped to 1-3 px, away
+from the corners), takes each profile's step position from its area (``d0 = w - integral of
+(I - I_in) / (I_out - I_in)``, exact for any symmetric blur once the window is centred on the edge), fits a
+line to the edge points (least squares, one 3-sigma MAD rejection) and intersects adjacent lines; passes
+are repeated, re-centred on the previous lines, until the corners move < 0.03 px (at most 4). After it:
+mean +0.008 / +0.007 px, median |error| 0.008 / 0.026 px, p95 0.044 / 0.11 px. The fit needs the black
+border resolved: markers whose cells are < 3 px across an edge (foreshortened beyond ~65-70 deg) keep
+errors of 0.2-0.7 px, and a failed fit (``Detections.refined`` False) is not used by default
+(``drop_unrefined``) while the body has another marker.
+
+Detection in regions of interest (``roi_tracking=True``, off by default): when both bodies have an
+estimate younger than ``roi_max_age``, the detector runs only on the bounding rectangles of their hulls
+projected with the last estimates (+ ``roi_margin_px`` and 25 % of the size), merged when they overlap;
+otherwise on the full frame. A marker that appears far from where its body was last seen is then found
+only after the body's estimate has aged out.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from models.render import MarkerSceneRenderer, RenderConfig, aruco_dictionary
+from models.vision import (
+    CameraIntrinsics,
+    EstimatorConfig,
+    MarkerLayout,
+    MarkerPoseEstimator,
+    PoseMeasurement,
+    gripper_layout,
+    object_layout,
+    project,
+    transform_points,
+)
+
+# ------------------------------------------------------------------------------------------ detector
+
+
+def default_detector_parameters() -> "cv2.aruco.DetectorParameters":
+    """``DetectorParameters`` used here: sub-pixel (saddle) corner refinement as the start of the edge fit,
+    and a lower minimum marker perimeter (markers are 26-80 px wide at 0.5-1.5 m)."""
+    p = cv2.aruco.DetectorParameters()
+    p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    p.cornerRefinementWinSize = 3
+    p.cornerRefinementMaxIterations = 30
+    p.cornerRefinementMinAccuracy = 0.01
+    p.minMarkerPerimeterRate = 0.02  # x max(W, H): >= 12.8 px at 640 px wide
+    p.adaptiveThreshWinSizeMin = 5
+    p.adaptiveThreshWinSizeMax = 25
+    p.adaptiveThreshWinSizeStep = 10
+    return p
+
+
+# ------------------------------------------------------------------------------------------ corner refinement
+
+
+def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bilinear samples of a 2-D image at float (x, y) (pixel centres at integers); (values, inside)."""
+    H, W = img.shape
+    inside = (x >= 0) & (y >= 0) & (x <= W - 1.001) & (y <= H - 1.001)
+    xc = np.clip(x, 0, W - 1.001)
+    yc = np.clip(y, 0, H - 1.001)
+    x0 = xc.astype(np.int32)
+    y0 = yc.astype(np.int32)
+    fx = (xc - x0).astype(np.float32)
+    fy = (yc - y0).astype(np.float32)
+    flat = img.reshape(-1)
+    i = y0 * W + x0
+    a = flat[i].astype(np.float32)
+    b = flat[i + 1].astype(np.float32)
+    c = flat[i + W].astype(np.float32)
+    d = flat[i + W + 1].astype(np.float32)
+    top = a + fx * (b - a)
+    bot = c + fx * (d - c)
+    return top + fy * (bot - top), inside
+
+
+def _cross2(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: int = 24):
+    """One refinement pass over the four edges of M markers at once (edge k: corner k -> k + 1).
+
+    ``corners`` (M, 4, 2) -> (new corners (M, 4, 2): intersections of the fitted edge lines, ok (M,))."""
+    p0 = corners
+    p1 = np.roll(corners, -1, axis=1)
+    d = p1 - p0
+    L = np.hypot(d[..., 0], d[..., 1])  # (M, 4)
+    good = L.min(axis=1) >= 6.0
+    L = np.maximum(L, 1e-9)
+    tdir = d / L[..., None]
+    n = np.stack([-tdir[..., 1], tdir[..., 0]], axis=-1)
+    centre = corners.mean(axis=1, keepdims=True)
+    side = np.sum((0.5 * (p0 + p1) - centre) * n, axis=-1)
+    n = n * np.where(side < 0, -1.0, 1.0)[..., None]  # outward normals
+    cell = np.abs(np.sum((p0 - centre) * n, axis=-1)) / 3.0  # the black square is 6 cells wide
+    w = np.clip(half_width_cells * cell, 1.0, 3.0)  # (M, 4)
+    nd = 13  # profile samples: w / 6 <= 0.5 px apart
+    offs = np.linspace(-1.0, 1.0, nd) * w[..., None]  # (M, 4, nd)
+    margin = np.minimum(w + 2.0, 0.3 * L)
+    s = margin[..., None] + (L - 2 * margin)[..., None] * np.linspace(0.0, 1.0, ns)  # (M, 4, ns)
+    P = (p0[:, :, None, None, :] + s[..., None, None] * tdir[:, :, None, None, :]
+         + offs[:, :, None, :, None] * n[:, :, None, None, :])  # (M, 4, ns, nd, 2)
+    vals, inside = _bilinear(img, P[..., 0], P[..., 1])
+    lo = vals[..., :2].mean(axis=-1)
+    hi = vals[..., -2:].mean(axis=-1)
+    contrast = hi - lo
+    ok = inside.all(axis=-1) & (contrast > min_contrast)
+    q = (vals - lo[..., None]) / np.where(ok, contrast, 1.0)[..., None]
+    step = (offs[..., 1] - offs[..., 0])[..., None]
+    area = step * (q.sum(axis=-1) - 0.5 * (q[..., 0] + q[..., -1]))  # trapezoid over [-w, w]
+    d0 = w[..., None] - area  # step position along n, per profile (M, 4, ns)
+    keep = ok & (np.abs(d0) < w[..., None])
+    a = b = None
+    for _ in range(2):  # weighted least squares d0 = a + b s per edge, then again without the outliers
+        kw = keep.astype(float)
+        S0, S1, S2 = kw.sum(-1), (kw * s).sum(-1), (kw * s * s).sum(-1)
+        T0, T1 = (kw * d0).sum(-1), (kw * s * d0).sum(-1)
+        det = S0 * S2 - S1 * S1
+        good &= (S0.min(axis=1) >= 4) & (np.abs(det).min(axis=1) > 1e-9)
+        det = np.where(np.abs(det) > 1e-9, det, 1.0)
+        a = (S2 * T0 - S1 * T1) / det
+        b = (S0 * T1 - S1 * T0) / det
+        res = np.abs(d0 - (a[..., None] + b[..., None] * s))
+        srt = np.sort(np.where(keep, res, np.inf), axis=-1)  # median of the kept residuals, per edge
+        cnt = keep.sum(-1, keepdims=True)
+        mad = 0.5 * (np.take_along_axis(srt, np.maximum(cnt - 1, 0) // 2, -1)
+                     + np.take_along_axis(srt, np.minimum(cnt // 2, ns - 1), -1))
+        keep = keep & (res <= np.maximum(4.4478 * mad, 0.1))  # 3 sigma (sigma = 1.4826 MAD)
+    q0 = p0 + a[..., None] * n  # a point of each fitted line (at s = 0) ...
+    u = tdir + b[..., None] * n  # ... and its direction
+    # corner k = intersection of line k - 1 and line k
+    qp, up = np.roll(q0, 1, axis=1), np.roll(u, 1, axis=1)
+    den = _cross2(up, u)
+    good &= np.abs(den).min(axis=1) > 1e-6
+    den = np.where(np.abs(den) > 1e-6, den, 1.0)
+    tt = _cross2(q0 - qp, u) / den
+    new = qp + tt[..., None] * up
+    good &= np.all(np.isfinite(new), axis=(1, 2))
+    return np.where(good[:, None, None], new, corners), good
+
+
+def refine_corners(img: np.ndarray, corners, max_passes: int = 4, tol_px: float = 0.03,
+                   half_width_cells: float = 0.5, min_contrast: float = 15.0,
+                   max_shift_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pixel corners of markers from straight-line fits to their four black/white edges.
+
+    ``img``: the (H, W) grey frame; ``corners``: (4, 2) or (M, 4, 2) initial corners (ArUco order, within
+    ~1 px). Passes are repeated, each centred on the previous one's lines, until no corner moves by more
+    than ``tol_px`` (at most ``max_passes``; the first pass uses a window of 0.6 cells, the others
+    ``half_width_cells``). Returns ``(corners, ok)`` of the same leading shape; a marker for which a pass
+    fails (an edge without enough contrast or profiles, e.g. occluded or too small) or a corner moves more
+    than ``max_shift_px`` in all keeps its input corners and gets ok = False.
+    """
+    c0 = np.asarray(corners, dtype=float)
+    single = c0.ndim == 2
+    c0 = c0.reshape(-1, 4, 2)
+    if len(c0) == 0:
+        return c0, np.zeros(0, bool)
+    c = c0.copy()
+    ok = np.ones(len(c0), bool)
+    active = np.ones(len(c0), bool)
+    for k in range(max_passes):
+        idx = np.flatnonzero(active & ok)
+        if len(idx) == 0:
+            break
+        new, good = _edge_pass(img, c[idx], 0.6 if k == 0 else half_width_cells, min_contrast)
+        moved = np.max(np.linalg.norm(new - c[idx], axis=-1), axis=-1)
+        c[idx] = new
+        ok[idx] &= good
+        active[idx] = moved > tol_px
+    ok &= np.max(np.linalg.norm(c - c0, axis=-1), axis=-1) <= max_shift_px
+    c = np.where(ok[:, None, None], c, c0)
+    return (c[0], bool(ok[0])) if single else (c, ok)
+
+
+def marker_cell_px(corners) -> float:
+    """Smallest width [px] of a marker cell across an edge (distance of the centre from each edge / 3):
+    how well the marker's black border is resolved (foreshortening shrinks it across two edges)."""
+    c = np.asarray(corners, dtype=float).reshape(4, 2)
+    d = np.roll(c, -1, axis=0) - c
+    m = c.mean(axis=0)
+    dist = np.abs(_cross2(d, m - c)) / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
+    return float(dist.min() / 3.0)
+
+
+# ------------------------------------------------------------------------------------------ detections
+
+
+@dataclass
+class Detections:
+    """One frame's markers: ``corners`` {id: (4, 2)} as given to the estimators (refined when refinement is
+    on and succeeded), ``raw_corners`` as returned by ``cv2.aruco`` (ArUco order), ``refined`` {id: bool},
+    ``rois`` the (x, y, w, h) rectangles searched, ``n_rejected`` candidate quads that did not decode."""
+
+    corners: dict = field(default_factory=dict)
+    raw_corners: dict = field(default_factory=dict)
+    refined: dict = field(default_factory=dict)
+    rois: list = field(default_factory=list)
+    n_rejected: int = 0
+
+
+class MarkerDetector:
+    """``cv2.aruco.ArucoDetector`` (DICT_4X4_50) + :func:`refine_corners`, optionally inside ROIs."""
+
+    def __init__(self, parameters=None, refine: bool = True, refine_options: dict | None = None):
+        self.parameters = parameters if parameters is not None else default_detector_parameters()
+        self.refine = refine
+        self.refine_options = dict(refine_options or {})
+        self._detector = cv2.aruco.ArucoDetector(aruco_dictionary(), self.parameters)
+        self._min_perimeter_px = None
+
+    def detect(self, frame: np.ndarray, rois=None) -> Detections:
+        """Markers in ``frame`` (uint8), in the whole frame or in ``rois`` [(x, y, w, h)]."""
+        H, W = frame.shape[:2]
+        rois = [(0, 0, W, H)] if not rois else list(rois)
+        out = Detections(rois=rois)
+        for x, y, w, h in rois:
+            sub = frame if (w, h) == (W, H) else frame[y:y + h, x:x + w]
+            if (w, h) != (W, H):  # keep the minimum marker perimeter in pixels of the full frame
+                p = self.parameters
+                rate = p.minMarkerPerimeterRate
+                p.minMarkerPerimeterRate = min(1.0, rate * max(W, H) / max(w, h))
+                self._detector.setDetectorParameters(p)
+                corners, ids, rejected = self._detector.detectMarkers(sub)
+                p.minMarkerPerimeterRate = rate
+                self._detector.setDetectorParameters(p)
+            else:
+                corners, ids, rejected = self._detector.detectMarkers(sub)
+            out.n_rejected += len(rejected)
+            if ids is None:
+                continue
+            for c, i in zip(corners, ids.ravel()):
+                i = int(i)
+                c = c.reshape(4, 2).astype(float) + [x, y]
+                if i in out.raw_corners:  # seen twice (overlapping ROIs, or a duplicate id): keep the first
+                    continue
+                out.raw_corners[i] = c
+        ids = list(out.raw_corners)
+        if self.refine and ids:
+            rc, ok = refine_corners(frame, np.array([out.raw_corners[i] for i in ids]), **self.refine_options)
+            for k, i in enumerate(ids):
+                out.corners[i], out.refined[i] = rc[k], bool(ok[k])
+        else:
+            for i in ids:
+                out.corners[i], out.refined[i] = out.raw_corners[i], False
+        return out
+
+
+# ------------------------------------------------------------------------------------------ vision
+
+
+def hull_roi(intrinsics: CameraIntrinsics, layout: MarkerLayout, T_cam_body, margin_px: float):
+    """(x, y, w, h) bounding rectangle of the body's hull (or markers) projected with T_cam_body, grown by
+    margin_px + 25 % of its size and clipped to the image; None if not in front or outside."""
+    if layout.hull is not None:
+        h = np.asarray(layout.hull.half_extents)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        pts = transform_points(layout.hull.T_body_box, signs * h)
+    else:
+        pts = np.vstack([m.corners_body for m in layout.markers])
+    uv, Z = project(intrinsics.K, T_cam_body, pts)
+    if np.any(Z <= 0.02):
+        return None
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    grow = margin_px + 0.25 * (hi - lo)
+    x0, y0 = np.floor(lo - grow).astype(int)
+    x1, y1 = np.ceil(hi + grow).astype(int)
+    x0, y0 = max(0, x0), max(0, y0)
+    x1, y1 = min(intrinsics.width, x1), min(intrinsics.height, y1)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    return int(x0), int(y0), int(x1 - x0), int(y1 - y0)
+
+
+def _merge_rois(rois):
+    rois = [r for r in rois if r is not None]
+    merged = True
+    while merged and len(rois) > 1:
+        merged = False
+        for i in range(len(rois)):
+            for j in range(i + 1, len(rois)):
+                a, b = rois[i], rois[j]
+                if a[0] <= b[0] + b[2] and b[0] <= a[0] + a[2] and a[1] <= b[1] + b[3] and b[1] <= a[1] + a[3]:
+                    x0, y0 = min(a[0], b[0]), min(a[1], b[1])
+                    x1, y1 = max(a[0] + a[2], b[0] + b[2]), max(a[1] + a[3], b[1] + b[3])
+                    rois = [r for k, r in enumerate(rois) if k not in (i, j)] + [(x0, y0, x1 - x0, y1 - y0)]
+                    merged = True
+                    break
+            if merged:
+                break
+    return rois
+
+
+class RenderedMarkerVision:
+    """Simulated camera + marker detection: render the true poses, detect, estimate each body's pose.
+
+    ``measure(T_cam_gripper_true, T_cam_object_true, t) -> (gripper, object)`` :class:`PoseMeasurement`;
+    a pose of None leaves that body out of the image. After a call: ``last_frame`` (uint8), ``last_detections``
+    (:class:`Detections`), ``last_timing`` {"render", "detect", "estimate", "total"} [s].
+    Deterministic for a given seed and call sequence (the noise is the renderer's seeded Generator).
+
+    Parameters beyond the brief's: ``render_config`` (:class:`~models.render.RenderConfig`; its blur/noise
+    are replaced by ``blur_px`` / ``noise_std``), ``detector_parameters`` (default
+    :func:`default_detector_parameters`), ``refine_corners`` (the edge fit, on), ``roi_tracking`` (see the
+    module doc), ``estimator_config``, ``min_cell_px`` (drop markers whose cells are smaller, while the body
+    keeps another; 0 = off) and ``drop_unrefined`` (drop markers whose edge fit failed, likewise; on).
+    Use :meth:`prime` with the initial poses, as a scenario does with ``set_estimate``, so that a body
+    seen through one marker is not ``"ambiguous"``.
+    """
+
+    def __init__(
+        self,
+        intrinsics: CameraIntrinsics | None = None,
+        gripper_layout: MarkerLayout | None = None,
+        object_layout: MarkerLayout | None = None,
+        blur_px: float = 0.8,
+        noise_std: float = 2.0,
+        seed: int | None = 0,
+        render_config: RenderConfig | None = None,
+        detector_parameters=None,
+        refine_corners: bool = True,
+        roi_tracking: bool = False,
+        roi_margin_px: float = 20.0,
+        roi_max_age: float = 0.2,
+        estimator_config: EstimatorConfig | None = None,
+        min_cell_px: float = 0.0,
+        drop_unrefined: bool = True,
+    ):
+        self.min_cell_px, self.drop_unrefined = float(min_cell_px), bool(drop_unrefined)
+        self.intrinsics = intrinsics or CameraIntrinsics()
+        self.gripper_layout = gripper_layout if gripper_layout is not None else _default_gripper_layout()
+        self.object_layout = object_layout if object_layout is not None else _default_object_layout()
+        rc = render_config or RenderConfig()
+        rc = RenderConfig(**{**rc.__dict__, "blur_px": float(blur_px), "noise_std": float(noise_std)})
+        self.renderer = MarkerSceneRenderer(self.intrinsics, self.gripper_layout, self.object_layout, rc, seed=seed)
+        self.detector = MarkerDetector(detector_parameters, refine=refine_corners)
+        self.roi_tracking, self.roi_margin_px, self.roi_max_age = roi_tracking, roi_margin_px, roi_max_age
+        self.gripper_estimator = MarkerPoseEstimator(self.intrinsics, self.gripper_layout, estimator_config)
+        self.object_estimator = MarkerPoseEstimator(self.intrinsics, self.object_layout, estimator_config)
+        self.last_frame: np.ndarray | None = None
+        self.last_detections: Detections | None = None
+        self.last_measurements: tuple[PoseMeasurement, PoseMeasurement] | None = None
+        self.last_timing: dict[str, float] = {}
+        self._t_valid = [-math.inf, -math.inf]  # time of each body's last valid estimate
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget both estimates and restart the noise stream (from ``seed``, or the constructor's)."""
+        self.renderer.reset(seed)
+        self.gripper_estimator.reset()
+        self.object_estimator.reset()
+        self._t_valid = [-math.inf, -math.inf]
+
+    def prime(self, T_cam_gripper=None, T_cam_object=None, t: float = 0.0) -> None:
+        """Give the estimators a known previous pose (e.g. a scenario's initial poses), see
+        :meth:`MarkerPoseEstimator.set_estimate`."""
+        if T_cam_gripper is not None:
+            self.gripper_estimator.set_estimate(T_cam_gripper, t)
+            self._t_valid[0] = float(t)
+        if T_cam_object is not None:
+            self.object_estimator.set_estimate(T_cam_object, t)
+            self._t_valid[1] = float(t)
+
+    def _rois(self, t: float):
+        if not self.roi_tracking:
+            return None
+        rois = []
+        for k, (est, layout) in enumerate(((self.gripper_estimator, self.gripper_layout),
+                                           (self.object_estimator, self.object_layout))):
+            T = est.last_estimate
+            if T is None or t - self._t_valid[k] > self.roi_max_age:
+                return None
+            rois.append(hull_roi(self.intrinsics, layout, T, self.roi_margin_px))
+        rois = _merge_rois(rois)
+        return rois or None
+
+    def detect(self, frame: np.ndarray, t: float = math.inf) -> Detections:
+        return self.detector.detect(frame, self._rois(t))
+
+    def split(self, detections: Detections) -> tuple[dict, dict]:
+        """Corners of the gripper's and of the object's ids (others dropped). Per body, markers whose
+        smallest cell is under ``min_cell_px`` (or whose refinement failed, with ``drop_unrefined``) are
+        dropped while at least one other marker of the body is kept."""
+        out = []
+        for layout in (self.gripper_layout, self.object_layout):
+            d = {i: c for i, c in detections.corners.items() if i in layout}
+            good = {i: c for i, c in d.items()
+                    if marker_cell_px(c) >= self.min_cell_px and (detections.refined[i] or not self.drop_unrefined)}
+            out.append(good if good else d)
+        return out[0], out[1]
+
+    def measure(self, T_cam_gripper_true, T_cam_object_true, t: float) -> tuple[PoseMeasurement, PoseMeasurement]:
+        t0 = time.perf_counter()
+        frame = self.renderer.render(T_cam_gripper_true, T_cam_object_true)
+        t1 = time.perf_counter()
+        det = self.detect(frame, t)
+        t2 = time.perf_counter()
+        g, o = self.split(det)
+        result = self.gripper_estimator.estimate(g, t), self.object_estimator.estimate(o, t)
+        for k, m in enumerate(result):
+            if m.valid:
+                self._t_valid[k] = float(t)
+        t3 = time.perf_counter()
+        self.last_frame, self.last_detections, self.last_measurements = frame, det, result
+        self.last_timing = {"render": t1 - t0, "detect": t2 - t1, "estimate": t3 - t2, "total": t3 - t0}
+        return result
+
+
+def random_facing_pose(rng: np.random.Generator, layout: MarkerLayout, intrinsics: CameraIntrinsics | None = None,
+                       depth=(0.5, 1.5), min_visible: int = 2, pixel_box=(60, 580, 60, 420),
+                       max_view_angle_deg: float = 80.0) -> np.ndarray:
+    """A random test pose of a body: uniformly random orientation, hull centre at a uniformly random pixel
+    of ``pixel_box`` (u0, u1, v0, v1) and depth, resampled until at least ``min_visible`` of its markers
+    are visible (:func:`models.vision.marker_visibility`: in front, facing the camera within
+    ``max_view_angle_deg``, inside the image by 4 px)."""
+    from models.vision import ProjectedCornerVision
+
+    intr = intrinsics or CameraIntrinsics()
+    vis = ProjectedCornerVision(intr, noise_px=0.0, occlusion=False, max_view_angle_deg=max_view_angle_deg)
+    c = layout.hull.T_body_box[:3, 3] if layout.hull is not None else np.zeros(3)
+    while True:
+        Z = rng.uniform(*depth)
+        u, v = rng.uniform(pixel_box[0], pixel_box[1]), rng.uniform(pixel_box[2], pixel_box[3])
+        centre = np.array([(u - intr.u0) / intr.px * Z, (v - intr.v0) / intr.py * Z, Z])
+        q = rng.normal(size=4)
+        w, x, y, z = q / np.linalg.norm(q)
+        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, centre - R @ c
+        if len(vis.visible_corners(layout, T)) >= min_visible:
+            return T
+
+
+def _default_gripper_layout():
+    return gripper_layout()
+
+
+def _default_object_layout():
+    return object_layout()
+
+
+# ------------------------------------------------------------------------------------------ drawing
+
+
+def draw_detections(frame: np.ndarray, detections: Detections | None, poses, intrinsics: CameraIntrinsics,
+                    axis_length: float = 0.04, draw_raw: bool = False) -> np.ndarray:
+    """BGR picture of a frame: detected markers (``cv2.aruco.drawDetectedMarkers``, ids) and the axes of the
+    estimated bodies (``cv2.drawFrameAxes``: X red, Y green, Z blue). ``poses``: an iterable of
+    :class:`PoseMeasurement` or 4x4 ``T_cam_body`` (None skipped); held (not valid) estimates are drawn thin."""
+    img = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR) if frame.ndim == 2 else frame.copy()
+    if detections is not None and detections.corners:
+        ids = sorted(detections.corners)
+        src = detections.raw_corners if draw_raw else detections.corners
+        corners = [np.asarray(src[i], np.float32).reshape(1, 4, 2) for i in ids]
+        cv2.aruco.drawDetectedMarkers(img, corners, np.array(ids, np.int32).reshape(-1, 1))
+    K, dist = intrinsics.K, intrinsics.dist_coeffs
+    for p in poses or ():
+        if p is None:
+            continue
+        if isinstance(p, PoseMeasurement):
+            T, thick = p.T_cam_body, 2 if p.valid else 1
+        else:
+            T, thick = np.asarray(p, float), 2
+        if T is None or T[2, 3] <= 0:
+            continue
+        rvec, _ = cv2.Rodrigues(np.ascontiguousarray(T[:3, :3]))
+        cv2.drawFrameAxes(img, K, dist, rvec, T[:3, 3].reshape(3, 1).copy(), axis_length, thick)
+    return img
