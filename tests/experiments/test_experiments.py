@@ -1,16 +1,17 @@
 """The paper's two experiments end to end (every unit a real FMU), and their claims as numbers.
 
 Bounds, from the physics, with margin for the vision noise:
-- primary task: 0.3 px corner noise gives ~0.4° (1 σ) of pose noise with two gripper markers in
-  view, but several degrees when the roll leaves one marker facing the camera (a 33 px marker at
-  1.2 m); the loop (k_G = 2 s⁻¹, 33 ms vision latency) lags an operator motion of ~0.1 rad/s
-  line-of-sight rate by ~0.1·(1/k_G + 0.033) ≈ 3°. So p95 < 5°, max < 12°.
-- camera task: the feed-forward compensates the gripper motion exactly up to the same lag, so the
-  image error stays within ~0.05 normalized (≈ 45 px); bound 0.08.
+- primary task: the rendered-image tracker's pose noise is ~0.1° (median; p95 0.4°, docs/vision.md),
+  and the loop (k_G = 2 s⁻¹, 33 ms vision latency) follows the operator's null-space motions, which
+  leave s unchanged to first order; the residual lag and the noise stay well under 1°. Bounds
+  p95 < 1.5°, max < 4° (the projected-corner mode, 0.3 px, measured 3.4° / 6.8°: docs/experiments.md).
+- camera task: the feed-forward compensates the gripper motion up to the same lag: measured image
+  error ≤ 0.015 normalized (≈ 13 px); bound 0.04.
 - cues are exactly zero where H = 0 (eq. 10 is linear in dH/dq).
 - near the limits, the cue on the commanded axis opposes the command (sign of eq. 10): > 95 % of
   samples (the rest are the instants where the operator reverses).
 - after a let-go, H falls by more than 10× within 3 s (the device follows the cues).
+The experiments run with the default rendered-image vision (issue 4); both save camera frames.
 """
 from pathlib import Path
 
@@ -56,9 +57,9 @@ def limits_respected(scenario, columns, data):
 def test_experiment1_claims(experiment1):
     scenario, columns, data, summary = experiment1
     claims = summary["shared_control"]
-    assert claims["task_angle_p95_deg"] < 5.0, claims
-    assert claims["task_angle_max_deg"] < 12.0, claims
-    assert claims["image_error_max"] < 0.08, claims
+    assert claims["task_angle_p95_deg"] < 1.5, claims
+    assert claims["task_angle_max_deg"] < 4.0, claims
+    assert claims["image_error_max"] < 0.04, claims
     assert claims["samples_H_zero"] > 1000 and claims["cue_max_where_H_zero_N"] == 0.0, claims
     assert claims["samples_near_limits"] > 500, "the operator must actually reach the cue zone"
     assert claims["cue_opposes_command_fraction"] > 0.95, claims
@@ -90,7 +91,7 @@ def test_experiment2_letgo_lowers_H(experiment2):
     for k in (1, 2):
         assert claims[f"letgo{k}_H_before"] > 0.03, claims
         assert claims[f"letgo{k}_H_ratio"] < 0.1, claims
-    assert claims["task_angle_max_deg"] < 12.0 and claims["image_error_max"] < 0.08, claims
+    assert claims["task_angle_max_deg"] < 4.0 and claims["image_error_max"] < 0.04, claims
     assert claims["cue_opposes_command_fraction"] > 0.95, claims
     assert summary["passivity"]["holds"]
     assert limits_respected(scenario, columns, data)

@@ -132,3 +132,26 @@ def test_cues_zero_inside_thresholds_and_saturated(project_fmus, tmp_path):
         assert f[1] < 0, "rolling back (negative lambda_2) lowers H: the roll cue points that way"
     finally:
         cues.close()
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_vision_measures_the_start_scene_in_both_modes(project_fmus, tmp_path, mode):
+    from models.poses import pose_vector
+    cfg = CellConfig()
+    st = initial_state(cfg)
+    vision = Unit(project_fmus["Vision"], tmp_path, {})
+    vision.fmu.setInteger([vision.vars["mode"].valueReference], [mode])
+    inputs = {"p_WC": pose_vector(st.T_world_C)[:3], "q_WC": pose_vector(st.T_world_C)[3:],
+              "p_WG": pose_vector(st.T_world_G)[:3], "q_WG": pose_vector(st.T_world_G)[3:],
+              "p_WO": pose_vector(cfg.T_world_object())[:3], "q_WO": pose_vector(cfg.T_world_object())[3:]}
+    vision.set(inputs)
+    vision.fmu.exitInitializationMode()
+    try:
+        for k in range(5):
+            vision.fmu.doStep(k / 30, 1 / 30)
+        assert vision.get("valid_G")[0] == 1 and vision.get("valid_O")[0] == 1
+        assert np.linalg.norm(vision.get("cam_p_G") - vision.get("true_cam_p_G")) < 0.01
+        assert np.linalg.norm(vision.get("cam_p_O") - vision.get("true_cam_p_O")) < 0.01
+        assert vision.get("markers_G")[0] >= 1 and vision.get("markers_O")[0] >= 1
+    finally:
+        vision.close()
