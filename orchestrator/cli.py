@@ -184,6 +184,7 @@ def build_parser():
 # verbs with their own argument parsers: name -> (module, help)
 DELEGATED = {
     "sweep": ("orchestrator.sweep", "run a parameter sweep over scenario fields on Dask (resumable)"),
+    "export": ("orchestrator.export", "export FMUs and a scenario's system (SSP) for other FMI tools"),
 }
 
 

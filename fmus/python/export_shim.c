@@ -27,14 +27,28 @@
  *  - GUID. pythonfmu does not check it; we do (compiled in as TELECOSIM_GUID).
  *  - FMU state. The units do not declare canGetAndSetFMUstate, so those calls
  *    are refused with fmi2Error instead of pythonfmu's partial implementation.
+ *  - Hosts without Python. pythonfmu's library leaves the Python C API
+ *    unresolved (it expects to be loaded into a Python process; pythonfmu
+ *    issue #202: "undefined symbol: _Py_NoneStruct"). When the process has no
+ *    Python C API (a C or C++ master), this library first loads libpython
+ *    with RTLD_GLOBAL and initializes the interpreter in the environment the
+ *    FMU was exported for, then loads pythonfmu's library. See
+ *    load_python_runtime below; docs/export.md.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <limits.h>
+#include <link.h>
 #include <pthread.h>
+#include <spawn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #ifndef TELECOSIM_GUID
 #error "compile with -DTELECOSIM_GUID=\"{...}\""
@@ -100,8 +114,10 @@ typedef struct {
 } Inner;
 
 static Inner inner;
-static char inner_error[1024];
-static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
+static char inner_error[3072];
+static char inner_note[1536];            /* how the Python runtime was found (debug log) */
+static pthread_mutex_t inner_lock = PTHREAD_MUTEX_INITIALIZER;
+static int inner_tried = 0;              /* load_inner ran (once per process, under inner_lock) */
 static int inner_ok = 0;
 
 #define LOAD(handle, name)                                                        \
@@ -114,7 +130,356 @@ static int inner_ok = 0;
         }                                                                         \
     } while (0)
 
-static void load_inner(void) {
+/* ---- the Python runtime, for hosts that have none --------------------------
+ *
+ * A Python master (fmpy, ...) already has the Python C API in its global
+ * symbol scope: nothing is done then (the unit runs in the host's
+ * interpreter, as before). Otherwise libpython is loaded with RTLD_GLOBAL,
+ * trying in order:
+ *   1. $TELECOSIM_LIBPYTHON (a path; if it is set and fails, that is the error: no fallback);
+ *   2. "libpython=" of resources/python_env.txt (written by `telecosim export`:
+ *      the exporting machine's library, used if it exists here);
+ *   3. the sonames libpython3.11.so.1.0 and libpython3.11.so (ld.so's search:
+ *      $LD_LIBRARY_PATH, the ld.so cache, /lib, /usr/lib);
+ *   4. those names in "<home>/lib" of python_env.txt and in /usr/lib/x86_64-linux-gnu,
+ *      /usr/lib64, /usr/lib, /usr/local/lib.
+ * The interpreter is then initialized here (so pythonfmu, finding it
+ * initialized, neither initializes nor finalizes it; it is never finalized),
+ * with the program name set to the Python executable of the environment:
+ * $TELECOSIM_PYTHON, else "executable=" of python_env.txt (e.g. a venv's
+ * bin/python: Python then finds the venv's pyvenv.cfg and site-packages exactly
+ * as when that interpreter runs). Extra site directories (.pth files honoured)
+ * come from "site=" lines and $TELECOSIM_PYTHONPATH (':'-separated). PYTHONHOME
+ * and PYTHONPATH of the process keep their usual meaning. Python aborts a
+ * process it cannot start in (e.g. no standard library found), so the start,
+ * with `import numpy, yaml`, is first tried in a forked child (or, when the host
+ * already has threads, by running the configured executable with posix_spawn).
+ * Any failure is reported by fmi2Instantiate through the FMI logger (and it
+ * returns NULL).
+ */
+#ifndef TELECOSIM_PYTHON_VERSION
+#define TELECOSIM_PYTHON_VERSION "3.11"
+#endif
+#define PY_SONAME "libpython" TELECOSIM_PYTHON_VERSION ".so.1.0"
+#define PY_LINKNAME "libpython" TELECOSIM_PYTHON_VERSION ".so"
+#define ENV_FILE "python_env.txt"
+
+typedef struct {
+    char libpython[1024];
+    char executable[1024];
+    char home[1024];
+    char sites[4096];                    /* ':'-separated */
+} PyEnv;
+
+static void chomp(char* line) {
+    size_t n = strlen(line);
+    while (n && (line[n - 1] == '\n' || line[n - 1] == '\r' || line[n - 1] == ' ')) line[--n] = '\0';
+}
+
+static void append_site(PyEnv* env, const char* dir) {
+    size_t used = strlen(env->sites);
+    if (!*dir || used + strlen(dir) + 2 > sizeof env->sites) return;
+    if (used) env->sites[used++] = ':';
+    strcpy(env->sites + used, dir);
+}
+
+/* python_env.txt: "key=value" lines; '#' starts a comment line. */
+static void read_env_file(const char* resources, PyEnv* env) {
+    char path[4096];
+    if (!resources) return;
+    snprintf(path, sizeof path, "%s/%s", resources, ENV_FILE);
+    FILE* f = fopen(path, "r");
+    if (!f) return;
+    char line[4200];
+    while (fgets(line, sizeof line, f)) {
+        chomp(line);
+        if (line[0] == '#' || !line[0]) continue;
+        char* eq = strchr(line, '=');
+        if (!eq) continue;
+        *eq = '\0';
+        const char* value = eq + 1;
+        if (!strcmp(line, "libpython")) snprintf(env->libpython, sizeof env->libpython, "%s", value);
+        else if (!strcmp(line, "executable")) snprintf(env->executable, sizeof env->executable, "%s", value);
+        else if (!strcmp(line, "home")) snprintf(env->home, sizeof env->home, "%s", value);
+        else if (!strcmp(line, "site")) append_site(env, value);
+    }
+    fclose(f);
+}
+
+static int file_exists(const char* path) {
+    FILE* f = fopen(path, "rb");
+    if (!f) return 0;
+    fclose(f);
+    return 1;
+}
+
+static void* try_dlopen(const char* name, char* tried, size_t n) {
+    void* h = dlopen(name, RTLD_NOW | RTLD_GLOBAL);
+    if (!h) {
+        size_t used = strlen(tried);
+        snprintf(tried + used, n - used, "%s%s", used ? ", " : "", name);
+    }
+    return h;
+}
+
+/* Is the loaded library `lib` the file `path`? (dlinfo: the path it was loaded from) */
+static int same_file(void* lib, const char* path) {
+    struct link_map* map = NULL;
+    char a[PATH_MAX], b[PATH_MAX];
+    if (!path[0] || dlinfo(lib, RTLD_DI_LINKMAP, &map) != 0 || !map || !map->l_name) return 0;
+    if (!realpath(map->l_name, a) || !realpath(path, b)) return 0;
+    return strcmp(a, b) == 0;
+}
+
+/* Python source literal of a byte string: b'\xNN...' (any path is safe in it). */
+static char* py_bytes_literal(const char* text) {
+    size_t n = strlen(text);
+    char* out = malloc(4 * n + 4);
+    if (!out) return NULL;
+    char* q = out;
+    *q++ = 'b';
+    *q++ = '\'';
+    for (const unsigned char* p = (const unsigned char*)text; *p; p++) q += sprintf(q, "\\x%02x", *p);
+    *q++ = '\'';
+    *q = '\0';
+    return out;
+}
+
+/* ---- checking that the interpreter starts, without risking the host ---- */
+static int single_threaded(void) {
+    FILE* f = fopen("/proc/self/status", "r");
+    char line[256];
+    int threads = 0;
+    if (!f) return 0;
+    while (fgets(line, sizeof line, f))
+        if (sscanf(line, "Threads: %d", &threads) == 1) break;
+    fclose(f);
+    return threads == 1;
+}
+
+/* Reads the child's stderr (its last line into why), waits for it; 1 if it exited with 0. */
+static int collect_child(pid_t pid, int fds[2], char* why, size_t n) {
+    char out[1536];
+    size_t used = 0;
+    ssize_t got;
+    close(fds[1]);
+    while ((got = read(fds[0], out + used, sizeof out - 1 - used)) > 0) {
+        used += (size_t)got;
+        if (used == sizeof out - 1) {                 /* keep the end: the error is the last line */
+            memmove(out, out + sizeof out / 2, used - sizeof out / 2);
+            used -= sizeof out / 2;
+        }
+    }
+    out[used] = '\0';
+    close(fds[0]);
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {}
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return 1;
+    chomp(out);
+    const char* line = strstr(out, "Fatal Python error");      /* Python's own abort: its reason */
+    if (!line) line = (line = strrchr(out, '\n')) ? line + 1 : out; /* else the last line (an exception) */
+    size_t len = strcspn(line, "\n");
+    if (!used) snprintf(why, n, "it failed to start (%s)", WIFSIGNALED(status) ? "killed by a signal" : "no message");
+    else snprintf(why, n, "%.*s", (int)len, line);
+    return 0;
+}
+
+extern char** environ;
+
+/* Runs `exe -c "import numpy, yaml"` (posix_spawn: safe with threads); 1 if it succeeds. */
+static int spawn_check(const char* exe, char* why, size_t n) {
+    int fds[2];
+    if (pipe(fds) != 0) return 1;
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_adddup2(&actions, fds[1], 2);
+    posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
+    posix_spawn_file_actions_addclose(&actions, fds[0]);
+    char* argv[] = {(char*)exe, (char*)"-c", (char*)"import numpy, yaml", NULL};
+    pid_t pid;
+    int rc = posix_spawn(&pid, exe, &actions, NULL, argv, environ);
+    posix_spawn_file_actions_destroy(&actions);
+    if (rc != 0) {
+        close(fds[0]);
+        close(fds[1]);
+        snprintf(why, n, "%s cannot be run (%s)", exe, strerror(rc));
+        return 0;
+    }
+    return collect_child(pid, fds, why, n);
+}
+
+typedef int (*py_int_void)(void);
+typedef void (*py_void_int)(int);
+typedef const char* (*py_str_void)(void);
+typedef void* (*py_decode)(const char*, size_t*);
+typedef void (*py_set_wstr)(const void*);
+typedef int (*py_run)(const char*);
+typedef void* (*py_save)(void);
+
+#define PYSYM(var, type, name)                                                     \
+    type var;                                                                      \
+    *(void**)(&var) = dlsym(lib, name);                                            \
+    if (!var) {                                                                    \
+        snprintf(inner_error, sizeof inner_error, "the Python library %s lacks %s", \
+                 where, name);                                                     \
+        return 0;                                                                  \
+    }
+
+/* Returns 1 when the Python C API is available (and initialized if we loaded it). */
+static int load_python_runtime(const char* resources) {
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {
+        snprintf(inner_note, sizeof inner_note, "running in the host process's Python");
+        return 1;
+    }
+    PyEnv file = {{0}, {0}, {0}, {0}};
+    read_env_file(resources, &file);
+    const char* env_lib = getenv("TELECOSIM_LIBPYTHON");
+    const char* env_exe = getenv("TELECOSIM_PYTHON");
+    const char* env_sites = getenv("TELECOSIM_PYTHONPATH");
+
+    char tried[2048] = "";
+    void* lib = NULL;
+    char where[1400] = "";
+    int from_file = 0;
+    if (env_lib && *env_lib) {              /* explicit: no fallback if it fails */
+        lib = dlopen(env_lib, RTLD_NOW | RTLD_GLOBAL);
+        if (!lib) {
+            snprintf(inner_error, sizeof inner_error, "this Python-backed FMU needs the Python %s runtime "
+                     "and the host process has no Python: TELECOSIM_LIBPYTHON=%s cannot be loaded (%s)",
+                     TELECOSIM_PYTHON_VERSION, env_lib, dlerror());
+            return 0;
+        }
+        snprintf(where, sizeof where, "%s ($TELECOSIM_LIBPYTHON)", env_lib);
+    }
+    if (!lib && file.libpython[0] && file_exists(file.libpython)) {
+        lib = try_dlopen(file.libpython, tried, sizeof tried);
+        if (lib) {
+            snprintf(where, sizeof where, "%s (resources/" ENV_FILE ")", file.libpython);
+            from_file = 1;
+        }
+    }
+    const char* names[] = {PY_SONAME, PY_LINKNAME};
+    for (size_t i = 0; !lib && i < sizeof names / sizeof names[0]; i++) {
+        lib = try_dlopen(names[i], tried, sizeof tried);
+        if (lib) snprintf(where, sizeof where, "%s (library search path)", names[i]);
+    }
+    char home_lib[1100] = "";
+    if (file.home[0]) snprintf(home_lib, sizeof home_lib, "%s/lib", file.home);
+    const char* dirs[] = {home_lib, "/usr/lib/x86_64-linux-gnu", "/usr/lib64", "/usr/lib", "/usr/local/lib"};
+    for (size_t d = 0; !lib && d < sizeof dirs / sizeof dirs[0]; d++) {
+        if (!dirs[d][0]) continue;
+        for (size_t i = 0; !lib && i < sizeof names / sizeof names[0]; i++) {
+            char path[1200];
+            snprintf(path, sizeof path, "%s/%s", dirs[d], names[i]);
+            if (!file_exists(path)) continue;
+            lib = try_dlopen(path, tried, sizeof tried);
+            if (lib) snprintf(where, sizeof where, "%s", path);
+        }
+    }
+    if (!lib) {
+        snprintf(inner_error, sizeof inner_error,
+                 "this Python-backed FMU needs the Python %s runtime, and the host process has no Python: "
+                 "libpython%s was not found (tried: %s). Install Python %s with its shared library "
+                 "(e.g. Debian/Ubuntu: apt-get install libpython%s) or set TELECOSIM_LIBPYTHON to the "
+                 "path of libpython%s.so.1.0; the FMU also needs numpy and PyYAML (see documentation/index.html)",
+                 TELECOSIM_PYTHON_VERSION, TELECOSIM_PYTHON_VERSION, tried[0] ? tried : "nothing",
+                 TELECOSIM_PYTHON_VERSION, TELECOSIM_PYTHON_VERSION, TELECOSIM_PYTHON_VERSION);
+        return 0;
+    }
+    /* Never dlclose'd: the interpreter lives until the process ends. */
+    PYSYM(is_initialized, py_int_void, "Py_IsInitialized");
+    PYSYM(get_version, py_str_void, "Py_GetVersion");
+    const char* version = get_version();
+    size_t vlen = strlen(TELECOSIM_PYTHON_VERSION);
+    if (strncmp(version, TELECOSIM_PYTHON_VERSION, vlen) != 0 || (version[vlen] >= '0' && version[vlen] <= '9')) {
+        snprintf(inner_error, sizeof inner_error, "the Python library %s is version %.20s, this FMU needs %s",
+                 where, version, TELECOSIM_PYTHON_VERSION);
+        return 0;
+    }
+    /* the exporting machine's executable only goes with the exporting machine's library */
+    const char* exe = "";
+    if (env_exe && *env_exe) exe = env_exe;
+    else if (file.executable[0] && file_exists(file.executable) && (from_file || same_file(lib, file.libpython)))
+        exe = file.executable;
+    if (!is_initialized()) {
+        PYSYM(decode, py_decode, "Py_DecodeLocale");
+        PYSYM(set_program_name, py_set_wstr, "Py_SetProgramName");
+        PYSYM(initialize_ex, py_void_int, "Py_InitializeEx");
+        PYSYM(run, py_run, "PyRun_SimpleString");
+        PYSYM(save_thread, py_save, "PyEval_SaveThread");
+        char sites[8192] = "";
+        snprintf(sites, sizeof sites, "%s%s%s", file.sites,
+                 (file.sites[0] && env_sites && *env_sites) ? ":" : "", env_sites ? env_sites : "");
+        char* literal = py_bytes_literal(sites);
+        size_t n = (literal ? strlen(literal) : 0) + 256;
+        char* code = malloc(n);
+        if (!literal || !code) {
+            free(literal);
+            free(code);
+            snprintf(inner_error, sizeof inner_error, "out of memory");
+            return 0;
+        }
+        snprintf(code, n, "import os, site\nfor _d in os.fsdecode(%s).split(':'):\n"
+                 "    if _d and os.path.isdir(_d): site.addsitedir(_d)\ndel _d\n", literal);
+        free(literal);
+        void* wide = *exe ? decode(exe, NULL) : NULL;   /* kept: Python keeps the pointer */
+        /* Python aborts the process when it cannot start (e.g. no standard library found):
+         * try it first in a child process, with the packages every unit needs. */
+        char why[1536];
+        int verdict = 1;
+        if (single_threaded()) {
+            int fds[2];
+            pid_t pid = -1;
+            if (pipe(fds) == 0 && (pid = fork()) < 0) {
+                close(fds[0]);
+                close(fds[1]);
+            }
+            if (pid == 0) {                           /* the child: start, report, leave */
+                close(fds[0]);
+                dup2(fds[1], 2);
+                int null = open("/dev/null", O_WRONLY);
+                if (null >= 0) dup2(null, 1);
+                if (wide) set_program_name(wide);
+                initialize_ex(0);
+                run(code);
+                _exit(is_initialized() && run("import numpy, yaml") == 0 ? 0 : 3);
+            }
+            if (pid > 0) verdict = collect_child(pid, fds, why, sizeof why);
+        } else if (*exe) {                            /* threads: fork is unsafe; ask the interpreter */
+            verdict = spawn_check(exe, why, sizeof why);
+        }
+        if (!verdict) {
+            free(code);
+            snprintf(inner_error, sizeof inner_error, "the Python runtime %s (program name %s) cannot "
+                     "run this unit: %s. Set TELECOSIM_PYTHON to the python of an environment with the "
+                     "unit's packages (see documentation/index.html)", where, *exe ? exe : "(default)", why);
+            return 0;
+        }
+        if (wide) set_program_name(wide);
+        initialize_ex(0);                     /* 0: no signal handlers in the host */
+        if (!is_initialized()) {
+            free(code);
+            snprintf(inner_error, sizeof inner_error, "the Python interpreter of %s failed to initialize", where);
+            return 0;
+        }
+        run(code);
+        free(code);
+        save_thread();                        /* pythonfmu takes the GIL with PyGILState_Ensure */
+    }
+    snprintf(inner_note, sizeof inner_note, "no Python in the host process: loaded %s (Python %.12s), "
+             "program name %s", where, version, *exe ? exe : "(default)");
+    return 1;
+}
+
+static void (*inner_finalize)(void);
+
+static void release_inner_state(void) {
+    if (inner_finalize) inner_finalize();
+    inner_finalize = NULL;
+}
+
+static void load_inner(const char* resources) {
+    if (!load_python_runtime(resources)) return;
     Dl_info info;
     if (!dladdr((void*)&load_inner, &info) || !info.dli_fname) {
         snprintf(inner_error, sizeof inner_error, "cannot locate the FMU binary (dladdr failed)");
@@ -153,6 +518,13 @@ static void load_inner(void) {
     LOAD(handle, SetString);
     LOAD(handle, DoStep);
     LOAD(handle, GetRealStatus);
+    /* pythonfmu keeps its interpreter guard in a global shared_ptr that is released twice
+     * when the process exits with the library still loaded (first by its static destructor,
+     * then by its __attribute__((destructor)), on the freed control block: a double free
+     * that aborts a C host at exit). Releasing it ourselves from an atexit handler, which
+     * runs before both (registered later), leaves them nothing to do. */
+    *(void**)(&inner_finalize) = dlsym(handle, "finalizePythonInterpreter");
+    if (inner_finalize) atexit(release_inner_state);
     inner_ok = 1;
 }
 
@@ -211,7 +583,7 @@ static void inner_logger(fmi2ComponentEnvironment env, fmi2String instanceName, 
 }
 
 static void logf_(Shim* s, fmi2Status status, const char* fmt, ...) {
-    char buf[1200];
+    char buf[4096];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
@@ -304,7 +676,12 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         free(s);
         return NULL;
     }
-    pthread_once(&inner_once, load_inner);
+    pthread_mutex_lock(&inner_lock);
+    if (!inner_tried) {                 /* the first instance's resources/python_env.txt counts */
+        inner_tried = 1;
+        load_inner(resources);
+    }
+    pthread_mutex_unlock(&inner_lock);
     if (!inner_ok) {
         logf_(s, fmi2Error, "fmi2Instantiate(%s): %s", TELECOSIM_MODEL, inner_error);
         free(resources);
@@ -312,6 +689,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         free(s);
         return NULL;
     }
+    if (inner_note[0]) logf_(s, fmi2OK, "%s", inner_note);
     s->inner = inner.Instantiate(s->name, fmuType, fmuGUID, resources, &s->to_inner, visible, fmi2True);
     free(resources);
     if (!s->inner) {

@@ -1,0 +1,576 @@
+"""SSP 1.0 archives of a scenario's system, and scenarios read back from them.
+
+``write_ssp`` packs a resolved scenario as a System Structure Package: a zip with
+``SystemStructure.ssd`` and every FMU under ``resources/``. The SSD describes one
+system whose components are the scenario's units (in the scenario's order, the
+Gauss–Seidel order of our master), with
+
+- connectors: the inputs and outputs used by the connections, typed and with units;
+- connections: one per FMI scalar (``x_M[1]`` ...), from output to input;
+- parameter bindings: the scenario's parameters and input start values of each
+  unit, inline (``ssd:ParameterValues``) or as ``resources/<component>.ssv``;
+  Operator scripts arrive there as the ``seg_*`` parameters they resolve to;
+- an ``ssd:DefaultExperiment`` with the scenario's duration;
+- an annotation (type ``org.telecosim.scenario``) with what SSP 1.0 has no element
+  for: the per-unit communication steps, the base tick, the stepping order, the
+  channels and the scripted inputs; and the scenario file itself in
+  ``resources/telecosim/``.
+
+What SSP cannot carry is listed in the report (and by ``telecosim export`` in its
+README.txt): network channels (without ``network_fmus`` a channel connection
+becomes a direct connection and its packet counter is not driven), scripted
+inputs (not exported: the input keeps its start value), the per-unit rates and the
+exchange order (annotation only; a generic master steps all units with one step
+in its own order). With ``network_fmus`` every channel connection gets a
+``NetworkChannel`` component inserted (``fmus/native/NetworkChannel``), parameterized
+like the channel, stepped at the base tick right after its producer, its
+``packet_count`` driving the connection's counter.
+
+``scenario_from_ssp`` goes the other way for our own master: it extracts an SSP
+and writes a scenario YAML (units with the extracted FMUs, their steps from the
+annotation or the FMUs' default experiments, the bound parameters and start values,
+the connections) and loads it through the normal parser, so the system an SSP
+describes can be run and compared with the scenario it came from.
+"""
+from __future__ import annotations
+
+import io
+import re
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "tc": "urn:telecosim:ssp:1",
+}
+ANNOTATION_TYPE = "org.telecosim.scenario"
+FMU_MIME = "application/x-fmu-sharedlibrary"
+SSV_MIME = "application/x-ssp-parameter-set"
+CHANNEL_UNIT = "NetworkChannel"
+CHANNEL_CAPACITY = 8          # elements a NetworkChannel carries (in[1..8])
+ORDERS = {"fifo": 0, "reorder": 1}
+LOSS_MODELS = {"none": 0, "bernoulli": 1, "gilbert_elliott": 2}
+
+for _prefix, _uri in NS.items():
+    ET.register_namespace(_prefix, _uri)
+
+
+class SspError(ValueError):
+    """The scenario cannot be written as an SSP, or an SSP cannot be read as a scenario."""
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _fmt(value, type_: str) -> str:
+    if type_ == "Boolean":
+        return "true" if value else "false"
+    if type_ == "Integer":
+        return str(int(value))
+    return repr(float(value))
+
+
+def _identifier(text: str) -> str:
+    name = re.sub(r"\W", "_", text)
+    return name if name and not name[0].isdigit() else f"_{name}"
+
+
+@dataclass
+class _Component:
+    name: str
+    resource: str                 # "resources/X.fmu"
+    md: object                    # fmpy ModelDescription
+    values: dict                  # FMI name -> value
+    step_ticks: int
+    step: float
+    rate: float | None = None
+    role: str = "unit"            # unit | network
+    link: str | None = None       # network: the orchestrator's link name
+    connectors: dict = field(default_factory=dict)   # FMI name -> kind
+
+
+@dataclass
+class SspReport:
+    """What ``write_ssp`` wrote, and what the SSP does not carry."""
+
+    path: Path
+    components: list
+    resources: list
+    connections: int
+    network_components: list
+    not_carried: list             # sentences for the README
+    warnings: list
+
+
+def _variables(md) -> dict:
+    return {v.name: v for v in md.modelVariables}
+
+
+def _unit_of(var):
+    if var.unit is not None:
+        return var.unit
+    return var.declaredType.unit if getattr(var, "declaredType", None) is not None else None
+
+
+def _base_units(md) -> dict:
+    out = {}
+    for u in md.unitDefinitions or []:
+        b = u.baseUnit
+        if b is None:
+            out[u.name] = {}
+            continue
+        attrs = {k: getattr(b, k) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad") if getattr(b, k)}
+        if b.factor != 1.0:
+            attrs["factor"] = b.factor
+        if b.offset != 0.0:
+            attrs["offset"] = b.offset
+        out[u.name] = attrs
+    return out
+
+
+def channel_fmu_copy(channel_fmu: Path, units: list, unit_table: dict) -> bytes:
+    """The NetworkChannel FMU with the units of in[i]/out[i] set to those of the signal
+    it carries (metadata only: the binary, the GUID and the behaviour are unchanged),
+    so that unit-checking masters accept the connections. ``units[i]`` is the unit of
+    element i+1 (None: dimensionless '1'); ``unit_table`` gives BaseUnit attributes."""
+    with zipfile.ZipFile(channel_fmu) as zf:
+        entries = {i.filename: zf.read(i.filename) for i in zf.infolist() if not i.is_dir()}
+    root = ET.fromstring(entries["modelDescription.xml"])
+    wanted = {}
+    for k, unit in enumerate(units):
+        for base in ("in", "out"):
+            wanted[f"{base}[{k + 1}]"] = unit or "1"
+    for sv in root.iter("ScalarVariable"):
+        unit = wanted.get(sv.get("name"))
+        if unit is not None:
+            sv.find("Real").set("unit", unit)
+    defs = root.find("UnitDefinitions")
+    have = {u.get("name") for u in defs.findall("Unit")}
+    for unit in sorted(set(wanted.values()) - have):
+        el = ET.SubElement(defs, "Unit", {"name": unit})
+        ET.SubElement(el, "BaseUnit", {k: repr(v) if isinstance(v, float) else str(v)
+                                       for k, v in unit_table.get(unit, {}).items()})
+    units_sorted = sorted(defs.findall("Unit"), key=lambda u: u.get("name"))
+    for u in list(defs):
+        defs.remove(u)
+    defs.extend(units_sorted)
+    ET.indent(root)
+    entries["modelDescription.xml"] = (b'<?xml version="1.0" encoding="UTF-8"?>\n'
+                                       + ET.tostring(root, encoding="utf-8") + b"\n")
+    buf = io.BytesIO()
+    _write_zip(buf, entries)
+    return buf.getvalue()
+
+
+def _write_zip(target, entries: dict) -> None:
+    """Deterministic zip (sorted names, fixed dates; binaries executable), as fmus/archive.py."""
+    with zipfile.ZipFile(target, "w") as zf:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.create_system = 3
+            mode = 0o755 if name.startswith("binaries/") else 0o644
+            info.external_attr = (0o100000 | mode) << 16
+            zf.writestr(info, entries[name], compresslevel=9)
+
+
+def _parameter_set(name: str, comp: _Component) -> ET.Element:
+    variables = _variables(comp.md)
+    ps = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": name})
+    params = ET.SubElement(ps, _q("ssv", "Parameters"))
+    for vname, value in comp.values.items():
+        var = variables[vname]
+        p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": vname})
+        ET.SubElement(p, _q("ssv", var.type), {"value": _fmt(value, var.type)})
+    return ps
+
+
+def write_ssp(scenario, path, fmu_sources: dict | None = None, *, network_fmus: bool = False,
+              channel_fmu: Path | None = None, parameter_files: bool = False) -> SspReport:
+    """Write the resolved ``scenario`` as the SSP ``path`` (see the module docstring).
+
+    ``fmu_sources``: unit name -> .fmu file to pack (default: each unit's fmu_path);
+    ``channel_fmu``: the built NetworkChannel.fmu (required with ``network_fmus``);
+    ``parameter_files``: bindings as resources/<component>.ssv instead of inline.
+    """
+    from fmpy import read_model_description
+
+    path = Path(path)
+    fmu_sources = dict(fmu_sources or {})
+    units = list(scenario.units.values())
+    order = {u.name: i for i, u in enumerate(units)}
+    not_carried, warnings = [], []
+    entries: dict[str, bytes] = {}
+    unit_table: dict = {}
+
+    # ---- one resource per distinct FMU file
+    resource_of: dict[Path, str] = {}
+
+    def add_fmu(file: Path) -> str:
+        file = Path(file).resolve()
+        if file not in resource_of:
+            stem, k = file.stem, 1
+            taken = set(resource_of.values())
+            name = f"resources/{stem}.fmu"
+            while name in taken:
+                k += 1
+                name = f"resources/{stem}_{k}.fmu"
+            resource_of[file] = name
+            entries[name] = file.read_bytes()
+        return resource_of[file]
+
+    components: dict[str, _Component] = {}
+    sequence: list[str] = []
+    for u in units:
+        src = Path(fmu_sources.get(u.name, u.fmu_path))
+        md = u.interface.md
+        unit_table.update(_base_units(md))
+        raw = scenario.raw["units"][u.name]
+        comp = _Component(u.name, add_fmu(src), md, dict(u.values), u.step_ticks,
+                          u.step_ticks * scenario.base_step,
+                          rate=float(raw["rate"]) if "rate" in raw else None)
+        components[u.name] = comp
+        sequence.append(u.name)
+
+    connections: list[tuple] = []
+
+    def connect(src_comp, src_name, dst_comp, dst_name):
+        components[src_comp].connectors[src_name] = "output"
+        components[dst_comp].connectors[dst_name] = "input"
+        connections.append((src_comp, src_name, dst_comp, dst_name))
+
+    channel_md = None
+    if network_fmus:
+        if channel_fmu is None or not Path(channel_fmu).is_file():
+            raise SspError("network_fmus needs the built NetworkChannel.fmu (channel_fmu)")
+        channel_md = read_model_description(str(channel_fmu), validate=False)
+        unit_table.update(_base_units(channel_md))
+    links = []
+    for c in scenario.connections:
+        src, dst = c.source, c.target
+        if c.channel is None:
+            for s, t in zip(src.scalars, dst.scalars):
+                connect(src.unit, s.name, dst.unit, t.name)
+            continue
+        link_name = f"{c.channel}.{dst.label}"
+        cfg = scenario.channels[c.channel]
+        info = {"channel": c.channel, "from": src.label, "to": dst.label,
+                "counter": c.counter.label if c.counter else None, "component": None}
+        links.append(info)
+        if network_fmus and all(s.type == "Real" for s in src.scalars) and len(src.scalars) <= CHANNEL_CAPACITY:
+            name = _identifier(f"net_{c.channel}_{dst.unit}_{dst.name}")
+            while name in components:
+                name += "_"
+            info["component"] = name
+            units_carried = [_unit_of(s) for s in src.scalars]
+            resource = f"resources/{name}.fmu"
+            entries[resource] = channel_fmu_copy(Path(channel_fmu), units_carried, unit_table)
+            md = _md_from_bytes(entries[resource])
+            producer = scenario.units[src.unit]
+            values = {
+                "delay": cfg.delay, "jitter": cfg.jitter, "order": ORDERS[cfg.order],
+                "loss_model": LOSS_MODELS[cfg.loss.model], "p": cfg.loss.p,
+                "p_good_to_bad": cfg.loss.p_good_to_bad, "p_bad_to_good": cfg.loss.p_bad_to_good,
+                "loss_good": cfg.loss.loss_good, "loss_bad": cfg.loss.loss_bad,
+                "seed": (scenario.seed + zlib.crc32(link_name.encode())) % 2**31,
+                "size": len(src.scalars), "send_every": producer.step_ticks,
+                # the consumer sees the channel's output of the previous tick when it is
+                # stepped before the producer (and the channel, placed after the producer)
+                "arrived_by_end": order[dst.unit] <= order[src.unit],
+            }
+            comp = _Component(name, resource, md, values, 1, scenario.base_step, role="network", link=link_name)
+            components[name] = comp
+            sequence.insert(sequence.index(src.unit) + 1, name)
+            for k, (s, t) in enumerate(zip(src.scalars, dst.scalars)):
+                connect(src.unit, s.name, name, f"in[{k + 1}]")
+                connect(name, f"out[{k + 1}]", dst.unit, t.name)
+            if c.counter is not None:
+                connect(name, "packet_count", c.counter.unit, c.counter.scalars[0].name)
+            continue
+        if network_fmus:
+            warnings.append(f"{src.label} -> {dst.label} over channel '{c.channel}': a NetworkChannel carries "
+                            f"at most {CHANNEL_CAPACITY} Real elements; exported as a direct connection")
+        for s, t in zip(src.scalars, dst.scalars):
+            connect(src.unit, s.name, dst.unit, t.name)
+        lossy = cfg.delay > 0 or cfg.loss.model != "none"
+        not_carried.append(f"channel '{c.channel}' on {src.label} -> {dst.label}"
+                           f"{f' (delay {cfg.delay} s, jitter {cfg.jitter} s, loss {cfg.loss.model})' if lossy else ''}"
+                           f": exported as a direct connection")
+        if c.counter is not None:
+            warnings.append(f"{c.counter.label}, the packet counter of {dst.label} over channel '{c.channel}', "
+                            f"is not driven in the SSP: {dst.unit} never sees a new packet (use --network-fmus)")
+    raw_inputs = scenario.raw.get("inputs") or []
+    for i, inp in enumerate(scenario.inputs):
+        via = f" over channel '{inp.channel}'" if inp.channel else ""
+        raw_signal = raw_inputs[i].get("signal") if i < len(raw_inputs) else None
+        kind = raw_signal.get("type", "signal") if isinstance(raw_signal, dict) else "signal"
+        not_carried.append(f"scripted input {inp.target.label}{via} (a '{kind}' signal every {inp.rate} s): "
+                           f"not exported, the input keeps its start value")
+        if inp.counter is not None:
+            not_carried.append(f"its packet counter {inp.counter.label}: not driven")
+
+    # ---- the SSD
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), {
+        "version": "1.0", "name": scenario.name, "generationTool": "telecosim orchestrator/ssp.py",
+        "description": scenario.description or scenario.name})
+    system = ET.SubElement(root, _q("ssd", "System"), {"name": scenario.name,
+                                                         "description": scenario.description or scenario.name})
+    elements = ET.SubElement(system, _q("ssd", "Elements"))
+    for name in sequence:
+        comp = components[name]
+        el = ET.SubElement(elements, _q("ssd", "Component"), {
+            "name": name, "type": FMU_MIME, "source": comp.resource, "implementation": "CoSimulation"})
+        variables = _variables(comp.md)
+        if comp.connectors:
+            cons = ET.SubElement(el, _q("ssd", "Connectors"))
+            for vname in sorted(comp.connectors, key=lambda n: variables[n].valueReference):
+                var = variables[vname]
+                con = ET.SubElement(cons, _q("ssd", "Connector"), {"name": vname, "kind": comp.connectors[vname]})
+                attrs = {}
+                if var.type == "Real" and _unit_of(var):
+                    attrs["unit"] = _unit_of(var)
+                ET.SubElement(con, _q("ssc", var.type), attrs)
+        if comp.values:
+            bindings = ET.SubElement(el, _q("ssd", "ParameterBindings"))
+            ps = _parameter_set(name, comp)
+            if parameter_files:
+                source = f"resources/{name}.ssv"
+                ET.indent(ps)
+                entries[source] = (b'<?xml version="1.0" encoding="UTF-8"?>\n'
+                                   + ET.tostring(ps, encoding="utf-8") + b"\n")
+                ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"type": SSV_MIME, "source": source})
+            else:
+                b = ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"type": SSV_MIME})
+                ET.SubElement(b, _q("ssd", "ParameterValues")).append(ps)
+    if connections:
+        cons = ET.SubElement(system, _q("ssd", "Connections"))
+        for a, ac, b, bc in connections:
+            ET.SubElement(cons, _q("ssd", "Connection"), {"startElement": a, "startConnector": ac,
+                                                          "endElement": b, "endConnector": bc})
+    annotations = ET.SubElement(system, _q("ssd", "Annotations"))
+    ann = ET.SubElement(annotations, _q("ssc", "Annotation"), {"type": ANNOTATION_TYPE})
+    scen_files = {}
+    for f in scenario.files or [scenario.path]:
+        rel = f"resources/telecosim/{Path(f).name}"
+        scen_files[rel] = Path(f).read_bytes()
+    entries.update(scen_files)
+    tc = ET.SubElement(ann, _q("tc", "Scenario"), {
+        "name": scenario.name, "duration": repr(scenario.duration), "baseStep": repr(scenario.base_step),
+        "seed": str(scenario.seed), "source": f"resources/telecosim/{Path(scenario.path).name}",
+        "exchange": "Gauss-Seidel in the order of the components below: each is fed, stepped, read",
+        "networkFmus": "true" if network_fmus else "false"})
+    for name in sequence:
+        comp = components[name]
+        attrs = {"name": name, "stepTicks": str(comp.step_ticks), "step": repr(comp.step), "role": comp.role}
+        if comp.rate is not None:
+            attrs["rate"] = repr(comp.rate)
+        if comp.link:
+            attrs["link"] = comp.link
+        ET.SubElement(tc, _q("tc", "Component"), attrs)
+    for cname, cfg in scenario.channels.items():
+        ET.SubElement(tc, _q("tc", "Channel"), {
+            "name": cname, "delay": repr(cfg.delay), "jitter": repr(cfg.jitter), "order": cfg.order,
+            "loss": cfg.loss.model, "p": repr(cfg.loss.p), "pGoodToBad": repr(cfg.loss.p_good_to_bad),
+            "pBadToGood": repr(cfg.loss.p_bad_to_good), "lossGood": repr(cfg.loss.loss_good),
+            "lossBad": repr(cfg.loss.loss_bad)})
+    for info in links:
+        attrs = {"channel": info["channel"], "from": info["from"], "to": info["to"],
+                 "exportedAs": info["component"] or "direct connection"}
+        if info["counter"]:
+            attrs["counter"] = info["counter"]
+        ET.SubElement(tc, _q("tc", "Link"), attrs)
+    for inp in scenario.inputs:
+        attrs = {"to": inp.target.label, "rate": repr(inp.rate), "exported": "false"}
+        if inp.channel:
+            attrs["channel"] = inp.channel
+        if inp.counter:
+            attrs["counter"] = inp.counter.label
+        ET.SubElement(tc, _q("tc", "ScriptedInput"), attrs)
+    used_units = sorted({_unit_of(_variables(components[n].md)[v]) for n in sequence
+                         for v in components[n].connectors} - {None})
+    if used_units:
+        units_el = ET.Element(_q("ssd", "Units"))
+        for uname in used_units:
+            u = ET.SubElement(units_el, _q("ssc", "Unit"), {"name": uname})
+            ET.SubElement(u, _q("ssc", "BaseUnit"), {k: repr(v) if isinstance(v, float) else str(v)
+                                                     for k, v in unit_table.get(uname, {}).items()})
+        root.append(units_el)
+    ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(scenario.duration)})
+    ET.indent(root)
+    entries["SystemStructure.ssd"] = (b'<?xml version="1.0" encoding="UTF-8"?>\n'
+                                      + ET.tostring(root, encoding="utf-8") + b"\n")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        _write_zip(f, entries)
+    tmp.replace(path)
+    return SspReport(path, list(sequence), sorted(r for r in entries if r.endswith(".fmu")), len(connections),
+                     [n for n in sequence if components[n].role == "network"], not_carried, warnings)
+
+
+def _md_from_bytes(data: bytes):
+    from fmpy import read_model_description
+    with tempfile.TemporaryDirectory(prefix="telecosim-ssp-") as tmp:
+        p = Path(tmp) / "x.fmu"
+        p.write_bytes(data)
+        return read_model_description(str(p), validate=False)
+
+
+# --------------------------------------------------------------------------- reading
+
+def read_annotation(ssp_path) -> dict | None:
+    """Our annotation of an SSP written by write_ssp (None if absent)."""
+    with zipfile.ZipFile(ssp_path) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+    system = root.find("ssd:System", NS)
+    for ann in system.findall("ssd:Annotations/ssc:Annotation", NS):
+        if ann.get("type") != ANNOTATION_TYPE:
+            continue
+        scen = ann.find("tc:Scenario", NS)
+        if scen is None:
+            continue
+        return {"scenario": dict(scen.attrib),
+                "components": {c.get("name"): dict(c.attrib) for c in scen.findall("tc:Component", NS)},
+                "channels": [dict(c.attrib) for c in scen.findall("tc:Channel", NS)],
+                "links": [dict(c.attrib) for c in scen.findall("tc:Link", NS)],
+                "scripted_inputs": [dict(c.attrib) for c in scen.findall("tc:ScriptedInput", NS)]}
+    return None
+
+
+def _default_stop(ssp_path):
+    with zipfile.ZipFile(ssp_path) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+    de = root.find("ssd:DefaultExperiment", NS)
+    if de is not None and de.get("stopTime") is not None:
+        return float(de.get("stopTime"))
+    return None
+
+
+def _typed(value: str, type_: str):
+    if type_ == "Real":
+        return float(value)
+    if type_ == "Integer":
+        return int(value)
+    if type_ == "Boolean":
+        if value in ("true", "1"):
+            return True
+        if value in ("false", "0"):
+            return False
+        raise SspError(f"Boolean parameter value {value!r}")
+    raise SspError(f"parameters of type {type_} are not supported")
+
+
+def scenario_yaml_from_ssp(ssp_path, workdir, duration: float | None = None, step: float | None = None) -> Path:
+    """Extract ``ssp_path`` into ``workdir`` and write ``workdir/scenario.yaml`` describing
+    the same system for our master; returns the YAML's path.
+
+    ``duration``: default the SSD's DefaultExperiment stopTime. ``step``: one
+    communication step for every component; default per component the step of
+    our annotation (SSPs written by write_ssp) or else the FMU's default experiment.
+    The SSD is validated against the SSP 1.0 schema by fmpy's reader.
+    """
+    import yaml
+    from fmpy import read_model_description
+    from fmpy.ssp.ssd import Component, read_ssd
+
+    from orchestrator.fmu_loader import safe_extract
+
+    ssp_path = Path(ssp_path)
+    workdir = Path(workdir)
+    ssd = read_ssd(str(ssp_path))             # validates against the SSP 1.0 schema
+    safe_extract(ssp_path, workdir / "ssp")
+    annotation = read_annotation(ssp_path) or {"scenario": {}, "components": {}}
+    ann_scen, ann_comps = annotation["scenario"], annotation["components"]
+    if duration is None:
+        duration = _default_stop(ssp_path)
+    if duration is None:
+        raise SspError(f"{ssp_path}: no DefaultExperiment stopTime; give a duration")
+
+    units, kinds = {}, {}
+    for el in ssd.system.elements:
+        if not isinstance(el, Component):
+            raise SspError(f"{ssp_path}: element {el.name}: only FMU components are supported (no sub-systems)")
+        if not el.name.isidentifier():
+            raise SspError(f"{ssp_path}: component name {el.name!r} is not an identifier")
+        fmu_file = workdir / "ssp" / el.source
+        md = read_model_description(str(fmu_file), validate=False)
+        variables = _variables(md)
+        unit = {"fmu": f"ssp/{el.source}"}
+        ann = ann_comps.get(el.name)
+        if step is not None:
+            unit["step"] = float(step)
+        elif ann is not None and "rate" in ann:
+            unit["rate"] = float(ann["rate"])
+        elif ann is not None:
+            unit["step"] = float(ann["step"])
+        elif md.defaultExperiment is not None and md.defaultExperiment.stepSize:
+            unit["step"] = float(md.defaultExperiment.stepSize)
+        else:
+            raise SspError(f"{ssp_path}: component {el.name}: no step (give one)")
+        params, start = {}, {}
+        for binding in el.parameterBindings:
+            prefix = binding.prefix or ""
+            for ps in binding.parameterValues:
+                for p in ps.parameters:
+                    name = p.name[len(prefix):] if prefix and p.name.startswith(prefix) else p.name
+                    var = variables.get(name)
+                    if var is None:
+                        raise SspError(f"{ssp_path}: component {el.name}: no variable {name!r} to bind")
+                    value = _typed(p.value, var.type)
+                    if var.causality == "parameter":
+                        params[name] = value
+                    elif var.causality == "input":
+                        start[name] = value
+                    else:
+                        raise SspError(f"{ssp_path}: component {el.name}: cannot bind {name} "
+                                       f"(causality {var.causality})")
+        if params:
+            unit["parameters"] = params
+        if start:
+            unit["start"] = start
+        units[el.name] = unit
+        kinds[el.name] = {c.name: c.kind for c in el.connectors}
+
+    connections = []
+    for c in ssd.system.connections:
+        if c.startElement is None or c.endElement is None:
+            raise SspError(f"{ssp_path}: connections to the system's own connectors are not supported")
+        a = (c.startElement, c.startConnector)
+        b = (c.endElement, c.endConnector)
+        kind_a = kinds.get(a[0], {}).get(a[1])
+        if kind_a == "input":
+            a, b = b, a
+        connections.append(f"{a[0]}.{a[1]} -> {b[0]}.{b[1]}")
+
+    doc = {"name": _identifier(ssd.name or ssp_path.stem).strip("_") or "ssp",
+           "description": f"generated by orchestrator/ssp.py from {ssp_path.name}",
+           "duration": float(duration),
+           "seed": int(ann_scen.get("seed", 0)),
+           "units": units,
+           "connections": connections}
+    if step is None and "baseStep" in ann_scen:
+        doc["base_step"] = float(ann_scen["baseStep"])
+    text = ("# Generated by orchestrator/ssp.py from " + ssp_path.name + ": the system of the SSP as a\n"
+            "# scenario (no channels, no scripted inputs: SSP does not carry them).\n"
+            + yaml.safe_dump(doc, sort_keys=False, default_flow_style=False, width=1000))
+    out = workdir / "scenario.yaml"
+    out.write_text(text)
+    return out
+
+
+def scenario_from_ssp(ssp_path, duration: float | None = None, step: float | None = None, workdir=None):
+    """The resolved Scenario of the system in ``ssp_path`` (see scenario_yaml_from_ssp).
+
+    The FMUs are extracted into ``workdir`` (default: a new temporary folder, which the
+    caller removes when done; it is ``scenario.path.parent``)."""
+    from orchestrator.scenario import parse_scenario, resolve_scenario
+    workdir = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="telecosim-ssp-"))
+    path = scenario_yaml_from_ssp(ssp_path, workdir, duration, step)
+    return resolve_scenario(parse_scenario(path))

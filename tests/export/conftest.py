@@ -1,0 +1,40 @@
+"""Fixtures of the export tests: the exported FMUs and the C host."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:   # export_helpers, for the test modules
+    sys.path.insert(0, str(HERE))
+
+from export_helpers import HOST_SOURCE, fmi_include_dir  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def host_exe(tmp_path_factory) -> Path:
+    """tests/export/host.c compiled as a C99 program linked with libdl only."""
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        pytest.skip(f"no C compiler '{cc}'")
+    out = tmp_path_factory.mktemp("host") / "host"
+    cmd = [cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-I", str(fmi_include_dir()),
+           str(HOST_SOURCE), "-o", str(out), "-ldl"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+@pytest.fixture(scope="session")
+def exported(tmp_path_factory) -> dict:
+    """Every unit exported once: name -> .fmu in the export folder (plus 'dir' and 'result')."""
+    from orchestrator.export import export
+    out = tmp_path_factory.mktemp("export") / "fmus"
+    result = export([], out, log=None)
+    fmus = {f.name: f.path for f in result.fmus}
+    return {"dir": out, "result": result, **fmus}

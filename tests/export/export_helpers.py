@@ -1,0 +1,74 @@
+"""Helpers of the export tests (imported by conftest.py and the test modules)."""
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+HOST_SOURCE = HERE / "host.c"
+NATIVE_UNITS = ("MasterDevice", "PSPM", "Operator", "NetworkChannel")
+#: a process environment without any Python variable: what a C host on the target has
+BARE_ENV = {"PATH": "/usr/bin:/bin", "LANG": "C"}
+
+
+def fmi_include_dir() -> Path:
+    import fmpy
+    return Path(fmpy.__file__).resolve().parent / "c-code"
+
+
+def extract(fmu: Path, directory: Path) -> Path:
+    from orchestrator.fmu_loader import safe_extract
+    return safe_extract(fmu, directory)
+
+
+def model_description(path):
+    from fmpy import read_model_description
+    return read_model_description(str(path), validate=False)
+
+
+class HostRun:
+    """The result of one run of the C host: return code, outputs by name, log."""
+
+    def __init__(self, proc, names):
+        self.returncode = proc.returncode
+        self.stdout, self.stderr = proc.stdout, proc.stderr
+        self.rows = []
+        for line in proc.stdout.splitlines():
+            if not line.startswith("t="):
+                continue
+            parts = line.split()
+            row = {"time": float(parts[0][2:])}
+            for part in parts[1:]:
+                key, value = part.split("=")
+                row[names[key]] = float(value)
+            self.rows.append(row)
+
+    @property
+    def last(self) -> dict:
+        return self.rows[-1]
+
+
+def run_host(host: Path, unzipdir: Path, steps: int, step: float | None = None, sets: dict | None = None,
+             outputs=None, every: int = 0, env=None, extra=(), timeout=300) -> HostRun:
+    """Run the C host on an extracted FMU. ``sets``: FMI name -> value (initialization
+    mode); ``outputs``: FMI names read after the steps (default: every output)."""
+    md = model_description(unzipdir)
+    by_name = {v.name: v for v in md.modelVariables}
+    step = step if step is not None else float(md.defaultExperiment.stepSize)
+    args = [str(host), str(unzipdir), md.coSimulation.modelIdentifier, md.guid, repr(step), str(steps)]
+    if every:
+        args += ["--every", str(every)]
+    args += list(extra)
+    names = {}
+    for name, value in (sets or {}).items():
+        v = by_name[name]
+        args.append(f"{v.type[0]}:{v.valueReference}={float(value) if v.type == 'Real' else int(value)}")
+    for name in outputs if outputs is not None else [v.name for v in md.modelVariables if v.causality == "output"]:
+        v = by_name[name]
+        key = f"{v.type[0]}:{v.valueReference}"
+        names[key] = name
+        args.append(key)
+    proc = subprocess.run(args, capture_output=True, text=True, env=env if env is not None else dict(os.environ),
+                          timeout=timeout)
+    return HostRun(proc, names)
