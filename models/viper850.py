@@ -39,6 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
+from models.poses import homogeneous
+
 URDF_PATH = Path(__file__).with_suffix(".urdf")
 
 # Standard DH rows (a [m], d [m], alpha [rad], theta offset [rad]), exactly as DESIGN.md §4.
@@ -96,14 +98,6 @@ def rot_x(angle: float) -> np.ndarray:
 def rot_z(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def homogeneous(R: np.ndarray | None = None, p=(0.0, 0.0, 0.0)) -> np.ndarray:
-    T = np.eye(4)
-    if R is not None:
-        T[:3, :3] = R
-    T[:3, 3] = p
-    return T
 
 
 def dh_transform(a: float, d: float, alpha: float, theta: float) -> np.ndarray:

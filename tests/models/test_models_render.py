@@ -23,12 +23,7 @@ GRIPPER, OBJECT = V.gripper_layout(), V.object_layout()
 PROJ = V.ProjectedCornerVision(INTR, noise_px=0.0, occlusion=False)
 
 
-def pose(R=None, p=(0.0, 0.0, 0.0)) -> np.ndarray:
-    T = np.eye(4)
-    if R is not None:
-        T[:3, :3] = R
-    T[:3, 3] = p
-    return T
+from models.poses import homogeneous as pose  # noqa: E402  (a pose from R and p)
 
 
 def rot(rvec) -> np.ndarray:

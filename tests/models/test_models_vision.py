@@ -25,12 +25,7 @@ def random_rotation(rng) -> np.ndarray:
     )
 
 
-def pose(R=None, p=(0.0, 0.0, 0.0)) -> np.ndarray:
-    T = np.eye(4)
-    if R is not None:
-        T[:3, :3] = R
-    T[:3, 3] = p
-    return T
+from models.poses import homogeneous as pose  # noqa: E402  (a pose from R and p)
 
 
 def shifted(T, dp):
