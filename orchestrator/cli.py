@@ -44,7 +44,15 @@ def cmd_validate(args) -> int:
         print(f"  {name:<12} {u.fmu:<20} every {u.step} s ({u.step_ticks} ticks)")
     if unconnected:
         print("  inputs left at their start values: " + ", ".join(unconnected))
+    for warning in scenario_warnings(scenario):
+        print(f"  warning: {warning}")
     return EXIT_OK
+
+
+def scenario_warnings(scenario) -> list[str]:
+    """Checks that do not make a scenario invalid but that a user must hear about."""
+    from orchestrator.checks import pspm_warnings, sampled_data_warnings
+    return sampled_data_warnings(scenario) + pspm_warnings(scenario)
 
 
 def _unconnected_inputs(scenario):
@@ -72,6 +80,8 @@ def cmd_run(args) -> int:
             tqdm.write(f"[{unit}] {level}: {text}", file=sys.stderr)
 
     scenario = load_scenario(args.scenario, log=print)
+    for warning in scenario_warnings(scenario):
+        print(f"warning: {warning}", file=sys.stderr)
     try:
         run_dir = new_run_dir(Path(args.runs_dir), scenario.name, Path(args.out) if args.out else None)
     except (FileExistsError, OSError) as e:
@@ -185,6 +195,7 @@ def build_parser():
 DELEGATED = {
     "sweep": ("orchestrator.sweep", "run a parameter sweep over scenario fields on Dask (resumable)"),
     "export": ("orchestrator.export", "export FMUs and a scenario's system (SSP) for other FMI tools"),
+    "campaign": ("orchestrator.campaign", "run the stability/passivity campaign and write its report folder"),
 }
 
 
