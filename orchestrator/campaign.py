@@ -64,6 +64,15 @@ def _say(*args):
     print(*args, flush=True)
 
 
+class _Dumper(yaml.SafeDumper):
+    def ignore_aliases(self, data):     # plain YAML, no &anchors for lists that appear twice
+        return True
+
+
+def _dump(doc) -> str:
+    return yaml.dump(doc, Dumper=_Dumper, sort_keys=False, width=120, allow_unicode=True)
+
+
 # ====================================================================== cases
 
 @dataclass
@@ -98,14 +107,14 @@ class Case:
         path = folder / f"{self.name}.yaml"
         text = (f"# {self.kind} case, seed {self.seed}: {self.label}\n"
                 f"# reproduce: python -m orchestrator.campaign --case {self.spec}\n")
-        path.write_text(text + yaml.safe_dump(self.document(folder), sort_keys=False, width=120))
+        path.write_text(text + _dump(self.document(folder)))
         return path
 
     def describe(self) -> str:
         return (f"{self.kind} case seed {self.seed}: {self.label}\n"
                 f"reproduce: python -m orchestrator.campaign --case {self.spec}\n"
                 + "overrides of " + str(self.base.relative_to(PROJECT)) + ":\n"
-                + yaml.safe_dump(self.over, sort_keys=False, width=120))
+                + _dump(self.over))
 
 
 def _r(x, nd=4):
@@ -308,7 +317,7 @@ def run_document(doc: dict, folder: Path, name: str) -> Run:
     from orchestrator.recorder import Recorder, load_signals
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False, width=120))
+    path.write_text(_dump(doc))
     scenario = load_scenario(path)
     out = folder / name
     if out.exists():
