@@ -132,9 +132,14 @@ def camera_twist(p, p_d, Z_O, Z_G, c_v_G, k_C) -> np.ndarray:
     law instead adds ``[c_v_G; 0]`` to the camera twist, which drags the object point off its target.
     """
     p = np.asarray(p, dtype=float)
-    L = camera_interaction_matrix(p, Z_O, Z_G)
+    return camera_twist_from(camera_interaction_matrix(p, Z_O, Z_G), p, p_d, c_v_G, k_C)
+
+
+def camera_twist_from(L, p, p_d, c_v_G, k_C) -> np.ndarray:
+    """:func:`camera_twist` with the stacked interaction matrix L already computed (a caller that
+    also needs L, e.g. for :func:`camera_rest_twist`, builds it once per step)."""
     feed_forward = np.concatenate([np.zeros(2), L[2:, :3] @ np.asarray(c_v_G, dtype=float)])
-    return np.linalg.pinv(L) @ (k_C * (np.asarray(p_d, dtype=float) - p) + feed_forward)
+    return np.linalg.pinv(L) @ (k_C * (np.asarray(p_d, dtype=float) - np.asarray(p, dtype=float)) + feed_forward)
 
 
 def camera_rest_twist(L, J_C, q_C, q_rest, k_rest) -> np.ndarray:
