@@ -90,6 +90,10 @@ def _construct_sequence(loader, node):
 
 def _construct_replacing_mapping(loader, node):
     """``!replace {..}``: in a scenario that extends another, replace the base's mapping whole."""
+    if not isinstance(node, yaml.MappingNode):
+        raise yaml.constructor.ConstructorError(
+            None, None, "!replace applies to a mapping only (lists always replace the base's list)",
+            node.start_mark)
     result = _construct_mapping(loader, node)
     result.replace = True
     return result
