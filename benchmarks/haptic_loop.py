@@ -48,17 +48,12 @@ def per_unit_costs(path: Path, steps: int) -> dict[str, float]:
     sim = Simulation(scenario, NullRecorder(), log=lambda *a: None)
     sim.load()
     costs = {name: [] for name in sim.units}
-    base = scenario.base_step
     try:
         for n in range(steps):
             sim.tick = n
             for name, rt in sim.units.items():
-                h = rt.config.step_ticks * base
                 t0 = time.perf_counter_ns()
-                for feed in rt.feeds:
-                    feed.target.set(feed.source())
-                rt.loaded.do_step(n * h, h)
-                sim._read_outputs(rt, (n + 1) * h)
+                sim.step_unit(rt, n * rt.config.step_ticks)
                 costs[name].append(time.perf_counter_ns() - t0)
     finally:
         sim.close()

@@ -382,10 +382,14 @@ class _Arm:
         self.limit_joints = np.zeros(6, dtype=bool)
         self.speed_joints = np.zeros(6, dtype=bool)
 
-    def clamp(self, qd_cmd: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
-        """The command to apply for one DART step from q: speed bound first, then position bound."""
+    def clamp_speed(self, qd_cmd: np.ndarray) -> np.ndarray:
+        """The speed bound |qd| <= speed (the same for every DART step of a held command)."""
         qd = np.minimum(np.maximum(qd_cmd, self._neg_speed), self.speed)
         self.speed_joints |= qd != qd_cmd
+        return qd
+
+    def clamp_position(self, qd: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
+        """The position bound q_min <= q + qd dt <= q_max on a speed-bounded command, for one DART step."""
         qd_lim = np.minimum(np.maximum(qd, (self.q_min - q) / dt), (self.q_max - q) / dt)
         self.limit_joints |= qd_lim != qd
         return qd_lim
@@ -554,9 +558,12 @@ class SlaveCellWorld:
             arm.limit_joints[:] = False
             arm.speed_joints[:] = False
         q_G, q_C, dt, step = g.skel.getPositions(), c.skel.getPositions(), self.dt, self.world.step
+        if n == 0:
+            return 0
+        qd_G, qd_C = g.clamp_speed(qd_G_cmd), c.clamp_speed(qd_C_cmd)
         for _ in range(n):
-            g.skel.setCommands(g.clamp(qd_G_cmd, q_G, dt))  # DART resets commands after each step
-            c.skel.setCommands(c.clamp(qd_C_cmd, q_C, dt))
+            g.skel.setCommands(g.clamp_position(qd_G, q_G, dt))  # DART resets commands after each step
+            c.skel.setCommands(c.clamp_position(qd_C, q_C, dt))
             step()
             q_G, q_C = g.settle(), c.settle()
             self._steps += 1

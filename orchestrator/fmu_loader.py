@@ -12,6 +12,9 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 import numpy as np
+from fmpy.fmi1 import FMICallException
+
+FMI2_WARNING = 1    # statuses above it (discard, error, fatal, pending) fail the call
 
 
 class UnsafeArchive(ValueError):
@@ -82,6 +85,8 @@ class LoadedUnit:
         self._callbacks = callbacks   # keep alive: the FMU holds a pointer to it
         self.slave.instantiate(loggingOn=False, callbacks=callbacks)
         self.instantiated = True
+        self._do_step = raw_function(self.slave, "fmi2DoStep")
+        self._component = self.slave.component
 
     def begin_initialization(self, start: float, stop: float, values: dict):
         """setupExperiment, enter initialization mode, set parameters and start values."""
@@ -105,11 +110,13 @@ class LoadedUnit:
             if vrs:
                 getattr(self.slave, f"set{type_}")(vrs, vals)
 
-    def block(self, type_: str, vrs: list[int]) -> "Block":
-        return Block(self.slave, type_, vrs)
+    def block(self, type_: str, vrs: list[int], buffer: np.ndarray | None = None) -> "Block":
+        return Block(self.slave, type_, vrs, buffer)
 
     def do_step(self, t: float, h: float):
-        self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        status = self._do_step(self._component, t, h, 1)   # noSetFMUStatePriorToCurrentPoint = true
+        if status > FMI2_WARNING:
+            raise FMICallException(function="fmi2DoStep", status=status)
 
     def close(self):
         """Terminate and free, tolerating a unit that already failed."""
@@ -129,26 +136,53 @@ class LoadedUnit:
 class Block:
     """Preallocated buffers for getting/setting a fixed set of same-typed variables.
 
-    Calls the FMI C functions directly with ctypes arrays made once, so the
-    per-step cost is one foreign call, not a list-to-array conversion.
+    Calls the FMI C functions directly (the raw ctypes functions, not fmpy's
+    logging wrappers) with ctypes arrays made once, so the per-step cost is
+    one foreign call. ``view`` is a numpy view of the buffer; ``buffer`` may be
+    given (a float64 numpy array for a Real block) to read straight into it.
     """
 
-    def __init__(self, slave, type_: str, vrs: list[int]):
+    def __init__(self, slave, type_: str, vrs: list[int], buffer: np.ndarray | None = None):
         from ctypes import c_double, c_int, c_uint
         self.slave = slave
         self.type = type_
         self.n = len(vrs)
         self.vr = (c_uint * self.n)(*vrs)
-        self.buf = ((c_double if type_ == "Real" else c_int) * self.n)()
+        ctype = (c_double if type_ == "Real" else c_int) * self.n
+        self.buf = ctype() if buffer is None else ctype.from_buffer(buffer)
         self.view = np.ctypeslib.as_array(self.buf)
-        self._get = getattr(slave, f"fmi2Get{type_}")
-        self._set = getattr(slave, f"fmi2Set{type_}")
+        self._get = raw_function(slave, f"fmi2Get{type_}")
+        self._set = raw_function(slave, f"fmi2Set{type_}")
+        self._component = slave.component
+
+    def read(self) -> np.ndarray:
+        """Fetch the current values into ``view`` (and return it, not a copy)."""
+        status = self._get(self._component, self.vr, self.n, self.buf)
+        if status > FMI2_WARNING:
+            raise FMICallException(function=f"fmi2Get{self.type}", status=status)
+        return self.view
 
     def get(self) -> np.ndarray:
         """Current values as float64 (a fresh array)."""
-        self._get(self.slave.component, self.vr, self.n, self.buf)
-        return self.view.astype(float)
+        return self.read().astype(float)
+
+    def write(self) -> None:
+        """Send the values held in ``view``."""
+        status = self._set(self._component, self.vr, self.n, self.buf)
+        if status > FMI2_WARNING:
+            raise FMICallException(function=f"fmi2Set{self.type}", status=status)
 
     def set(self, values) -> None:
         self.view[:] = values
-        self._set(self.slave.component, self.vr, self.n, self.buf)
+        self.write()
+
+
+def raw_function(slave, name: str):
+    """The ctypes function of the FMU's binary (argument types as fmpy declared them).
+
+    fmpy's per-call wrapper (optional call logging, status check) costs a few µs per
+    call; at ~10^5 calls per simulated second that was the master's largest overhead.
+    The status is checked by the caller instead.
+    """
+    functions = getattr(slave, "_functions", None)
+    return functions[name] if functions and name in functions else getattr(slave, name)

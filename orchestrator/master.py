@@ -32,11 +32,20 @@ RUN_DIR_ENV = "TELECOSIM_RUN_DIR"   # the run folder, for units that write files
 
 @dataclass
 class Feed:
-    """One input port of a unit and where its value comes from."""
+    """One connected input port of a unit and where its value comes from."""
 
-    target: object                # Block on the consuming unit
+    port: Port
+    block: object                 # Block of the port alone (initialization sets ports one by one)
     source: callable              # () -> array of values
     producer: str | None = None   # unit whose outputs feed it (None: scripted)
+
+
+@dataclass
+class InputGroup:
+    """Every connected input of one type of a unit, set with one FMI call per step."""
+
+    block: object                                # Block over all of them
+    copies: list = field(default_factory=list)   # (slice of block.view, source)
 
 
 @dataclass
@@ -44,15 +53,19 @@ class UnitRuntime:
     config: object
     loaded: LoadedUnit
     feeds: list = field(default_factory=list)
-    out_blocks: list = field(default_factory=list)   # (Block, slice into outputs)
-    outputs: np.ndarray | None = None                # current output values, float64
+    inputs: list = field(default_factory=list)       # InputGroup per type
+    out_blocks: list = field(default_factory=list)   # (Block, slice into outputs) for non-Real outputs
+    outputs: np.ndarray | None = None                # current output values, float64; Reals first
     out_names: list = field(default_factory=list)
-    port_slices: dict = field(default_factory=dict)  # port name -> slice into outputs
-    sends: list = field(default_factory=list)        # (Link, slice)
+    sends: list = field(default_factory=list)        # (Link, positions)
+    step_size: float = 0.0
 
 
 class Simulation:
     """Builds the runtime from a resolved scenario and steps it tick by tick."""
+
+    #: Longest precomputed schedule (the rates' common period, in ticks); longer ones are computed per tick.
+    MAX_SCHEDULE = 100_000
 
     def __init__(self, scenario: Scenario, recorder, log):
         self.scenario = scenario
@@ -78,20 +91,21 @@ class Simulation:
         for name, cfg in sc.units.items():
             extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
             loaded = LoadedUnit(name, cfg.interface, extract_dir, self.log)
-            rt = self.units[name] = UnitRuntime(cfg, loaded)
+            rt = self.units[name] = UnitRuntime(cfg, loaded, step_size=cfg.step_ticks * sc.base_step)
             try:
                 loaded.instantiate()
             except Exception as e:  # noqa: BLE001 — fmpy raises plain Exception here
                 raise UnitFailure(name, 0.0, f"instantiate: {e}; {self._last_message(name)}") from None
             self._prepare_outputs(rt)
         self._wire()
+        self._schedule = self._make_schedule()
         ready = set()
         for name, rt in self.units.items():
             try:
                 rt.loaded.begin_initialization(0.0, sc.duration, rt.config.values)
                 for feed in rt.feeds:
                     if feed.producer is None or feed.producer in ready:
-                        feed.target.set(feed.source())
+                        feed.block.set(feed.source())
                 rt.loaded.end_initialization()
             except Exception as e:  # noqa: BLE001
                 raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
@@ -101,61 +115,101 @@ class Simulation:
             ready.add(name)
 
     def _prepare_outputs(self, rt):
-        """Per-type blocks that read every output of a unit in one call each."""
-        variables = [v for v in rt.loaded.md.modelVariables if v.causality == "output"]
-        rt.out_names = [v.name for v in variables]
-        index = {v.name: i for i, v in enumerate(variables)}
-        for type_ in ("Real", "Integer", "Boolean"):
-            members = [v for v in variables if v.type == type_]
-            if members:
-                positions = np.array([index[v.name] for v in members])
-                rt.out_blocks.append((rt.loaded.block(type_, [v.valueReference for v in members]), positions))
-        rt.outputs = np.zeros(len(variables))
-        rt.out_index = index
+        """Order the outputs by type (Reals first) and read each type with one call.
 
-    def _slice(self, rt, port: Port):
-        return np.array([rt.out_index[s.name] for s in port.scalars])
+        The Real block reads straight into ``rt.outputs``; Integer and Boolean
+        values are copied in (as float64) after their read.
+        """
+        variables = [v for v in rt.loaded.md.modelVariables if v.causality == "output"]
+        by_type = [[v for v in variables if v.type == type_] for type_ in ("Real", "Integer", "Boolean")]
+        ordered = [v for members in by_type for v in members]
+        rt.out_names = [v.name for v in ordered]
+        rt.out_index = {v.name: i for i, v in enumerate(ordered)}
+        rt.outputs = np.zeros(len(ordered))
+        reals, start = by_type[0], len(by_type[0])
+        rt.real_block = rt.loaded.block("Real", [v.valueReference for v in reals], rt.outputs) if reals else None
+        for type_, members in zip(("Integer", "Boolean"), by_type[1:]):
+            if members:
+                block = rt.loaded.block(type_, [v.valueReference for v in members])
+                rt.out_blocks.append((block, slice(start, start + len(members))))
+                start += len(members)
+
+    def _positions(self, rt, port: Port):
+        """Where a port's scalars sit in ``rt.outputs``: a slice when contiguous (no copy to read)."""
+        positions = np.array([rt.out_index[s.name] for s in port.scalars])
+        if np.array_equal(positions, np.arange(positions[0], positions[0] + len(positions))):
+            return slice(int(positions[0]), int(positions[0]) + len(positions))
+        return positions
 
     def _block_for(self, unit: str, port: Port):
         return self.units[unit].loaded.block(port.scalars[0].type, port.vrs)
 
     def _wire(self):
         sc = self.scenario
-        for k, c in enumerate(sc.connections):
+        for c in sc.connections:
             src = self.units[c.source.unit]
-            positions = self._slice(src, c.source)
-            target = self._block_for(c.target.unit, c.target)
+            positions = self._positions(src, c.source)
             if c.channel is None:
-                self.units[c.target.unit].feeds.append(
-                    Feed(target, lambda s=src, p=positions: s.outputs[p], c.source.unit))
+                self._feed(c.target, lambda o=src.outputs, p=positions: o[p], c.source.unit)
                 continue
             link = self._link(f"{c.channel}.{c.target.label}", c.channel, src.outputs[positions])
             src.sends.append((link, positions))
-            self._feed_link(c.target.unit, target, link, c.counter, c.source.unit)
-        for k, inp in enumerate(sc.inputs):
-            target = self._block_for(inp.target.unit, inp.target)
+            self._feed_link(c.target, link, c.counter, c.source.unit)
+        for inp in sc.inputs:
             held = {"value": inp.signal.value(0.0, 0), "samples": 0}
             link = None
             if inp.channel is not None:
                 link = self._link(f"{inp.channel}.{inp.target.label}", inp.channel, held["value"])
-                self._feed_link(inp.target.unit, target, link, inp.counter)
+                self._feed_link(inp.target, link, inp.counter)
             else:
-                self.units[inp.target.unit].feeds.append(Feed(target, lambda h=held: h["value"]))
+                self._feed(inp.target, lambda h=held: h["value"])
             self._scripted.append((inp, held, link))
+        for rt in self.units.values():
+            self._group_inputs(rt)
+
+    def _feed(self, port: Port, source, producer=None):
+        self.units[port.unit].feeds.append(Feed(port, self._block_for(port.unit, port), source, producer))
+
+    def _group_inputs(self, rt):
+        """One InputGroup per type over all of a unit's connected inputs."""
+        for type_ in ("Real", "Integer", "Boolean"):
+            members = [feed for feed in rt.feeds if feed.port.scalars[0].type == type_]
+            if not members:
+                continue
+            group = InputGroup(rt.loaded.block(type_, [vr for feed in members for vr in feed.port.vrs]))
+            start = 0
+            for feed in members:
+                group.copies.append((slice(start, start + len(feed.port.vrs)), feed.source))
+                start += len(feed.port.vrs)
+            rt.inputs.append(group)
 
     def _link(self, name, channel, initial):
         link = Link(name, self.scenario.channels[channel], self.scenario.base_step, self.scenario.rng(name), initial)
         self.links[name] = link
         return link
 
-    def _feed_link(self, unit, target, link, counter, producer=None):
+    def _feed_link(self, port, link, counter, producer=None):
         def receive(link=link):
             link.deliver(self.tick)
             return link.held
-        self.units[unit].feeds.append(Feed(target, receive, producer))
+        self._feed(port, receive, producer)
         if counter is not None:
-            block = self._block_for(counter.unit, counter)
-            self.units[counter.unit].feeds.append(Feed(block, lambda link=link: (link.count,), producer))
+            self._feed(counter, lambda link=link: (link.count,), producer)
+
+    def _make_schedule(self):
+        """The units due at each tick of the rates' common period (listed order kept)."""
+        period = 1
+        for rt in self.units.values():
+            period = math.lcm(period, rt.config.step_ticks)
+        if period > self.MAX_SCHEDULE:
+            return None
+        return [[rt for rt in self.units.values() if k % rt.config.step_ticks == 0] for k in range(period)]
+
+    def due(self, n: int) -> list:
+        """The units stepped at tick n, in listed order."""
+        if self._schedule is not None:
+            return self._schedule[n % len(self._schedule)]
+        return [rt for rt in self.units.values() if n % rt.config.step_ticks == 0]
 
     # ------------------------------------------------------------ stepping
 
@@ -164,14 +218,17 @@ class Simulation:
         return msgs[-1] if msgs else "no message from the unit"
 
     def _read_outputs(self, rt, t):
+        outputs = rt.outputs
         try:
+            if rt.real_block is not None:
+                rt.real_block.read()          # straight into outputs
             for block, positions in rt.out_blocks:
-                rt.outputs[positions] = block.get()
+                outputs[positions] = block.read()
         except Exception as e:  # noqa: BLE001 — FMICallException or ctypes errors
             raise UnitFailure(rt.config.name, t, f"reading outputs: {e}; {self._last_message(rt.config.name)}") from None
-        if not np.all(np.isfinite(rt.outputs)):
-            bad = rt.out_names[int(np.flatnonzero(~np.isfinite(rt.outputs))[0])]
-            raise UnitFailure(rt.config.name, t, f"output '{bad}' is not finite ({rt.outputs[rt.out_index[bad]]})")
+        if not math.isfinite(outputs.sum()) and not np.all(np.isfinite(outputs)):   # the sum: one cheap test
+            bad = rt.out_names[int(np.flatnonzero(~np.isfinite(outputs))[0])]
+            raise UnitFailure(rt.config.name, t, f"output '{bad}' is not finite ({outputs[rt.out_index[bad]]})")
 
     def _sample_scripted(self, n):
         t = n * self.scenario.base_step
@@ -182,27 +239,30 @@ class Simulation:
                 if link is not None:
                     link.send(n, held["value"])
 
+    def step_unit(self, rt, n: int) -> None:
+        """Feed, step and read one unit at tick n (it must be due)."""
+        t = n * self.scenario.base_step
+        try:
+            for group in rt.inputs:
+                view = group.block.view
+                for dest, source in group.copies:
+                    view[dest] = source()
+                group.block.write()
+            rt.loaded.do_step(t, rt.step_size)
+        except UnitFailure:
+            raise
+        except Exception as e:  # noqa: BLE001 — FMICallException: error/fatal status
+            raise UnitFailure(rt.config.name, t, f"doStep: {e}; {self._last_message(rt.config.name)}") from None
+        self._read_outputs(rt, t + rt.step_size)
+        for link, positions in rt.sends:
+            link.send(n, rt.outputs[positions])
+
     def step_tick(self, n):
         self.tick = n
-        base = self.scenario.base_step
-        t = n * base
-        self._sample_scripted(n)
-        for name, rt in self.units.items():
-            period = rt.config.step_ticks
-            if n % period:
-                continue
-            h = period * base
-            try:
-                for feed in rt.feeds:
-                    feed.target.set(feed.source())
-                rt.loaded.do_step(t, h)
-            except UnitFailure:
-                raise
-            except Exception as e:  # noqa: BLE001 — FMICallException: error/fatal status
-                raise UnitFailure(name, t, f"doStep: {e}; {self._last_message(name)}") from None
-            self._read_outputs(rt, t + h)
-            for link, positions in rt.sends:
-                link.send(n, rt.outputs[positions])
+        if self._scripted:
+            self._sample_scripted(n)
+        for rt in self.due(n):
+            self.step_unit(rt, n)
 
     def channel_stats(self) -> dict:
         return {name: link.stats.as_dict(link.in_flight) for name, link in self.links.items()}

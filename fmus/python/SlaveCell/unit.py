@@ -22,6 +22,8 @@ class SlaveCell(PyUnit):
             self._world = SlaveCellWorld(config)
         except CellSetupError as e:
             raise ParameterError("start_distance / q_min_G / q_max_G", str(e)) from None
+        pose_O = pose_vector(self._world.T_world_object())   # welded: published once
+        self.p_WO, self.q_WO = pose_O[:3], pose_O[3:]
         self._publish()
 
     def step(self, t, h):
@@ -31,7 +33,7 @@ class SlaveCell(PyUnit):
     def _publish(self):
         w = self._world
         self.q_G, self.qd_G, self.q_C, self.qd_C = w.q_G, w.qd_G, w.q_C, w.qd_C
-        for suffix, T in (("G", w.T_world_gripper()), ("C", w.T_world_camera()), ("O", w.T_world_object())):
+        for suffix, T in (("G", w.T_world_gripper()), ("C", w.T_world_camera())):
             pose = pose_vector(T)
             setattr(self, f"p_W{suffix}", pose[:3])
             setattr(self, f"q_W{suffix}", pose[3:])

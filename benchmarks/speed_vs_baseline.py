@@ -1,0 +1,123 @@
+"""Experiment 1 speed: this tree against a baseline commit, measured side by side.
+
+    .venv/bin/python benchmarks/speed_vs_baseline.py [--baseline REF] [--seconds 10] [--repeats 3]
+                                                     [--scenario scenarios/experiment1.yaml]
+
+The baseline (default: the commit before the performance pass of issue 7) is exported
+with `git archive` into a temporary folder and its FMUs are built there. Runs of the
+baseline and of this tree then alternate, each in a fresh process, and the script prints
+the median wall time, the real-time factor and their ratio, and for this tree where the
+time goes (each unit's share of the run: set inputs + doStep + read outputs; the rest is
+the master loop, links and recording). Machines here are shared and noisy: only the
+figures of one invocation compare.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BASELINE = "3f900f3"   # the golden recording's commit: the code before the performance pass
+
+# Runs one scenario in a fresh interpreter whose project code is the tree given; prints JSON.
+RUNNER = r"""
+import json, sys, time
+from pathlib import Path
+root, scenario, out, profile = sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3]), sys.argv[4] == "1"
+sys.path.insert(0, root)
+from orchestrator.cli import load_scenario
+from orchestrator import master
+from orchestrator.recorder import Recorder
+costs = {}
+if profile:
+    step_unit = master.Simulation.step_unit
+    def timed(self, rt, n):
+        t0 = time.perf_counter()
+        step_unit(self, rt, n)
+        costs[rt.config.name] = costs.get(rt.config.name, 0.0) + time.perf_counter() - t0
+    master.Simulation.step_unit = timed
+sc = load_scenario(scenario)
+out.mkdir()
+summary = master.run(sc, Recorder(out, sc), log=lambda *a: None)
+print(json.dumps({"completed": summary["completed"], "error": summary["error"],
+                  "wall": summary["wall_time_s"], "rtf": summary["real_time_factor"], "costs": costs}))
+"""
+
+
+def export_baseline(ref: str, folder: Path) -> Path:
+    """`git archive REF` into folder/baseline, with its FMUs built (in a subprocess of that tree)."""
+    tree = folder / "baseline"
+    tree.mkdir()
+    archive = folder / "baseline.tar"
+    subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", "-o", str(archive), ref], check=True)
+    with tarfile.open(archive) as tar:
+        tar.extractall(tree, filter="data")   # refuses absolute paths, traversal and links outside
+    subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, sys.argv[1]);"
+                    "from fmus.build import DEFAULT_OUT, build_all; build_all(DEFAULT_OUT, log=None)", str(tree)],
+                   check=True, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)))
+    return tree
+
+
+def short_copy(scenario: Path, seconds: float, folder: Path) -> Path:
+    text = re.sub(r"^duration:.*$", f"duration: {seconds}", scenario.read_text(), count=1, flags=re.M)
+    text = re.sub(r"save_every: *\d+", "save_every: 0", text)   # no frames to disk while timing
+    path = folder / scenario.name
+    path.write_text(text)
+    return path
+
+
+def run_once(tree: Path, scenario: Path, out: Path, profile: bool) -> dict:
+    proc = subprocess.run([sys.executable, "-c", RUNNER, str(tree), str(scenario), str(out), "1" if profile else "0"],
+                          capture_output=True, text=True, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)))
+    if proc.returncode != 0:
+        raise SystemExit(f"run of {tree} failed:\n{proc.stderr[-3000:]}")
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    if not result["completed"]:
+        raise SystemExit(f"run of {tree} did not complete: {result['error']}")
+    return result
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--baseline", default=BASELINE, help=f"git revision to compare with (default {BASELINE})")
+    p.add_argument("--scenario", default=str(ROOT / "scenarios" / "experiment1.yaml"))
+    p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
+    p.add_argument("--repeats", type=int, default=3)
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="telecosim-bench-") as tmp:
+        tmp = Path(tmp)
+        print(f"exporting and building the baseline {args.baseline} ...", flush=True)
+        baseline = export_baseline(args.baseline, tmp)
+        scenario = short_copy(Path(args.scenario), args.seconds, tmp)
+        results = {"baseline": [], "current": []}
+        for k in range(args.repeats):
+            for label, tree in (("baseline", baseline), ("current", ROOT)):
+                r = run_once(tree, scenario, tmp / f"{label}{k}", profile=False)
+                results[label].append(r)
+                print(f"  run {k + 1}/{args.repeats} {label:<8} wall {r['wall']:6.2f} s  "
+                      f"real-time factor {r['rtf']:5.2f}", flush=True)
+        profiled = run_once(ROOT, scenario, tmp / "profiled", profile=True)
+    wall = {label: statistics.median(r["wall"] for r in rs) for label, rs in results.items()}
+    print(f"\n{Path(args.scenario).name}, {args.seconds} s simulated, median of {args.repeats} alternating runs "
+          f"(wall time includes loading the FMUs)")
+    for label in ("baseline", "current"):
+        print(f"  {label:<8} wall {wall[label]:6.2f} s   real-time factor {args.seconds / wall[label]:5.2f}")
+    print(f"  speed-up (baseline wall / current wall): {wall['baseline'] / wall['current']:.2f}x")
+    print(f"\nwhere the time goes (this tree, one profiled run of {profiled['wall']:.2f} s):")
+    for name, seconds in sorted(profiled["costs"].items(), key=lambda kv: -kv[1]):
+        print(f"  {name:<10} {seconds:6.2f} s  {100 * seconds / profiled['wall']:5.1f} %")
+    rest = profiled["wall"] - sum(profiled["costs"].values())
+    print(f"  {'the rest':<10} {rest:6.2f} s  {100 * rest / profiled['wall']:5.1f} %  (loading, master loop, links, recording)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
