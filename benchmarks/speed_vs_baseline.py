@@ -44,6 +44,12 @@ if profile:
         step_unit(self, rt, n)
         costs[rt.config.name] = costs.get(rt.config.name, 0.0) + time.perf_counter() - t0
     master.Simulation.step_unit = timed
+    load = master.Simulation.load
+    def timed_load(self):
+        t0 = time.perf_counter()
+        load(self)
+        costs["(loading)"] = time.perf_counter() - t0
+    master.Simulation.load = timed_load
 sc = load_scenario(scenario)
 out.mkdir()
 summary = master.run(sc, Recorder(out, sc), log=lambda *a: None)
@@ -115,7 +121,7 @@ def main(argv=None):
     for name, seconds in sorted(profiled["costs"].items(), key=lambda kv: -kv[1]):
         print(f"  {name:<10} {seconds:6.2f} s  {100 * seconds / profiled['wall']:5.1f} %")
     rest = profiled["wall"] - sum(profiled["costs"].values())
-    print(f"  {'the rest':<10} {rest:6.2f} s  {100 * rest / profiled['wall']:5.1f} %  (loading, master loop, links, recording)")
+    print(f"  {'the rest':<10} {rest:6.2f} s  {100 * rest / profiled['wall']:5.1f} %  (master loop, links, recording)")
     return 0
 
 

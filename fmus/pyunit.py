@@ -203,6 +203,9 @@ class PyUnit(Fmi2Slave):
         if arrays is not None:
             array = arrays.get(name)
             if array is not None:
+                if type(value) is np.ndarray and value.shape == array.shape:   # the common case, fast
+                    array[...] = value
+                    return
                 value = np.asarray(value)
                 if value.shape not in ((), array.shape):
                     raise ValueError(f"{type(self).__name__}.{name}: expected shape {array.shape} "
