@@ -12,7 +12,16 @@ Sign of lambda_1: with this kinematics moving along n1 = [s; 0] (kept exactly as
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+# Speed (results unchanged bit for bit): these functions run every 2 ms in three units, on 3- to 6-element
+# arrays, where numpy's per-call overhead dominates. So small matrices are assembled from Python floats,
+# element by element with the same operations as the textbook form (each IEEE operation rounds the same
+# way in Python and numpy), while every product-sum stays a numpy matmul on operands of the same layout
+# (OpenBLAS's kernels fuse multiply-adds: plain-float sums would round differently).
+# tests/models/test_models_shared_control.py checks each assembly against its textbook numpy form.
 
 E_X = np.array([1.0, 0.0, 0.0])
 E_Y = np.array([0.0, 1.0, 0.0])
@@ -21,12 +30,30 @@ E_Y = np.array([0.0, 1.0, 0.0])
 # of J_G exceeds SINGULAR_EPS; MU_MAX = SINGULAR_EPS keeps the damped gain bounded by 1/SINGULAR_EPS.
 SINGULAR_EPS = 0.02
 MU_MAX = 0.02
+PINV_RCOND = 1e-15  # numpy's default for pinv
+
+_I6 = np.eye(6)
+_I6.flags.writeable = False
 
 
 def skew(v) -> np.ndarray:
     """[v]x, so that ``skew(a) @ b == cross(a, b)``."""
-    x, y, z = v
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.array(_skew_rows(*v))
+
+
+def _skew_rows(x, y, z) -> list[list[float]]:
+    return [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
+
+
+def _projector_rows(s0, s1, s2) -> list[list[float]]:
+    """P_s = I - s s^T, element by element as ``np.eye(3) - np.outer(s, s)``."""
+    return [[1.0 - s0 * s0, 0.0 - s0 * s1, 0.0 - s0 * s2],
+            [0.0 - s1 * s0, 1.0 - s1 * s1, 0.0 - s1 * s2],
+            [0.0 - s2 * s0, 0.0 - s2 * s1, 1.0 - s2 * s2]]
+
+
+def _floats(v) -> list[float]:
+    return np.asarray(v, dtype=float).tolist()
 
 
 # ------------------------------------------------------------------------------------ gripper, (1)-(5)
@@ -36,21 +63,26 @@ def relative_pose(cR_G, cP_G, cR_O, cP_O) -> tuple[np.ndarray, np.ndarray]:
     """Object pose in the gripper frame from both poses in the camera frame (Sect. II):
     ``gR_O = cR_G^T cR_O``, ``gP_O = cR_G^T (cP_O - cP_G)``."""
     cR_G = np.asarray(cR_G)
-    return cR_G.T @ cR_O, cR_G.T @ (np.asarray(cP_O) - cP_G)
+    return cR_G.T @ cR_O, relative_position(cR_G, cP_G, cP_O)
+
+
+def relative_position(cR_G, cP_G, cP_O) -> np.ndarray:
+    """The position part of :func:`relative_pose`, ``gP_O = cR_G^T (cP_O - cP_G)`` (all eq. (2) needs)."""
+    return np.asarray(cR_G).T @ (np.asarray(cP_O) - cP_G)
 
 
 def direction_and_distance(P) -> tuple[np.ndarray, float]:
     """Eq. (2): s = P / |P| and d = |P|, with P = ^G P_O."""
     P = np.asarray(P, dtype=float)
-    d = float(np.linalg.norm(P))
+    d = math.sqrt(P @ P)     # = np.linalg.norm(P), which is sqrt(P.dot(P))
     return P / d, d
 
 
 def interaction_matrix_s(s, d) -> np.ndarray:
     """Eq. (3): ``L_s = [-P_s / d, [s]x]`` (3x6, rank 2), ``s_dot = L_s [v_G; omega_G]``."""
-    s = np.asarray(s, dtype=float)
-    P_s = np.eye(3) - np.outer(s, s)
-    return np.hstack([-P_s / d, skew(s)])
+    s = _floats(s)
+    P_s, S = _projector_rows(*s), _skew_rows(*s)
+    return np.array([[-P_s[i][0] / d, -P_s[i][1] / d, -P_s[i][2] / d, *S[i]] for i in range(3)])
 
 
 def interaction_matrix_s_pinv(s, d) -> np.ndarray:
@@ -71,18 +103,15 @@ def null_space_basis(s, d) -> np.ndarray:
     object, P unchanged in F_G; at s = e_z, n3 is +X_G translation with rotation -lambda_3/d about Y_G, n4 is
     +Y_G translation with rotation +lambda_4/d about X_G. n3 and n4 are not orthogonal in general.
     """
-    s = np.asarray(s, dtype=float)
-    P_s = np.eye(3) - np.outer(s, s)
-    S = skew(s)
-    zero = np.zeros(3)
-    return np.column_stack(
-        [
-            np.concatenate([s, zero]),
-            np.concatenate([zero, s]),
-            np.concatenate([-S @ E_Y, -P_s @ E_Y / d]),
-            np.concatenate([S @ E_X, P_s @ E_X / d]),
-        ]
-    )
+    s = _floats(s)
+    P_s, S = _projector_rows(*s), _skew_rows(*s)
+    zero = [0.0, 0.0, 0.0]
+    # M @ e_j is column j of M (``+ 0.0``: that product returns +0.0 where the column holds -0.0)
+    n1 = s + zero
+    n2 = zero + s
+    n3 = [-S[i][1] + 0.0 for i in range(3)] + [(-P_s[i][1] + 0.0) / d for i in range(3)]
+    n4 = [S[i][0] + 0.0 for i in range(3)] + [(P_s[i][0] + 0.0) / d for i in range(3)]
+    return np.array([[n1[i], n2[i], n3[i], n4[i]] for i in range(6)])
 
 
 def gripper_twist(s, d, s_d, k_G, lam) -> np.ndarray:
@@ -101,25 +130,27 @@ def gripper_twist(s, d, s_d, k_G, lam) -> np.ndarray:
 
 def project_point(P_cam) -> tuple[np.ndarray, float]:
     """Normalized image coordinates (x, y) = (X/Z, Y/Z) and depth Z of a point given in the camera frame."""
-    X, Y, Z = np.asarray(P_cam, dtype=float)
-    return np.array([X / Z, Y / Z]), float(Z)
+    X, Y, Z = _floats(P_cam)
+    return np.array([X / Z, Y / Z]), Z
 
 
 def point_interaction_matrix(x, y, Z) -> np.ndarray:
     """L_p (2x6) of a normalized point (x, y) at depth Z, static point, camera twist [v_C; omega_C]
     (Chaumette & Hutchinson 2006): ``p_dot = L_p [v_C; omega_C]``."""
-    return np.array(
-        [
-            [-1.0 / Z, 0.0, x / Z, x * y, -(1.0 + x * x), y],
-            [0.0, -1.0 / Z, y / Z, 1.0 + y * y, -x * y, -x],
-        ]
-    )
+    return np.array(_point_interaction_rows(x, y, Z))
+
+
+def _point_interaction_rows(x, y, Z) -> list[list[float]]:
+    return [
+        [-1.0 / Z, 0.0, x / Z, x * y, -(1.0 + x * x), y],
+        [0.0, -1.0 / Z, y / Z, 1.0 + y * y, -x * y, -x],
+    ]
 
 
 def camera_interaction_matrix(p, Z_O, Z_G) -> np.ndarray:
     """L (4x6) stacking the point interaction matrices of the object and gripper points, p = [p_O; p_G]."""
-    p = np.asarray(p, dtype=float)
-    return np.vstack([point_interaction_matrix(p[0], p[1], Z_O), point_interaction_matrix(p[2], p[3], Z_G)])
+    x_O, y_O, x_G, y_G = _floats(p)
+    return np.array(_point_interaction_rows(x_O, y_O, Z_O) + _point_interaction_rows(x_G, y_G, Z_G))
 
 
 def camera_twist(p, p_d, Z_O, Z_G, c_v_G, k_C) -> np.ndarray:
@@ -135,22 +166,38 @@ def camera_twist(p, p_d, Z_O, Z_G, c_v_G, k_C) -> np.ndarray:
     return camera_twist_from(camera_interaction_matrix(p, Z_O, Z_G), p, p_d, c_v_G, k_C)
 
 
-def camera_twist_from(L, p, p_d, c_v_G, k_C) -> np.ndarray:
-    """:func:`camera_twist` with the stacked interaction matrix L already computed (a caller that
-    also needs L, e.g. for :func:`camera_rest_twist`, builds it once per step)."""
-    feed_forward = np.concatenate([np.zeros(2), L[2:, :3] @ np.asarray(c_v_G, dtype=float)])
-    return np.linalg.pinv(L) @ (k_C * (np.asarray(p_d, dtype=float) - np.asarray(p, dtype=float)) + feed_forward)
+def camera_twist_from(L, p, p_d, c_v_G, k_C, L_pinv=None) -> np.ndarray:
+    """:func:`camera_twist` with the stacked interaction matrix L (and optionally ``L_pinv`` =
+    :func:`pseudo_inverse` (L)) already computed: a caller that also needs them, e.g. for
+    :func:`camera_rest_twist`, builds them once per step."""
+    if L_pinv is None:
+        L_pinv = pseudo_inverse(L)
+    feed_forward = [0.0, 0.0, *(L[2:, :3] @ np.asarray(c_v_G, dtype=float)).tolist()]
+    error = [k_C * (a - b) for a, b in zip(_floats(p_d), _floats(p))]
+    return L_pinv @ np.array([e + f for e, f in zip(error, feed_forward)])
 
 
-def camera_rest_twist(L, J_C, q_C, q_rest, k_rest) -> np.ndarray:
+def camera_rest_twist(L, J_C, q_C, q_rest, k_rest, L_pinv=None) -> np.ndarray:
     """Secondary task of the camera arm in the 2-D null space of the image task (our extension).
 
     Four image features leave two camera DOFs free; the min-norm law (6) lets the arm drift along them
     into singularities. This adds ``(I - L^+ L) J_C (-k_rest (q_C - q_rest))``: the twist that pulls the
     joints back to a rest configuration, projected so that ``L`` times it is zero — p_dot is unchanged.
     """
-    projector = np.eye(6) - np.linalg.pinv(L) @ L
+    if L_pinv is None:
+        L_pinv = pseudo_inverse(L)
+    projector = _I6 - L_pinv @ L
     return projector @ (np.asarray(J_C, dtype=float) @ (-k_rest * (np.asarray(q_C) - np.asarray(q_rest))))
+
+
+def pseudo_inverse(A) -> np.ndarray:
+    """Moore-Penrose pseudo-inverse of a real matrix, exactly ``np.linalg.pinv(A)`` (the same SVD, the same
+    cutoff of singular values below 1e-15 sigma_max and the same products) without its generic overhead."""
+    U, sigma, Vt = np.linalg.svd(A, full_matrices=False)
+    large = sigma > PINV_RCOND * sigma.max()
+    sigma = np.divide(1.0, sigma, where=large, out=sigma)
+    sigma[~large] = 0.0
+    return Vt.T @ (sigma[:, np.newaxis] * U.T)
 
 
 # ------------------------------------------------------------------------- joint space and cues, (10)

@@ -356,3 +356,57 @@ def test_camera_rest_twist_leaves_the_image_task_untouched_and_pulls_back():
         np.testing.assert_allclose(L @ twist, 0.0, atol=1e-10)      # p_dot unchanged
         # in twist space it never opposes the return twist -J (q - q_rest) (orthogonal projection)
         assert (J @ (q - q_rest)) @ twist <= 1e-12
+
+
+# ------------------------------------------------------- speed: the assemblies equal the textbook forms
+# shared_control builds its small matrices from Python floats (numpy's per-call overhead dominates at
+# this size). They must equal the textbook numpy forms bit for bit (signed zeros included): the closed
+# loop with rendered vision grows any last-bit difference (tests/performance).
+
+
+def _textbook_skew(s):
+    x, y, z = s
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def _test_directions():
+    rng = np.random.default_rng(21)
+    special = [np.array(v, dtype=float) for v in
+               ([0, 0, 1], [0, 0, -1], [1, 0, 0], [0, -1, 0], [-0.0, 0.0, 1], [0.0, -0.0, -1], [0.6, -0.0, 0.8])]
+    return special + [random_unit(rng) for _ in range(200)]
+
+
+def _same_bits(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def test_gripper_matrices_equal_the_textbook_forms_bit_for_bit():
+    for k, s in enumerate(_test_directions()):
+        d = 0.05 + 0.1 * (k % 7)
+        P_s, S = np.eye(3) - np.outer(s, s), _textbook_skew(s)
+        assert _same_bits(sc.skew(s), S)
+        assert _same_bits(sc.interaction_matrix_s(s, d), np.hstack([-P_s / d, S]))
+        N = np.column_stack([np.concatenate([s, np.zeros(3)]), np.concatenate([np.zeros(3), s]),
+                             np.concatenate([-S @ E_Y, -P_s @ E_Y / d]), np.concatenate([S @ E_X, P_s @ E_X / d])])
+        assert _same_bits(sc.null_space_basis(s, d), N)
+        P = s * d
+        assert _same_bits(sc.direction_and_distance(P)[1], float(np.linalg.norm(P)))
+
+
+def test_camera_matrices_equal_the_textbook_forms_bit_for_bit():
+    rng = np.random.default_rng(22)
+    for _ in range(200):
+        P_O, P_G = rng.normal(size=(2, 3)) * [0.3, 0.3, 0.1] + [0, 0, 1.0]
+        (p_O, Z_O), (p_G, Z_G) = sc.project_point(P_O), sc.project_point(P_G)
+        X, Y, Z = P_O
+        assert _same_bits(p_O, np.array([X / Z, Y / Z])) and Z_O == Z
+        p = np.concatenate([p_O, p_G])
+        L = np.vstack([sc.point_interaction_matrix(p[0], p[1], Z_O), sc.point_interaction_matrix(p[2], p[3], Z_G)])
+        assert _same_bits(sc.camera_interaction_matrix(p, Z_O, Z_G), L)
+        assert _same_bits(sc.pseudo_inverse(L), np.linalg.pinv(L))
+        p_d, c_v_G = rng.normal(0, 0.1, 4), rng.normal(size=3)
+        textbook = np.linalg.pinv(L) @ (2.0 * (p_d - p) + np.concatenate([np.zeros(2), L[2:, :3] @ c_v_G]))
+        assert _same_bits(sc.camera_twist(p, p_d, Z_O, Z_G, c_v_G, 2.0), textbook)
+    A = np.array([[1.0, 0.0], [0.0, 1e-17], [0.0, 0.0]])      # a singular value below the cutoff
+    assert _same_bits(sc.pseudo_inverse(A), np.linalg.pinv(A))

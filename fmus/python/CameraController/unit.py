@@ -5,7 +5,7 @@ from fmus.pyunit import ParameterError, PyUnit
 from models.kinematics import ArmKinematics
 from models.poses import matrix_from_quat
 from models.shared_control import (camera_interaction_matrix, camera_rest_twist, camera_twist_from,
-                                   joint_velocities, project_point, uniform_speed_scale)
+                                   joint_velocities, project_point, pseudo_inverse, uniform_speed_scale)
 
 
 class CameraController(PyUnit):
@@ -25,9 +25,10 @@ class CameraController(PyUnit):
         c_v_G = matrix_from_quat(self.cam_q_G) @ self.v_G       # ^C v_G = ^C R_G v_G
         J_C = self._arm.jacobian_local(self.q_C, "camera_optical")
         L = camera_interaction_matrix(p, Z_O, Z_G)
-        twist = camera_twist_from(L, p, self.p_d, c_v_G, self.k_C)
+        L_pinv = pseudo_inverse(L)
+        twist = camera_twist_from(L, p, self.p_d, c_v_G, self.k_C, L_pinv)
         if self.k_rest > 0:
-            twist = twist + camera_rest_twist(L, J_C, self.q_C, self._q_rest, self.k_rest)
+            twist = twist + camera_rest_twist(L, J_C, self.q_C, self._q_rest, self.k_rest, L_pinv)
         qd = joint_velocities(J_C, twist)
         scale = uniform_speed_scale(qd, self.qd_limit)
         self.qd_C = scale * qd

@@ -4,7 +4,7 @@ import numpy as np
 from fmus.pyunit import ParameterError, PyUnit
 from models.kinematics import ArmKinematics
 from models.poses import matrix_from_quat
-from models.shared_control import (direction_and_distance, gripper_twist, joint_velocities, relative_pose,
+from models.shared_control import (direction_and_distance, gripper_twist, joint_velocities, relative_position,
                                    uniform_speed_scale)
 
 
@@ -20,8 +20,7 @@ class GripperController(PyUnit):
         self.step(0.0, 0.0)
 
     def step(self, t, h):
-        gR_O, gP_O = relative_pose(matrix_from_quat(self.cam_q_G), self.cam_p_G,
-                                   matrix_from_quat(self.cam_q_O), self.cam_p_O)
+        gP_O = relative_position(matrix_from_quat(self.cam_q_G), self.cam_p_G, self.cam_p_O)  # gR_O: not needed
         s, d = direction_and_distance(gP_O)
         lam = getattr(self, "lambda")  # 'lambda' is a Python keyword
         twist = gripper_twist(s, d, self.s_d, self.k_G, lam)

@@ -1,0 +1,227 @@
+"""Cost of one step() of each controller unit, called directly (no FMI), on realistic inputs.
+
+    .venv/bin/python benchmarks/controller_step.py [--base REV] [--rounds 7] [--check]
+
+The inputs are the 301 recorded rows of the golden scenario
+(tests/fixtures/golden/experiment1_short.csv.gz: vision poses, joint angles, lambda, the gripper's v_G,
+s and d), exact to the bit (the recorder writes 17 significant digits); the parameters are those of
+the scenario. Prints the median µs per step of GripperController, CameraController and ForceCues.
+
+With ``--base REV`` the units and the maths they call (models/{shared_control,kinematics,poses}.py) are
+also loaded as they were at git revision REV, side by side in the same process, and timed in
+alternation with the working tree (rounds interleaved: the machines here are shared and noisy, so only
+ratios measured in one invocation mean much). ``--check`` then also verifies that both versions give
+bit-identical outputs on every recorded row and on random joint configurations (some singular).
+"""
+from __future__ import annotations
+
+import argparse
+import gzip
+import importlib.util
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+GOLDEN = ROOT / "tests" / "fixtures" / "golden"
+UNITS = {"gripper": "GripperController", "camera": "CameraController", "cues": "ForceCues"}
+MODEL_FILES = ("shared_control.py", "kinematics.py", "poses.py")   # what the units' maths is made of
+
+# unit input <- recorded column (without [i])
+INPUTS = {
+    "gripper": {"cam_p_G": "vision.cam_p_G", "cam_q_G": "vision.cam_q_G", "cam_p_O": "vision.cam_p_O",
+                "cam_q_O": "vision.cam_q_O", "age_G": "vision.age_G", "age_O": "vision.age_O",
+                "lambda": "gripper.lambda", "q_G": "cell.q_G"},
+    "camera": {"cam_p_G": "vision.cam_p_G", "cam_q_G": "vision.cam_q_G", "cam_p_O": "vision.cam_p_O",
+               "age_G": "vision.age_G", "age_O": "vision.age_O", "v_G": "gripper.v_G", "q_C": "cell.q_C"},
+    "cues": {"q_G": "cell.q_G", "s": "gripper.s", "d": "gripper.d"},
+}
+
+
+def recorded_inputs() -> dict[str, list[dict]]:
+    """Per unit, one dict of input values per recorded row of the golden run."""
+    with gzip.open(GOLDEN / "experiment1_short.csv.gz", "rt", encoding="ascii") as f:
+        columns = f.readline().strip().split(",")
+        data = np.loadtxt(f, delimiter=",", ndmin=2)
+    rows = {}
+    for unit, inputs in INPUTS.items():
+        rows[unit] = []
+        for row in data:
+            values = {}
+            for name, signal in inputs.items():
+                idx = [i for i, c in enumerate(columns) if c == signal or c.startswith(signal + "[")]
+                values[name] = row[idx].copy() if len(idx) > 1 else float(row[idx[0]])
+            rows[unit].append(values)
+    return rows
+
+
+def scenario_parameters() -> dict[str, dict]:
+    from orchestrator.cli import load_scenario
+    units = load_scenario(GOLDEN / "experiment1_short.yaml").units
+    return {unit: dict(units[unit].parameters) for unit in UNITS}
+
+
+# ------------------------------------------------------------------------------------- loading
+
+def _load_unit_classes(tag: str, unit_dirs: dict[str, Path]) -> dict[str, type]:
+    classes = {}
+    for unit, cls_name in UNITS.items():
+        name = f"_controller_step_{tag}_{cls_name}"
+        spec = importlib.util.spec_from_file_location(name, unit_dirs[unit] / "unit.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module          # PyUnit finds unit.yaml next to the module's file
+        spec.loader.exec_module(module)
+        classes[unit] = getattr(module, cls_name)
+    return classes
+
+
+def working_tree_classes() -> dict[str, type]:
+    return _load_unit_classes("new", {u: ROOT / "fmus" / "python" / c for u, c in UNITS.items()})
+
+
+def revision_classes(rev: str, folder: Path) -> dict[str, type]:
+    """The units and models/{MODEL_FILES} as of git revision ``rev``, imported next to the working tree's.
+
+    The revision's files go to ``folder``; a fresh ``models`` package is imported whose search path
+    puts ``folder/models`` first (the other submodules, e.g. viper850, come from the working tree).
+    The classes keep their own module globals, so the working tree's ``models`` is restored after.
+    """
+    def show(path: str) -> str:
+        return subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"], check=True,
+                              capture_output=True, text=True).stdout
+
+    (folder / "models").mkdir(parents=True)
+    for f in MODEL_FILES:
+        (folder / "models" / f).write_text(show(f"models/{f}"))
+    unit_dirs = {}
+    for unit, cls_name in UNITS.items():
+        d = unit_dirs[unit] = folder / "fmus" / "python" / cls_name
+        d.mkdir(parents=True)
+        for f in ("unit.py", "unit.yaml"):
+            (d / f).write_text(show(f"fmus/python/{cls_name}/{f}"))
+
+    saved = {k: sys.modules.pop(k) for k in list(sys.modules) if k == "models" or k.startswith("models.")}
+    try:
+        import models
+        models.__path__.insert(0, str(folder / "models"))
+        classes = _load_unit_classes(rev.replace("/", "_"), unit_dirs)
+    finally:
+        for k in [k for k in sys.modules if k == "models" or k.startswith("models.")]:
+            del sys.modules[k]
+        sys.modules.update(saved)
+    return classes
+
+
+def make_unit(cls, parameters: dict, first_inputs: dict):
+    """An initialized instance: parameters and the first inputs set, setup() run (as the FMU does)."""
+    unit = cls(instance_name=cls.__name__)
+    for name, value in {**parameters, **first_inputs}.items():
+        setattr(unit, name, value)
+    unit.setup()
+    return unit
+
+
+# ------------------------------------------------------------------------------------- timing
+
+def time_steps(unit, rows: list[dict]) -> list[float]:
+    """ns of each step() over the rows (inputs set before the clock starts, as assignments)."""
+    out = []
+    h = 0.002
+    for n, values in enumerate(rows):
+        for name, value in values.items():
+            setattr(unit, name, value)
+        t0 = time.perf_counter_ns()
+        unit.step(n * h, h)
+        out.append(time.perf_counter_ns() - t0)
+    return out
+
+
+OUTPUTS = {"gripper": ("qd_G", "s", "d", "v_G", "w_G", "task_error", "speed_scale", "holding"),
+           "camera": ("qd_C", "p", "image_error", "v_C", "w_C", "holding"),
+           "cues": ("f", "H", "grad_H")}
+
+
+def outputs(unit, kind) -> bytes:
+    return b"".join(np.asarray(getattr(unit, n), dtype=float).tobytes() for n in OUTPUTS[kind])
+
+
+def check(versions: dict[str, dict], params, rows) -> bool:
+    """Both versions' outputs bit for bit, on the recorded rows and on random (also singular) inputs."""
+    rng = np.random.default_rng(1)
+    ok = True
+    for unit in UNITS:
+        cases = list(rows[unit])
+        for k in range(300):
+            values = dict(rows[unit][k % len(rows[unit])])
+            for q in ("q_G", "q_C"):
+                if q in values:
+                    values[q] = values[q] + rng.normal(0.0, 0.3, 6)
+                    if k % 3 == 0:
+                        values[q][4] = rng.normal(0.0, 1e-3)     # wrist (near-)singular: damping active
+                    if k % 5 == 0 and unit == "cues":
+                        values[q] = values[q] + rng.normal(0.0, 0.5, 6)   # past the thresholds
+            if k % 7 == 0 and "age_G" in values:
+                values["age_G"] = 1.0                             # holding
+            cases.append(values)
+        instances = {tag: make_unit(classes[unit], params[unit], rows[unit][0]) for tag, classes in versions.items()}
+        bad = 0
+        for n, values in enumerate(cases):
+            results = set()
+            for inst in instances.values():
+                for name, value in values.items():
+                    setattr(inst, name, value)
+                inst.step(n * 0.002, 0.002)
+                results.add(outputs(inst, unit))
+            bad += len(results) != 1
+        print(f"  check {UNITS[unit]:<18} {len(cases)} steps: "
+              f"{'bit-identical' if not bad else f'{bad} steps DIFFER'}")
+        ok &= not bad
+    return ok
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--base", metavar="REV", help="also time the units as of this git revision, side by side")
+    p.add_argument("--rounds", type=int, default=7, help="passes over the 301 recorded rows per version")
+    p.add_argument("--check", action="store_true", help="with --base: verify bit-identical outputs first")
+    args = p.parse_args(argv)
+
+    rows, params = recorded_inputs(), scenario_parameters()
+    with tempfile.TemporaryDirectory() as tmp:
+        versions = {}
+        if args.base:
+            versions[args.base] = revision_classes(args.base, Path(tmp))
+        versions["working tree"] = working_tree_classes()
+        if args.check and args.base and not check(versions, params, rows):
+            return 1
+        units = {tag: {u: make_unit(classes[u], params[u], rows[u][0]) for u in UNITS}
+                 for tag, classes in versions.items()}
+        times = {tag: {u: [] for u in UNITS} for tag in versions}
+        for _ in range(args.rounds):               # alternate versions within every round
+            for u in UNITS:
+                for tag in versions:
+                    times[tag][u] += time_steps(units[tag][u], rows[u])
+
+    steps = args.rounds * len(rows["gripper"])
+    print(f"median µs per step() ({steps} steps per unit and version, rounds interleaved)")
+    tags = list(versions)
+    print(f"  {'unit':<18}" + "".join(f"{t:>16}" for t in tags) + ("      ratio" if len(tags) == 2 else ""))
+    for u, cls_name in UNITS.items():
+        med = [statistics.median(times[t][u]) / 1e3 for t in tags]
+        line = f"  {cls_name:<18}" + "".join(f"{m:16.1f}" for m in med)
+        if len(tags) == 2:
+            line += f"   {med[0] / med[1]:6.2f}x"
+        print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
