@@ -42,11 +42,12 @@ class ArmKinematics:
         """Joint placements and joint Jacobians at q, then frame placements; skipped if q is unchanged
         (a control step typically asks for a placement and a Jacobian at the same q)."""
         q = np.asarray(q, dtype=float)
-        if self._q is not None and np.array_equal(q, self._q):
+        key = q.tolist()   # a copy; == compares like np.array_equal (NaN != NaN), ~10x cheaper
+        if key == self._q:
             return
         pin.computeJointJacobians(self.model, self.data, q)  # also runs forward kinematics
         pin.updateFramePlacements(self.model, self.data)
-        self._q = q.copy()
+        self._q = key
 
     def placement(self, q, frame: str) -> tuple[np.ndarray, np.ndarray]:
         """(R, p) of ``frame`` in the arm base frame at joint angles q [rad]."""

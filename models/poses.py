@@ -8,7 +8,16 @@ that one rotation has one quaternion. A pose vector is 7 numbers ``(px, py, pz, 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+
+def norm(v) -> float:
+    """Euclidean norm of a real vector: exactly ``np.linalg.norm(v)`` (which is ``sqrt(v.dot(v))``),
+    without its generic overhead (a few microseconds, paid several times per control step)."""
+    v = np.asarray(v, dtype=float)
+    return math.sqrt(v @ v)
 
 
 def _canonical(q: np.ndarray) -> np.ndarray:
@@ -50,10 +59,10 @@ def quat_from_matrix(R) -> np.ndarray:
 def matrix_from_quat(q) -> np.ndarray:
     """Rotation matrix of the quaternion (w, x, y, z); q is normalized first (any nonzero scale)."""
     q = np.asarray(q, dtype=float)
-    n = np.linalg.norm(q)
-    if q.shape != (4,) or not n > 0.0:
+    n = norm(q) if q.shape == (4,) else 0.0
+    if not n > 0.0:
         raise ValueError(f"expected a nonzero 4-vector (w, x, y, z), got {q!r}")
-    w, x, y, z = q / n
+    w, x, y, z = [c / n for c in q.tolist()]
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],

@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from models.poses import norm
+
 # Speed (results unchanged bit for bit): these functions run every 2 ms in three units, on 3- to 6-element
 # arrays, where numpy's per-call overhead dominates. So small matrices are assembled from Python floats,
 # element by element with the same operations as the textbook form (each IEEE operation rounds the same
@@ -34,6 +36,30 @@ PINV_RCOND = 1e-15  # numpy's default for pinv
 
 _I6 = np.eye(6)
 _I6.flags.writeable = False
+
+
+def _svd_lapack():
+    """np.linalg.svd's own LAPACK gufuncs (full, reduced), called without its ~3.5 us of argument handling
+    (same routine, same results); None on a numpy whose private layout differs (then np.linalg.svd)."""
+    try:
+        from numpy.linalg import _umath_linalg
+        return _umath_linalg.svd_f, _umath_linalg.svd_s
+    except (ImportError, AttributeError):
+        return None
+
+
+_SVD_GUFUNCS = _svd_lapack()
+
+
+def svd(A, full_matrices: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.linalg.svd(A, full_matrices)`` of a real (float64) matrix: U, sigma, V^T."""
+    A = np.asarray(A, dtype=float)
+    if _SVD_GUFUNCS is None or A.ndim != 2:
+        return tuple(np.linalg.svd(A, full_matrices=full_matrices))
+    U, sigma, Vt = _SVD_GUFUNCS[0 if full_matrices else 1](A, signature="d->ddd")
+    if not sigma[0] == sigma[0]:   # NaN: LAPACK failed (np.linalg.svd raises then too)
+        raise np.linalg.LinAlgError("SVD did not converge")
+    return U, sigma, Vt
 
 
 def skew(v) -> np.ndarray:
@@ -74,7 +100,7 @@ def relative_position(cR_G, cP_G, cP_O) -> np.ndarray:
 def direction_and_distance(P) -> tuple[np.ndarray, float]:
     """Eq. (2): s = P / |P| and d = |P|, with P = ^G P_O."""
     P = np.asarray(P, dtype=float)
-    d = math.sqrt(P @ P)     # = np.linalg.norm(P), which is sqrt(P.dot(P))
+    d = norm(P)
     return P / d, d
 
 
@@ -193,7 +219,7 @@ def camera_rest_twist(L, J_C, q_C, q_rest, k_rest, L_pinv=None) -> np.ndarray:
 def pseudo_inverse(A) -> np.ndarray:
     """Moore-Penrose pseudo-inverse of a real matrix, exactly ``np.linalg.pinv(A)`` (the same SVD, the same
     cutoff of singular values below 1e-15 sigma_max and the same products) without its generic overhead."""
-    U, sigma, Vt = np.linalg.svd(A, full_matrices=False)
+    U, sigma, Vt = svd(A, full_matrices=False)
     large = sigma > PINV_RCOND * sigma.max()
     sigma = np.divide(1.0, sigma, where=large, out=sigma)
     sigma[~large] = 0.0
@@ -211,7 +237,7 @@ def damped_inverse(J, damping: float = MU_MAX, eps: float = SINGULAR_EPS) -> np.
     J^-1 away from singularities and continuous at sigma_min = eps; with damping = eps (the defaults) its
     2-norm never exceeds 1/eps. Computed via the SVD J = U S V^T as ``V diag(sigma / (sigma^2 + mu^2)) U^T``.
     """
-    U, sigma, Vt = np.linalg.svd(np.asarray(J, dtype=float))
+    U, sigma, Vt = svd(J)
     sigma_min = sigma[-1]
     mu2 = 0.0 if sigma_min >= eps else damping**2 * (1.0 - (sigma_min / eps) ** 2)
     return (Vt.T * (sigma / (sigma**2 + mu2))) @ U.T
@@ -225,14 +251,19 @@ def joint_velocities(J_G, twist, damping: float = MU_MAX, eps: float = SINGULAR_
 def joint_limit_cost(q, q_min, q_max, q_th, k_H) -> float:
     """Sect. IV: ``H = k_H sum_i h_i``, h_i quadratic outside [q_min + q_th, q_max - q_th], 0 inside.
     (Assumes q_max - q_min > 2 q_th, so that at most one side is active per joint.)"""
-    above, below = _limit_excess(q, q_min, q_max, q_th)
-    return float(k_H * np.sum(above**2 + below**2))
+    return joint_limit_cost_and_gradient(q, q_min, q_max, q_th, k_H)[0]
 
 
 def joint_limit_gradient(q, q_min, q_max, q_th, k_H) -> np.ndarray:
     """dH/dq of :func:`joint_limit_cost`: ``2 k_H (excess above - excess below)`` per joint."""
+    return joint_limit_cost_and_gradient(q, q_min, q_max, q_th, k_H)[1]
+
+
+def joint_limit_cost_and_gradient(q, q_min, q_max, q_th, k_H) -> tuple[float, np.ndarray]:
+    """H and dH/dq (:func:`joint_limit_cost`, :func:`joint_limit_gradient`) from one evaluation of the
+    excesses over the thresholds."""
     above, below = _limit_excess(q, q_min, q_max, q_th)
-    return 2.0 * k_H * (above - below)
+    return float(k_H * np.sum(above**2 + below**2)), 2.0 * k_H * (above - below)
 
 
 def _limit_excess(q, q_min, q_max, q_th) -> tuple[np.ndarray, np.ndarray]:
@@ -258,5 +289,5 @@ def uniform_speed_scale(q_dot, q_dot_max) -> float:
     primary task and the null-space motion stay decoupled), only slower.
     """
     ratio = np.abs(np.asarray(q_dot, dtype=float)) / np.asarray(q_dot_max, dtype=float)
-    worst = float(np.max(ratio))
+    worst = float(ratio.max())
     return 1.0 if worst <= 1.0 else 1.0 / worst

@@ -1,5 +1,7 @@
 """The shared-control equations, each checked against the kinematics it is meant to produce."""
 
+import warnings
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -7,6 +9,7 @@ import pytest
 from models import shared_control as sc
 from models import viper850 as vp
 from models.kinematics import ArmKinematics
+from models.poses import norm as poses_norm
 
 E_X, E_Y, E_Z = np.eye(3)
 
@@ -410,3 +413,26 @@ def test_camera_matrices_equal_the_textbook_forms_bit_for_bit():
         assert _same_bits(sc.camera_twist(p, p_d, Z_O, Z_G, c_v_G, 2.0), textbook)
     A = np.array([[1.0, 0.0], [0.0, 1e-17], [0.0, 0.0]])      # a singular value below the cutoff
     assert _same_bits(sc.pseudo_inverse(A), np.linalg.pinv(A))
+
+
+def test_svd_and_norm_equal_numpy_bit_for_bit():
+    rng = np.random.default_rng(23)
+    for A in [rng.normal(size=(6, 6)), rng.normal(size=(4, 6)), np.diag([1.0, 1e-3, 0.0, 2.0, 0.5, 0.0])]:
+        for full in (True, False):
+            assert all(_same_bits(a, b) for a, b in zip(sc.svd(A, full), np.linalg.svd(A, full_matrices=full)))
+    for v in rng.normal(size=(50, 4)):
+        assert _same_bits(poses_norm(v), float(np.linalg.norm(v))) and _same_bits(poses_norm(v[:3]), float(np.linalg.norm(v[:3])))
+    with pytest.raises(np.linalg.LinAlgError), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # LAPACK's "invalid value" on the way
+        sc.svd(np.full((6, 6), np.nan))
+
+
+def test_joint_limit_cost_and_gradient_together():
+    rng = np.random.default_rng(24)
+    q_min, q_max = -np.ones(6), np.ones(6)
+    for q in rng.uniform(-1.2, 1.2, (50, 6)):
+        H, grad = sc.joint_limit_cost_and_gradient(q, q_min, q_max, 0.2, 3.0)
+        assert H == sc.joint_limit_cost(q, q_min, q_max, 0.2, 3.0)
+        assert _same_bits(grad, sc.joint_limit_gradient(q, q_min, q_max, 0.2, 3.0))
+        above, below = np.maximum(q - 0.8, 0.0), np.maximum(-0.8 - q, 0.0)      # the textbook form
+        assert H == float(3.0 * np.sum(above**2 + below**2)) and _same_bits(grad, 6.0 * (above - below))
