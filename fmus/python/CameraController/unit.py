@@ -3,7 +3,7 @@ import numpy as np
 
 from fmus.pyunit import ParameterError, PyUnit
 from models.kinematics import ArmKinematics
-from models.poses import matrix_from_quat
+from models.poses import matrix_from_quat, norm
 from models.shared_control import (camera_interaction_matrix, camera_rest_twist, camera_twist_from,
                                    joint_velocities, project_point, pseudo_inverse, uniform_speed_scale)
 
@@ -31,10 +31,11 @@ class CameraController(PyUnit):
             twist = twist + camera_rest_twist(L, J_C, self.q_C, self._q_rest, self.k_rest, L_pinv)
         qd = joint_velocities(J_C, twist)
         scale = uniform_speed_scale(qd, self.qd_limit)
-        self.qd_C = scale * qd
-        self.v_C, self.w_C = scale * twist[:3], scale * twist[3:]
-        self.p = p
-        self.image_error = float(np.linalg.norm(self.p_d - p))
+        # outputs: vectors are written into their fixed arrays (what `self.qd_C = ...` does, less overhead)
+        self.qd_C[:] = scale * qd
+        self.v_C[:], self.w_C[:] = scale * twist[:3], scale * twist[3:]
+        self.p[:] = p
+        self.image_error = norm(self.p_d - p)
         self.holding = max(self.age_G, self.age_O) > self.max_age
         if self.holding:
-            self.qd_C, self.v_C, self.w_C = 0.0, 0.0, 0.0
+            self.qd_C[:], self.v_C[:], self.w_C[:] = 0.0, 0.0, 0.0

@@ -3,7 +3,7 @@ import numpy as np
 
 from fmus.pyunit import ParameterError, PyUnit
 from models.kinematics import ArmKinematics
-from models.shared_control import force_cues, joint_limit_cost, joint_limit_gradient, null_space_basis
+from models.shared_control import force_cues, joint_limit_cost_and_gradient, null_space_basis
 
 
 class ForceCues(PyUnit):
@@ -20,12 +20,11 @@ class ForceCues(PyUnit):
         self.step(0.0, 0.0)
 
     def step(self, t, h):
-        limits = (self.q_min, self.q_max, self.q_th, self.k_H)
-        self.H = joint_limit_cost(self.q_G, *limits)
-        self.grad_H = joint_limit_gradient(self.q_G, *limits)
-        if not np.any(self.grad_H):     # inside every threshold: no cue (and no Jacobian needed)
-            self.f = 0.0
+        self.H, grad_H = joint_limit_cost_and_gradient(self.q_G, self.q_min, self.q_max, self.q_th, self.k_H)
+        self.grad_H[:] = grad_H
+        if not grad_H.any():     # inside every threshold: no cue (and no Jacobian needed)
+            self.f[:] = 0.0
             return
         J_G = self._arm.jacobian_local(self.q_G, "gripper_tcp")
         f = force_cues(self.grad_H, J_G, null_space_basis(self.s, max(self.d, 1e-3)))
-        self.f = np.clip(f, -self.f_max, self.f_max)   # what the device can render; signs are kept
+        self.f[:] = np.clip(f, -self.f_max, self.f_max)   # what the device can render; signs are kept

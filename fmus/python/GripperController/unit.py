@@ -26,10 +26,11 @@ class GripperController(PyUnit):
         twist = gripper_twist(s, d, self.s_d, self.k_G, lam)
         qd = joint_velocities(self._arm.jacobian_local(self.q_G, "gripper_tcp"), twist)
         scale = uniform_speed_scale(qd, self.qd_limit)
-        self.qd_G = scale * qd
-        self.v_G, self.w_G = scale * twist[:3], scale * twist[3:]
-        self.s, self.d, self.speed_scale = s, d, scale
-        self.task_error = float(np.arccos(np.clip(s @ self.s_d, -1.0, 1.0)))
+        # outputs: vectors are written into their fixed arrays (what `self.qd_G = ...` does, less overhead)
+        self.qd_G[:] = scale * qd
+        self.v_G[:], self.w_G[:] = scale * twist[:3], scale * twist[3:]
+        self.s[:], self.d, self.speed_scale = s, d, scale
+        self.task_error = float(np.arccos(min(max(s @ self.s_d, -1.0), 1.0)))
         self.holding = max(self.age_G, self.age_O) > self.max_age
         if self.holding:
-            self.qd_G, self.v_G, self.w_G = 0.0, 0.0, 0.0
+            self.qd_G[:], self.v_G[:], self.w_G[:] = 0.0, 0.0, 0.0
