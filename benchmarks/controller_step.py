@@ -205,9 +205,9 @@ def main(argv=None) -> int:
         units = {tag: {u: make_unit(classes[u], params[u], rows[u][0]) for u in UNITS}
                  for tag, classes in versions.items()}
         times = {tag: {u: [] for u in UNITS} for tag in versions}
-        for _ in range(args.rounds):               # alternate versions within every round
+        for r in range(args.rounds):               # alternate versions within every round, in turn first
             for u in UNITS:
-                for tag in versions:
+                for tag in (list(versions) if r % 2 == 0 else list(versions)[::-1]):
                     times[tag][u] += time_steps(units[tag][u], rows[u])
 
     steps = args.rounds * len(rows["gripper"])

@@ -220,10 +220,10 @@ def pseudo_inverse(A) -> np.ndarray:
     """Moore-Penrose pseudo-inverse of a real matrix, exactly ``np.linalg.pinv(A)`` (the same SVD, the same
     cutoff of singular values below 1e-15 sigma_max and the same products) without its generic overhead."""
     U, sigma, Vt = svd(A, full_matrices=False)
-    large = sigma > PINV_RCOND * sigma.max()
-    sigma = np.divide(1.0, sigma, where=large, out=sigma)
-    sigma[~large] = 0.0
-    return Vt.T @ (sigma[:, np.newaxis] * U.T)
+    sigma = sigma.tolist()
+    cutoff = PINV_RCOND * max(sigma)
+    sigma_inv = np.array([1.0 / s if s > cutoff else 0.0 for s in sigma])
+    return Vt.T @ (sigma_inv[:, np.newaxis] * U.T)
 
 
 # ------------------------------------------------------------------------- joint space and cues, (10)
@@ -263,7 +263,7 @@ def joint_limit_cost_and_gradient(q, q_min, q_max, q_th, k_H) -> tuple[float, np
     """H and dH/dq (:func:`joint_limit_cost`, :func:`joint_limit_gradient`) from one evaluation of the
     excesses over the thresholds."""
     above, below = _limit_excess(q, q_min, q_max, q_th)
-    return float(k_H * np.sum(above**2 + below**2)), 2.0 * k_H * (above - below)
+    return float(k_H * (above**2 + below**2).sum()), 2.0 * k_H * (above - below)
 
 
 def _limit_excess(q, q_min, q_max, q_th) -> tuple[np.ndarray, np.ndarray]:
