@@ -1,5 +1,7 @@
 """The shared-control equations, each checked against the kinematics it is meant to produce."""
 
+import warnings
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -7,6 +9,7 @@ import pytest
 from models import shared_control as sc
 from models import viper850 as vp
 from models.kinematics import ArmKinematics
+from models.poses import norm as poses_norm
 
 E_X, E_Y, E_Z = np.eye(3)
 
@@ -356,3 +359,80 @@ def test_camera_rest_twist_leaves_the_image_task_untouched_and_pulls_back():
         np.testing.assert_allclose(L @ twist, 0.0, atol=1e-10)      # p_dot unchanged
         # in twist space it never opposes the return twist -J (q - q_rest) (orthogonal projection)
         assert (J @ (q - q_rest)) @ twist <= 1e-12
+
+
+# ------------------------------------------------------- speed: the assemblies equal the textbook forms
+# shared_control builds its small matrices from Python floats (numpy's per-call overhead dominates at
+# this size). They must equal the textbook numpy forms bit for bit (signed zeros included): the closed
+# loop with rendered vision grows any last-bit difference (tests/performance).
+
+
+def _textbook_skew(s):
+    x, y, z = s
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def _test_directions():
+    rng = np.random.default_rng(21)
+    special = [np.array(v, dtype=float) for v in
+               ([0, 0, 1], [0, 0, -1], [1, 0, 0], [0, -1, 0], [-0.0, 0.0, 1], [0.0, -0.0, -1], [0.6, -0.0, 0.8])]
+    return special + [random_unit(rng) for _ in range(200)]
+
+
+def _same_bits(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def test_gripper_matrices_equal_the_textbook_forms_bit_for_bit():
+    for k, s in enumerate(_test_directions()):
+        d = 0.05 + 0.1 * (k % 7)
+        P_s, S = np.eye(3) - np.outer(s, s), _textbook_skew(s)
+        assert _same_bits(sc.skew(s), S)
+        assert _same_bits(sc.interaction_matrix_s(s, d), np.hstack([-P_s / d, S]))
+        N = np.column_stack([np.concatenate([s, np.zeros(3)]), np.concatenate([np.zeros(3), s]),
+                             np.concatenate([-S @ E_Y, -P_s @ E_Y / d]), np.concatenate([S @ E_X, P_s @ E_X / d])])
+        assert _same_bits(sc.null_space_basis(s, d), N)
+        P = s * d
+        assert _same_bits(sc.direction_and_distance(P)[1], float(np.linalg.norm(P)))
+
+
+def test_camera_matrices_equal_the_textbook_forms_bit_for_bit():
+    rng = np.random.default_rng(22)
+    for _ in range(200):
+        P_O, P_G = rng.normal(size=(2, 3)) * [0.3, 0.3, 0.1] + [0, 0, 1.0]
+        (p_O, Z_O), (p_G, Z_G) = sc.project_point(P_O), sc.project_point(P_G)
+        X, Y, Z = P_O
+        assert _same_bits(p_O, np.array([X / Z, Y / Z])) and Z_O == Z
+        p = np.concatenate([p_O, p_G])
+        L = np.vstack([sc.point_interaction_matrix(p[0], p[1], Z_O), sc.point_interaction_matrix(p[2], p[3], Z_G)])
+        assert _same_bits(sc.camera_interaction_matrix(p, Z_O, Z_G), L)
+        assert _same_bits(sc.pseudo_inverse(L), np.linalg.pinv(L))
+        p_d, c_v_G = rng.normal(0, 0.1, 4), rng.normal(size=3)
+        textbook = np.linalg.pinv(L) @ (2.0 * (p_d - p) + np.concatenate([np.zeros(2), L[2:, :3] @ c_v_G]))
+        assert _same_bits(sc.camera_twist(p, p_d, Z_O, Z_G, c_v_G, 2.0), textbook)
+    A = np.array([[1.0, 0.0], [0.0, 1e-17], [0.0, 0.0]])      # a singular value below the cutoff
+    assert _same_bits(sc.pseudo_inverse(A), np.linalg.pinv(A))
+
+
+def test_svd_and_norm_equal_numpy_bit_for_bit():
+    rng = np.random.default_rng(23)
+    for A in [rng.normal(size=(6, 6)), rng.normal(size=(4, 6)), np.diag([1.0, 1e-3, 0.0, 2.0, 0.5, 0.0])]:
+        for full in (True, False):
+            assert all(_same_bits(a, b) for a, b in zip(sc.svd(A, full), np.linalg.svd(A, full_matrices=full)))
+    for v in rng.normal(size=(50, 4)):
+        assert _same_bits(poses_norm(v), float(np.linalg.norm(v))) and _same_bits(poses_norm(v[:3]), float(np.linalg.norm(v[:3])))
+    with pytest.raises(np.linalg.LinAlgError), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # LAPACK's "invalid value" on the way
+        sc.svd(np.full((6, 6), np.nan))
+
+
+def test_joint_limit_cost_and_gradient_together():
+    rng = np.random.default_rng(24)
+    q_min, q_max = -np.ones(6), np.ones(6)
+    for q in rng.uniform(-1.2, 1.2, (50, 6)):
+        H, grad = sc.joint_limit_cost_and_gradient(q, q_min, q_max, 0.2, 3.0)
+        assert H == sc.joint_limit_cost(q, q_min, q_max, 0.2, 3.0)
+        assert _same_bits(grad, sc.joint_limit_gradient(q, q_min, q_max, 0.2, 3.0))
+        above, below = np.maximum(q - 0.8, 0.0), np.maximum(-0.8 - q, 0.0)      # the textbook form
+        assert H == float(3.0 * np.sum(above**2 + below**2)) and _same_bits(grad, 6.0 * (above - below))

@@ -4,7 +4,7 @@ import numpy as np
 from fmus.pyunit import ParameterError, PyUnit
 from models.kinematics import ArmKinematics
 from models.poses import matrix_from_quat
-from models.shared_control import (direction_and_distance, gripper_twist, joint_velocities, relative_pose,
+from models.shared_control import (direction_and_distance, gripper_twist, joint_velocities, relative_position,
                                    uniform_speed_scale)
 
 
@@ -20,17 +20,17 @@ class GripperController(PyUnit):
         self.step(0.0, 0.0)
 
     def step(self, t, h):
-        gR_O, gP_O = relative_pose(matrix_from_quat(self.cam_q_G), self.cam_p_G,
-                                   matrix_from_quat(self.cam_q_O), self.cam_p_O)
+        gP_O = relative_position(matrix_from_quat(self.cam_q_G), self.cam_p_G, self.cam_p_O)  # gR_O: not needed
         s, d = direction_and_distance(gP_O)
         lam = getattr(self, "lambda")  # 'lambda' is a Python keyword
         twist = gripper_twist(s, d, self.s_d, self.k_G, lam)
         qd = joint_velocities(self._arm.jacobian_local(self.q_G, "gripper_tcp"), twist)
         scale = uniform_speed_scale(qd, self.qd_limit)
-        self.qd_G = scale * qd
-        self.v_G, self.w_G = scale * twist[:3], scale * twist[3:]
-        self.s, self.d, self.speed_scale = s, d, scale
-        self.task_error = float(np.arccos(np.clip(s @ self.s_d, -1.0, 1.0)))
+        # outputs: vectors are written into their fixed arrays (what `self.qd_G = ...` does, less overhead)
+        self.qd_G[:] = scale * qd
+        self.v_G[:], self.w_G[:] = scale * twist[:3], scale * twist[3:]
+        self.s[:], self.d, self.speed_scale = s, d, scale
+        self.task_error = float(np.arccos(min(max(s @ self.s_d, -1.0), 1.0)))
         self.holding = max(self.age_G, self.age_O) > self.max_age
         if self.holding:
-            self.qd_G, self.v_G, self.w_G = 0.0, 0.0, 0.0
+            self.qd_G[:], self.v_G[:], self.w_G[:] = 0.0, 0.0, 0.0
