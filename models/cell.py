@@ -43,6 +43,7 @@ WeldJoints, not merged into ``link6``); the root joint is a WeldJoint named ``ro
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -572,6 +573,6 @@ class SlaveCellWorld:
     @staticmethod
     def _command(qd, name: str) -> np.ndarray:
         qd = np.array(qd, dtype=float).reshape(-1)
-        if qd.shape != (6,) or not np.all(np.isfinite(qd)):
+        if qd.shape != (6,) or not (math.isfinite(qd.sum()) or np.all(np.isfinite(qd))):   # the sum: one cheap test
             raise ValueError(f"{name} must be 6 finite joint velocities [rad/s], got {qd!r}")
         return qd

@@ -21,7 +21,7 @@ def norm(v) -> float:
 
 
 def _canonical(q: np.ndarray) -> np.ndarray:
-    q = q / np.linalg.norm(q)
+    q = q / norm(q)
     if q[0] < 0.0:
         return -q
     if q[0] == 0.0:
@@ -34,25 +34,27 @@ def _canonical(q: np.ndarray) -> np.ndarray:
 def quat_from_matrix(R) -> np.ndarray:
     """Unit quaternion (w, x, y, z), w >= 0, of the rotation matrix R (Shepperd's method: the largest of
     w, x, y, z is computed from the diagonal, the others from off-diagonal sums, so it is accurate for
-    every rotation, including angles near pi)."""
+    every rotation, including angles near pi). Scalar arithmetic on Python floats (the same IEEE
+    operations numpy would do, without its per-call overhead)."""
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3):
         raise ValueError(f"expected a 3x3 rotation, got shape {R.shape}")
-    m00, m11, m22 = R[0, 0], R[1, 1], R[2, 2]
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
     trace = m00 + m11 + m22
-    k = int(np.argmax([trace, m00, m11, m22]))
+    candidates = [trace, m00, m11, m22]
+    k = candidates.index(max(candidates))   # the first largest, as np.argmax
+    square = (1.0 + trace, 1.0 + m00 - m11 - m22, 1.0 + m11 - m00 - m22, 1.0 + m22 - m00 - m11)[k]
+    if not square > 0.0:
+        raise ValueError(f"expected a rotation matrix, got {R.tolist()!r}")
+    r = math.sqrt(square) * 2.0  # r = 4 times the largest component
     if k == 0:
-        r = np.sqrt(1.0 + trace) * 2.0  # r = 4w
-        q = [0.25 * r, (R[2, 1] - R[1, 2]) / r, (R[0, 2] - R[2, 0]) / r, (R[1, 0] - R[0, 1]) / r]
+        q = [0.25 * r, (m21 - m12) / r, (m02 - m20) / r, (m10 - m01) / r]
     elif k == 1:
-        r = np.sqrt(1.0 + m00 - m11 - m22) * 2.0  # r = 4x
-        q = [(R[2, 1] - R[1, 2]) / r, 0.25 * r, (R[0, 1] + R[1, 0]) / r, (R[0, 2] + R[2, 0]) / r]
+        q = [(m21 - m12) / r, 0.25 * r, (m01 + m10) / r, (m02 + m20) / r]
     elif k == 2:
-        r = np.sqrt(1.0 + m11 - m00 - m22) * 2.0  # r = 4y
-        q = [(R[0, 2] - R[2, 0]) / r, (R[0, 1] + R[1, 0]) / r, 0.25 * r, (R[1, 2] + R[2, 1]) / r]
+        q = [(m02 - m20) / r, (m01 + m10) / r, 0.25 * r, (m12 + m21) / r]
     else:
-        r = np.sqrt(1.0 + m22 - m00 - m11) * 2.0  # r = 4z
-        q = [(R[1, 0] - R[0, 1]) / r, (R[0, 2] + R[2, 0]) / r, (R[1, 2] + R[2, 1]) / r, 0.25 * r]
+        q = [(m10 - m01) / r, (m02 + m20) / r, (m12 + m21) / r, 0.25 * r]
     return _canonical(np.array(q))
 
 
