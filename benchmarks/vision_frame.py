@@ -1,6 +1,9 @@
 """Rendered-image vision: per-frame cost (render + detect + estimate) and accuracy against ground truth.
 
     /tmp/venv/bin/python benchmarks/vision_frame.py                  # speed, ~200 frames of the cell scene
+    /tmp/venv/bin/python benchmarks/vision_frame.py --base 3f900f3   # ... side by side with an older commit,
+                                                                     # checking frames/corners/poses are equal
+    /tmp/venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --check 100   # equality only, random poses
     /tmp/venv/bin/python benchmarks/vision_frame.py --roi            # ... with ROI-restricted detection
     /tmp/venv/bin/python benchmarks/vision_frame.py --accuracy 300   # accuracy over 300 random poses per body
     /tmp/venv/bin/python benchmarks/vision_frame.py --sweep 100      # object accuracy vs marker size
@@ -14,9 +17,14 @@ figures from one invocation.
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
+import re
 import statistics
+import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 import cv2
@@ -97,6 +105,133 @@ def speed(frames: int, roi: bool) -> None:
         e = np.array(errs[name]) if errs[name] else np.zeros((0, 2))
         print(f"  {name}: valid {valid[name]}/{frames}, markers used median {statistics.median(nmark[name])}, "
               f"median error {1e3 * np.median(e[:, 0]):.2f} mm {math.degrees(np.median(e[:, 1])):.3f} deg")
+
+
+# ------------------------------------------------------------------------------------------ before vs after
+
+_VISION_MODULES = ("vision", "render", "marker_detection")
+
+
+def load_base(rev: str):
+    """``models.marker_detection`` (and the render / vision modules it uses) as of git revision ``rev``,
+    imported from a temporary package ``vision_base_<rev>`` (the rest of ``models`` is today's)."""
+    pkg = "vision_base_" + re.sub(r"\W", "_", rev)
+    if pkg + ".marker_detection" in sys.modules:
+        return sys.modules[pkg + ".marker_detection"]
+    root = Path(tempfile.mkdtemp(prefix="vision_base_"))
+    (root / pkg).mkdir()
+    (root / pkg / "__init__.py").write_text("")
+    for name in _VISION_MODULES:
+        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:models/{name}.py"], check=True,
+                             capture_output=True, text=True).stdout
+        src = re.sub(r"\bmodels\.(" + "|".join(_VISION_MODULES) + r")\b", pkg + r".\1", src)
+        (root / pkg / f"{name}.py").write_text(src)
+    sys.path.insert(0, str(root))
+    return importlib.import_module(pkg + ".marker_detection")
+
+
+def _same_array(a, b) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()  # bitwise (nan, -0.0)
+
+
+def differences(va, vb, ma, mb) -> list[str]:
+    """What differs (bitwise) between two RenderedMarkerVision after the same measure() call."""
+    out = []
+    if not _same_array(va.last_frame, vb.last_frame):
+        n = int(np.count_nonzero(va.last_frame != vb.last_frame))
+        out.append(f"frame ({n} pixels)")
+    da, db = va.last_detections, vb.last_detections
+    for name in ("raw_corners", "corners", "refined"):
+        x, y = getattr(da, name), getattr(db, name)
+        if list(x) != list(y) or not all(_same_array(x[i], y[i]) for i in x):
+            out.append(name)
+    if da.n_rejected != db.n_rejected:
+        out.append("n_rejected")
+    for body, a, b in (("gripper", ma[0], mb[0]), ("object", ma[1], mb[1])):
+        fields = [f for f in ("valid", "age", "n_markers", "reprojection_error_px", "t", "status", "marker_ids")
+                  if not _same_array(getattr(a, f), getattr(b, f))]
+        if not _same_array(a.T_cam_body, b.T_cam_body):
+            fields.append("T_cam_body")
+        if fields:
+            out.append(f"{body} {'/'.join(fields)}")
+    return out
+
+
+def side_by_side(frames: int, rev: str) -> None:
+    """Old (``rev``) and current code on the same frames of the speed scene, alternately first, each
+    frame checked for bitwise equality (frame, raw and refined corners, measurements)."""
+    base = load_base(rev)
+    Tg0, To0 = cell_scene()
+    vis = {"before": base.RenderedMarkerVision(seed=0), "after": RenderedMarkerVision(seed=0)}
+    for v in vis.values():
+        v.prime(Tg0, To0, 0.0)
+    rng = np.random.default_rng(1)
+    keys = ("render", "detect", "estimate", "total")
+    times = {w: {k: [] for k in keys} for w in vis}
+    n_diff = 0
+    for k in range(frames + 10):
+        t = (k + 1) / 30.0
+        Tg, To = perturbed(Tg0, k, rng, 0.0), perturbed(To0, k, rng, 1.0)
+        order = ("before", "after") if k % 2 == 0 else ("after", "before")
+        m = {w: vis[w].measure(Tg, To, t) for w in order}
+        diff = differences(vis["before"], vis["after"], m["before"], m["after"])
+        if diff:
+            n_diff += 1
+            if n_diff <= 5:
+                print(f"  frame {k}: DIFFERENT {', '.join(diff)}")
+        if k >= 10:
+            for w in vis:
+                for key in keys:
+                    times[w][key].append(vis[w].last_timing[key])
+    print(f"rendered vision, {frames} frames of the cell scene, before = {rev}, after = working tree, alternating, "
+          f"{cv2.getNumThreads()} OpenCV threads")
+    print(f"  {'median ms/frame':16s} {'before':>8s} {'after':>8s} {'after/before':>13s}")
+    for key in keys:
+        b, a = (1e3 * statistics.median(times[w][key]) for w in ("before", "after"))
+        print(f"  {key:16s} {b:8.2f} {a:8.2f} {a / b:13.2f}")
+    print(f"  bitwise equal (frame, raw + refined corners, poses): {frames + 10 - n_diff}/{frames + 10} frames"
+          + ("" if n_diff == 0 else "   <-- DIFFERENT"))
+
+
+def check_random(n: int, rev: str, seed: int = 11) -> int:
+    """Bitwise equality of old and current code over n random scenes: both bodies at random facing poses
+    (some partly outside the image or close to the camera), alone or together, fresh and primed
+    estimators; returns the number of differing frames."""
+    base = load_base(rev)
+    vb, va = base.RenderedMarkerVision(seed=seed), RenderedMarkerVision(seed=seed)
+    rng = np.random.default_rng(seed)
+    intr = va.intrinsics
+    n_diff = n_markers = n_valid = 0
+    t0 = time.perf_counter()
+    for k in range(n):
+        box = (-40, 680, -40, 520) if k % 3 == 0 else (60, 580, 60, 420)
+        depth = (0.15, 0.6) if k % 4 == 1 else (0.5, 1.5)
+        Tg = random_facing_pose(rng, va.gripper_layout, intr, depth=depth, pixel_box=box, min_visible=1)
+        To = random_facing_pose(rng, va.object_layout, intr, depth=depth, pixel_box=box, min_visible=1)
+        if k % 5 == 3:
+            Tg = None
+        elif k % 5 == 4:
+            To = None
+        if k % 2:
+            for v in (va, vb):
+                v.prime(Tg, To, k - 1 / 30.0)
+        ma, mb = va.measure(Tg, To, float(k)), vb.measure(Tg, To, float(k))
+        diff = differences(vb, va, mb, ma)
+        n_markers += len(va.last_detections.corners)
+        n_valid += ma[0].valid + ma[1].valid
+        if diff:
+            n_diff += 1
+            if n_diff <= 5:
+                print(f"  scene {k}: DIFFERENT {', '.join(diff)}")
+        if k % 7 == 6:
+            for v in (va, vb):
+                v.reset()
+    print(f"random scenes vs {rev}: {n - n_diff}/{n} bitwise equal ({n_markers} markers detected, {n_valid} valid "
+          f"poses; {time.perf_counter() - t0:.1f} s)")
+    return n_diff
 
 
 def _stats(E) -> str:
@@ -213,8 +348,14 @@ def main(argv=None) -> None:
     ap.add_argument("--accuracy", type=int, metavar="N", help="accuracy over N random poses per body")
     ap.add_argument("--sweep", type=int, metavar="N", help="object accuracy vs marker size, N poses each")
     ap.add_argument("--bias", type=int, metavar="N", help="corner bias over N random poses per body")
+    ap.add_argument("--base", metavar="REV", help="run the git revision REV's vision code side by side")
+    ap.add_argument("--check", type=int, metavar="N", help="with --base: bitwise equality over N random scenes")
     a = ap.parse_args(argv)
-    if a.accuracy:
+    if a.base and a.check:
+        sys.exit(1 if check_random(a.check, a.base) else 0)
+    elif a.base:
+        side_by_side(a.frames, a.base)
+    elif a.accuracy:
         accuracy(a.accuracy)
     elif a.sweep:
         sweep(a.sweep)
