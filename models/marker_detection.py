@@ -79,82 +79,118 @@ def default_detector_parameters() -> "cv2.aruco.DetectorParameters":
 
 def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bilinear samples of a 2-D image at float (x, y) (pixel centres at integers); (values, inside)."""
+    vals, inside = _bilinear_xy(img, np.stack([np.asarray(x, float), np.asarray(y, float)]))
+    return vals, inside.all(axis=0)
+
+
+def _bilinear_xy(img: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_bilinear` at points ``P`` = (x, y) stacked on the first axis; (values, inside per coordinate)."""
     H, W = img.shape
-    inside = (x >= 0) & (y >= 0) & (x <= W - 1.001) & (y <= H - 1.001)
-    xc = np.clip(x, 0, W - 1.001)
-    yc = np.clip(y, 0, H - 1.001)
-    x0 = xc.astype(np.int32)
-    y0 = yc.astype(np.int32)
-    fx = (xc - x0).astype(np.float32)
-    fy = (yc - y0).astype(np.float32)
+    hi = (W - 1.001, H - 1.001)
+    Pc = np.clip(P, 0, np.array(hi).reshape((2,) + (1,) * (P.ndim - 1)))
+    inside = Pc == P  # in [0, W - 1.001] x [0, H - 1.001] (and not nan)
+    P0 = Pc.astype(np.int32)
+    f = (Pc - P0).astype(np.float32)
+    fx, fy = f[0], f[1]
     flat = img.reshape(-1)
-    i = y0 * W + x0
-    a = flat[i].astype(np.float32)
-    b = flat[i + 1].astype(np.float32)
-    c = flat[i + W].astype(np.float32)
-    d = flat[i + W + 1].astype(np.float32)
-    top = a + fx * (b - a)
-    bot = c + fx * (d - c)
-    return top + fy * (bot - top), inside
+    i = P0[1] * W
+    i += P0[0]
+    a = flat.take(i).astype(np.float32)
+    i += 1
+    b = flat.take(i).astype(np.float32)
+    i += W
+    d = flat.take(i).astype(np.float32)
+    i -= 1
+    c = flat.take(i).astype(np.float32)
+    b -= a  # top = a + fx (b - a), bot = c + fx (d - c), top + fy (bot - top), as float32
+    b *= fx
+    a += b
+    d -= c
+    d *= fx
+    c += d
+    c -= a
+    c *= fy
+    a += c
+    return a, inside
 
 
 def _cross2(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
+_NEXT = [1, 2, 3, 0]  # edge k runs from corner k to corner k + 1 ...
+_PREV = [3, 0, 1, 2]  # ... and corner k is the intersection of edges k - 1 and k
+_N_PROFILE = 13  # samples per profile across an edge: w / 6 <= 0.5 px apart
+_PROFILE = np.linspace(-1.0, 1.0, _N_PROFILE)
+_ALONG: dict[int, np.ndarray] = {}  # ns -> np.linspace(0, 1, ns)
+
+
 def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: int = 24):
     """One refinement pass over the four edges of M markers at once (edge k: corner k -> k + 1).
 
     ``corners`` (M, 4, 2) -> (new corners (M, 4, 2): intersections of the fitted edge lines, ok (M,))."""
+    along = _ALONG.get(ns)
+    if along is None:
+        along = _ALONG[ns] = np.linspace(0.0, 1.0, ns)
     p0 = corners
-    p1 = np.roll(corners, -1, axis=1)
+    p1 = corners[:, _NEXT]
     d = p1 - p0
     L = np.hypot(d[..., 0], d[..., 1])  # (M, 4)
     good = L.min(axis=1) >= 6.0
-    L = np.maximum(L, 1e-9)
+    np.maximum(L, 1e-9, out=L)
     tdir = d / L[..., None]
-    n = np.stack([-tdir[..., 1], tdir[..., 0]], axis=-1)
+    tx, ty = tdir[..., 0], tdir[..., 1]
+    tT = np.moveaxis(tdir, -1, 0)  # (2, M, 4) views: (x, y) on the first axis
     centre = corners.mean(axis=1, keepdims=True)
-    side = np.sum((0.5 * (p0 + p1) - centre) * n, axis=-1)
-    n = n * np.where(side < 0, -1.0, 1.0)[..., None]  # outward normals
-    cell = np.abs(np.sum((p0 - centre) * n, axis=-1)) / 3.0  # the black square is 6 cells wide
+    mid = 0.5 * (p0 + p1) - centre
+    # outward normals n = +-(-ty, tx): the sign of the side of the edge's middle (np.sum over 2 = a + b)
+    flip = (mid[..., 0] * -ty + mid[..., 1] * tx) < 0
+    nx = np.where(flip, ty, -ty)  # -ty * -1.0, exactly
+    ny = np.where(flip, -tx, tx)
+    rel = p0 - centre
+    cell = np.abs(rel[..., 0] * nx + rel[..., 1] * ny) / 3.0  # the black square is 6 cells wide
     w = np.clip(half_width_cells * cell, 1.0, 3.0)  # (M, 4)
-    nd = 13  # profile samples: w / 6 <= 0.5 px apart
-    offs = np.linspace(-1.0, 1.0, nd) * w[..., None]  # (M, 4, nd)
+    offs = _PROFILE * w[..., None]  # (M, 4, nd)
     margin = np.minimum(w + 2.0, 0.3 * L)
-    s = margin[..., None] + (L - 2 * margin)[..., None] * np.linspace(0.0, 1.0, ns)  # (M, 4, ns)
-    P = (p0[:, :, None, None, :] + s[..., None, None] * tdir[:, :, None, None, :]
-         + offs[:, :, None, :, None] * n[:, :, None, None, :])  # (M, 4, ns, nd, 2)
-    vals, inside = _bilinear(img, P[..., 0], P[..., 1])
+    s = margin[..., None] + (L - 2 * margin)[..., None] * along  # (M, 4, ns)
+    nT = np.stack([nx, ny])
+    # sample points p0 + s tdir + offs n, (2, M, 4, ns, nd) (the same operations as on (x, y) pairs)
+    P = (np.moveaxis(p0, -1, 0)[..., None] + s * tT[..., None])[..., None] + (offs * nT[..., None])[:, :, :, None, :]
+    vals, inside = _bilinear_xy(img, P)
     lo = vals[..., :2].mean(axis=-1)
     hi = vals[..., -2:].mean(axis=-1)
     contrast = hi - lo
-    ok = inside.all(axis=-1) & (contrast > min_contrast)
-    q = (vals - lo[..., None]) / np.where(ok, contrast, 1.0)[..., None]
+    ok = inside.all(axis=(0, -1)) & (contrast > min_contrast)
+    q = vals
+    q -= lo[..., None]
+    q /= np.where(ok, contrast, 1.0)[..., None]
     step = (offs[..., 1] - offs[..., 0])[..., None]
     area = step * (q.sum(axis=-1) - 0.5 * (q[..., 0] + q[..., -1]))  # trapezoid over [-w, w]
     d0 = w[..., None] - area  # step position along n, per profile (M, 4, ns)
     keep = ok & (np.abs(d0) < w[..., None])
+    basis = np.stack([np.ones_like(s), s, s * s, d0, s * d0])  # kw * (1, s, s s, d0, s d0): kw s s = (kw s) s
     a = b = None
-    for _ in range(2):  # weighted least squares d0 = a + b s per edge, then again without the outliers
-        kw = keep.astype(float)
-        S0, S1, S2 = kw.sum(-1), (kw * s).sum(-1), (kw * s * s).sum(-1)
-        T0, T1 = (kw * d0).sum(-1), (kw * s * d0).sum(-1)
+    for it in range(2):  # weighted least squares d0 = a + b s per edge, then again without the outliers
+        S0, S1, S2, T0, T1 = (basis * keep).sum(-1)
         det = S0 * S2 - S1 * S1
-        good &= (S0.min(axis=1) >= 4) & (np.abs(det).min(axis=1) > 1e-9)
-        det = np.where(np.abs(det) > 1e-9, det, 1.0)
+        big = np.abs(det) > 1e-9
+        good &= (S0.min(axis=1) >= 4) & big.all(axis=1)
+        det = np.where(big, det, 1.0)
         a = (S2 * T0 - S1 * T1) / det
         b = (S0 * T1 - S1 * T0) / det
+        if it == 1:
+            break  # the outliers of the final fit are not needed
         res = np.abs(d0 - (a[..., None] + b[..., None] * s))
-        srt = np.sort(np.where(keep, res, np.inf), axis=-1)  # median of the kept residuals, per edge
-        cnt = keep.sum(-1, keepdims=True)
-        mad = 0.5 * (np.take_along_axis(srt, np.maximum(cnt - 1, 0) // 2, -1)
-                     + np.take_along_axis(srt, np.minimum(cnt // 2, ns - 1), -1))
-        keep = keep & (res <= np.maximum(4.4478 * mad, 0.1))  # 3 sigma (sigma = 1.4826 MAD)
+        srt = np.sort(np.where(keep, res, np.inf), axis=-1).reshape(-1, ns)  # median of the kept residuals
+        cnt = keep.sum(-1).reshape(-1)
+        rows = np.arange(len(cnt))
+        mad = 0.5 * (srt[rows, np.maximum(cnt - 1, 0) // 2] + srt[rows, np.minimum(cnt // 2, ns - 1)])
+        keep &= res <= np.maximum(4.4478 * mad.reshape(det.shape), 0.1)[..., None]  # 3 sigma (1.4826 MAD)
+    n = np.moveaxis(nT, 0, -1)
     q0 = p0 + a[..., None] * n  # a point of each fitted line (at s = 0) ...
     u = tdir + b[..., None] * n  # ... and its direction
     # corner k = intersection of line k - 1 and line k
-    qp, up = np.roll(q0, 1, axis=1), np.roll(u, 1, axis=1)
+    qp, up = q0[:, _PREV], u[:, _PREV]
     den = _cross2(up, u)
     good &= np.abs(den).min(axis=1) > 1e-6
     den = np.where(np.abs(den) > 1e-6, den, 1.0)
