@@ -350,6 +350,8 @@ class MarkerSceneRenderer:
         self._light = l / np.linalg.norm(l)
         self.background = self._make_background()
         self._noise_buf = np.empty_like(self.background)
+        self._frame_buf = np.empty_like(self.background)
+        self._blurred_bg: dict[float, np.ndarray] = {}  # blur sigma -> blurred background
         self._seed = seed
         self.rng = np.random.default_rng(seed)
         self.last_timing: dict[str, float] = {}
@@ -496,6 +498,15 @@ class MarkerSceneRenderer:
         background), which is then box-averaged (``INTER_AREA``) into the frame: each frame pixel is the
         mean of s x s point samples of the bilinearly filtered textures (pixel-area integration)."""
         frame = self.background.copy()
+        band = self._draw_band(poses)
+        if band is not None:
+            frame[band[0]:band[0] + len(band[1])] = band[1]
+        return frame
+
+    def _draw_band(self, poses):
+        """The rows of :meth:`draw`'s frame in which it differs from the background: ``(r0, rows)`` with
+        ``rows`` = frame[r0:r1] (float32, full width), or None if no body is drawn. Full-width rows, so
+        that every OpenCV call sees its data with the frame's layout (row stride) as before."""
         items = [(b, np.asarray(T, float)) for b, T in zip(self.bodies, poses, strict=True) if T is not None]
         self.last_drawn = {b.name: [] for b in self.bodies}
         ops = []
@@ -503,7 +514,7 @@ class MarkerSceneRenderer:
             body, T = items[k]
             ops.extend((body.name, op) for op in self._face_ops(body, T))
         if not ops:
-            return frame
+            return None
         W, H = self._W, self._H
         groups = []  # [rect (u0, v0, u1, v1), ops]: bodies whose rectangles overlap share one buffer
         for name in dict.fromkeys(n for n, _ in ops):
@@ -520,31 +531,61 @@ class MarkerSceneRenderer:
                     names |= g[1]
                     groups.remove(g)
             groups.append((rect, names))
+        if not groups:
+            return None
+        r0, r1 = min(g[0][1] for g in groups), max(g[0][3] for g in groups)
+        frame = self.background[r0:r1].copy()  # frame rows r0 .. r1 - 1
         s = int(self.config.supersample)
         for (u0, v0, u1, v1), names in groups:
             w, h = u1 - u0, v1 - v0
             # frame pixel (u, v) -> buffer pixel (s (u - u0) + (s - 1) / 2, ...): pixel centres to sub-pixel centres
             S = np.array([[s, 0.0, -s * u0 + 0.5 * (s - 1)], [0.0, s, -s * v0 + 0.5 * (s - 1)], [0.0, 0.0, 1.0]])
-            bg = frame[v0:v1, u0:u1]
+            bg = frame[v0 - r0:v1 - r0, u0:u1]
             buf = cv2.resize(bg, (w * s, h * s), interpolation=cv2.INTER_LINEAR) if s > 1 else bg.copy()
             for name, op in ops:  # painter's order
                 if name in names and self._draw_quad(buf, S, op) and op[0].marker_id is not None:
                     self.last_drawn[name].append(op[0].marker_id)
-            frame[v0:v1, u0:u1] = cv2.resize(buf, (w, h), interpolation=cv2.INTER_AREA) if s > 1 else buf
-        return frame
+            frame[v0 - r0:v1 - r0, u0:u1] = cv2.resize(buf, (w, h), interpolation=cv2.INTER_AREA) if s > 1 else buf
+        return r0, frame
+
+    def _blurred_background(self, blur: float) -> np.ndarray:
+        out = self._blurred_bg.get(blur)
+        if out is None:
+            out = self._blurred_bg[blur] = cv2.GaussianBlur(self.background, (0, 0), blur)
+        return out
 
     def render_bodies(self, poses, blur_px: float | None = None, noise_std: float | None = None,
                       rng: np.random.Generator | None = None) -> np.ndarray:
-        """uint8 frame with ``bodies[k]`` at ``poses[k]`` (4x4 T_cam_body, or None: not drawn)."""
+        """uint8 frame with ``bodies[k]`` at ``poses[k]`` (4x4 T_cam_body, or None: not drawn).
+
+        Computed as the blur of :meth:`draw`'s frame plus noise, but only the rows near the drawn bodies
+        are blurred: elsewhere the blurred frame is the (cached) blurred background, exactly -- a blurred
+        row depends only on the input rows within the kernel radius (<= 4 sigma + 1, OpenCV's kernel for
+        float images has 2 round(4 sigma) + 1 taps), and the blur of a band of full-width rows equals the
+        blur of the whole frame on the band's rows that are farther than that radius from its cut ends."""
         t0 = time.perf_counter()
         cfg = self.config
         blur = cfg.blur_px if blur_px is None else blur_px
         noise = cfg.noise_std if noise_std is None else noise_std
-        frame = self.draw(poses)
+        band = self._draw_band(poses)
+        H = self._H
         t1 = time.perf_counter()
-        if blur > 0:
-            frame = cv2.GaussianBlur(frame, (0, 0), blur)
+        base = self._blurred_background(float(blur)) if blur > 0 else self.background
+        a0 = a1 = 0  # rows [a0, a1) of the blurred frame differ from base: ``rows``
+        if band is not None:
+            r0, rows = band
+            r1 = r0 + len(rows)
+            if blur > 0:
+                m = int(math.ceil(4.0 * blur)) + 1
+                lo, hi = max(0, r0 - 2 * m), min(H, r1 + 2 * m)  # input rows blurred ...
+                a0, a1 = max(0, r0 - m), min(H, r1 + m)  # ... output rows kept (= whole-frame blur)
+                src = self.background[lo:hi].copy()
+                src[r0 - lo:r1 - lo] = rows
+                rows = cv2.GaussianBlur(src, (0, 0), blur)[a0 - lo:a1 - lo]
+            else:
+                a0, a1 = r0, r1
         t2 = time.perf_counter()
+        frame = self._frame_buf
         if noise > 0:
             rng = self.rng if rng is None else rng
             if cfg.fast_noise:
@@ -553,7 +594,13 @@ class MarkerSceneRenderer:
                 cv2.randn(n, 0.0, float(noise))
             else:
                 n = rng.standard_normal(frame.shape, dtype=np.float32) * np.float32(noise)
-            cv2.add(frame, n, dst=frame)
+            for lo, hi, img in ((0, a0, base[:a0]), (a0, a1, rows if a1 > a0 else None), (a1, H, base[a1:])):
+                if hi > lo:
+                    cv2.add(img, n[lo:hi], dst=frame[lo:hi])
+        else:
+            frame[:] = base
+            if a1 > a0:
+                frame[a0:a1] = rows
         cv2.max(frame, 0.0, dst=frame)
         out = cv2.convertScaleAbs(frame)  # round to nearest (half to even), saturate at 255
         t3 = time.perf_counter()
