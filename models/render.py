@@ -350,7 +350,6 @@ class MarkerSceneRenderer:
         self._light = l / np.linalg.norm(l)
         self.background = self._make_background()
         self._noise_buf = np.empty_like(self.background)
-        self._frame_buf = np.empty_like(self.background)
         self._blurred_bg: dict[float, np.ndarray] = {}  # blur sigma -> blurred background
         self._seed = seed
         self.rng = np.random.default_rng(seed)
@@ -585,19 +584,19 @@ class MarkerSceneRenderer:
             else:
                 a0, a1 = r0, r1
         t2 = time.perf_counter()
-        frame = self._frame_buf
         if noise > 0:
             rng = self.rng if rng is None else rng
             if cfg.fast_noise:
-                n = self._noise_buf
+                frame = self._noise_buf
                 cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-                cv2.randn(n, 0.0, float(noise))
+                cv2.randn(frame, 0.0, float(noise))
             else:
-                n = rng.standard_normal(frame.shape, dtype=np.float32) * np.float32(noise)
+                frame = rng.standard_normal(base.shape, dtype=np.float32) * np.float32(noise)
             for lo, hi, img in ((0, a0, base[:a0]), (a0, a1, rows if a1 > a0 else None), (a1, H, base[a1:])):
-                if hi > lo:
-                    cv2.add(img, n[lo:hi], dst=frame[lo:hi])
+                if hi > lo:  # noise + image, in place (a float sum does not depend on the order)
+                    cv2.add(frame[lo:hi], img, dst=frame[lo:hi])
         else:
+            frame = self._noise_buf
             frame[:] = base
             if a1 > a0:
                 frame[a0:a1] = rows
