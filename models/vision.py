@@ -179,15 +179,24 @@ class Marker:
         T = np.array(self.T_body_marker, dtype=float)
         T.setflags(write=False)
         object.__setattr__(self, "T_body_marker", T)
+        # constant derived arrays, computed once (read-only; the properties below hand out copies)
+        cm = marker_corners(self.size)
+        cb = transform_points(T, cm)
+        Ti = _inv(T)
+        for a in (cm, cb, Ti):
+            a.setflags(write=False)
+        object.__setattr__(self, "_corners_marker", cm)
+        object.__setattr__(self, "_corners_body", cb)
+        object.__setattr__(self, "_T_marker_body", Ti)
 
     @property
     def corners_marker(self) -> np.ndarray:
-        return marker_corners(self.size)
+        return self._corners_marker.copy()
 
     @property
     def corners_body(self) -> np.ndarray:
         """(4, 3) corners in the body frame, ArUco order."""
-        return transform_points(self.T_body_marker, self.corners_marker)
+        return self._corners_body.copy()
 
     @property
     def normal_body(self) -> np.ndarray:
@@ -401,6 +410,7 @@ class MarkerPoseEstimator:
         self.config = EstimatorConfig(**{**base.__dict__, **config_overrides}) if config_overrides else base
         self._K = self.intrinsics.K
         self._dist = self.intrinsics.dist_coeffs
+        self._objects: dict[tuple, np.ndarray] = {}  # ids -> stacked body-frame corners
         self.reset()
 
     def reset(self) -> None:
@@ -437,12 +447,12 @@ class MarkerPoseEstimator:
         return self._refine(_rvec_tvec_to_T(rvec, tvec), obj, img)
 
     def _solve_single(self, marker: Marker, img) -> tuple[np.ndarray | None, str]:
-        obj_m = np.ascontiguousarray(marker.corners_marker)
+        obj_m = marker._corners_marker
         n, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj_m, img, self._K, self._dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
         if not n:
             return None, "pnp_failed"
-        T_marker_body = _inv(marker.T_body_marker)
-        obj_b = np.ascontiguousarray(marker.corners_body)
+        T_marker_body = marker._T_marker_body
+        obj_b = marker._corners_body
         candidates = []
         for rvec, tvec in zip(rvecs, tvecs):
             T = _rvec_tvec_to_T(rvec, tvec) @ T_marker_body
@@ -483,7 +493,11 @@ class MarkerPoseEstimator:
         img = np.ascontiguousarray(
             np.concatenate([np.asarray(corners_by_id[i], dtype=float).reshape(4, 2) for i in ids]), dtype=float
         )
-        obj = np.ascontiguousarray(np.concatenate([self.layout.marker(i).corners_body for i in ids]))
+        obj = self._objects.get(ids)
+        if obj is None:  # the layout's corners of these ids, stacked (constant: cached per id tuple)
+            obj = np.ascontiguousarray(np.concatenate([self.layout.marker(i)._corners_body for i in ids]))
+            obj.setflags(write=False)
+            self._objects[ids] = obj
         if n == 1:
             T, status = self._solve_single(self.layout.marker(ids[0]), img)
             if T is None:
