@@ -67,6 +67,7 @@ frame is drawn from it and seeds OpenCV's RNG for ``cv2.randn`` (0.7 ms for 640 
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -240,10 +241,13 @@ class _Quad:
     stickers: list = field(default_factory=list)
     covered: bool = False  # a sticker hides the whole face: the face itself need not be drawn
 
-    @property
+    @functools.cached_property
     def corners(self) -> np.ndarray:
+        """(4, 3) corners (body frame; read-only, computed once)."""
         c, a, b = self.c, self.h1 * self.e1, self.h2 * self.e2
-        return np.array([c - a - b, c + a - b, c + a + b, c - a + b])
+        out = np.array([c - a - b, c + a - b, c + a + b, c - a + b])
+        out.setflags(write=False)
+        return out
 
 
 def _plain_face(c, e1, e2, h1, h2, albedo, max_level) -> _Quad:
@@ -429,10 +433,11 @@ class MarkerSceneRenderer:
         quad, R, t, shade, uv, clipped, Z_min = op
         Hb, Wb = buf.shape
         xy = uv * S[0, 0] + S[:2, 2]
-        x0 = max(0, int(math.floor(xy[:, 0].min())) - 1)
-        y0 = max(0, int(math.floor(xy[:, 1].min())) - 1)
-        x1 = min(Wb - 1, int(math.ceil(xy[:, 0].max())) + 1)
-        y1 = min(Hb - 1, int(math.ceil(xy[:, 1].max())) + 1)
+        (xmin, ymin), (xmax, ymax) = xy.min(axis=0).tolist(), xy.max(axis=0).tolist()
+        x0 = max(0, int(math.floor(xmin)) - 1)
+        y0 = max(0, int(math.floor(ymin)) - 1)
+        x1 = min(Wb - 1, int(math.ceil(xmax)) + 1)
+        y1 = min(Hb - 1, int(math.ceil(ymax)) + 1)
         if x1 < x0 or y1 < y0:
             return False
         tex = quad.pyramid.get(self._level(quad, Z_min))
@@ -440,7 +445,10 @@ class MarkerSceneRenderer:
         t1, t2 = 2.0 * quad.h1 / n1, 2.0 * quad.h2 / n2
         # texel (a, b) -> quad coordinates (x, y) -> camera point c + x e1 + y e2 -> frame pixel -> buffer
         A = np.array([[t1, 0.0, -quad.h1 + 0.5 * t1], [0.0, t2, -quad.h2 + 0.5 * t2], [0.0, 0.0, 1.0]])
-        M = np.column_stack([R @ quad.e1, R @ quad.e2, R @ quad.c + t])
+        M = np.empty((3, 3))  # columns R e1, R e2, R c + t (as np.column_stack, without its overhead)
+        M[:, 0] = R @ quad.e1
+        M[:, 1] = R @ quad.e2
+        M[:, 2] = R @ quad.c + t
         Hm = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ S @ self._K @ M @ A
         w, h = x1 - x0 + 1, y1 - y0 + 1
         warped = cv2.warpPerspective(tex, Hm, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
