@@ -4,6 +4,7 @@
     /tmp/venv/bin/python benchmarks/vision_frame.py --base 3f900f3   # ... side by side with an older commit,
                                                                      # checking frames/corners/poses are equal
     /tmp/venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --check 100   # equality only, random poses
+    /tmp/venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --threads 1   # OpenCV single-threaded
     /tmp/venv/bin/python benchmarks/vision_frame.py --roi            # ... with ROI-restricted detection
     /tmp/venv/bin/python benchmarks/vision_frame.py --accuracy 300   # accuracy over 300 random poses per body
     /tmp/venv/bin/python benchmarks/vision_frame.py --sweep 100      # object accuracy vs marker size
@@ -350,7 +351,10 @@ def main(argv=None) -> None:
     ap.add_argument("--bias", type=int, metavar="N", help="corner bias over N random poses per body")
     ap.add_argument("--base", metavar="REV", help="run the git revision REV's vision code side by side")
     ap.add_argument("--check", type=int, metavar="N", help="with --base: bitwise equality over N random scenes")
+    ap.add_argument("--threads", type=int, metavar="N", help="cv2.setNumThreads(N) (less sensitive to a busy machine)")
     a = ap.parse_args(argv)
+    if a.threads:
+        cv2.setNumThreads(a.threads)
     if a.base and a.check:
         sys.exit(1 if check_random(a.check, a.base) else 0)
     elif a.base:
