@@ -86,8 +86,8 @@ def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray
 def _bilinear_xy(img: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_bilinear` at points ``P`` = (x, y) stacked on the first axis; (values, inside per coordinate)."""
     H, W = img.shape
-    hi = (W - 1.001, H - 1.001)
-    Pc = np.clip(P, 0, np.array(hi).reshape((2,) + (1,) * (P.ndim - 1)))
+    Pc = np.maximum(P, 0)  # np.clip(P, 0, (W - 1.001, H - 1.001)) per coordinate
+    np.minimum(Pc, np.array((W - 1.001, H - 1.001)).reshape((2,) + (1,) * (P.ndim - 1)), out=Pc)
     inside = Pc == P  # in [0, W - 1.001] x [0, H - 1.001] (and not nan)
     P0 = Pc.astype(np.int32)
     f = (Pc - P0).astype(np.float32)
@@ -141,7 +141,7 @@ def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: i
     tdir = d / L[..., None]
     tx, ty = tdir[..., 0], tdir[..., 1]
     tT = np.moveaxis(tdir, -1, 0)  # (2, M, 4) views: (x, y) on the first axis
-    centre = corners.mean(axis=1, keepdims=True)
+    centre = np.add.reduce(corners, axis=1, keepdims=True) / 4  # = corners.mean(axis=1, keepdims=True)
     mid = 0.5 * (p0 + p1) - centre
     # outward normals n = +-(-ty, tx): the sign of the side of the edge's middle (np.sum over 2 = a + b)
     flip = (mid[..., 0] * -ty + mid[..., 1] * tx) < 0
@@ -149,7 +149,7 @@ def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: i
     ny = np.where(flip, -tx, tx)
     rel = p0 - centre
     cell = np.abs(rel[..., 0] * nx + rel[..., 1] * ny) / 3.0  # the black square is 6 cells wide
-    w = np.clip(half_width_cells * cell, 1.0, 3.0)  # (M, 4)
+    w = np.minimum(np.maximum(half_width_cells * cell, 1.0), 3.0)  # np.clip(., 1, 3), (M, 4)
     offs = _PROFILE * w[..., None]  # (M, 4, nd)
     margin = np.minimum(w + 2.0, 0.3 * L)
     s = margin[..., None] + (L - 2 * margin)[..., None] * along  # (M, 4, ns)
@@ -157,8 +157,8 @@ def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: i
     # sample points p0 + s tdir + offs n, (2, M, 4, ns, nd) (the same operations as on (x, y) pairs)
     P = (np.moveaxis(p0, -1, 0)[..., None] + s * tT[..., None])[..., None] + (offs * nT[..., None])[:, :, :, None, :]
     vals, inside = _bilinear_xy(img, P)
-    lo = vals[..., :2].mean(axis=-1)
-    hi = vals[..., -2:].mean(axis=-1)
+    lo = np.add.reduce(vals[..., :2], axis=-1) / 2  # = .mean(axis=-1), in float32
+    hi = np.add.reduce(vals[..., -2:], axis=-1) / 2
     contrast = hi - lo
     ok = inside.all(axis=(0, -1)) & (contrast > min_contrast)
     q = vals
