@@ -1,10 +1,12 @@
 """Deadline misses of the 1 kHz haptic loop paced to wall-clock time.
 
-    .venv/bin/python benchmarks/realtime_pacing.py [--seconds 60]
+    .venv/bin/python benchmarks/realtime_pacing.py [--seconds 60] [--compare-sleep]
 
 Runs scenarios/haptic_loop.yaml with real-time pacing and prints how many 1 ms
-ticks finished after their deadline, and the lateness distribution. Figures
-depend on the load of this shared machine: run it alone.
+ticks finished after their deadline, and the lateness distribution. With
+--compare-sleep it also runs the pacer sleeping all but the last 0.5 ms of each
+wait, for comparison with the default busy-wait. Figures depend on the load of
+this shared machine: run it alone.
 """
 from __future__ import annotations
 
@@ -20,23 +22,33 @@ ROOT = Path(__file__).resolve().parents[1]
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=60.0)
+    p.add_argument("--compare-sleep", action="store_true", help="also run with a sleeping pacer")
     args = p.parse_args(argv)
+    from orchestrator.master import RealtimePacer
+    modes = [("busy-wait", RealtimePacer.SPIN_S)] + ([("sleep + 0.5 ms spin", 0.0005)] if args.compare_sleep else [])
+    for label, spin in modes:
+        RealtimePacer.SPIN_S = spin
+        paced_run(args.seconds, label)
+    return 0
+
+
+def paced_run(seconds: float, label: str) -> None:
     from orchestrator.cli import load_scenario
     from orchestrator.master import run
     from orchestrator.recorder import Recorder
     with tempfile.TemporaryDirectory() as tmp:
         text = (ROOT / "scenarios" / "haptic_loop.yaml").read_text()
         path = Path(tmp) / "haptic_loop.yaml"
-        path.write_text(re.sub(r"^duration:.*$", f"duration: {args.seconds}", text, count=1, flags=re.M))
+        path.write_text(re.sub(r"^duration:.*$", f"duration: {seconds}", text, count=1, flags=re.M))
         scenario = load_scenario(path)
         out = Path(tmp) / "run"
         out.mkdir()
         summary = run(scenario, Recorder(out, scenario), log=lambda *a: None, realtime=True)
     rt = summary["realtime"]
-    print(f"haptic loop paced to wall clock for {args.seconds} s ({rt['ticks']} ticks of {rt['tick_period_ms']} ms)")
+    print(f"haptic loop paced to wall clock for {seconds} s ({rt['ticks']} ticks of {rt['tick_period_ms']} ms), "
+          f"pacer: {label}")
     print(f"  deadline misses: {rt['deadline_misses']} ({100 * rt['miss_fraction']:.3f} %)")
-    print(f"  lateness: p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms")
-    return 0
+    print(f"  lateness: p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms", flush=True)
 
 
 if __name__ == "__main__":

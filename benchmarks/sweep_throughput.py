@@ -1,13 +1,14 @@
 """Sweep throughput with 1 and 2 Dask workers (target: 2 workers >= 1.8x on 2 cores).
 
-    .venv/bin/python benchmarks/sweep_throughput.py [--runs 8] [--seconds 4]
+    .venv/bin/python benchmarks/sweep_throughput.py [--runs 8] [--seconds 60] [--repeats 3]
 
-Runs the same grid of haptic-loop runs twice, side by side in one invocation,
-and prints runs per minute and the ratio (cluster start-up excluded by a warm-up run).
+Runs the same grid of haptic-loop runs with 1 and with 2 workers, alternating, in one
+invocation, and prints the median runs per minute and the ratio (cluster start-up included: it is what a user waits for).
 """
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import tempfile
 import time
@@ -28,7 +29,8 @@ def timed_sweep(sweep_file: Path, out: Path, workers: int) -> float:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=8)
-    p.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per run")
+    p.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per run")
+    p.add_argument("--repeats", type=int, default=3, help="sweeps per worker count (medians reported)")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -36,8 +38,14 @@ def main(argv=None) -> int:
         seeds = ", ".join(str(s) for s in range(args.runs))
         sweep_file.write_text(f"scenario: {ROOT / 'scenarios' / 'haptic_loop.yaml'}\nduration: {args.seconds}\n"
                               f"axes:\n  seed: [{seeds}]\nmetrics: [passivity.min_margin_J]\n")
-        times = {w: timed_sweep(sweep_file, tmp / f"w{w}", w) for w in (1, 2)}
-    print(f"{args.runs} runs of {args.seconds} s simulated (haptic loop), local Dask cluster, cluster start included")
+        walls = {1: [], 2: []}
+        for k in range(args.repeats):
+            for w in walls:
+                walls[w].append(timed_sweep(sweep_file, tmp / f"w{w}-{k}", w))
+                print(f"  sweep {k + 1}/{args.repeats}, {w} worker(s): {walls[w][-1]:6.1f} s", flush=True)
+        times = {w: statistics.median(ts) for w, ts in walls.items()}
+    print(f"{args.runs} runs of {args.seconds} s simulated (haptic loop), local Dask cluster, cluster start included, "
+          f"median of {args.repeats}")
     for w, t in times.items():
         print(f"  {w} worker(s): {t:6.1f} s wall, {60 * args.runs / t:6.1f} runs/min")
     print(f"  speed-up 2 vs 1 workers: {times[1] / times[2]:.2f}x")

@@ -278,10 +278,15 @@ class RealtimePacer:
 
     A tick whose work ends after its deadline (its end time on the wall clock) is a
     miss; `lateness` is how far past the deadline the work ended (0 if on time).
-    Sleeps most of the wait and spins the last half millisecond for precision.
+
+    It busy-waits (one core at 100 %), as haptic loops do: on this machine a sleep
+    overshoots by up to milliseconds and the caches go cold while it sleeps, so
+    sleeping all but the last 0.5 ms of each tick missed 4x as many deadlines
+    (benchmarks/realtime_pacing.py; docs/sweeps_and_realtime.md). A smaller SPIN_S
+    sleeps the part of the wait longer than it.
     """
 
-    SPIN_S = 0.0005
+    SPIN_S = math.inf
 
     def __init__(self, base_step: float, ticks: int):
         self.base = base_step
@@ -322,6 +327,8 @@ def run(scenario: Scenario, recorder, log, progress=None, realtime: bool = False
         os.environ[RUN_DIR_ENV] = str(recorder.run_dir)   # where units may write files (camera frames)
     sim = Simulation(scenario, recorder, log)
     pacer = RealtimePacer(scenario.base_step, scenario.duration_ticks) if realtime else None
+    if pacer is not None and hasattr(recorder, "chunk"):
+        recorder.chunk = recorder.REALTIME_CHUNK    # short writes: no stall of the paced loop
     summary = {"completed": False, "error": None, "failed_unit": None, "failed_time": None}
     wall0 = time.perf_counter()
     ticks_done = 0
@@ -333,11 +340,11 @@ def run(scenario: Scenario, recorder, log, progress=None, realtime: bool = False
         report_every = max(1, scenario.duration_ticks // 200)
         for n in range(scenario.duration_ticks):
             sim.step_tick(n)
-            if pacer is not None:
-                pacer.wait(n)
             ticks_done = n + 1
             if ticks_done % every == 0:
                 recorder.sample(sim, ticks_done)
+            if pacer is not None:
+                pacer.wait(n)       # after recording: a write uses this tick's slack
             if progress is not None and ticks_done % report_every == 0:
                 progress(ticks_done)
         summary["completed"] = True

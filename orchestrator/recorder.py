@@ -77,9 +77,15 @@ def _jsonable(value):
 
 
 class Recorder:
-    """Samples the simulation every `record_ticks` and streams rows to CSV."""
+    """Samples the simulation every `record_ticks` and streams rows to CSV.
+
+    Rows are formatted and written in chunks of `chunk` rows: large chunks are cheapest per
+    row, small ones bound the pause a write causes (a paced run uses REALTIME_CHUNK so that
+    a write fits in the slack of one tick instead of stalling the loop for tens of ms).
+    """
 
     CHUNK = 2000
+    REALTIME_CHUNK = 8
 
     def __init__(self, run_dir: Path, scenario):
         self.run_dir = Path(run_dir)
@@ -88,6 +94,7 @@ class Recorder:
         self._rows: list = []
         self.columns: list[str] = []
         self.rows_written = 0
+        self.chunk = self.CHUNK
 
     def open(self, sim):
         self._plan = []
@@ -114,7 +121,7 @@ class Recorder:
         for _, link in self._links:
             parts.append(np.array([link.count, link.age(tick)]))
         self._rows.append(np.concatenate(parts))
-        if len(self._rows) >= self.CHUNK:
+        if len(self._rows) >= self.chunk:
             self.flush()
 
     def flush(self):
