@@ -1,7 +1,7 @@
 """Experiment 1 speed: this tree against a baseline commit, measured side by side.
 
     .venv/bin/python benchmarks/speed_vs_baseline.py [--baseline REF] [--seconds 10] [--repeats 3]
-                                                     [--scenario scenarios/experiment1.yaml]
+                                                     [--scenario scenarios/experiment1.yaml] [--projected]
 
 The baseline (default: the commit before the performance pass of issue 7) is exported
 with `git archive` into a temporary folder and its FMUs are built there. Runs of the
@@ -9,7 +9,8 @@ baseline and of this tree then alternate, each in a fresh process, and the scrip
 the median wall time, the real-time factor and their ratio, and for this tree where the
 time goes (each unit's share of the run: set inputs + doStep + read outputs; the rest is
 the master loop, links and recording). Machines here are shared and noisy: only the
-figures of one invocation compare.
+figures of one invocation compare. --projected runs the Vision unit in mode 0
+(projected corners instead of rendered images), for comparison.
 """
 from __future__ import annotations
 
@@ -72,9 +73,10 @@ def export_baseline(ref: str, folder: Path) -> Path:
     return tree
 
 
-def short_copy(scenario: Path, seconds: float, folder: Path) -> Path:
+def short_copy(scenario: Path, seconds: float, folder: Path, projected: bool = False) -> Path:
     text = re.sub(r"^duration:.*$", f"duration: {seconds}", scenario.read_text(), count=1, flags=re.M)
-    text = re.sub(r"save_every: *\d+", "save_every: 0", text)   # no frames to disk while timing
+    # no frames to disk while timing (and, if asked, projected corners instead of images)
+    text = re.sub(r"save_every: *\d+", "save_every: 0, mode: 0" if projected else "save_every: 0", text)
     path = folder / scenario.name
     path.write_text(text)
     return path
@@ -97,12 +99,13 @@ def main(argv=None):
     p.add_argument("--scenario", default=str(ROOT / "scenarios" / "experiment1.yaml"))
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--projected", action="store_true", help="Vision mode 0 (projected corners) instead of images")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="telecosim-bench-") as tmp:
         tmp = Path(tmp)
         print(f"exporting and building the baseline {args.baseline} ...", flush=True)
         baseline = export_baseline(args.baseline, tmp)
-        scenario = short_copy(Path(args.scenario), args.seconds, tmp)
+        scenario = short_copy(Path(args.scenario), args.seconds, tmp, args.projected)
         results = {"baseline": [], "current": []}
         for k in range(args.repeats):
             for label, tree in (("baseline", baseline), ("current", ROOT)):
@@ -112,8 +115,9 @@ def main(argv=None):
                       f"real-time factor {r['rtf']:5.2f}", flush=True)
         profiled = run_once(ROOT, scenario, tmp / "profiled", profile=True)
     wall = {label: statistics.median(r["wall"] for r in rs) for label, rs in results.items()}
-    print(f"\n{Path(args.scenario).name}, {args.seconds} s simulated, median of {args.repeats} alternating runs "
-          f"(wall time includes loading the FMUs)")
+    vision = "projected corners" if args.projected else "rendered images"
+    print(f"\n{Path(args.scenario).name} ({vision}), {args.seconds} s simulated, median of {args.repeats} "
+          f"alternating runs (wall time includes loading the FMUs)")
     for label in ("baseline", "current"):
         print(f"  {label:<8} wall {wall[label]:6.2f} s   real-time factor {args.seconds / wall[label]:5.2f}")
     print(f"  speed-up (baseline wall / current wall): {wall['baseline'] / wall['current']:.2f}x")

@@ -1,14 +1,14 @@
 """Rendered-image vision: per-frame cost (render + detect + estimate) and accuracy against ground truth.
 
-    /tmp/venv/bin/python benchmarks/vision_frame.py                  # speed, ~200 frames of the cell scene
-    /tmp/venv/bin/python benchmarks/vision_frame.py --base 3f900f3   # ... side by side with an older commit,
+    .venv/bin/python benchmarks/vision_frame.py                  # speed, ~200 frames of the cell scene
+    .venv/bin/python benchmarks/vision_frame.py --base 3f900f3   # ... side by side with an older commit,
                                                                      # checking frames/corners/poses are equal
-    /tmp/venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --check 100   # equality only, random poses
-    /tmp/venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --threads 1   # OpenCV single-threaded
-    /tmp/venv/bin/python benchmarks/vision_frame.py --roi            # ... with ROI-restricted detection
-    /tmp/venv/bin/python benchmarks/vision_frame.py --accuracy 300   # accuracy over 300 random poses per body
-    /tmp/venv/bin/python benchmarks/vision_frame.py --sweep 100      # object accuracy vs marker size
-    /tmp/venv/bin/python benchmarks/vision_frame.py --bias 60        # ArUco corner bias vs the edge fit
+    .venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --check 100   # equality only, random poses
+    .venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --threads 1   # OpenCV single-threaded
+    .venv/bin/python benchmarks/vision_frame.py --roi            # ... with ROI-restricted detection
+    .venv/bin/python benchmarks/vision_frame.py --accuracy 300   # accuracy over 300 random poses per body
+    .venv/bin/python benchmarks/vision_frame.py --sweep 100      # object accuracy vs marker size
+    .venv/bin/python benchmarks/vision_frame.py --bias 60        # ArUco corner bias vs the edge fit
 
 Speed scene: the start poses of ``models.cell.initial_state(CellConfig())`` (gripper housing ~1.16 m,
 cube ~1.26 m from the camera), both bodies moving smoothly (+-1 cm, +-3 deg) plus small random jitter,
