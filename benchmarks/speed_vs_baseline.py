@@ -115,8 +115,9 @@ def main(argv=None):
                       f"real-time factor {r['rtf']:5.2f}", flush=True)
         profiled = run_once(ROOT, scenario, tmp / "profiled", profile=True)
     wall = {label: statistics.median(r["wall"] for r in rs) for label, rs in results.items()}
-    vision = "projected corners" if args.projected else "rendered images"
-    print(f"\n{Path(args.scenario).name} ({vision}), {args.seconds} s simulated, median of {args.repeats} "
+    has_vision = "fmu: Vision" in Path(args.scenario).read_text()
+    vision = (" (projected corners)" if args.projected else " (rendered images)") if has_vision else ""
+    print(f"\n{Path(args.scenario).name}{vision}, {args.seconds} s simulated, median of {args.repeats} "
           f"alternating runs (wall time includes loading the FMUs)")
     for label in ("baseline", "current"):
         print(f"  {label:<8} wall {wall[label]:6.2f} s   real-time factor {args.seconds / wall[label]:5.2f}")
