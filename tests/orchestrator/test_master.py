@@ -178,3 +178,7 @@ def test_realtime_pacing_follows_the_wall_clock(tmp_path, probe_fmu):
     assert meta["simulated_time_s"] / meta["wall_time_s"] <= 1.01
     assert wall >= 0.3
     assert 0 <= meta["realtime"]["deadline_misses"] <= 300
+    # pacing only delays: the recording (written in short chunks when paced) is the unpaced one
+    assert main(["run", str(path), "--out", str(tmp_path / "free"), "--quiet", "--no-plots"]) == 0
+    paced, free = ((tmp_path / d / "signals.csv").read_bytes() for d in ("rt", "free"))
+    assert paced.count(b"\n") > 1 + 100 and paced == free
