@@ -45,7 +45,7 @@ def paced_run(seconds: float, label: str) -> None:
         out.mkdir()
         summary = run(scenario, Recorder(out, scenario), log=lambda *a: None, realtime=True)
     rt = summary["realtime"]
-    print(f"haptic loop paced to wall clock for {seconds} s ({rt['ticks']} ticks of {rt['tick_period_ms']} ms), "
+    print(f"haptic loop paced to wall clock for {seconds} s ({rt['periods']} periods of {rt['period_ms']} ms), "
           f"pacer: {label}")
     print(f"  deadline misses: {rt['deadline_misses']} ({100 * rt['miss_fraction']:.3f} %)")
     print(f"  lateness: p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms", flush=True)

@@ -124,7 +124,7 @@ def _print_summary(scenario, run_dir, meta):
         print(f"  error: {meta['error']}")
     if "realtime" in meta:
         rt = meta["realtime"]
-        print(f"  real time: {rt['deadline_misses']} of {rt['ticks']} ticks ({rt['tick_period_ms']:.3g} ms) "
+        print(f"  real time: {rt['deadline_misses']} of {rt['periods']} periods ({rt['period_ms']:.3g} ms) "
               f"missed their deadline; lateness p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms")
     for name, st in meta["channels"].items():
         print(f"  link {name}: sent {st['sent']}, delivered {st['delivered']}, lost {st['lost']}, "

@@ -274,59 +274,64 @@ class Simulation:
 
 
 class RealtimePacer:
-    """Holds each tick until its wall-clock time; measures how late ticks finish.
+    """Holds the run to the wall clock at the rate of its fastest unit; measures lateness.
 
-    A tick whose work ends after its deadline (its end time on the wall clock) is a
-    miss; `lateness` is how far past the deadline the work ended (0 if on time).
+    The run is paced period by period, a period being the step of the fastest unit (the
+    1 kHz haptic loop): the ticks inside one period run back to back, and the period's
+    work must end by the period's end on the wall clock (its deadline). A period whose
+    work ends later is a miss; `lateness` is how far past the deadline it ended (0 if on
+    time).
 
     It busy-waits (one core at 100 %), as haptic loops do: on this machine a sleep
     overshoots by up to milliseconds and the caches go cold while it sleeps, so
-    sleeping all but the last 0.5 ms of each tick missed 4x as many deadlines
+    sleeping all but the last 0.5 ms of each period missed 5x as many deadlines
     (benchmarks/realtime_pacing.py; docs/sweeps_and_realtime.md). A smaller SPIN_S
     sleeps the part of the wait longer than it.
     """
 
     SPIN_S = math.inf
 
-    def __init__(self, base_step: float, ticks: int):
-        self.base = base_step
-        self.late = np.zeros(ticks)
+    def __init__(self, period_s: float, periods: int):
+        self.period = period_s
+        self.late = np.zeros(periods)
         self.start = None
 
-    def wait(self, n: int) -> None:
+    def wait(self, k: int) -> None:
+        """After the work of period k: hold until its end on the wall clock."""
         now = time.perf_counter()
         if self.start is None:
-            self.start = now - (n + 1) * self.base     # the first tick defines the clock
+            self.start = now - (k + 1) * self.period     # the first period defines the clock
             return
-        deadline = self.start + (n + 1) * self.base
+        deadline = self.start + (k + 1) * self.period
         if now > deadline:
-            self.late[n] = now - deadline
+            self.late[k] = now - deadline
             return
         if deadline - now > self.SPIN_S:
             time.sleep(deadline - now - self.SPIN_S)
         while time.perf_counter() < deadline:
             pass
 
-    def stats(self, ticks_done: int) -> dict:
-        late = self.late[:ticks_done]
-        return {"ticks": int(ticks_done), "deadline_misses": int(np.count_nonzero(late)),
-                "miss_fraction": float(np.count_nonzero(late) / max(ticks_done, 1)),
-                "max_lateness_ms": float(late.max() * 1e3) if ticks_done else 0.0,
-                "p99_lateness_ms": float(np.percentile(late, 99) * 1e3) if ticks_done else 0.0,
-                "tick_period_ms": self.base * 1e3}
+    def stats(self, periods_done: int) -> dict:
+        late = self.late[:periods_done]
+        return {"periods": int(periods_done), "deadline_misses": int(np.count_nonzero(late)),
+                "miss_fraction": float(np.count_nonzero(late) / max(periods_done, 1)),
+                "max_lateness_ms": float(late.max() * 1e3) if periods_done else 0.0,
+                "p99_lateness_ms": float(np.percentile(late, 99) * 1e3) if periods_done else 0.0,
+                "period_ms": self.period * 1e3}
 
 
 def run(scenario: Scenario, recorder, log, progress=None, realtime: bool = False) -> dict:
     """Run to the end or to the first failure; always closes units and recorder.
 
-    With `realtime`, every tick is held until its wall-clock time (a real device in the
-    loop needs that) and the deadline statistics go into the summary.
+    With `realtime`, every period of the fastest unit is held until its wall-clock time
+    (a real device in the loop needs that) and the deadline statistics go into the summary.
     Returns the run summary (completed flag, error, timing, channel statistics).
     """
     if getattr(recorder, "run_dir", None) is not None:
         os.environ[RUN_DIR_ENV] = str(recorder.run_dir)   # where units may write files (camera frames)
     sim = Simulation(scenario, recorder, log)
-    pacer = RealtimePacer(scenario.base_step, scenario.duration_ticks) if realtime else None
+    pace = min(u.step_ticks for u in scenario.units.values())    # ticks per paced period
+    pacer = RealtimePacer(pace * scenario.base_step, scenario.duration_ticks // pace) if realtime else None
     if pacer is not None and hasattr(recorder, "chunk"):
         recorder.chunk = recorder.REALTIME_CHUNK    # short writes: no stall of the paced loop
     summary = {"completed": False, "error": None, "failed_unit": None, "failed_time": None}
@@ -343,8 +348,8 @@ def run(scenario: Scenario, recorder, log, progress=None, realtime: bool = False
             ticks_done = n + 1
             if ticks_done % every == 0:
                 recorder.sample(sim, ticks_done)
-            if pacer is not None:
-                pacer.wait(n)       # after recording: a write uses this tick's slack
+            if pacer is not None and ticks_done % pace == 0:
+                pacer.wait(ticks_done // pace - 1)   # after recording: a write uses the period's slack
             if progress is not None and ticks_done % report_every == 0:
                 progress(ticks_done)
         summary["completed"] = True
@@ -359,7 +364,7 @@ def run(scenario: Scenario, recorder, log, progress=None, realtime: bool = False
                        real_time_factor=(sim_time / wall) if wall > 0 else math.inf,
                        channels=sim.channel_stats())
         if pacer is not None:
-            summary["realtime"] = pacer.stats(ticks_done)
+            summary["realtime"] = pacer.stats(ticks_done // pace)
         recorder.close()
         sim.close()
     return summary

@@ -173,7 +173,7 @@ def test_realtime_pacing_follows_the_wall_clock(tmp_path, probe_fmu):
     code = main(["run", str(path), "--out", str(tmp_path / "rt"), "--quiet", "--no-plots", "--realtime"])
     wall = _time.perf_counter() - t0
     meta = json.loads((tmp_path / "rt" / "metadata.json").read_text())
-    assert code == 0 and meta["realtime"]["ticks"] == 300
+    assert code == 0 and meta["realtime"]["periods"] == 300
     # pacing never runs ahead of the wall clock (it may fall behind on a loaded machine: counted as misses)
     assert meta["simulated_time_s"] / meta["wall_time_s"] <= 1.01
     assert wall >= 0.3
