@@ -14,15 +14,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from scenario_copy import with_duration
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def short_copy(scenario: Path, seconds: float, folder: Path) -> Path:
-    import re
-    text = re.sub(r"^duration:.*$", f"duration: {seconds}", scenario.read_text(), count=1, flags=re.M)
-    path = folder / scenario.name
-    path.write_text(text)
-    return path
 
 
 def whole_run(path: Path, out: Path) -> float:
@@ -68,7 +62,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        path = short_copy(Path(args.scenario), args.seconds, tmp)
+        path = with_duration(Path(args.scenario), args.seconds, tmp)
         rtfs = [whole_run(path, tmp / f"run{k}") for k in range(args.repeats)]
         costs = per_unit_costs(path, 5000)
     print(f"scenario: {Path(args.scenario).name}, {args.seconds} s simulated x {args.repeats} runs")

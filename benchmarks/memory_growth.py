@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from scenario_copy import with_duration
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -24,13 +26,6 @@ def rss_mb() -> float:
     """This process's resident set size in MiB (Linux /proc)."""
     text = Path("/proc/self/status").read_text()
     return int(re.search(r"^VmRSS:\s+(\d+) kB", text, re.M).group(1)) / 1024
-
-
-def long_copy(scenario: Path, seconds: float, folder: Path) -> Path:
-    text = re.sub(r"^duration:.*$", f"duration: {seconds}", scenario.read_text(), count=1, flags=re.M)
-    path = folder / scenario.name
-    path.write_text(text)
-    return path
 
 
 def main(argv=None):
@@ -46,7 +41,7 @@ def main(argv=None):
 
     with tempfile.TemporaryDirectory(prefix="telecosim-memory-") as tmp:
         tmp = Path(tmp)
-        scenario = load_scenario(long_copy(Path(args.scenario), args.seconds, tmp))
+        scenario = load_scenario(with_duration(Path(args.scenario), args.seconds, tmp))
         out = tmp / "run"
         out.mkdir()
         every = max(1, scenario.duration_ticks // args.samples)

@@ -11,10 +11,11 @@ this shared machine: run it alone.
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import tempfile
 from pathlib import Path
+
+from scenario_copy import with_duration
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,10 +38,7 @@ def paced_run(seconds: float, label: str) -> None:
     from orchestrator.master import run
     from orchestrator.recorder import Recorder
     with tempfile.TemporaryDirectory() as tmp:
-        text = (ROOT / "scenarios" / "haptic_loop.yaml").read_text()
-        path = Path(tmp) / "haptic_loop.yaml"
-        path.write_text(re.sub(r"^duration:.*$", f"duration: {seconds}", text, count=1, flags=re.M))
-        scenario = load_scenario(path)
+        scenario = load_scenario(with_duration(ROOT / "scenarios" / "haptic_loop.yaml", seconds, Path(tmp)))
         out = Path(tmp) / "run"
         out.mkdir()
         summary = run(scenario, Recorder(out, scenario), log=lambda *a: None, realtime=True)

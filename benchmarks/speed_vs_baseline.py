@@ -17,13 +17,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import statistics
 import subprocess
 import sys
 import tarfile
 import tempfile
 from pathlib import Path
+
+from scenario_copy import with_duration
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "3f900f3"   # the golden recording's commit: the code before the performance pass
@@ -73,13 +74,10 @@ def export_baseline(ref: str, folder: Path) -> Path:
     return tree
 
 
-def short_copy(scenario: Path, seconds: float, folder: Path, projected: bool = False) -> Path:
-    text = re.sub(r"^duration:.*$", f"duration: {seconds}", scenario.read_text(), count=1, flags=re.M)
-    # no frames to disk while timing (and, if asked, projected corners instead of images)
-    text = re.sub(r"save_every: *\d+", "save_every: 0, mode: 0" if projected else "save_every: 0", text)
-    path = folder / scenario.name
-    path.write_text(text)
-    return path
+def timing_copy(scenario: Path, seconds: float, folder: Path, projected: bool = False) -> Path:
+    """No frames to disk while timing (and, if asked, projected corners instead of images)."""
+    vision = "save_every: 0, mode: 0" if projected else "save_every: 0"
+    return with_duration(scenario, seconds, folder, [(r"save_every: *\d+", vision)])
 
 
 def run_once(tree: Path, scenario: Path, out: Path, profile: bool) -> dict:
@@ -105,7 +103,7 @@ def main(argv=None):
         tmp = Path(tmp)
         print(f"exporting and building the baseline {args.baseline} ...", flush=True)
         baseline = export_baseline(args.baseline, tmp)
-        scenario = short_copy(Path(args.scenario), args.seconds, tmp, args.projected)
+        scenario = timing_copy(Path(args.scenario), args.seconds, tmp, args.projected)
         results = {"baseline": [], "current": []}
         for k in range(args.repeats):
             for label, tree in (("baseline", baseline), ("current", ROOT)):

@@ -346,18 +346,9 @@ def extend(base: Path, over: dict, folder: Path, name: str) -> Run:
     return run_document(compose(base, {"name": name, **over}), folder, name)
 
 
-def plain(node):
-    """yamlsource Mapping/Sequence trees -> plain dicts and lists (for yaml.safe_dump)."""
-    if isinstance(node, dict):
-        return {k: plain(v) for k, v in node.items()}
-    if isinstance(node, list):
-        return [plain(v) for v in node]
-    return node
-
-
 def compose(base: Path, over: dict) -> dict:
     """`base` (with its own extends resolved) merged with `over`; channels in `over` replace."""
-    from orchestrator.yamlsource import load_scenario_tree
+    from orchestrator.yamlsource import load_scenario_tree, plain
     root, _ = load_scenario_tree(base)
     doc = _merge(plain(root), over)
     for name, channel in over.get("channels", {}).items():

@@ -35,7 +35,6 @@ class Feed:
     """One connected input port of a unit and where its value comes from."""
 
     port: Port
-    block: object                 # Block of the port alone (initialization sets ports one by one)
     source: callable              # () -> array of values
     producer: str | None = None   # unit whose outputs feed it (None: scripted)
 
@@ -57,6 +56,8 @@ class UnitRuntime:
     out_blocks: list = field(default_factory=list)   # (Block, slice into outputs) for non-Real outputs
     outputs: np.ndarray | None = None                # current output values, float64; Reals first
     out_names: list = field(default_factory=list)
+    out_index: dict = field(default_factory=dict)    # output name -> position in outputs
+    real_block: object | None = None                 # Block reading the Real outputs into outputs
     sends: list = field(default_factory=list)        # (Link, positions)
     step_size: float = 0.0
 
@@ -104,8 +105,8 @@ class Simulation:
             try:
                 rt.loaded.begin_initialization(0.0, sc.duration, rt.config.values)
                 for feed in rt.feeds:
-                    if feed.producer is None or feed.producer in ready:
-                        feed.block.set(feed.source())
+                    if feed.producer is None or feed.producer in ready:   # port by port
+                        self._block_for(name, feed.port).set(feed.source())
                 rt.loaded.end_initialization()
             except Exception as e:  # noqa: BLE001
                 raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
@@ -168,7 +169,7 @@ class Simulation:
             self._group_inputs(rt)
 
     def _feed(self, port: Port, source, producer=None):
-        self.units[port.unit].feeds.append(Feed(port, self._block_for(port.unit, port), source, producer))
+        self.units[port.unit].feeds.append(Feed(port, source, producer))
 
     def _group_inputs(self, rt):
         """One InputGroup per type over all of a unit's connected inputs."""

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from orchestrator.yamlsource import Mapping, ScenarioError, load_yaml
+from orchestrator.yamlsource import Mapping, ScenarioError, load_yaml, plain
 
 SWEEP_FIELDS = {"scenario", "mode", "samples", "seed", "axes", "metrics", "duration"}
 DONE = "metadata.json"
@@ -77,15 +77,6 @@ def parse_sweep(path: Path) -> dict:
     return {"path": path, "base": (path.parent / base).resolve(), "axes": {k: plain(v) for k, v in axes.items()},
             "mode": mode, "samples": samples, "seed": int(root.get("seed", 0)), "metrics": metrics,
             "duration": duration}
-
-
-def plain(value):
-    """Mapping/Sequence nodes of the loader -> plain dicts and lists (for YAML dumping)."""
-    if isinstance(value, dict):
-        return {k: plain(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [plain(v) for v in value]
-    return value
 
 
 def label(value) -> str:

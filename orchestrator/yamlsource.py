@@ -55,6 +55,15 @@ class Sequence(list):
         return self.file
 
 
+def plain(node):
+    """Mapping/Sequence trees of the loader -> plain dicts and lists (for yaml.safe_dump)."""
+    if isinstance(node, dict):
+        return {k: plain(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [plain(v) for v in node]
+    return node
+
+
 class _LineLoader(yaml.SafeLoader):
     source_file = None
 
