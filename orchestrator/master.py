@@ -391,16 +391,19 @@ def _ignore(*_args):
     pass
 
 
-def run(scenario: Scenario, observers=(), log=None, native_loop: bool = True) -> dict:
+def run(scenario: Scenario, observers=(), log=None, native_loop: bool = True,
+        native_loop_python: bool = True) -> dict:
     """Run to the end or to the first failure; always closes the units and finishes every observer.
 
     Observers are called in the order given (a recorder before the real-time pacer, so that
     a write uses the period's slack). Returns the run summary: completed flag, error, timing,
     channel statistics, and what each observer adds at the end (e.g. the pacer's deadlines).
 
-    With ``native_loop`` (the default) the stretches of ticks in which only native units are
-    due and only recorders look are stepped by the C loop of orchestrator/native_loop, with
+    With ``native_loop`` (the default) the stretches of ticks in which only the group's units
+    are due and only recorders look are stepped by the C loop of orchestrator/native_loop, with
     the same results; ``summary["native_loop"]`` says whether it was used, and if not, why.
+    The group includes the units that run Python unless ``native_loop_python`` is False
+    (then only the plain-C units are, as before).
     """
     sim = Simulation(scenario, log)
     view = SimulationView(sim)
@@ -414,7 +417,8 @@ def run(scenario: Scenario, observers=(), log=None, native_loop: bool = True) ->
         for obs in observers:
             obs.simulation_initialized(view)
             started.append(obs)
-        native, summary["native_loop"] = native_loops.attach(sim, observers, native_loop and scenario.native_loop)
+        native, summary["native_loop"] = native_loops.attach(sim, observers, native_loop and scenario.native_loop,
+                                                              native_loop_python)
         in_python = [obs for obs in observers if native is None or obs not in native.samplers]
         schedules = {False: [(obs.every, obs.step_complete) for obs in observers],
                      True: [(obs.every, obs.step_complete) for obs in in_python]}

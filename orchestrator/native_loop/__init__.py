@@ -1,13 +1,21 @@
-"""The native inner loop: many ticks of a group of native FMUs per call, without Python.
+"""The native inner loop: many ticks of a group of FMUs per call, the master's Python not involved.
 
 ``group_loop.c`` (built by ``telecosim build`` into ``build/native_loop/``) steps the
-*group*: the units whose FMU is plain C (no Python inside: MasterDevice, PSPM, Operator,
-NetworkChannel, a foreign C FMU) with FMI 2.0 numeric variables only, their connections,
-the network links they send or receive on, the scripted inputs, and the recorder's rows.
-The master hands it a *stretch* of ticks in which no other unit is due and no other
-observer looks (``Simulation.stretch_end``); the C loop then does per tick exactly what
-the Python loop does, with the same floating-point operations, so recordings are
-identical byte for byte (tests/orchestrator/test_native_loop.py).
+*group*: every FMI 2.0 unit with numeric variables only, its connections, the network
+links, the scripted inputs, and the recorder's rows. That includes the units whose FMU runs
+Python (SlaveCell, the controllers, Vision): such an FMU is still a C library exporting
+fmi2*, so C calls it like any other. ctypes releases the GIL for the call into the loop and
+the unit's front end takes it for each FMI call (pythonfmu: PyGILState_Ensure). Units with
+String variables and FMI 3.0 units stay in Python.
+The master hands the loop a *stretch* of ticks in which no other unit is due and no other
+observer looks (``stretch_end``); the C loop then does per tick exactly what
+the Python loop does, with the same FMI calls in the same order and the same floating-point
+operations, so recordings are identical byte for byte (tests/orchestrator/test_native_loop.py).
+
+A signal (Ctrl-C, SIGTERM) during a stretch runs Python's handler inside a Python unit's code;
+the stretch runs under ``interrupts.deferred``, so the handler only notes it and the run stops
+as interrupted when the stretch and its rows' hand-over are complete. A stretch with Python
+units takes at most ``MAX_PYTHON_STEPS`` of their steps, which bounds that latency.
 
 State moves between the two loops only at the edges of a stretch:
 - a link's state (queue, held value, loss state, statistics) is copied into C when C
@@ -44,8 +52,10 @@ LIBRARY = LIBRARY_DIR / "libgrouploop.so"
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared", "-fvisibility=hidden")
 ABI_VERSION = 1
 MAX_STRETCH = 4096        # ticks per call at most (bounds the row buffer and an interrupt's latency)
-MIN_UNIT_STEPS = 24       # a stretch with fewer unit steps runs in Python: handing the link state over
-                          # costs more than it saves (experiment 1: 1 haptic tick between robot steps)
+MIN_UNIT_STEPS = 24       # with units outside the group, a stretch with fewer unit steps runs in Python:
+                          # handing the link state over costs more than it saves
+MAX_PYTHON_STEPS = 256    # Python units' steps per stretch at most: bounds an interrupt's latency
+                          # (experiment 1: 378 ticks, 0.126 s simulated, ~40 ms of wall time)
 
 COPY_OUTPUT, COPY_LINK, COPY_COUNT, COPY_SCRIPTED = range(4)
 TYPE_REAL, TYPE_INT = range(2)
@@ -196,13 +206,13 @@ def python_inside(rt) -> bool:
     return any(root.glob("binaries/*/pythonfmu*")) or any((root / "resources").rglob("*.py"))
 
 
-def group_member(rt) -> str | None:
+def group_member(rt, python_units: bool = True) -> str | None:
     """None if the unit can be stepped by the native loop, else why not."""
     from orchestrator.fmu_loader import LoadedUnit
     if type(rt.loaded) is not LoadedUnit:
         return "not an FMI 2.0 unit"
-    if python_inside(rt):
-        return "runs Python"
+    if not python_units and python_inside(rt):
+        return "runs Python (native_loop_python off)"
     if rt.text_block is not None or any(g.block.type == "String" for g in rt.inputs):
         return "has String variables"
     return None
@@ -224,6 +234,8 @@ class NativeLoop:
         self._queues = [None] * len(self.link_names)
         self._stretch_values = {}
         self.member_names = {rt.config.name for rt in members}
+        self.everyone = len(members) == len(sim.units)      # no unit outside: links never go back
+        self.max_ticks = stretch_ticks([rt.config.step_ticks for rt in members if python_inside(rt)])
         self._build()
 
     # ------------------------------------------------------------ set-up
@@ -494,8 +506,19 @@ def native_samplers(sim, observers) -> tuple[list, list]:
     return native, other
 
 
-def attach(sim, observers, enabled: bool = True):
-    """(NativeLoop or None, why it is or is not used, as a dict for the run summary)."""
+def stretch_ticks(python_steps: list[int]) -> int:
+    """The longest stretch: MAX_STRETCH ticks, fewer if Python units (of these steps in ticks)
+    would take more than MAX_PYTHON_STEPS steps in it."""
+    per_tick = sum(1 / st for st in python_steps)
+    if per_tick == 0:
+        return MAX_STRETCH
+    return max(1, min(MAX_STRETCH, int(MAX_PYTHON_STEPS / per_tick)))
+
+
+def attach(sim, observers, enabled: bool = True, python_units: bool = True):
+    """(NativeLoop or None, why it is or is not used, as a dict for the run summary).
+
+    ``python_units=False`` keeps the units that run Python out of the group (in the Python loop)."""
     if not enabled:
         return None, {"used": False, "reason": "switched off (native_loop: false in the scenario, or run(native_loop=False))"}
     lib = load_library()
@@ -503,7 +526,7 @@ def attach(sim, observers, enabled: bool = True):
         return None, {"used": False, "reason": lib}
     members, outside = [], {}
     for name, rt in sim.units.items():
-        why = group_member(rt)
+        why = group_member(rt, python_units)
         if why is None:
             members.append(rt)
         else:
@@ -525,10 +548,15 @@ def attach(sim, observers, enabled: bool = True):
 
 def stretch_end(sim, loop, n: int, total: int, python_observers) -> int:
     """Where a native stretch from tick n ends: the tick at which Python must act next (a unit
-    outside the group due, an observer's look), or n when the stretch is not worth it."""
-    end = min(total, n + MAX_STRETCH)
+    outside the group due, an observer's look), or n when the stretch is not worth it.
+
+    With every unit in the group any stretch is worth it: the links stay in C (observers read
+    what each stretch publishes), so nothing is handed over between stretches."""
+    end = min(total, n + loop.max_ticks)
     for obs in python_observers:
         end = min(end, (n // obs.every + 1) * obs.every)
+    if loop.everyone:
+        return end
     for name, rt in sim.units.items():
         if name not in loop.member_names:
             st = rt.config.step_ticks

@@ -14,7 +14,7 @@ import pytest
 from orchestrator import native_loop
 from orchestrator.master import run
 from orchestrator.recorder import METADATA_FILE, Recorder
-from orchestrator.runner import load_scenario
+from orchestrator.runner import in_run_folder, load_scenario
 from orchestrator.scenario import ScenarioError
 
 HERE = Path(__file__).resolve().parent
@@ -38,19 +38,26 @@ def scenario_copy(tmp_path, source: Path, seconds: float, substitutions=()) -> P
 
 
 def recorded(out: Path) -> dict:
-    return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.name != METADATA_FILE}
+    """Every file the run wrote (the recording, saved frames in subfolders) but the metadata."""
+    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*"))
+            if p.is_file() and p.name != METADATA_FILE}
 
 
-def run_both(tmp_path, path: Path, tag=""):
-    """(summary, recorded files) of the Python loop, then of the native loop."""
+def run_both(tmp_path, path: Path, tag="", **options):
+    """(summary, recorded files) of the Python loop, then of the native loop (run with ``options``).
+    The units' folder parameters (Vision's frames_dir) point into each run's folder."""
     results = []
     for native in (False, True):
         scenario = load_scenario(path)
         out = tmp_path / f"run{tag}-{'native' if native else 'python'}"
         out.mkdir()
-        summary = run(scenario, [Recorder(out, scenario)], native_loop=native)
+        summary = run(in_run_folder(scenario, out), [Recorder(out, scenario)], native_loop=native,
+                      **(options if native else {}))
         results.append((summary, recorded(out)))
     return results
+
+
+TEMP_FOLDER = re.compile(r"telecosim-fmus-[^/]+")   # each run extracts its FMUs into a fresh folder
 
 
 def assert_same(results, rows_in_c=True):
@@ -61,8 +68,9 @@ def assert_same(results, rows_in_c=True):
     assert py_files.keys() == c_files.keys() and py_files
     for name in py_files:
         assert py_files[name] == c_files[name], f"{name} differs"
-    for key in ("completed", "error", "failed_unit", "failed_time", "channels"):
+    for key in ("completed", "failed_unit", "failed_time", "channels"):
         assert py[key] == c[key], key
+    assert TEMP_FOLDER.sub("", py["error"] or "") == TEMP_FOLDER.sub("", c["error"] or ""), "error"
 
 
 # the channel models the C loop reproduces: jitter, Gilbert-Elliott (haptic_loop), reorder with
@@ -95,8 +103,9 @@ def test_pspm_on_over_a_delay_identical(tmp_path):
 
 
 def test_native_stretches_between_python_steps_identical(tmp_path, monkeypatch):
-    """Experiment 1 (Python robot units at 500 Hz and 30 Hz): with every stretch taken natively,
-    the haptic ticks between robot steps run in C and the link state moves back and forth."""
+    """Experiment 1 with the Python units out of the group (native_loop_python=False) and every
+    stretch taken natively: the haptic ticks between robot steps (in Python) run in C and the
+    link state moves back and forth."""
     golden = HERE.parents[0] / "fixtures" / "golden" / "experiment1_short.yaml"
     base = (SCENARIOS / "variants" / "experiment1_box_limits.yaml").as_posix()
     path = scenario_copy(tmp_path, golden, 0.4, ((r"^extends:.*$", f"extends: {base}"),
@@ -105,8 +114,106 @@ def test_native_stretches_between_python_steps_identical(tmp_path, monkeypatch):
     stretches = []
     monkeypatch.setattr(native_loop.NativeLoop, "run", lambda self, n0, n1, run=native_loop.NativeLoop.run:
                         (stretches.append(n1 - n0), run(self, n0, n1))[1])
-    assert_same(run_both(tmp_path, path), rows_in_c=False)   # it records the controllers' inputs: rows in Python
+    results = run_both(tmp_path, path, native_loop_python=False)
+    assert_same(results, rows_in_c=False)   # it records the controllers' inputs: rows in Python
     assert len(stretches) > 50 and max(stretches) >= 2
+    assert results[1][0]["native_loop"]["outside"]["cell"] == "runs Python (native_loop_python off)"
+
+
+# ------------------------------------------------------------------ Python units in the C loop
+
+EXPERIMENT1_UNITS = ["master", "pspm", "operator", "cell", "vision", "gripper", "camera", "cues"]
+
+
+def counted_stretches(monkeypatch) -> list:
+    stretches = []
+    monkeypatch.setattr(native_loop.NativeLoop, "run", lambda self, n0, n1, run=native_loop.NativeLoop.run:
+                        (stretches.append((n0, n1)), run(self, n0, n1))[1])
+    return stretches
+
+
+@pytest.mark.parametrize("images", ["rendered", "projected"])
+def test_experiment1_with_every_unit_in_the_c_loop_identical(tmp_path, monkeypatch, images):
+    """Experiment 1 as shipped (Vision rendering in its worker process, worker: 2), 0.5 s, and the
+    same with projected markers (mode 0): every unit, the Python ones too, is stepped by the C loop
+    in stretches of at most MAX_PYTHON_STEPS Python steps, rows every robot step built in C."""
+    substitutions = [(r"^record:\n  every: 0.01", "record:\n  every: 0.002")]
+    if images == "projected":
+        substitutions.append((r"worker: 2\}", "worker: 2, mode: 0}"))
+    path = scenario_copy(tmp_path, SCENARIOS / "experiment1.yaml", 0.5, substitutions)
+    stretches = counted_stretches(monkeypatch)
+    results = run_both(tmp_path, path)
+    assert_same(results)
+    assert results[1][0]["native_loop"]["units"] == EXPERIMENT1_UNITS
+    assert results[1][0]["native_loop"]["outside"] == {}
+    ticks = [n1 - n0 for n0, n1 in stretches]
+    assert sum(ticks) == 1500 and max(ticks) == 378 == native_loop.stretch_ticks([6, 6, 6, 6, 100])
+    assert any(name.startswith("frames/") for name in results[0][1]) is (images == "rendered")
+
+
+def test_a_stretch_with_python_units_is_bounded_by_their_steps():
+    assert native_loop.stretch_ticks([]) == native_loop.MAX_STRETCH
+    assert native_loop.stretch_ticks([1]) == native_loop.MAX_PYTHON_STEPS
+    assert native_loop.stretch_ticks([2, 2]) == native_loop.MAX_PYTHON_STEPS
+    assert native_loop.stretch_ticks([10**6]) == native_loop.MAX_STRETCH
+
+
+@pytest.fixture(scope="module")
+def pyprobe_fmu(tmp_path_factory):
+    from fmus.python_build import build_python
+    from fmus.spec import load_spec
+    spec = load_spec(HERE.parent / "fixtures" / "units" / "PyProbe" / "unit.yaml")
+    return build_python(spec, tmp_path_factory.mktemp("pyprobe") / "PyProbe.fmu", "0.0.0-test")
+
+
+def pyprobe_scenario(tmp_path, probe_fmu, pyprobe_fmu, p_parameters="{}"):
+    """A Python unit p (2 ms) between native units a (1 ms, a noisy scripted input) and c (3 ms,
+    behind a lossy link), its Real and Integer outputs and its input recorded."""
+    path = tmp_path / "pyprobe.yaml"
+    path.write_text(textwrap.dedent(f"""\
+        name: pyprobe
+        duration: 0.4
+        base_step: 0.001
+        units:
+          a: {{fmu: {probe_fmu}, step: 0.001}}
+          p: {{fmu: {pyprobe_fmu}, step: 0.002, parameters: {p_parameters}}}
+          c: {{fmu: {probe_fmu}, step: 0.003}}
+        channels:
+          net: {{delay: 0.004, jitter: 0.002, order: reorder, loss: {{model: bernoulli, p: 0.3}}}}
+        connections:
+          - a.y -> p.u
+          - {{from: p.y, to: c.u, channel: net}}
+        inputs:
+          - to: a.u
+            signal: {{type: sum, terms: [{{type: table, times: [0.0, 10.0], values: [0.0, 10.0]}},
+                                         {{type: noise, std: 0.1}}]}}
+        record: {{every: 0.002, signals: [a.y, p.u, p.y, p.steps, p.t_end, c.y, c.steps]}}
+        """))
+    return path
+
+
+def test_a_python_unit_in_the_c_loop_identical(tmp_path, probe_fmu, pyprobe_fmu):
+    results = run_both(tmp_path, pyprobe_scenario(tmp_path, probe_fmu, pyprobe_fmu))
+    assert_same(results)
+    assert results[1][0]["native_loop"]["units"] == ["a", "p", "c"]
+
+
+def test_a_python_unit_raising_mid_stretch_stops_the_run_with_the_python_loop_message(
+        tmp_path, probe_fmu, pyprobe_fmu):
+    results = run_both(tmp_path, pyprobe_scenario(tmp_path, probe_fmu, pyprobe_fmu, "{fail_at: 0.25}"))
+    assert_same(results)
+    summary = results[1][0]
+    assert summary["failed_unit"] == "p" and summary["failed_time"] == pytest.approx(0.25)
+    assert "doStep: fmi2DoStep failed with status 3 (error)." in summary["error"]
+    assert "RuntimeError: requested failure at t = 0.25" in summary["error"]
+
+
+def test_a_python_unit_nan_output_stops_the_run_naming_the_variable(tmp_path, probe_fmu, pyprobe_fmu):
+    results = run_both(tmp_path, pyprobe_scenario(tmp_path, probe_fmu, pyprobe_fmu, "{nan_at: 0.1}"))
+    assert_same(results)
+    summary = results[1][0]
+    assert summary["failed_unit"] == "p" and summary["failed_time"] == pytest.approx(0.102)
+    assert "output 'y' is not finite (nan)" in summary["error"]
 
 
 # ------------------------------------------------------------------ mixed rates, failures (Probe)
@@ -279,6 +386,6 @@ def test_python_ticks_between_stretches_hand_over_the_scripted_values(tmp_path, 
             signal: {{type: noise, std: 1.0}}
         record: {{every: 0.001, signals: [a.y, po.energy_observed]}}
         """))
-    results = run_both(tmp_path, path)
+    results = run_both(tmp_path, path, native_loop_python=False)
     assert_same(results)
-    assert results[1][0]["native_loop"]["outside"] == {"po": "runs Python"}
+    assert results[1][0]["native_loop"]["outside"] == {"po": "runs Python (native_loop_python off)"}
