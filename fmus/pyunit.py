@@ -45,6 +45,7 @@ the copy in ``resources/fmus/python/<Name>/``, so both run the same code.
 from __future__ import annotations
 
 import sys
+import threading
 import traceback
 from abc import abstractmethod
 from functools import partial
@@ -58,6 +59,9 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 from fmus.spec import SpecError, UnitSpec, load_spec
 
 __all__ = ["ParameterError", "PyUnit", "UnitError"]
+
+#: The attribute of ``sys`` through which the front end finds the instance pythonfmu created.
+FRONT_END_REGISTRY = "_telecosim_fmu_instances"
 
 _DTYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_, "String": object}
 _CONVERT = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
@@ -160,6 +164,19 @@ class PyUnit(Fmi2Slave):
                 scalars[var.name] = convert
                 d[var.name] = convert(start[0])
         self._pyunit_register(spec)
+        self._pyunit_announce()
+
+    def _pyunit_announce(self) -> None:
+        """Hands this instance to the FMU's front end, if it is waiting for one in this thread.
+
+        The front end (``fmus/python/export_shim.c``, the fast path) puts ``None`` under the
+        calling thread's id in the process-wide dict ``sys._telecosim_fmu_instances`` just before
+        pythonfmu creates the instance (fmi2Instantiate, fmi2Reset), and takes the entry out right
+        after. A unit created any other way (in Python, by a test) is not registered."""
+        registry = getattr(sys, FRONT_END_REGISTRY, None)
+        key = threading.get_ident()
+        if registry is not None and key in registry and registry[key] is None:
+            registry[key] = self
 
     def _pyunit_register(self, spec: UnitSpec) -> None:
         d = self.__dict__
@@ -422,6 +439,48 @@ class PyUnit(Fmi2Slave):
                 put[vr](value)
         except Exception as exc:  # noqa: BLE001
             self._pyunit_access_error("fmi2SetReal", "Real", vrs, exc, values)
+
+    # ------------------------------------------- the front end's fast path
+    # fmus/python/export_shim.c calls these directly (no pythonfmu, no per-scalar objects) for
+    # fmi2GetReal / fmi2SetReal in step mode: the master's value references and values as
+    # memoryviews over its C arrays, valid during the call only (never keep them). The plan is
+    # the same one get_real / set_real use, so the values moved are the same, bit for bit.
+    def _pyunit_fast_plan(self, type_, vrs, setting):
+        """The plan of ``vrs`` (a memoryview of the master's value references); None when one
+        of them is unknown, of another type or not settable: pythonfmu's path then reports it."""
+        try:
+            return self._pyunit_plan(type_, vrs.tolist(), setting)
+        except Exception:  # noqa: BLE001 — the slow path reports whatever is wrong
+            return None
+
+    def _pyunit_fast_get(self, plan, out) -> bool:
+        """The values of ``plan`` into ``out`` (doubles). False: the front end takes pythonfmu's
+        path instead (which then reports the error)."""
+        d = self.__dict__
+        try:
+            for array, a, b, i, j in plan:
+                if array is None:
+                    out[i] = d[a]
+                else:
+                    out[i:j] = array[a:b]
+        except Exception:  # noqa: BLE001
+            return False
+        return True
+
+    def _pyunit_fast_set(self, plan, values) -> bool:
+        """``values`` (doubles) into the variables of ``plan``. False: as for _pyunit_fast_get."""
+        d = self.__dict__
+        d["_pyunit_stale"] = True
+        try:
+            values = np.frombuffer(values, dtype=np.float64)
+            for array, a, b, i, j in plan:
+                if array is None:
+                    d[a] = b(values[i])           # b: the scalar's conversion
+                else:
+                    array[a:b] = values[i:j]
+        except Exception:  # noqa: BLE001
+            return False
+        return True
 
     def get_integer(self, vrs):
         return self._pyunit_get("Integer", vrs)

@@ -35,6 +35,19 @@
  *    FMU was exported for, then loads pythonfmu's library. See
  *    python_runtime.c (load_python_runtime); docs/export.md.
  *
+ *  - Fast path. In step mode (after fmi2ExitInitializationMode, until
+ *    fmi2Terminate or fmi2Reset) fmi2GetReal, fmi2SetReal and fmi2DoStep skip
+ *    pythonfmu: the PyUnit instance is called directly, with memoryviews over
+ *    the master's arrays and PyUnit's get/set plan of the value references
+ *    (cached here per list of them); see "the fast path" below. The status,
+ *    messages and Fatal handling are pythonfmu's, done here: its log queue is
+ *    drained to the same logger after each call, an exception escaping the
+ *    unit gives pythonfmu's fmi2Fatal message, and whatever the plan cannot
+ *    move (an unknown value reference, a wrong type, a variable that cannot
+ *    be set, a failure while moving) goes through pythonfmu's call, which
+ *    reports it as before. TELECOSIM_PYTHON_FAST_PATH=0 turns it off (read
+ *    at fmi2Instantiate): every call then goes through pythonfmu.
+ *
  * The FMI types and the fmi2* declarations (with their export attribute) are
  * the standard headers', the same fmpy copy the native units' fmu.c is built
  * against (fmus/native_build.py: fmi_include_dir); nothing is redeclared here.
@@ -86,6 +99,9 @@ static char inner_note[1536];            /* how the Python runtime was found (de
 static pthread_mutex_t inner_lock = PTHREAD_MUTEX_INITIALIZER;
 static int inner_tried = 0;              /* load_inner ran (once per process, under inner_lock) */
 static int inner_ok = 0;
+static PythonApi py;                     /* the Python C API of the fast path (python_api_resolve) */
+static int py_ok = 0;                    /* resolved (by load_inner) */
+static char py_why[256];                 /* why not */
 
 /* The reason load_inner failed, reported by every fmi2Instantiate (truncated to fit). */
 static void set_inner_error(const char* fmt, ...) __attribute__((format(printf, 1, 2)));
@@ -175,10 +191,34 @@ static void load_inner(const char* resources) {
      * runs before both (registered later), leaves them nothing to do. */
     *(void**)(&inner_finalize) = dlsym(handle, "finalizePythonInterpreter");
     if (inner_finalize) atexit(release_inner_state);
+    py_ok = python_api_resolve(&py, py_why, sizeof py_why);
     inner_ok = 1;
 }
 
 /* ---- one instance --------------------------------------------------------- */
+/* One list of value references the master gets or sets, and PyUnit's plan for it. */
+typedef struct {
+    fmi2ValueReference* vr;          /* a copy */
+    size_t nvr;
+    PyObj* plan;                     /* PyUnit's plan, or None: pythonfmu's path moves this list */
+} PlanEntry;
+
+#define PLANS_KEPT 8                 /* a master moves one or two lists per direction */
+typedef struct {
+    PlanEntry entry[PLANS_KEPT];
+    int used, next;                  /* next: the entry replaced when all are used */
+} Plans;
+
+typedef struct {
+    int enabled;                     /* TELECOSIM_PYTHON_FAST_PATH is not 0, and the API resolved */
+    PyObj* unit;                     /* the PyUnit instance pythonfmu created (our reference) */
+    PyObj* log_queue;                /* its log queue, the list pythonfmu drains */
+    int stepping;                    /* step mode: the fast path is taken */
+    Plans get, set;
+    int timed;                       /* the last fmi2DoStep was a fast one: */
+    double last_successful_time;     /* fmi2LastSuccessfulTime, as pythonfmu would keep it */
+} Fast;
+
 typedef struct {
     fmi2Component inner;
     fmi2CallbackFunctions host;      /* the master's callbacks */
@@ -187,6 +227,7 @@ typedef struct {
     int logging_on;                  /* the master's wish */
     int dead;                        /* pythonfmu reported fmi2Fatal */
     fmi2Status worst;                /* worst status logged during the current call */
+    Fast fast;
 } Shim;
 
 static const char* status_category(fmi2Status s) {
@@ -262,6 +303,263 @@ static fmi2Status finish(Shim* s, fmi2Status st) {
         return fmi2Fatal;                                                        \
     }                                                                            \
     s->worst = fmi2OK
+
+/* ---- the fast path ---------------------------------------------------------- */
+/* In step mode, fmi2GetReal / fmi2SetReal / fmi2DoStep call the PyUnit instance directly
+ * (fmus/pyunit.py, "the front end's fast path"), doing what pythonfmu's call would do around
+ * it: the GIL, the method, its log queue drained to inner_logger, an escaping exception as
+ * fmi2Fatal with pythonfmu's message. Every function here runs under the GIL unless it
+ * takes it itself (fast_*). */
+#define REGISTRY "_telecosim_fmu_instances"   /* fmus/pyunit.py: FRONT_END_REGISTRY */
+#define FAST_PATH_ENV "TELECOSIM_PYTHON_FAST_PATH"
+
+/* Interned attribute and method names, made once per process. */
+static struct {
+    PyObj *fast_plan, *fast_get, *fast_set, *do_step, *get_log_queue, *msg, *category, *status,
+        *release, *real;
+} names;
+static int names_made = 0;
+
+static int make_names(void) {
+    if (names_made) return 1;
+    const char* text[] = {"_pyunit_fast_plan", "_pyunit_fast_get", "_pyunit_fast_set", "do_step",
+                          "_get_log_queue", "msg", "category", "status", "release", "Real"};
+    PyObj** slot[] = {&names.fast_plan, &names.fast_get, &names.fast_set, &names.do_step,
+                      &names.get_log_queue, &names.msg, &names.category, &names.status,
+                      &names.release, &names.real};
+    for (size_t k = 0; k < sizeof text / sizeof text[0]; k++)
+        if (!*slot[k] && !(*slot[k] = py.intern(text[k]))) return 0;
+    names_made = 1;
+    return 1;
+}
+
+/* TELECOSIM_PYTHON_FAST_PATH: unset or 1 on, 0 off; another value is warned about (on). */
+static int fast_path_wanted(Shim* s) {
+    const char* v = getenv(FAST_PATH_ENV);
+    if (!v || !strcmp(v, "1") || !*v) return 1;
+    if (!strcmp(v, "0")) return 0;
+    logf_(s, fmi2Warning, "%s=%s: expected 0 (off) or 1 (on); the fast path stays on", FAST_PATH_ENV, v);
+    return 1;
+}
+
+/* A memoryview over n items of a C array (valid during the call only: released after it). */
+static PyObj* view(const void* data, size_t n, size_t itemsize, const char* format, int readonly) {
+    PyBufferInfo b = {(void*)data, NULL, (ptrdiff_t)(n * itemsize), (ptrdiff_t)itemsize, readonly, 1,
+                      format, NULL, NULL, NULL, NULL};
+    return py.memoryview(&b);
+}
+
+/* memoryview.release(): a view the unit kept would read the master's memory after the call. */
+static void release_view(PyObj* v) {
+    if (!v) return;
+    py.dec_ref(py.call_method(v, names.release, NULL));
+    py.err_clear();                      /* still exported (numpy): freed with the last holder */
+    py.dec_ref(v);
+}
+
+/* The registry dict sys._telecosim_fmu_instances (made on first use), borrowed; NULL on failure. */
+static PyObj* registry(void) {
+    PyObj* r = py.sys_get(REGISTRY);
+    if (r) return r;
+    PyObj* d = py.dict_new();
+    int bad = !d || py.sys_set(REGISTRY, d) != 0;
+    py.dec_ref(d);
+    return bad ? NULL : py.sys_get(REGISTRY);
+}
+
+/* Before pythonfmu creates the Python instance (fmi2Instantiate, fmi2Reset): an empty slot
+ * (None) under this thread's id, which PyUnit.__init__ fills with itself. */
+static void fast_expect(Shim* s) {
+    if (!s->fast.enabled) return;
+    int gil = py.gil_ensure();
+    PyObj* r = make_names() ? registry() : NULL;
+    PyObj* key = r ? py.from_ulong(py.thread_ident()) : NULL;
+    if (!key || py.dict_set(r, key, py.none) != 0) s->fast.enabled = 0;
+    py.dec_ref(key);
+    py.err_clear();
+    py.gil_release(gil);
+}
+
+/* After it: the slot taken out; the instance in it (if pythonfmu made one) adopted with its
+ * log queue (pythonfmu's _get_log_queue()). */
+static void fast_adopt(Shim* s, int created) {
+    if (!s->fast.enabled) return;
+    int gil = py.gil_ensure();
+    PyObj* r = registry();
+    PyObj* key = r ? py.from_ulong(py.thread_ident()) : NULL;
+    PyObj* unit = key ? py.dict_get(r, key) : NULL;   /* borrowed */
+    if (unit && unit != py.none && created) {
+        PyObj* queue = py.call_method(unit, names.get_log_queue, NULL);
+        if (queue) {
+            py.inc_ref(unit);
+            s->fast.unit = unit;
+            s->fast.log_queue = queue;
+        }
+    }
+    if (unit) py.dict_del(r, key);
+    py.dec_ref(key);
+    py.err_clear();
+    py.gil_release(gil);
+}
+
+static void plans_clear(Plans* p) {
+    for (int k = 0; k < p->used; k++) {
+        free(p->entry[k].vr);
+        py.dec_ref(p->entry[k].plan);
+    }
+    memset(p, 0, sizeof *p);
+}
+
+/* Drops the instance and the plans (fmi2FreeInstance, fmi2Reset): pythonfmu then holds the
+ * last reference, as without the fast path. */
+static void fast_release(Shim* s) {
+    if (!s->fast.unit) return;
+    int gil = py.gil_ensure();
+    plans_clear(&s->fast.get);
+    plans_clear(&s->fast.set);
+    py.dec_ref(s->fast.unit);
+    py.dec_ref(s->fast.log_queue);
+    py.gil_release(gil);
+    s->fast.unit = s->fast.log_queue = NULL;
+    s->fast.stepping = 0;
+}
+
+/* The text of attribute `name` of a message (UTF-8; "" for None or a missing one). The object
+ * holding it is appended to keep[] (released by the caller after logging). */
+static const char* message_text(PyObj* m, PyObj* name, PyObj** keep) {
+    PyObj* v = py.get_attr(m, name);
+    *keep = v;
+    const char* text = (v && v != py.none) ? py.utf8(v) : "";
+    py.err_clear();
+    return text ? text : "(a message that is not valid text)";
+}
+
+/* What pythonfmu's clearLogBuffer does after each call: every queued message to our logger
+ * (status, category or none, text), then the queue emptied. */
+static void drain(Shim* s) {
+    ptrdiff_t n = py.list_size(s->fast.log_queue);
+    for (ptrdiff_t i = 0; i < n; i++) {
+        PyObj* m = py.list_item(s->fast.log_queue, i);
+        PyObj *keep[3] = {NULL, NULL, NULL};
+        const char* text = message_text(m, names.msg, &keep[0]);
+        const char* category = message_text(m, names.category, &keep[1]);
+        keep[2] = py.get_attr(m, names.status);
+        long status = keep[2] ? py.as_long(keep[2]) : (long)fmi2Error;
+        py.err_clear();
+        inner_logger(s, s->name, (fmi2Status)status, *category ? category : NULL, text);
+        for (int k = 0; k < 3; k++) py.dec_ref(keep[k]);
+    }
+    if (n > 0) py.list_set_slice(s->fast.log_queue, 0, n, NULL);
+    py.err_clear();
+}
+
+/* An exception escaped the unit (a BaseException: PyUnit catches the others): what pythonfmu's
+ * handle_py_exception reports, after the queued messages, and fmi2Fatal. */
+static fmi2Status fast_fatal(Shim* s, const char* what) {
+    PyObj *type = NULL, *value = NULL, *traceback = NULL;
+    py.err_fetch(&type, &value, &traceback);
+    drain(s);
+    PyObj* repr = value ? py.repr(value) : NULL;
+    const char* text = repr ? py.utf8(repr) : NULL;
+    py.err_clear();
+    const char* head = "Fatal py exception encountered: ";
+    size_t n = strlen(head) + strlen(what) + 2 + strlen(text ? text : "unknown error");
+    char* message = malloc(n);
+    if (message) {
+        snprintf(message, n, "%s%s\n%s", head, what, text ? text : "unknown error");
+        inner_logger(s, s->name, fmi2Fatal, NULL, message);
+        free(message);
+    }
+    py.dec_ref(repr);
+    py.dec_ref(type);
+    py.dec_ref(value);
+    py.dec_ref(traceback);
+    return fmi2Fatal;
+}
+
+/* PyUnit's plan for this list of value references (borrowed: the cache holds it), made by the
+ * unit on the first call with the list; NULL if that raised (the exception is set). */
+static PyObj* plan_of(Shim* s, Plans* p, int setting, const fmi2ValueReference vr[], size_t nvr) {
+    for (int k = 0; k < p->used; k++)
+        if (p->entry[k].nvr == nvr && !memcmp(p->entry[k].vr, vr, nvr * sizeof *vr)) return p->entry[k].plan;
+    PyObj* refs = view(vr, nvr, sizeof *vr, "I", 1);
+    PyObj* plan = refs ? py.call_method(s->fast.unit, names.fast_plan, names.real, refs,
+                                        setting ? py.true_ : py.false_, NULL)
+                       : NULL;
+    release_view(refs);
+    if (!plan) return NULL;
+    fmi2ValueReference* copy = malloc(nvr * sizeof *vr);
+    if (!copy) {                         /* out of memory: pythonfmu's path, this time */
+        py.dec_ref(plan);
+        return py.none;
+    }
+    memcpy(copy, vr, nvr * sizeof *vr);
+    PlanEntry* e = &p->entry[p->used < PLANS_KEPT ? p->used++ : p->next++ % PLANS_KEPT];
+    free(e->vr);
+    py.dec_ref(e->plan);
+    *e = (PlanEntry){copy, nvr, plan};
+    return plan;
+}
+
+/* One fmi2GetReal (setting 0, data = the master's values out) or fmi2SetReal (1, in) by plan.
+ * 1 if done (status in *st), 0 if pythonfmu's call must do it. */
+static int fast_move(Shim* s, int setting, const fmi2ValueReference vr[], size_t nvr, const fmi2Real* data,
+                     fmi2Status* st) {
+    if (!s->fast.stepping) return 0;
+    int gil = py.gil_ensure();
+    int done = 0;
+    PyObj* plan = plan_of(s, setting ? &s->fast.set : &s->fast.get, setting, vr, nvr);
+    PyObj* result = NULL;
+    if (plan && plan != py.none) {
+        PyObj* values = view(data, nvr, sizeof *data, "d", setting);
+        result = values ? py.call_method(s->fast.unit, setting ? names.fast_set : names.fast_get, plan, values, NULL)
+                        : NULL;
+        release_view(values);
+    }
+    if (!plan || (plan != py.none && !result)) {
+        *st = fast_fatal(s, setting ? "[setReal] PyObject_CallMethod" : "[getReal] PyObject_CallMethod");
+        done = 1;
+    } else if (result == py.true_) {
+        drain(s);
+        *st = fmi2OK;
+        done = 1;
+    }
+    py.dec_ref(result);
+    py.gil_release(gil);
+    return done;
+}
+
+/* One fmi2DoStep: the unit's do_step, as pythonfmu calls it (True: fmi2OK, else fmi2Discard). */
+static fmi2Status fast_do_step(Shim* s, fmi2Real t, fmi2Real h) {
+    int gil = py.gil_ensure();
+    PyObj* a = py.from_double(t);
+    PyObj* b = py.from_double(h);
+    PyObj* result = (a && b) ? py.call_method(s->fast.unit, names.do_step, a, b, NULL) : NULL;
+    py.dec_ref(a);
+    py.dec_ref(b);
+    fmi2Status st;
+    if (!result) {
+        st = fast_fatal(s, "[doStep] PyObject_CallMethod");
+    } else {
+        int ok = py.is_true(result) != 0;    /* pythonfmu: static_cast<bool>(PyObject_IsTrue) */
+        py.dec_ref(result);
+        py.err_clear();
+        drain(s);
+        st = ok ? fmi2OK : fmi2Discard;
+        s->fast.timed = 1;
+        s->fast.last_successful_time = ok ? t + h : t;
+    }
+    py.gil_release(gil);
+    return st;
+}
+
+/* A debug line per instance: whether its calls take the fast path, and if not why. */
+static void log_fast_path(Shim* s) {
+    if (s->fast.unit) logf_(s, fmi2OK, "fast path on (%s=0 turns it off)", FAST_PATH_ENV);
+    else if (!py_ok) logf_(s, fmi2OK, "fast path off: %s", py_why);
+    else if (!s->fast.enabled) logf_(s, fmi2OK, "fast path off (%s)", FAST_PATH_ENV);
+    else logf_(s, fmi2OK, "fast path off: the Python instance did not register (not a PyUnit?)");
+}
 
 /* ---- FMI 2.0 API ---------------------------------------------------------- */
 /* Declared (and exported) by fmi2Functions.h; the library is built -fvisibility=hidden,
@@ -361,7 +659,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     if (inner_note[0]) logf_(s, fmi2OK, "%s", inner_note);
+    s->fast.enabled = fast_path_wanted(s) && py_ok;
+    fast_expect(s);
     s->inner = inner.Instantiate(s->name, fmuType, fmuGUID, resources, &s->to_inner, visible, fmi2True);
+    fast_adopt(s, s->inner != NULL);
+    log_fast_path(s);
     free(resources);
     if (!s->inner) {
         logf_(s, fmi2Error, "fmi2Instantiate(%s): the Python unit could not be instantiated",
@@ -375,6 +677,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c) {
     Shim* s = (Shim*)c;
     if (!s) return;
+    fast_release(s);
     if (!s->dead) inner.FreeInstance(s->inner);
     free(s->name);
     free(s);
@@ -399,22 +702,30 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     SHIM(c, "fmi2EnterInitializationMode");
+    s->fast.stepping = 0;
     return finish(s, inner.EnterInitializationMode(s->inner));
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     SHIM(c, "fmi2ExitInitializationMode");
-    return finish(s, inner.ExitInitializationMode(s->inner));
+    fmi2Status st = finish(s, inner.ExitInitializationMode(s->inner));
+    s->fast.stepping = s->fast.unit != NULL && !s->dead;   /* PyUnit's set plans are step mode's now */
+    return st;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     SHIM(c, "fmi2Terminate");
+    s->fast.stepping = 0;
     return finish(s, inner.Terminate(s->inner));
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
     SHIM(c, "fmi2Reset");
-    return finish(s, inner.Reset(s->inner));
+    fast_release(s);                     /* pythonfmu makes a new Python instance: adopt that one */
+    fast_expect(s);
+    fmi2Status st = finish(s, inner.Reset(s->inner));
+    fast_adopt(s, !s->dead);
+    return st;
 }
 
 #define GETSET(Name, T)                                                              \
@@ -431,7 +742,22 @@ fmi2Status fmi2Reset(fmi2Component c) {
         return finish(s, inner.Set##Name(s->inner, vr, nvr, value));                 \
     }
 
-GETSET(Real, fmi2Real)
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    SHIM(c, "fmi2GetReal");
+    if (nvr == 0) return fmi2OK;
+    fmi2Status st;
+    if (fast_move(s, 0, vr, nvr, value, &st)) return finish(s, st);
+    return finish(s, inner.GetReal(s->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    SHIM(c, "fmi2SetReal");
+    if (nvr == 0) return fmi2OK;
+    fmi2Status st;
+    if (fast_move(s, 1, vr, nvr, value, &st)) return finish(s, st);
+    return finish(s, inner.SetReal(s->inner, vr, nvr, value));
+}
+
 GETSET(Integer, fmi2Integer)
 GETSET(Boolean, fmi2Boolean)
 GETSET(String, fmi2String)
@@ -439,6 +765,8 @@ GETSET(String, fmi2String)
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                              fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     SHIM(c, "fmi2DoStep");
+    if (s->fast.stepping) return finish(s, fast_do_step(s, currentCommunicationPoint, communicationStepSize));
+    s->fast.timed = 0;                   /* pythonfmu's own fmi2LastSuccessfulTime from here */
     return finish(s, inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
                                   noSetFMUStatePriorToCurrentPoint));
 }
@@ -462,6 +790,10 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status* va
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real* value) {
     SHIM(c, "fmi2GetRealStatus");
+    if (k == fmi2LastSuccessfulTime && value && s->fast.timed) {
+        *value = s->fast.last_successful_time;
+        return fmi2OK;
+    }
     return finish(s, inner.GetRealStatus(s->inner, k, value));
 }
 

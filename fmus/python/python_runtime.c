@@ -450,3 +450,46 @@ int load_python_runtime(const char* resources, char* error, size_t error_size, c
              "program name %s", st.where, st.version, *st.exe ? st.exe : "(default)");
     return 1;
 }
+
+/* ---- the Python C API of the front end's fast path ------------------------ */
+#define API(slot, name)                                                          \
+    do {                                                                         \
+        *(void**)(&api->slot) = dlsym(RTLD_DEFAULT, name);                       \
+        if (!api->slot) {                                                        \
+            snprintf(why, why_size, "the Python C API lacks %s", name);          \
+            return 0;                                                            \
+        }                                                                        \
+    } while (0)
+
+int python_api_resolve(PythonApi* api, char* why, size_t why_size) {
+    API(gil_ensure, "PyGILState_Ensure");
+    API(gil_release, "PyGILState_Release");
+    API(memoryview, "PyMemoryView_FromBuffer");
+    API(call_method, "PyObject_CallMethodObjArgs");
+    API(intern, "PyUnicode_InternFromString");
+    API(is_true, "PyObject_IsTrue");
+    API(inc_ref, "Py_IncRef");
+    API(dec_ref, "Py_DecRef");
+    API(from_double, "PyFloat_FromDouble");
+    API(from_ulong, "PyLong_FromUnsignedLong");
+    API(as_long, "PyLong_AsLong");
+    API(thread_ident, "PyThread_get_thread_ident");
+    API(sys_get, "PySys_GetObject");
+    API(sys_set, "PySys_SetObject");
+    API(dict_new, "PyDict_New");
+    API(dict_set, "PyDict_SetItem");
+    API(dict_get, "PyDict_GetItem");
+    API(dict_del, "PyDict_DelItem");
+    API(list_size, "PyList_Size");
+    API(list_item, "PyList_GetItem");
+    API(list_set_slice, "PyList_SetSlice");
+    API(get_attr, "PyObject_GetAttr");
+    API(repr, "PyObject_Repr");
+    API(utf8, "PyUnicode_AsUTF8");
+    API(err_fetch, "PyErr_Fetch");
+    API(err_clear, "PyErr_Clear");
+    API(none, "_Py_NoneStruct");
+    API(true_, "_Py_TrueStruct");
+    API(false_, "_Py_FalseStruct");
+    return 1;
+}
