@@ -1,17 +1,20 @@
-"""Cost of one step() of each controller unit, called directly (no FMI), on realistic inputs.
+"""Cost of one step() of each robot unit, called directly (no FMI), on realistic inputs.
 
     .venv/bin/python benchmarks/controller_step.py [--base REV] [--rounds 7] [--check]
 
 The inputs are the 301 recorded rows of the golden scenario
 (tests/fixtures/golden/experiment1_short.csv.gz: vision poses, joint angles, lambda, the gripper's v_G,
 s and d), exact to the bit (the recorder writes 17 significant digits); the parameters are those of
-the scenario. Prints the median µs per step of GripperController, CameraController and ForceCues.
+the scenario; the cell is driven by the recorded joint-velocity commands. Prints the median µs per
+step of SlaveCell, GripperController, CameraController and ForceCues.
 
-With ``--base REV`` the units and the maths they call (models/{shared_control,kinematics,poses}.py) are
+With ``--base REV`` the units and the maths they call (``MODEL_FILES``: models/shared_control.py,
+kinematics.py, poses.py, cell.py, cost_terms.py) are
 also loaded as they were at git revision REV, side by side in the same process, and timed in
 alternation with the working tree (rounds interleaved: the machines here are shared and noisy, so only
 ratios measured in one invocation mean much). ``--check`` then also verifies that both versions give
-bit-identical outputs on every recorded row and on random joint configurations (some singular).
+bit-identical outputs on every recorded row and on random joint configurations (some singular), and
+the cell on random commands (some past the speed bounds, into the scenario's joint limits and back).
 """
 from __future__ import annotations
 
@@ -32,11 +35,12 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 GOLDEN = ROOT / "tests" / "fixtures" / "golden"
-UNITS = {"gripper": "GripperController", "camera": "CameraController", "cues": "ForceCues"}
-MODEL_FILES = ("shared_control.py", "kinematics.py", "poses.py")   # what the units' maths is made of
+UNITS = {"cell": "SlaveCell", "gripper": "GripperController", "camera": "CameraController", "cues": "ForceCues"}
+MODEL_FILES = ("shared_control.py", "kinematics.py", "poses.py", "cell.py", "cost_terms.py")   # the units' maths
 
 # unit input <- recorded column (without [i])
 INPUTS = {
+    "cell": {"qd_G_cmd": "gripper.qd_G", "qd_C_cmd": "camera.qd_C"},
     "gripper": {"cam_p_G": "vision.cam_p_G", "cam_q_G": "vision.cam_q_G", "cam_p_O": "vision.cam_p_O",
                 "cam_q_O": "vision.cam_q_O", "age_G": "vision.age_G", "age_O": "vision.age_O",
                 "lambda": "gripper.lambda", "q_G": "cell.q_G"},
@@ -144,7 +148,9 @@ def time_steps(unit, rows: list[dict]) -> list[float]:
     return out
 
 
-OUTPUTS = {"gripper": ("qd_G", "s", "d", "v_G", "w_G", "task_error", "speed_scale", "holding"),
+OUTPUTS = {"cell": ("q_G", "qd_G", "q_C", "qd_C", "p_WG", "q_WG", "p_WC", "q_WC", "p_WO", "q_WO",
+                    "limit_G", "limit_C"),
+           "gripper": ("qd_G", "s", "d", "v_G", "w_G", "task_error", "speed_scale", "holding"),
            "camera": ("qd_C", "p", "image_error", "v_C", "w_C", "holding"),
            "cues": ("f", "H", "grad_H")}
 
@@ -161,6 +167,9 @@ def check(versions: dict[str, dict], params, rows) -> bool:
         cases = list(rows[unit])
         for k in range(300):
             values = dict(rows[unit][k % len(rows[unit])])
+            if unit == "cell":                                    # commands held for 0.1 s, up to 1.5x
+                segment = np.random.default_rng(k // 50)          # the speed bounds: into the limits
+                values = {name: segment.choice([-1.0, 1.0], 6) * segment.uniform(0.5, 6.0, 6) for name in values}
             for q in ("q_G", "q_C"):
                 if q in values:
                     values[q] = values[q] + rng.normal(0.0, 0.3, 6)
@@ -172,7 +181,7 @@ def check(versions: dict[str, dict], params, rows) -> bool:
                 values["age_G"] = 1.0                             # holding
             cases.append(values)
         instances = {tag: make_unit(classes[unit], params[unit], rows[unit][0]) for tag, classes in versions.items()}
-        bad = 0
+        bad = limited = 0
         for n, values in enumerate(cases):
             results = set()
             for inst in instances.values():
@@ -181,8 +190,10 @@ def check(versions: dict[str, dict], params, rows) -> bool:
                 inst.step(n * 0.002, 0.002)
                 results.add(outputs(inst, unit))
             bad += len(results) != 1
+            limited += unit == "cell" and bool(inst.limit_G or inst.limit_C)
         print(f"  check {UNITS[unit]:<18} {len(cases)} steps: "
-              f"{'bit-identical' if not bad else f'{bad} steps DIFFER'}")
+              f"{'bit-identical' if not bad else f'{bad} steps DIFFER'}"
+              + (f" ({limited} of them at a joint limit)" if unit == "cell" else ""))
         ok &= not bad
     return ok
 

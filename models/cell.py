@@ -402,12 +402,31 @@ class _Arm:
         self.tool = skel.getBodyNode(tool_frame)
         self.limit_joints = np.zeros(6, dtype=bool)
         self.speed_joints = np.zeros(6, dtype=bool)
+        self._free_bounds = {}      # (DART steps, dt) -> the bounds of free_of_limits, as lists
 
     def clamp_speed(self, qd_cmd: np.ndarray) -> np.ndarray:
         """The speed bound |qd| <= speed (the same for every DART step of a held command)."""
         qd = np.minimum(np.maximum(qd_cmd, self._neg_speed), self.speed)
         self.speed_joints |= qd != qd_cmd
         return qd
+
+    def free_of_limits(self, q: np.ndarray, n: int, dt: float) -> bool:
+        """Whether ``n`` DART steps of ``dt`` from ``q``, at any command within the speed bound, keep every
+        joint more than two steps' travel inside its limits. Then :meth:`clamp_position` returns its
+        command unchanged (each bound (q_lim - q) / dt is beyond the speed, strictly) and :meth:`settle`
+        finds nothing to undo in all of them, so :meth:`SlaveCellWorld.step` may skip both, bit for bit.
+
+        The margin is (n + 1) steps at the speed bound, 1e-6 larger (relative) for the velocity DART
+        integrates, which may differ from the command in its last bits, plus 1e-9 rad for the rounding of
+        q and of the bounds: far more than either can be."""
+        bounds = self._free_bounds.get((n, dt))
+        if bounds is None:
+            margin = (n + 1) * dt * (1.0 + 1e-6) * self.speed + 1e-9
+            bounds = self._free_bounds[(n, dt)] = (self.q_min + margin).tolist(), (self.q_max - margin).tolist()
+        for value, low, high in zip(q.tolist(), *bounds):
+            if not low < value < high:
+                return False
+        return True
 
     def clamp_position(self, qd: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
         """The position bound q_min <= q + qd dt <= q_max on a speed-bounded command, for one DART step."""
@@ -549,6 +568,17 @@ class SlaveCellWorld:
     def joint_limits_C(self) -> tuple[np.ndarray, np.ndarray]:
         return self._camera.q_min.copy(), self._camera.q_max.copy()
 
+    def joint_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q_G, qd_G, q_C, qd_C) at once: the values of the four properties (new arrays)."""
+        g, c = self._gripper.skel, self._camera.skel
+        return g.getPositions(), g.getVelocities(), c.getPositions(), c.getVelocities()
+
+    def pose_vectors(self) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`models.poses.pose_vector` (position, quaternion w x y z) of F_G and of F_C: what the cell
+        publishes after every step (DART computes each pose once per step, when it is asked for)."""
+        return (poses.pose_vector(self._gripper.tool.getWorldTransform().matrix()),
+                poses.pose_vector(self._camera.tool.getWorldTransform().matrix()))
+
     # --- poses (world frame, 4x4)
     def T_world_gripper(self) -> np.ndarray:
         """F_G (the ``gripper_tcp`` BodyNode of the gripper arm)."""
@@ -578,16 +608,22 @@ class SlaveCellWorld:
         for arm in (g, c):
             arm.limit_joints[:] = False
             arm.speed_joints[:] = False
-        q_G, q_C, dt, step = g.skel.getPositions(), c.skel.getPositions(), self.dt, self.world.step
         if n == 0:
             return 0
+        q_G, q_C, dt, step = g.skel.getPositions(), c.skel.getPositions(), self.dt, self.world.step
         qd_G, qd_C = g.clamp_speed(qd_G_cmd), c.clamp_speed(qd_C_cmd)
+        # an arm far from its limits for the whole hold needs neither the position clamp nor settle
+        # (free_of_limits: they would change nothing); near them, both run at every DART step
+        free_G, free_C = g.free_of_limits(q_G, n, dt), c.free_of_limits(q_C, n, dt)
         for _ in range(n):
-            g.skel.setCommands(g.clamp_position(qd_G, q_G, dt))  # DART resets commands after each step
-            c.skel.setCommands(c.clamp_position(qd_C, q_C, dt))
+            g.skel.setCommands(qd_G if free_G else g.clamp_position(qd_G, q_G, dt))  # DART resets commands
+            c.skel.setCommands(qd_C if free_C else c.clamp_position(qd_C, q_C, dt))  # after each step
             step()
-            q_G, q_C = g.settle(), c.settle()
-            self._steps += 1
+            if not free_G:
+                q_G = g.settle()
+            if not free_C:
+                q_C = c.settle()
+        self._steps += n
         return n
 
     @staticmethod

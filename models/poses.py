@@ -21,14 +21,16 @@ def norm(v) -> float:
     return math.sqrt(v @ v)
 
 
-def _canonical(q: np.ndarray) -> np.ndarray:
-    q = q / norm(q)
-    if q[0] < 0.0:
-        return -q
-    if q[0] == 0.0:
-        nonzero = np.flatnonzero(q[1:])
-        if nonzero.size and q[1 + nonzero[0]] < 0.0:
-            return -q
+def _canonical(q) -> list[float]:
+    """The unit quaternion of the 4 floats ``q`` (w, x, y, z) with the canonical sign, as a list: exactly
+    ``q / norm(q)``, then ``-q`` if w < 0 (or, for w = 0, if the first nonzero of x, y, z is negative).
+    The norm is numpy's (``norm``: a dot product, whose rounding is BLAS's); the divisions and
+    negations are IEEE operations on Python floats, the same as numpy's element-wise ones."""
+    n = norm(np.array(q, dtype=float))
+    q = [c / n for c in q]
+    w = q[0]
+    if w < 0.0 or (w == 0.0 and next((c for c in q[1:] if c != 0.0), 0.0) < 0.0):
+        return [-c for c in q]
     return q
 
 
@@ -40,13 +42,19 @@ def quat_from_matrix(R) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3):
         raise ValueError(f"expected a 3x3 rotation, got shape {R.shape}")
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
+    return np.array(_quat_from_rows(R.tolist()))
+
+
+def _quat_from_rows(rows) -> list[float]:
+    """:func:`quat_from_matrix` of the rotation whose rows start ``rows`` (3 rows of at least 3 floats:
+    the rows of a 4x4 pose will do), as a list."""
+    (m00, m01, m02, *_), (m10, m11, m12, *_), (m20, m21, m22, *_) = rows[:3]
     trace = m00 + m11 + m22
     candidates = [trace, m00, m11, m22]
     k = candidates.index(max(candidates))   # the first largest, as np.argmax
     square = (1.0 + trace, 1.0 + m00 - m11 - m22, 1.0 + m11 - m00 - m22, 1.0 + m22 - m00 - m11)[k]
     if not square > 0.0:
-        raise ValueError(f"expected a rotation matrix, got {R.tolist()!r}")
+        raise ValueError(f"expected a rotation matrix, got {[list(r[:3]) for r in rows[:3]]!r}")
     r = math.sqrt(square) * 2.0  # r = 4 times the largest component
     if k == 0:
         q = [0.25 * r, (m21 - m12) / r, (m02 - m20) / r, (m10 - m01) / r]
@@ -56,7 +64,7 @@ def quat_from_matrix(R) -> np.ndarray:
         q = [(m02 - m20) / r, (m01 + m10) / r, 0.25 * r, (m12 + m21) / r]
     else:
         q = [(m10 - m01) / r, (m02 + m20) / r, (m12 + m21) / r, 0.25 * r]
-    return _canonical(np.array(q))
+    return _canonical(q)
 
 
 def is_orientation(q) -> bool:
@@ -86,7 +94,10 @@ def matrix_from_quat(q) -> np.ndarray:
 def pose_vector(T) -> np.ndarray:
     """7-vector (px, py, pz, w, x, y, z) of the 4x4 pose T."""
     T = np.asarray(T, dtype=float)
-    return np.concatenate([T[:3, 3], quat_from_matrix(T[:3, :3])])
+    if T.shape != (4, 4):
+        raise ValueError(f"expected a 4x4 pose, got shape {T.shape}")
+    rows = T.tolist()
+    return np.array([rows[0][3], rows[1][3], rows[2][3], *_quat_from_rows(rows)])
 
 
 def transform_from_pose(p, quat) -> np.ndarray:

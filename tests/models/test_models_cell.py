@@ -353,3 +353,37 @@ def test_start_tilt_turns_s_off_s_d_and_keeps_the_layout():
     state = initial_state(cfg)
     np.testing.assert_allclose(state.T_world_C, initial_state(base).T_world_C, atol=1e-12)
     assert state.margin_G >= cfg.gripper_start_margin
+
+
+def test_skipping_the_position_clamp_far_from_the_limits_changes_no_bit():
+    """SlaveCellWorld.step skips clamp_position and settle for an arm that free_of_limits finds far from
+    its limits for the whole hold. Against a world that clamps and settles at every DART step (the
+    behaviour before), driven at up to twice the speed bound into the (narrow) limits of both arms and
+    back, holds of 1, 2 and 5 ms: the joint states, the poses and the flags agree bit for bit at every
+    step, and both ways were taken."""
+    cfg = dataclasses.replace(CellConfig(), gripper_joint_limits=SIM_LIMITS, camera_joint_limits=SIM_LIMITS)
+    fast, always_clamped = SlaveCellWorld(cfg), SlaveCellWorld(cfg)
+    for arm in (always_clamped._gripper, always_clamped._camera):
+        arm.free_of_limits = lambda q, n, dt: False
+    taken = []
+    for arm in (fast._gripper, fast._camera):
+        arm.free_of_limits = (lambda check: lambda q, n, dt: taken.append(check(q, n, dt)) or taken[-1])(
+            arm.free_of_limits)
+    rng = np.random.default_rng(8)
+    speed = np.deg2rad(vp.SPEED_LIMITS_DEG_S)
+    limited = 0
+    for segment in range(40):
+        qd_G, qd_C = (rng.choice([-1.0, 1.0], 6) * rng.uniform(0.2, 2.0, 6) * speed for _ in range(2))
+        h = (0.001, 0.002, 0.005)[segment % 3]
+        for _ in range(25):
+            for world in (fast, always_clamped):
+                world.step(qd_G, qd_C, h)
+            for a, b in ((fast.q_G, always_clamped.q_G), (fast.q_C, always_clamped.q_C),
+                         (fast.qd_G, always_clamped.qd_G), (fast.qd_C, always_clamped.qd_C),
+                         (fast.T_world_gripper(), always_clamped.T_world_gripper()),
+                         (fast.T_world_camera(), always_clamped.T_world_camera()),
+                         (fast.limit_joints_G, always_clamped.limit_joints_G),
+                         (fast.limit_joints_C, always_clamped.limit_joints_C)):
+                assert a.tobytes() == b.tobytes()
+            limited += any(fast.limit_active)
+    assert limited > 100 and sum(taken) > 100 and taken.count(False) > 100

@@ -29,3 +29,59 @@ def test_matrix_from_quat_rejects_what_is_not_a_nonzero_4_vector(bad):
 def test_norm_is_numpy_norm():
     for v in np.random.default_rng(2).normal(size=(100, 3)):
         assert poses.norm(v) == float(np.linalg.norm(v))
+
+
+def _textbook_quat(R):
+    """Shepperd's method in numpy, element by element (the form quat_from_matrix had before it worked on
+    Python floats): the largest of w, x, y, z from the diagonal, then q / |q| and the canonical sign."""
+    R = np.asarray(R, dtype=float)
+    trace = np.trace(R)
+    k = int(np.argmax([trace, R[0, 0], R[1, 1], R[2, 2]]))
+    if k == 0:
+        r = np.sqrt(1.0 + trace) * 2.0
+        q = np.array([0.25 * r, (R[2, 1] - R[1, 2]) / r, (R[0, 2] - R[2, 0]) / r, (R[1, 0] - R[0, 1]) / r])
+    elif k == 1:
+        r = np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2.0
+        q = np.array([(R[2, 1] - R[1, 2]) / r, 0.25 * r, (R[0, 1] + R[1, 0]) / r, (R[0, 2] + R[2, 0]) / r])
+    elif k == 2:
+        r = np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2.0
+        q = np.array([(R[0, 2] - R[2, 0]) / r, (R[0, 1] + R[1, 0]) / r, 0.25 * r, (R[1, 2] + R[2, 1]) / r])
+    else:
+        r = np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2.0
+        q = np.array([(R[1, 0] - R[0, 1]) / r, (R[0, 2] + R[2, 0]) / r, (R[1, 2] + R[2, 1]) / r, 0.25 * r])
+    q = q / np.linalg.norm(q)
+    nonzero = np.flatnonzero(q)
+    return -q if q[nonzero[0]] < 0.0 else q
+
+
+def _rotations(seed, n):
+    """Random rotations (Rodrigues), and the exact and rounded rotations by pi about each axis."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+        angle = rng.uniform(-np.pi, np.pi)
+        out.append(np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K)
+    for axis in np.eye(3):
+        out.append(2.0 * np.outer(axis, axis) - np.eye(3))           # w = 0 exactly
+        out.append(-(2.0 * np.outer(axis, axis) - np.eye(3)) @ np.diag([-1.0, -1.0, -1.0]))
+    out.append(np.diag([-1.0, -1.0, 1.0]) @ np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))
+    return out
+
+
+def test_quat_from_matrix_and_pose_vector_equal_the_textbook_form_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for R in _rotations(4, 400):
+        expected = _textbook_quat(R)
+        assert poses.quat_from_matrix(R).tobytes() == expected.tobytes(), R
+        T = poses.homogeneous(R, rng.normal(size=3))
+        assert poses.pose_vector(T).tobytes() == np.concatenate([T[:3, 3], expected]).tobytes()
+
+
+def test_pose_vector_names_what_is_not_a_pose():
+    with pytest.raises(ValueError, match="4x4 pose"):
+        poses.pose_vector(np.eye(3))
+    with pytest.raises(ValueError, match="rotation matrix"):
+        poses.quat_from_matrix(np.full((3, 3), np.nan))

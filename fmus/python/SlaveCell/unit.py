@@ -35,9 +35,8 @@ class SlaveCell(PyUnit):
 
     def _publish(self):
         w = self._world
-        self.q_G, self.qd_G, self.q_C, self.qd_C = w.q_G, w.qd_G, w.q_C, w.qd_C
-        for suffix, T in (("G", w.T_world_gripper()), ("C", w.T_world_camera())):
-            pose = pose_vector(T)
-            setattr(self, f"p_W{suffix}", pose[:3])
-            setattr(self, f"q_W{suffix}", pose[3:])
-        self.limit_G, self.limit_C = bool(w.limit_active.gripper), bool(w.limit_active.camera)
+        self.q_G[:], self.qd_G[:], self.q_C[:], self.qd_C[:] = w.joint_states()   # written into the arrays
+        pose_G, pose_C = w.pose_vectors()
+        self.p_WG[:], self.q_WG[:] = pose_G[:3], pose_G[3:]
+        self.p_WC[:], self.q_WC[:] = pose_C[:3], pose_C[3:]
+        self.limit_G, self.limit_C = w.limit_active
