@@ -1,0 +1,217 @@
+"""The Python units' front end's fast path (fmus/python/export_shim.c, PyUnit._pyunit_fast_*):
+the same values, statuses and messages as pythonfmu's path (TELECOSIM_PYTHON_FAST_PATH=0).
+
+Two instances of one test unit, one per path, extracted from the same folder (so that the
+tracebacks in the messages name the same files), get the same random sequence of FMI calls:
+gets and sets of random lists of value references (repeats, gaps, other types, out of range,
+a parameter and outputs that cannot be set), steps that log an error, a warning or an info
+message, or are rejected, and a reset. After every call both must agree bit for bit.
+"""
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+import pytest
+from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE, fmi2Real)
+from fmu_driver import FmuDriver
+
+from fmus.python_build import build_python
+from fmus.spec import load_spec
+
+from .conftest import VERSION, write_unit
+
+FAST_PATH_ENV = "TELECOSIM_PYTHON_FAST_PATH"
+LAST_SUCCESSFUL_TIME = 2      # fmi2StatusKind fmi2LastSuccessfulTime
+DT = 0.001
+
+MIXED_YAML = """\
+    name: Mixed
+    kind: python
+    description: test unit of the front end's fast path (vectors, scalars, a parameter, logging)
+    default_step: 0.001
+    default_stop: 1.0
+    variables:
+      - {name: a, type: Real, causality: input, size: 3, start: 0.0, unit: "1", description: input vector}
+      - {name: k, type: Real, causality: parameter, start: 2.0, unit: "1", description: gain}
+      - {name: b, type: Real, causality: input, start: 0.0, unit: "1",
+         description: "input scalar: < 0 logs an error, > 100 a warning, 13 rejects the step, 666 exits"}
+      - {name: count, type: Integer, causality: output, description: steps done}
+      - {name: c, type: Real, causality: input, size: 2, start: 0.0, unit: "1", description: input vector}
+      - {name: y, type: Real, causality: output, size: 4, unit: "1", description: "k (a + [c, 0], b)"}
+      - {name: z, type: Real, causality: output, unit: "1", description: the sum of y}
+"""
+MIXED_PY = """\
+    import numpy as np
+
+    from fmus.pyunit import PyUnit
+
+    class Mixed(PyUnit):
+        def step(self, t, h):
+            if self.b == 666.0:
+                raise SystemExit("leaving at 100%")
+            if self.b < 0:
+                self.log_error(f"b = {self.b!r} < 0: 100% wrong")
+            if self.b > 100:
+                self.log_warning(f"b = {self.b!r} is large")
+            if self.b == 13.0:
+                return False
+            self.count += 1
+            if self.count % 5 == 0:
+                self.log_info(f"step {self.count} at t = {t!r}")
+            with np.errstate(all="ignore"):     # the random inputs reach 1e308 and inf
+                self.y = self.k * np.array([self.a[0] + self.c[0], self.a[1] + self.c[1], self.a[2], self.b])
+                self.z = float(self.y.sum())
+"""
+SPECIAL = [-0.0, 0.0, 5e-324, 1e-310, np.nan, np.inf, -np.inf, 13.0, -1.0, 150.0, 1e308]
+
+
+@pytest.fixture(scope="module")
+def mixed_fmu(tmp_path_factory):
+    root = tmp_path_factory.mktemp("fast_path")
+    spec = load_spec(write_unit(root, "Mixed", MIXED_YAML, MIXED_PY))
+    return build_python(spec, root / "Mixed.fmu", VERSION)
+
+
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+
+
+class Driver(FmuDriver):
+    """FmuDriver with a logger of its own: fmpy's logger proxy (addLoggerProxy) sends the messages
+    of every instance to the last one registered. The front end escapes every '%' of a message
+    for the printf-style logger: unescaped here."""
+
+    def _make_callbacks(self):
+        def logger(env, name, status, category, message):
+            self.messages.append((status, (category or b"").decode(), (message or b"").decode().replace("%%", "%")))
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+        return callbacks
+
+
+@pytest.fixture
+def pair(mixed_fmu, monkeypatch, tmp_path):
+    """(fast, slow): the same unit with and without the fast path, logging on."""
+    made = []
+    for value in ("1", "0"):
+        monkeypatch.setenv(FAST_PATH_ENV, value)
+        made.append(Driver(mixed_fmu, unzipdir=tmp_path / "Mixed", instance_name="inst", logging_on=True))
+    monkeypatch.delenv(FAST_PATH_ENV)
+    yield from with_pair(made)
+
+
+def with_pair(made):
+    fast, slow = made
+    assert any(m == "fast path on (TELECOSIM_PYTHON_FAST_PATH=0 turns it off)" for _, _, m in fast.messages)
+    assert any(m == "fast path off (TELECOSIM_PYTHON_FAST_PATH)" for _, _, m in slow.messages)
+    try:
+        for r in made:
+            r.initialize()
+            r.messages.clear()
+        yield fast, slow
+    finally:
+        for r in made:
+            r.close()
+
+
+def raw_call(r, name, *args):
+    """(status, messages logged during the call): the FMI function itself, not fmpy's wrapper."""
+    before = len(r.messages)
+    status = getattr(r.fmu.dll, name)(r.fmu.component, *args)
+    return status, r.messages[before:]
+
+
+def get_real(r, vrs):
+    out = (fmi2Real * len(vrs))()
+    status, messages = raw_call(r, "fmi2GetReal", (ctypes.c_uint * len(vrs))(*vrs), len(vrs), out)
+    return status, messages, np.frombuffer(out, dtype=np.float64).tobytes()
+
+
+def set_real(r, vrs, values):
+    return raw_call(r, "fmi2SetReal", (ctypes.c_uint * len(vrs))(*vrs), len(vrs), (fmi2Real * len(vrs))(*values))
+
+
+def do_step(r, t):
+    return raw_call(r, "fmi2DoStep", fmi2Real(t), fmi2Real(DT), 1)
+
+
+def last_successful_time(r):
+    value = fmi2Real()
+    status, _ = raw_call(r, "fmi2GetRealStatus", LAST_SUCCESSFUL_TIME, ctypes.byref(value))
+    return status, np.float64(value.value).tobytes()
+
+
+def random_values(rng, n):
+    values = rng.normal(0.0, 10.0, n)
+    special = rng.random(n) < 0.3
+    values[special] = rng.choice(SPECIAL, int(special.sum()))
+    return values.tolist()
+
+
+def agree(fast, slow, what):
+    assert fast == slow, what
+
+
+def test_fast_and_pythonfmu_paths_agree_on_random_calls(pair):
+    fast, slow = pair
+    real_vrs = sorted(vr for name, vr in fast.vr.items() if fast.type[name] == "Real")
+    others = [fast.vr["count"], max(fast.vr.values()) + 1, 4096]      # an Integer, out of range
+    rng = np.random.default_rng(16)
+    t, seen = 0.0, set()
+    for n in range(400):
+        if n == 200:                                                   # a new Python instance
+            for r in pair:
+                r.reset()
+                r.initialize()
+                r.messages.clear()
+        pool = real_vrs + others if rng.random() < 0.2 else real_vrs
+        vrs = [int(v) for v in rng.choice(pool, size=int(rng.integers(1, 9)))]
+        op = rng.choice(["get", "set", "step"], p=[0.4, 0.4, 0.2])
+        if op == "get":
+            got = get_real(fast, vrs)
+            agree(got, get_real(slow, vrs), (n, op, vrs))
+        elif op == "set":
+            values = random_values(rng, len(vrs))
+            got = set_real(fast, vrs, values)
+            agree(got, set_real(slow, vrs, values), (n, op, vrs, values))
+            agree(get_real(fast, real_vrs), get_real(slow, real_vrs), (n, "state after the set", vrs))
+        else:
+            got = do_step(fast, t)
+            agree(got, do_step(slow, t), (n, op, t))
+            agree(get_real(fast, real_vrs), get_real(slow, real_vrs), (n, "outputs after the step"))
+            agree(last_successful_time(fast), last_successful_time(slow), (n, "fmi2LastSuccessfulTime"))
+            t += DT
+        seen.add((op, got[0], tuple(sorted({status for status, _, _ in got[1]}))))
+    # the sequence covered what it is meant to: errors of get and set, and steps that log an
+    # error (fmi2Error), a warning (fmi2OK), nothing or info, or are rejected (fmi2Discard)
+    for case in [("get", 3, (3,)), ("set", 3, (3,)), ("step", 3, (3,)), ("step", 0, (1,)), ("step", 0, ()),
+                 ("step", 0, (0,)), ("step", 2, ()), ("get", 0, ()), ("set", 0, ())]:
+        assert case in seen, case
+
+
+def test_an_exception_escaping_the_step_is_pythonfmus_fmi2fatal_message(pair):
+    fast, slow = pair
+    for r in pair:
+        assert set_real(r, [r.vr["b"]], [666.0]) == (0, [])
+    got = do_step(fast, 0.0)
+    assert got == do_step(slow, 0.0)
+    status, messages = got
+    assert status == 4
+    assert messages == [(4, "logStatusFatal",
+                         "Fatal py exception encountered: [doStep] PyObject_CallMethod\nSystemExit('leaving at 100%')")]
+    for r in pair:   # no further calls into a failed instance, on either path
+        assert raw_call(r, "fmi2GetReal", (ctypes.c_uint * 1)(0), 1, (fmi2Real * 1)())[0] == 4
+
+
+def test_a_bad_switch_value_is_a_warning_naming_it(mixed_fmu, monkeypatch):
+    monkeypatch.setenv(FAST_PATH_ENV, "yes")
+    r = Driver(mixed_fmu)
+    r.close()
+    assert (1, "logStatusWarning", f"{FAST_PATH_ENV}=yes: expected 0 (off) or 1 (on); the fast path stays on") \
+        in r.messages
