@@ -532,13 +532,13 @@ def attach(sim, observers, enabled: bool = True, python_units: bool = True):
         else:
             outside[name] = why
     if not members:
-        return None, {"used": False, "reason": "no native unit", "outside": outside}
+        return None, {"used": False, "reason": "no unit the C loop can step", "outside": outside}
     samplers, _ = native_samplers(sim, observers)
     member_names = {rt.config.name for rt in members}
     for port in sim.scenario.record:
         outputs = all(s.causality == "output" for s in port.scalars)
         if not outputs and port.unit not in member_names:
-            samplers = []       # C would call a Python unit's getter: rows stay in Python
+            samplers = []       # an input of a unit outside the group: its rows stay in Python
     loop = NativeLoop(lib, sim, members, samplers)
     if any(len(sampler.columns) != loop.ncolumns for sampler in samplers):   # a sampler of another layout
         loop.samplers, loop.group.record_ticks = [], 0
