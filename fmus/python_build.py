@@ -17,6 +17,7 @@ non-deterministic zip)::
     resources/fmus/python/<Name>/          unit.py, unit.yaml (and any other files there)
     resources/pythonfmu/                 pythonfmu's Python package (matches the binary)
     resources/<package>/                 each of ``project_packages`` (e.g. models/)
+    resources/**/__pycache__/<m>.<tag>.pyc byte-code of every bundled .py (see BYTE-CODE below)
 
 Import inside the FMU: the unit imports ``fmus.pyunit``, ``models...`` exactly
 as in the repository. The entry module imports them from the FMU's resources
@@ -30,6 +31,19 @@ code, two FMUs never share unit modules, and the host never picks up the
 FMU's copies (pythonfmu's resources entry on ``sys.path`` is removed again).
 Rule for unit code: import project modules at module level. Not bundled: the
 third-party packages (numpy, PyYAML, ...), which come from the host's Python.
+
+Byte-code: an FMU is extracted into a fresh folder at every load, so without it every bundled module
+(about 27 per unit, 5 Python units in experiment 1) is compiled from source at every run. Each ``.py``
+of the bundle (and the entry module) gets its ``__pycache__`` file, hash-based (PEP 552) with
+``PYC_INVALIDATION`` = CHECKED_HASH: the interpreter takes it only while the source next to it hashes
+to the value in its header (a few µs per module; the extracted files' mtimes, which zipfile sets to
+the extraction time, do not matter), otherwise it compiles the source as before. An interpreter with
+another cache tag (another Python version, or ``-O``) does not look at these files and compiles the
+sources. The ``.pyc`` files are in the manifest like the sources. They are compiled by the build's
+interpreter in a fresh child process (``-S``, hash seed 0, the files in sorted order): marshal's
+output depends on what else the compiling process holds (a string referenced elsewhere is written
+as a back-reference), so compiling in the build process would give different bytes after different
+imports, and the build must give identical bytes for identical inputs.
 
 Fixes over pythonfmu's own output: our modelDescription.xml (InitialUnknowns,
 no ``continuous`` on Integer/Boolean, units, deterministic GUID, default
@@ -47,8 +61,11 @@ import functools
 import hashlib
 import html
 import json
+import marshal
 import os
+import py_compile
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -85,6 +102,12 @@ COSIM_ATTRIBUTES = {
 #: The repository's fmus files a Python unit needs at run time.
 FMUS_RUNTIME = ("pyunit.py", "spec.py", "errors.py", "units.yaml")
 _BUILD_FILES = (FMUS_DIR / "python_build.py", FMUS_DIR / "modeldescription.py", *SHIM_SOURCES)
+
+#: How the shipped byte-code is validated by the importing interpreter (module doc: Byte-code).
+PYC_INVALIDATION = py_compile.PycInvalidationMode.CHECKED_HASH
+_PYC_FLAGS = {py_compile.PycInvalidationMode.CHECKED_HASH: 0b11,      # PEP 552: hash-based, check_source
+              py_compile.PycInvalidationMode.UNCHECKED_HASH: 0b01}
+ENTRY_KEY = "<entry module>"   # the entry module's name depends on the bundle's digest, its code does not
 
 _SKIP_DIRS = {"__pycache__", ".git", ".pytest_cache", ".mypy_cache"}
 _SKIP_SUFFIXES = (".pyc", ".pyo", ".swp", "~", ".tmp")
@@ -184,6 +207,47 @@ def _shim(spec: UnitSpec, version: str) -> bytes:
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     digest = h.hexdigest()
     return _compile_shim(digest, model_guid(spec, version), spec.name, os.environ.get("CC", "cc"))
+
+
+# The child that compiles: reads {name: source} (marshal) on stdin, writes (cache tag, {name: pyc}) or,
+# for a source that does not compile, exits 1 with "name:line: message" on stderr.
+_COMPILER = """\
+import importlib.util, marshal, sys
+sources, flags = marshal.loads(sys.stdin.buffer.read())
+header = importlib.util.MAGIC_NUMBER + flags.to_bytes(4, "little")
+out = {}
+for name in sorted(sources):
+    try:
+        code = compile(sources[name], name, "exec", dont_inherit=True, optimize=0)
+    except (SyntaxError, ValueError) as e:
+        sys.stderr.write(f"{name}:{getattr(e, 'lineno', '?')}: {e}\\n")
+        sys.exit(1)
+    out[name] = header + importlib.util.source_hash(sources[name]) + marshal.dumps(code)
+    del code
+sys.stdout.buffer.write(marshal.dumps((sys.implementation.cache_tag, out)))
+"""
+
+
+def byte_code(sources: dict[str, bytes], mode=None) -> tuple[str | None, dict[str, bytes]]:
+    """``(cache tag, {name: .pyc bytes})`` of ``sources`` ({name: source}), compiled by this interpreter in
+    a fresh child (module doc: Byte-code); ``mode``: a hash-based ``py_compile.PycInvalidationMode``
+    (default ``PYC_INVALIDATION``). A cache tag of None: this interpreter caches no byte-code."""
+    if sys.implementation.cache_tag is None:
+        return None, {}
+    flags = _PYC_FLAGS[mode or PYC_INVALIDATION]
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    env["PYTHONHASHSEED"] = "0"      # frozenset constants are written in hash order
+    run = subprocess.run([sys.executable, "-S", "-s", "-B", "-c", _COMPILER],
+                         input=marshal.dumps((sources, flags)), capture_output=True, env=env, check=False)
+    if run.returncode != 0:
+        raise BuildError(f"compiling the bundled Python sources failed: {run.stderr.decode(errors='replace')}")
+    return marshal.loads(run.stdout)
+
+
+def pyc_name(source: str, tag: str) -> str:
+    """Where the interpreter looks for the byte-code of ``source`` (a '/'-separated path): __pycache__."""
+    folder, _, file = source.rpartition("/")
+    return f"{folder}/" * bool(folder) + f"__pycache__/{file.removesuffix('.py')}.{tag}.pyc"
 
 
 _GENERATED_INIT = b'"""Bundled by fmus/python_build.py: the part of telecosim\'s fmus package a Python unit runs on."""\n'
@@ -370,18 +434,23 @@ def _entries(spec: UnitSpec, version: str, packages: list[Path]) -> dict[str, by
         resources[f"pythonfmu/{f.name}"] = f.read_bytes()
     for pkg in packages:
         add_tree(pkg, pkg.name)
+    tops = ("fmus", "pythonfmu") + tuple(p.name for p in packages)
+    module = f"fmus.python.{spec.name}.unit"
+    bootstrap = BOOTSTRAP.format(unit=spec.name, module=module, packages=tops, manifest=MANIFEST).encode()
+    sources = {rel: data for rel, data in resources.items() if rel.endswith(".py")}
+    tag, compiled = byte_code({**sources, ENTRY_KEY: bootstrap})
+    resources.update({pyc_name(rel, tag): compiled[rel] for rel in sources})
 
     files = {rel: hashlib.sha256(data).hexdigest() for rel, data in sorted(resources.items())}
     bundle_digest = hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()
     entry = f"telecosim_{spec.name}_{bundle_digest[:16]}"
-    tops = ("fmus", "pythonfmu") + tuple(p.name for p in packages)
-    module = f"fmus.python.{spec.name}.unit"
     manifest = {"unit": spec.name, "version": version, "module": module, "packages": list(tops),
                 "entry": entry, "files": files}
     resources[MANIFEST] = (json.dumps(manifest, indent=1, sort_keys=True) + "\n").encode()
     resources["slavemodule.txt"] = entry.encode()
-    resources[f"{entry}.py"] = BOOTSTRAP.format(unit=spec.name, module=module, packages=tops,
-                                                manifest=MANIFEST).encode()
+    resources[f"{entry}.py"] = bootstrap
+    if tag is not None:
+        resources[pyc_name(f"{entry}.py", tag)] = compiled[ENTRY_KEY]
 
     entries = {f"resources/{rel}": data for rel, data in resources.items()}
     entries["modelDescription.xml"] = model_description(spec, version, GENERATION_TOOL, COSIM_ATTRIBUTES)

@@ -18,6 +18,11 @@ the GIL, the worker thread can cost more than it overlaps (docs/performance.md).
 """
 from __future__ import annotations
 
+import os
+import pickle
+import socket
+import struct
+import sys
 import threading
 from collections import deque
 from typing import Any, Callable
@@ -91,26 +96,60 @@ class FramePipeline:
 
 # -- the same pipeline with the computing object in a child process -------------------------------------------
 #
-# The child is started with multiprocessing's "spawn" context; its target is ``runpy.run_path`` on this very
-# file (a reference to the standard library, so unpickling it in the child imports none of the project's
-# modules from the wrong place: an FMU imports its bundled copies in isolation, and they are not in
-# sys.modules afterwards). The child puts ``root`` first on sys.path, imports ``module``, builds
-# ``getattr(module, factory)(**kwargs)`` and serves calls on its pipe, one at a time, until the pipe closes:
-# when the parent ends (even killed), the child's next read sees the end of the pipe and it exits.
+# The child is the running interpreter started on ``_CHILD_BOOT`` (``subprocess``, with this interpreter's flags,
+# as multiprocessing's "spawn" would), which runs this very file with ``runpy.run_path`` (a reference to the
+# standard library: the child imports none of the project's modules from the wrong place; an FMU imports its
+# bundled copies in isolation, and they are not in sys.modules afterwards). The two ends talk over a socket pair
+# (``_Channel``: length-prefixed pickles). The first message gives the child the parent's sys.path, ``root``
+# (put first on it), ``module``, ``factory`` and ``kwargs``; the child builds ``getattr(module, factory)(**kwargs)``
+# and serves calls, one at a time, until the socket closes: when the parent ends (even killed), the child's next
+# read sees the end of the stream and it exits. Not multiprocessing's Process: its start-up (the resource tracker,
+# a second interpreter the first time, and the spawn bootstrap in the child) cost ~50-90 ms of every run's
+# loading, and the pipeline needs none of it (no shared memory, no semaphores).
 
 _CHILD_RUN_NAME = "__frame_pipeline_child__"
+_CHILD_BOOT = ("import runpy, sys; runpy.run_path(sys.argv[1], run_name=sys.argv[2])  # frame_pipeline worker")
+_LENGTH = struct.Struct("!Q")
 
 
 class WorkerSetupError(RuntimeError):
-    """No Python interpreter to start the worker process with."""
+    """No Python interpreter to start the worker process with (or it cannot be executed)."""
+
+
+class _Channel:
+    """Pickled messages over a stream socket, each an 8-byte big-endian length and the pickle. ``send`` never
+    raises SIGPIPE (MSG_NOSIGNAL: a host that does not ignore it would die with its worker); a closed peer is
+    BrokenPipeError / OSError there and EOFError in ``recv``."""
+
+    def __init__(self, sock: socket.socket):
+        self._sock = sock
+
+    def send(self, message) -> None:
+        data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+        self._sock.sendall(_LENGTH.pack(len(data)) + data, socket.MSG_NOSIGNAL)
+
+    def recv(self):
+        (size,) = _LENGTH.unpack(self._exactly(_LENGTH.size))
+        return pickle.loads(self._exactly(size))
+
+    def _exactly(self, size: int) -> bytearray:
+        buf = bytearray(size)
+        view, got = memoryview(buf), 0
+        while got < size:
+            n = self._sock.recv_into(view[got:])
+            if n == 0:
+                raise EOFError("the other end closed the connection")
+            got += n
+        return buf
+
+    def close(self) -> None:
+        self._sock.close()
 
 
 def python_interpreter() -> str:
     """The running interpreter's own python executable (inside an FMU host, sys.executable may be the host's
     program): sys.executable if it is a python, else sys._base_executable, else <prefix>/bin/python3.
     Raises :class:`WorkerSetupError` when none exists."""
-    import os
-    import sys
     candidates = [sys.executable, getattr(sys, "_base_executable", "")]
     for prefix in (sys.prefix, sys.exec_prefix, sys.base_prefix):
         for name in (f"python{sys.version_info[0]}.{sys.version_info[1]}", "python3", "python"):
@@ -123,21 +162,29 @@ def python_interpreter() -> str:
                            f"{', '.join(p for p in dict.fromkeys(candidates) if p)})")
 
 
-def _start_without_main(process) -> None:
-    """``process.start()`` without the host's main module: "spawn" runs the parent's ``__main__`` script again in
-    the child (as ``__mp_main__``), and a host (an FMU's importer) may have a script without the
-    ``if __name__ == "__main__"`` guard. The child needs nothing of it: an empty ``__main__`` is shown meanwhile."""
-    import sys
-    import types
-    main = sys.modules.get("__main__")
-    sys.modules["__main__"] = types.ModuleType("__main__")
+def _interpreter_flags() -> list[str]:
+    """This interpreter's command-line flags (-O, -B, -X ...), which multiprocessing gives a spawned child too."""
+    import subprocess
+    flags = getattr(subprocess, "_args_from_interpreter_flags", None)
+    return list(flags()) if flags else []
+
+
+def _start_child(label: str):
+    """The child process on ``_CHILD_BOOT`` and the parent's end of its channel. Without ``site`` (-S): the
+    child takes the parent's sys.path whole from the first message, and site's .pth files (an editable
+    install's finder among them) cost 15-45 ms of the start-up here."""
+    import subprocess
+    parent_end, child_end = socket.socketpair()
+    command = [python_interpreter(), *_interpreter_flags(), "-S", "-c", _CHILD_BOOT, __file__, _CHILD_RUN_NAME,
+               str(child_end.fileno()), label]
     try:
-        process.start()
+        process = subprocess.Popen(command, stdin=subprocess.DEVNULL, pass_fds=(child_end.fileno(),))
+    except OSError as exc:
+        parent_end.close()
+        raise WorkerSetupError(f"the worker process cannot be started with {command[0]}: {exc}") from None
     finally:
-        if main is None:
-            del sys.modules["__main__"]
-        else:
-            sys.modules["__main__"] = main
+        child_end.close()                     # the child's end lives in the child only: EOF when it ends
+    return process, _Channel(parent_end)
 
 
 class ProcessFramePipeline:
@@ -153,22 +200,18 @@ class ProcessFramePipeline:
                  method: str = "measure", decode: Callable[[Any], Any] | None = None, label: str = "frame"):
         if int(latency_frames) != latency_frames or latency_frames < 1:
             raise ValueError(f"latency_frames must be an integer >= 1, got {latency_frames!r}")
-        import multiprocessing
-        import runpy
         self.latency_frames = int(latency_frames)
         self._method = method
         self._decode = decode or (lambda result: result)
         self._pending: float | None = None    # time of the frame sent, not yet received
         self._done: deque = deque()
-        ctx = multiprocessing.get_context("spawn")
-        ctx.set_executable(python_interpreter())
-        self._conn, child_conn = ctx.Pipe(duplex=True)
-        spec = {"root": str(root), "module": module, "factory": factory, "kwargs": kwargs, "conn": child_conn}
-        self._process = ctx.Process(target=runpy.run_path, args=(__file__,),
-                                    kwargs={"init_globals": {"_CHILD": spec}, "run_name": _CHILD_RUN_NAME},
-                                    name=f"{label} worker", daemon=True)
-        _start_without_main(self._process)
-        child_conn.close()                    # the child's end lives in the child only: EOF when it ends
+        self._process, self._conn = _start_child(f"{label} worker")
+        spec = {"sys_path": list(sys.path), "root": str(root), "module": module, "factory": factory,
+                "kwargs": kwargs}
+        try:
+            self._conn.send(spec)
+        except OSError:
+            pass                              # the child ended at once: _receive says how
         self._receive("start-up", None)       # the child built the object (or its error is raised here)
 
     @property
@@ -179,9 +222,8 @@ class ProcessFramePipeline:
         try:
             status, value = self._conn.recv()
         except (EOFError, OSError):
-            self._process.join(timeout=5)
             raise FrameError(f"the worker process (pid {self._process.pid}) ended (exit code "
-                             f"{self._process.exitcode}) before it delivered the {what}"
+                             f"{self._exit_code()}) before it delivered the {what}"
                              + ("" if t is None else f" at t={t!r}")) from None
         if status == "error":
             at = "" if t is None else f" at t={t!r}"
@@ -213,9 +255,16 @@ class ProcessFramePipeline:
         try:
             self._conn.send((name, t, args))
         except (BrokenPipeError, OSError):
-            self._process.join(timeout=5)
             raise FrameError(f"the worker process (pid {self._process.pid}) ended (exit code "
-                             f"{self._process.exitcode}) before the frame at t={t!r} was sent") from None
+                             f"{self._exit_code()}) before the frame at t={t!r} was sent") from None
+
+    def _exit_code(self):
+        """The child's exit status once it has ended (-N: killed by signal N); None if it still runs after 5 s."""
+        import subprocess
+        try:
+            return self._process.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            return None
 
     @property
     def busy(self) -> bool:
@@ -228,13 +277,15 @@ class ProcessFramePipeline:
         process, self._process = self._process, None
         if process is None:
             return
+        import subprocess
         try:
             self._conn.close()                # the child's next read sees EOF and returns
         finally:
-            process.join(timeout=10)
-            if process.is_alive():
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
                 process.kill()
-                process.join(timeout=5)
+                process.wait(timeout=5)
 
     def __del__(self):
         try:
@@ -243,16 +294,21 @@ class ProcessFramePipeline:
             pass
 
 
-def _serve(root, module, factory, kwargs, conn) -> None:
-    """The child's loop: build the object, then answer (method, t, args) calls until the pipe closes."""
+def _serve(conn: _Channel) -> None:
+    """The child's loop: take the spec, build the object, then answer (method, t, args) calls until the
+    channel closes."""
     import importlib
     import signal
-    import sys
     import traceback
     # Ctrl-C in a terminal signals the whole process group: the parent decides what an interrupt does (it ends
-    # the run and then this child, through the pipe); the child must not die in the middle of a frame
+    # the run and then this child, through the channel); the child must not die in the middle of a frame
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    sys.path.insert(0, root)
+    try:
+        spec = conn.recv()
+    except (EOFError, OSError):
+        return
+    sys.path[:] = [spec["root"], *spec["sys_path"]]
+    module, factory, kwargs = spec["module"], spec["factory"], spec["kwargs"]
     try:
         obj = getattr(importlib.import_module(module), factory)(**kwargs)
     except BaseException as exc:  # noqa: BLE001 - reported to the parent
@@ -274,5 +330,5 @@ def _serve(root, module, factory, kwargs, conn) -> None:
             return
 
 
-if __name__ == _CHILD_RUN_NAME:
-    _serve(**globals()["_CHILD"])   # given by runpy.run_path's init_globals
+if __name__ == _CHILD_RUN_NAME:       # _CHILD_BOOT: argv = [-c, this file, run name, socket fd, label]
+    _serve(_Channel(socket.socket(fileno=int(sys.argv[3]))))

@@ -44,7 +44,12 @@ def test_layout(po_fmu):
         assert required in names
     entry = zipfile.ZipFile(po_fmu).read("resources/slavemodule.txt").decode()
     assert f"resources/{entry}.py" in names
-    assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
+    # byte-code only as the __pycache__ of a bundled source (tests/fmus/python/test_byte_code.py checks it)
+    sources = {n for n in names if n.endswith(".py")}
+    for n in names:
+        if "__pycache__" in n or n.endswith(".pyc"):
+            folder, _, rest = n.partition("/__pycache__/")
+            assert f"{folder}/{rest.split('.', 1)[0]}.py" in sources, n
     for info in zipfile.ZipFile(po_fmu).infolist():
         assert info.date_time == (1980, 1, 1, 0, 0, 0)
 

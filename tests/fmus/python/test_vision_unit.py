@@ -129,7 +129,7 @@ def test_a_failure_in_the_worker_is_a_step_error_naming_the_unit(vision_fmu, tmp
 
 
 def worker_processes() -> set[int]:
-    """Pids of this process's children started by multiprocessing's spawn (not its resource tracker)."""
+    """Pids of this process's worker processes (models/frame_pipeline.py's child command line)."""
     me, found = str(os.getpid()), set()
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
@@ -137,7 +137,7 @@ def worker_processes() -> set[int]:
             cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
         except OSError:
             continue
-        if fields[1] == me and fields[0] != "Z" and "spawn_main" in cmdline:
+        if fields[1] == me and fields[0] != "Z" and "frame_pipeline worker" in cmdline:
             found.add(int(stat.parent.name))
     return found
 
