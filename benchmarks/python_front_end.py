@@ -1,25 +1,30 @@
-"""The per-step cost of the Python units' front end (fmi2Get/Set/DoStep -> pythonfmu -> PyUnit), old and new.
+"""The per-call cost of the Python units' front end: its fast path against pythonfmu's path.
 
-    .venv/bin/python benchmarks/python_front_end.py [--base REF] [--calls 2000] [--repeats 5] [--check]
+    .venv/bin/python benchmarks/python_front_end.py [--calls 2000] [--repeats 5] [--steps 300]
+                                                    [--check] [--plans [--base REF]]
 
-Loads experiment 1 (projected corners: no camera frames needed) in the Python loop, steps it
-0.2 s so that every unit holds real values, then for each Python-backed unit times, through
-the FMI calls the master makes every step (fmus/python/export_shim.c -> pythonfmu's C++
--> PyUnit.get_real / set_real):
+Loads experiment 1 (projected corners: no camera frames needed) twice in the Python loop, once
+with TELECOSIM_PYTHON_FAST_PATH=0 (every FMI call: fmus/python/export_shim.c -> pythonfmu's C++ ->
+PyUnit.get_real / set_real / do_step) and once with the fast path (export_shim.c -> PyUnit's
+_pyunit_fast_get / _pyunit_fast_set / do_step directly, memoryviews over the master's arrays),
+steps both 0.2 s so that every unit holds real values, then for each Python-backed unit times,
+alternating between the two paths, medians in µs per call, the FMI calls the master makes:
   - set inputs: the unit's Real input block (the master's one fmi2SetReal per step),
   - get outputs: its Real output block (one fmi2GetReal per step),
-  - one scalar got: the fixed cost of any call (GIL, method call, pythonfmu's log queue),
-with PyUnit's get_real/set_real of REF (default: the commit before the plans) and of this tree
-swapped in and out of the live instances, alternating, medians in µs. ``--check`` also
-compares what old and new get and set, value for value.
-In the same process the FMUs use this tree's fmus.pyunit (pythonfmu imports the unit module
-with the project's fmus package already loaded), so swapping the class's methods swaps theirs.
+  - one scalar got: the fixed cost of any call,
+  - fmi2DoStep (call by call, alternating), beside the unit's own do_step called from Python
+    (in a loop of its own after them).
+``--check`` also compares what the two paths get, value for value, before and after a set.
+``--plans`` adds the earlier comparison of PyUnit's get_real/set_real of REF (default: the
+commit before the plans) with this tree's, on pythonfmu's path (where those methods run),
+swapped in and out of the live instances.
 """
 from __future__ import annotations
 
 import argparse
 import gc
 import importlib.util
+import os
 import statistics
 import subprocess
 import sys
@@ -74,48 +79,167 @@ def timed(fn, calls: int) -> float:
     return (time.perf_counter_ns() - t0) / calls / 1e3
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--base", default=BASE)
-    p.add_argument("--calls", type=int, default=2000)
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--check", action="store_true")
-    p.add_argument("--steps", type=int, default=300, help="steps of each unit for the doStep overhead")
-    args = p.parse_args(argv)
+FAST_PATH_ENV = "TELECOSIM_PYTHON_FAST_PATH"
+PATHS = ("pythonfmu", "fast")
+
+
+def loaded(path: Path, fast: bool):
+    """The scenario loaded with the fast path on or off (read at each fmi2Instantiate), stepped
+    0.2 s; with its PyUnit instances (name -> instance: those this load created)."""
     from orchestrator.master import Simulation
     from orchestrator.runner import load_scenario
-    old = old_methods(args.base)
+    before = {id(o) for o in gc.get_objects() if is_pyunit(o)}
+    saved = os.environ.get(FAST_PATH_ENV)
+    os.environ[FAST_PATH_ENV] = "1" if fast else "0"
+    try:
+        sim = Simulation(load_scenario(path))
+        sim.load()
+    finally:
+        if saved is None:
+            del os.environ[FAST_PATH_ENV]
+        else:
+            os.environ[FAST_PATH_ENV] = saved
+    for n in range(int(0.2 / sim.scenario.base_step)):
+        sim.step_tick(n)
+    instances = {o.instance_name: o for o in gc.get_objects() if is_pyunit(o) and id(o) not in before}
+    return sim, instances
+
+
+def calls_of(rt) -> dict:
+    """The FMI calls the master makes on one unit: case -> (scalars, function)."""
+    real_in = next((g.block for g in rt.inputs if g.block.type == "Real"), None)
+    cases = {}
+    if real_in is not None:
+        cases["set inputs"] = (real_in.n, real_in.write)
+    if rt.real_block is not None:
+        cases["get outputs"] = (rt.real_block.n, rt.real_block.read)
+        one = rt.loaded.block("Real", [rt.real_block.vr[0]])
+        cases["one scalar got"] = (1, one.read)
+    return cases
+
+
+def compare_calls(units: dict, calls: int, repeats: int) -> dict:
+    """(unit, case) -> (scalars, median µs on pythonfmu's path, on the fast path), alternating."""
+    results = {}
+    for name, rts in units.items():
+        cases = {path: calls_of(rt) for path, rt in zip(PATHS, rts)}
+        for case, (n, _) in cases["fast"].items():
+            runs = {path: [] for path in PATHS}
+            for r in range(repeats):
+                for path in PATHS if r % 2 == 0 else PATHS[::-1]:
+                    runs[path].append(timed(cases[path][case][1], calls))
+            results[(name, case)] = (n, *(statistics.median(runs[path]) for path in PATHS))
+    return results
+
+
+def compare_steps(units: dict, instances: dict, steps: int) -> dict:
+    """unit -> (median µs of fmi2DoStep on pythonfmu's path, on the fast path, alternating call by
+    call; then of the fast instance's own do_step called from Python, in a loop of its own: called
+    between its FMI steps it would change what they do, e.g. the Vision unit's frame pipeline)."""
+    out = {}
+    for name, rts in units.items():
+        h, t = rts[0].step_size, 0.2
+        times = [[], [], []]
+        for k in range(steps):
+            for which in ((0, 1) if k % 2 == 0 else (1, 0)):
+                t0 = time.perf_counter_ns()
+                rts[which].loaded.do_step(t, h)
+                times[which].append(time.perf_counter_ns() - t0)
+            t += h
+        unit = instances["fast"][name]
+        for k in range(steps):
+            t0 = time.perf_counter_ns()
+            unit.do_step(t, h)
+            times[2].append(time.perf_counter_ns() - t0)
+            t += h
+        out[name] = tuple(statistics.median(x) / 1e3 for x in times)
+    return out
+
+
+def check_paths(units: dict) -> None:
+    """Both paths get the same outputs, bit for bit, before and after a set of the same inputs."""
+    for name, rts in units.items():
+        cases = {path: calls_of(rt) for path, rt in zip(PATHS, rts)}
+        if "get outputs" not in cases["fast"]:
+            continue
+        got = {path: cases[path]["get outputs"][1]().tobytes() for path in PATHS}
+        assert got["pythonfmu"] == got["fast"], name
+        if "set inputs" in cases["fast"]:
+            for path in PATHS:
+                cases[path]["set inputs"][1]()
+            after = {path: cases[path]["get outputs"][1]().tobytes() for path in PATHS}
+            assert after["pythonfmu"] == after["fast"], name
+        print(f"  {name}: both paths get the same {cases['fast']['get outputs'][0]} outputs"
+              f"{', and the same after a set' if 'set inputs' in cases['fast'] else ''}")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--calls", type=int, default=2000)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--steps", type=int, default=300, help="steps of each unit for the doStep comparison")
+    p.add_argument("--check", action="store_true")
+    p.add_argument("--plans", action="store_true", help="also PyUnit's get/set of --base against this tree's")
+    p.add_argument("--base", default=BASE)
+    args = p.parse_args(argv)
     tmp = Path(tempfile.mkdtemp())
     path = with_duration(ROOT / "scenarios" / "experiment1.yaml", 1.0, tmp,
                          [(r"parameters: \{save_every: 150, frames_dir: frames\}", "parameters: {save_every: 0, mode: 0}")])
-    sim = Simulation(load_scenario(path))
-    sim.load()
+    sims, instances = {}, {}
     try:
-        for n in range(int(0.2 / sim.scenario.base_step)):
-            sim.step_tick(n)
-        instances = {o.instance_name: o for o in gc.get_objects() if is_pyunit(o)}
-        classes = {next(c for c in type(o).__mro__ if c.__name__ == "PyUnit") for o in instances.values()}
-        PyUnit = Classes(classes)
-        new = {name: next(iter(classes)).__dict__[name] for name in ("get_real", "set_real")}
-        units = [rt for rt in sim.units.values() if rt.config.name in instances]
-        results = {}
-        for rt in units:
-            real_in = next((g.block for g in rt.inputs if g.block.type == "Real"), None)
-            one = rt.loaded.block("Real", [rt.real_block.vr[0]]) if rt.real_block is not None else None
+        for which in PATHS:
+            sims[which], instances[which] = loaded(path, which == "fast")
+        names = [n for n, rt in sims["fast"].units.items() if n in instances["fast"]]
+        units = {n: (sims["pythonfmu"].units[n], sims["fast"].units[n]) for n in names}
+        if args.check:
+            check_paths(units)
+        calls = compare_calls(units, args.calls, args.repeats)
+        steps = compare_steps(units, instances, args.steps)
+        plans = plans_comparison(sims["pythonfmu"], instances["pythonfmu"], args) if args.plans else None
+    finally:
+        for sim in sims.values():
+            sim.close()
+    print(f"{len(units)} Python units. µs per FMI call as the master makes it, median of {args.repeats} x "
+          f"{args.calls} calls, alternating: pythonfmu = {FAST_PATH_ENV}=0, fast = the front end's fast path")
+    print(f"  {'unit':<10}{'call':<17}{'scalars':>8}{'pythonfmu':>11}{'fast':>9}{'ratio':>8}")
+    for (unit, case), (n, slow, fast) in calls.items():
+        print(f"  {unit:<10}{case:<17}{n:>8}{slow:11.2f}{fast:9.2f}{slow / fast:8.2f}")
+    total = {path: sum(r[1 + k] for (u, c), r in calls.items() if c in ("set inputs", "get outputs"))
+             for k, path in enumerate(PATHS)}
+    print(f"  set + get of every Python unit, one step each: pythonfmu {total['pythonfmu']:.1f} µs, "
+          f"fast {total['fast']:.1f} µs")
+    print(f"\nµs per step, median of {args.steps} steps: fmi2DoStep on each path (alternating call by call), and "
+          "the unit's own do_step called from Python (after them)")
+    print(f"  {'unit':<10}{'pythonfmu':>11}{'fast':>9}{'do_step':>9}{'front end: pythonfmu':>22}{'fast':>7}")
+    for unit, (slow, fast, direct) in steps.items():
+        print(f"  {unit:<10}{slow:11.1f}{fast:9.1f}{direct:9.1f}{slow - direct:22.1f}{fast - direct:7.1f}")
+    if plans is not None:
+        print_plans(plans, args)
+    return 0
+
+
+def plans_comparison(sim, instances: dict, args) -> dict:
+    """PyUnit's get_real/set_real of ``args.base`` against this tree's, through pythonfmu's path
+    (the FMI calls) and called from Python, swapped in and out of the live instances."""
+    old = old_methods(args.base)
+    classes = {next(c for c in type(o).__mro__ if c.__name__ == "PyUnit") for o in instances.values()}
+    PyUnit = Classes(classes)
+    new = {name: next(iter(classes)).__dict__[name] for name in ("get_real", "set_real")}
+    results = {}
+    try:
+        for rt in [rt for rt in sim.units.values() if rt.config.name in instances]:
             unit = instances[rt.config.name]
-            in_vrs = list(real_in.vr) if real_in is not None else []
+            cases = {case: fn for case, (_, fn) in calls_of(rt).items()}
+            in_vrs = [int(v) for v in next((g.block.vr for g in rt.inputs if g.block.type == "Real"), [])]
+            out_vrs = [int(v) for v in rt.real_block.vr] if rt.real_block is not None else []
             in_values = unit.get_real(in_vrs)
-            out_vrs = list(rt.real_block.vr) if rt.real_block is not None else []
-            cases = {"set inputs": real_in.write if real_in is not None else None,
-                     "get outputs": rt.real_block.read if rt.real_block is not None else None,
-                     "one scalar got": one.read if one is not None else None,
-                     "PyUnit.set_real": (lambda u=unit, v=in_vrs, x=in_values: u.set_real(v, x)) if in_vrs else None,
-                     "PyUnit.get_real": (lambda u=unit, v=out_vrs: u.get_real(v)) if out_vrs else None}
+            if in_vrs:
+                cases["PyUnit.set_real"] = lambda u=unit, v=in_vrs, x=in_values: u.set_real(v, x)
+            if out_vrs:
+                cases["PyUnit.get_real"] = lambda u=unit, v=out_vrs: u.get_real(v)
             sizes = {"set inputs": len(in_vrs), "get outputs": len(out_vrs), "one scalar got": 1,
                      "PyUnit.set_real": len(in_vrs), "PyUnit.get_real": len(out_vrs)}
             for case, fn in cases.items():
-                if fn is None:
-                    continue
                 runs = {"old": [], "new": []}
                 for r in range(args.repeats):
                     for label, methods in (("old", old), ("new", new)) if r % 2 == 0 else (("new", new), ("old", old)):
@@ -123,66 +247,19 @@ def main(argv=None):
                             setattr(PyUnit, name, method)
                         runs[label].append(timed(fn, args.calls))
                 results[(rt.config.name, case)] = (sizes[case], *(statistics.median(runs[k]) for k in ("old", "new")))
-            if args.check and rt.real_block is not None:
-                check(rt, real_in, old, new, PyUnit)
+    finally:
         for name, method in new.items():
             setattr(PyUnit, name, method)
-        print(f"{len(units)} Python units, {len(classes)} PyUnit class object(s)")
-        steps = {rt.config.name: step_overhead(rt, instances[rt.config.name], sim, args.steps) for rt in units}
-    finally:
-        sim.close()
-    print(f"µs per FMI call through the Python front end, median of {args.repeats} x {args.calls} calls, "
+    return results
+
+
+def print_plans(results: dict, args) -> None:
+    print(f"\nµs per call on pythonfmu's path, median of {args.repeats} x {args.calls} calls, "
           f"old = PyUnit of {args.base}, new = this tree")
     print("  (the FMI calls as the master makes them; PyUnit.*: the Python method alone, called from Python)")
     print(f"  {'unit':<10}{'call':<17}{'scalars':>8}{'old':>9}{'new':>9}{'ratio':>8}")
     for (unit, case), (n, o, w) in results.items():
         print(f"  {unit:<10}{case:<17}{n:>8}{o:9.2f}{w:9.2f}{o / w:8.2f}")
-    per_step = {"old": 0.0, "new": 0.0}
-    for (unit, case), (n, o, w) in results.items():
-        if case in ("set inputs", "get outputs"):
-            per_step["old"] += o
-            per_step["new"] += w
-    print(f"  set + get of every Python unit, one step each: old {per_step['old']:.1f} µs, new {per_step['new']:.1f} µs")
-    print(f"\nµs per step, median of {args.steps} steps, interleaved: fmi2DoStep through the front end vs the unit's"
-          " own do_step called from Python")
-    print(f"  {'unit':<10}{'fmi2DoStep':>12}{'do_step':>10}{'front end':>11}")
-    for unit, (fmi, direct) in steps.items():
-        print(f"  {unit:<10}{fmi:12.1f}{direct:10.1f}{fmi - direct:11.1f}")
-    return 0
-
-
-def step_overhead(rt, unit, sim, steps: int) -> tuple[float, float]:
-    """(median µs of fmi2DoStep, median µs of the instance's do_step), alternating call by call."""
-    h, t = rt.step_size, 0.2
-    fmi, direct = [], []
-    for k in range(steps):
-        for which in ((0, 1) if k % 2 == 0 else (1, 0)):
-            t0 = time.perf_counter_ns()
-            if which == 0:
-                rt.loaded.do_step(t, h)
-            else:
-                unit.do_step(t, h)
-            (fmi if which == 0 else direct).append(time.perf_counter_ns() - t0)
-            t += h
-    return statistics.median(fmi) / 1e3, statistics.median(direct) / 1e3
-
-
-def check(rt, real_in, old, new, PyUnit):
-    """Old and new get the same values, and a set through either leaves the same state."""
-    import numpy as np
-    got = {}
-    for label, methods in (("old", old), ("new", new)):
-        for name, method in methods.items():
-            setattr(PyUnit, name, method)
-        got[label] = rt.real_block.read().copy()
-        if real_in is not None:
-            real_in.write()
-            got[label + " after set"] = rt.real_block.read().copy()
-    assert got["old"].tobytes() == got["new"].tobytes(), rt.config.name
-    if real_in is not None:
-        assert got["old after set"].tobytes() == got["new after set"].tobytes(), rt.config.name
-    print(f"  {rt.config.name}: old and new get the same {len(got['old'])} outputs"
-          f"{', and the same after a set' if real_in is not None else ''}", np.isfinite(got['new']).all())
 
 
 if __name__ == "__main__":
