@@ -18,6 +18,10 @@ Every run's recording must be the same bytes as the first variant's (checked her
 Also the wall time of one C-loop stretch of the ``all units`` runs (median and longest):
 a signal during a stretch ends the run when the stretch ends, so that bounds the latency of Ctrl-C.
 
+With ``--profile``: instead, one run of each variant under cProfile, and the own time of the
+master's Python (orchestrator/master.py, fmu_loader.py, network.py) and of the C loop's call
+(orchestrator/native_loop) against the total profiled.
+
 Machines here are shared and noisy: compare the figures of one invocation only.
 """
 from __future__ import annotations
@@ -71,14 +75,36 @@ def one_run(path: Path, folder: Path, options: dict) -> tuple[float, float, floa
     return wall, summary["wall_time_s"], cpu, recording, summary["native_loop"]
 
 
+def profiled(path: Path, tmp: Path) -> None:
+    """One run of each variant under cProfile: own seconds by file group."""
+    import cProfile
+    import pstats
+    groups = {"master.py + fmu_loader.py + network.py": ("orchestrator/master.py", "orchestrator/fmu_loader.py",
+                                                         "orchestrator/network.py"),
+              "orchestrator/native_loop": ("orchestrator/native_loop/",)}
+    for name, options in VARIANTS.items():
+        profile = cProfile.Profile()
+        profile.enable()
+        one_run(path, tmp / f"profiled-{name.replace(' ', '_')}", options)
+        profile.disable()
+        stats = pstats.Stats(profile).stats
+        total = sum(v[2] for v in stats.values())
+        parts = ", ".join(f"{group} {sum(v[2] for k, v in stats.items() if any(f in k[0] for f in files)):.2f} s"
+                          for group, files in groups.items())
+        print(f"{name:15s} profiled {total:.2f} s: {parts}", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "experiment1.yaml"))
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--profile", action="store_true", help="one cProfile run per variant instead")
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="native-python-units-"))
     path = with_duration(Path(args.scenario), args.seconds, tmp)
+    if args.profile:
+        return profiled(path, tmp)
     walls = {name: [] for name in VARIANTS}
     stepping = {name: [] for name in VARIANTS}
     cpus = {name: [] for name in VARIANTS}
