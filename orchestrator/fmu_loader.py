@@ -6,6 +6,7 @@ and links instead of silently rewriting them.
 """
 from __future__ import annotations
 
+import os
 import re
 import stat
 import weakref
@@ -32,14 +33,18 @@ class BadFmu(BadInput, ValueError):
     """An FMU archive that cannot be loaded: says what is wrong with it."""
 
 
-def _check_entry(fmu_path: Path, info: zipfile.ZipInfo, root: Path) -> None:
-    """Refuse an entry that would land outside ``root`` (absolute, ``..``, a drive) or is a link."""
+def _check_entry(fmu_path: Path, info: zipfile.ZipInfo, root: Path, links_below_root: bool = True) -> None:
+    """Refuse an entry that would land outside ``root`` (absolute, ``..``, a drive) or is a link. With
+    ``links_below_root`` (``root`` held files before: one of them may be a link out) the entry's path is
+    also resolved on disk; without, the checks by name are exact (zipfile writes no links)."""
     name = info.filename
     pure = PurePosixPath(name.replace("\\", "/"))
     if pure.is_absolute() or ".." in pure.parts or (pure.parts and pure.parts[0].endswith(":")):
         raise UnsafeArchive(f"{fmu_path}: entry '{name}' escapes the extraction folder")
     if stat.S_ISLNK(info.external_attr >> 16):
         raise UnsafeArchive(f"{fmu_path}: entry '{name}' is a symbolic link")
+    if not links_below_root:
+        return
     dest = (root / pure).resolve()
     if root != dest and root not in dest.parents:
         raise UnsafeArchive(f"{fmu_path}: entry '{name}' escapes the extraction folder")
@@ -62,7 +67,7 @@ def inspect_archive(fmu_path: Path) -> None:
         root = Path("/nonexistent-root")
         total = 0
         for info in zf.infolist():
-            _check_entry(fmu_path, info, root)
+            _check_entry(fmu_path, info, root, links_below_root=False)
             total += info.file_size
         if total > MAX_INFLATED:
             raise BadFmu(f"{fmu_path}: unpacks to {total / 2**20:.0f} MiB, more than the "
@@ -115,13 +120,17 @@ def check_binary(fmu_path: Path, ident, platform_dir: str) -> None:
 
 
 def safe_extract(fmu_path: Path, target: Path) -> Path:
-    """Extract `fmu_path` into `target` (must be empty or absent), refusing traversal."""
+    """Extract `fmu_path` into `target` (should be empty or absent), refusing traversal. Into a folder that
+    holds files already, every entry's destination is resolved on disk (a file there may be a link out);
+    into an empty one the checks by name suffice, which saves ~5 ms of a Python FMU's ~80 entries."""
     target = Path(target)
     target.mkdir(parents=True, exist_ok=True)
     root = target.resolve()
+    with os.scandir(root) as entries:
+        links_below_root = any(True for _ in entries)
     with _open_archive(fmu_path) as zf:
         for info in zf.infolist():
-            _check_entry(fmu_path, info, root)
+            _check_entry(fmu_path, info, root, links_below_root)
         zf.extractall(root)
     return root
 

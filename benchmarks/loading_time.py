@@ -1,0 +1,144 @@
+"""Loading time of a run: this tree against a baseline commit, side by side, where the loading goes.
+
+    .venv/bin/python benchmarks/loading_time.py [--baseline a525aee] [--current REF] [--repeats 7]
+                                                [--scenario scenarios/experiment1.yaml] [--seconds 0.01]
+
+Each tree (the baseline and, by default, this working tree; ``--current REF`` exports a commit instead)
+is exported with `git archive` and its FMUs built there, as benchmarks/speed_vs_baseline.py does. Then
+the two alternate, each run a fresh interpreter that does what ``telecosim run`` does before the first
+tick: import the orchestrator, ``load_scenario`` (parse, check the FMUs are built, resolve), and
+``master.run`` of the tree's own copy of the scenario cut to ``--seconds`` (default 0.01 s: 5 robot
+steps, so the run is almost all loading and closing). The phases are timed by wrapping the master's
+functions; the script prints the median of each phase per tree and their difference.
+
+With ``--seconds 10`` it is the whole-run comparison of issue 16 (``master.run`` including loading,
+the real-time factor). Machines here are shared: only figures of one invocation compare.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from scenario_copy import with_duration
+from speed_vs_baseline import export_baseline
+
+ROOT = Path(__file__).resolve().parents[1]
+BASELINE = "a525aee"   # issue 16 before the loading work
+
+# One run in a fresh interpreter whose project code is the tree given; prints the phases as JSON.
+PROBE = r"""
+import json, sys, time
+t_start = time.perf_counter()
+from pathlib import Path
+root, scenario, out = sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3])
+sys.path.insert(0, root)
+from orchestrator import master
+from orchestrator.recorder import Recorder
+from orchestrator.runner import in_run_folder, load_scenario
+phases = {"import orchestrator": time.perf_counter() - t_start}
+
+def timed(owner, name, label):
+    original = getattr(owner, name)
+    def wrapper(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            phases[label] = phases.get(label, 0.0) + time.perf_counter() - t0
+    setattr(owner, name, wrapper)
+
+timed(master, "safe_extract", "extract FMUs")
+load_unit = master.load_unit
+def loading(name, *args):
+    unit = load_unit(name, *args)
+    kind = "python" if (Path(args[1]) / "resources" / "slavemodule.txt").is_file() else "native"
+    timed(unit, "instantiate", f"instantiate {kind} units")
+    label = "initialize vision" if name == "vision" else "initialize other units"
+    timed(unit, "begin_initialization", label)
+    timed(unit, "end_initialization", label)
+    return unit
+master.load_unit = loading
+timed(master.Simulation, "load", "Simulation.load (all of the above)")
+timed(master.Simulation, "close", "close units")
+timed(Recorder, "simulation_initialized", "recorder start (pyarrow)")
+t0 = time.perf_counter()
+sc = load_scenario(scenario)
+phases["load_scenario"] = time.perf_counter() - t0
+out.mkdir()
+t0 = time.perf_counter()
+summary = master.run(in_run_folder(sc, out), [Recorder(out, sc)])
+phases["master.run"] = time.perf_counter() - t0
+print(json.dumps({"completed": summary["completed"], "error": summary["error"], "phases": phases}))
+"""
+
+ORDER = ("import orchestrator", "load_scenario", "extract FMUs", "instantiate native units",
+         "instantiate python units", "initialize other units", "initialize vision",
+         "Simulation.load (all of the above)", "recorder start (pyarrow)", "close units", "master.run")
+
+
+def export_tree(ref: str, folder: Path, label: str) -> Path:
+    """`git archive REF` with its FMUs built, in folder/label."""
+    sub = folder / label
+    sub.mkdir()
+    return export_baseline(ref, sub)
+
+
+def probe(tree: Path, scenario: Path, out: Path) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    proc = subprocess.run([sys.executable, "-c", PROBE, str(tree), str(scenario), str(out)],
+                          capture_output=True, text=True, cwd=tree, env=env)
+    if proc.returncode != 0:
+        raise SystemExit(f"run of {tree} failed:\n{proc.stderr[-3000:]}")
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    if not result["completed"]:
+        raise SystemExit(f"run of {tree} did not complete: {result['error']}")
+    return result["phases"]
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--baseline", default=BASELINE, help=f"git revision to compare with (default {BASELINE})")
+    p.add_argument("--current", default=None, help="git revision for the other side (default: this working tree)")
+    p.add_argument("--scenario", default="scenarios/experiment1.yaml", help="relative to each tree")
+    p.add_argument("--seconds", type=float, default=0.01, help="simulated seconds per run")
+    p.add_argument("--repeats", type=int, default=7)
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="telecosim-loading-") as tmp:
+        tmp = Path(tmp)
+        print(f"exporting and building {args.baseline} and {args.current or 'the working tree'} ...", flush=True)
+        trees = {"before": export_tree(args.baseline, tmp, "before"),
+                 "after": export_tree(args.current, tmp, "after") if args.current else ROOT}
+        scenarios = {}
+        for label, tree in trees.items():
+            (tmp / f"{label}-scenario").mkdir()
+            scenarios[label] = with_duration(tree / args.scenario, args.seconds, tmp / f"{label}-scenario")
+        runs = {label: [] for label in trees}
+        for k in range(args.repeats):
+            for label in (("before", "after") if k % 2 == 0 else ("after", "before")):
+                phases = probe(trees[label], scenarios[label], tmp / f"{label}{k}")
+                runs[label].append(phases)
+                print(f"  run {k + 1}/{args.repeats} {label:<6} load_scenario {phases['load_scenario']:5.2f} s  "
+                      f"master.run {phases['master.run']:5.2f} s", flush=True)
+    print(f"\n{args.scenario}, {args.seconds} s simulated, medians of {args.repeats} alternating fresh processes "
+          f"(before = {args.baseline}, after = {args.current or 'working tree'}), load average "
+          f"{os.getloadavg()[0]:.1f}")
+    print(f"  {'phase':<36} {'before':>9} {'after':>9} {'after-before':>13}")
+    for phase in ORDER:
+        med = {label: statistics.median(r.get(phase, 0.0) for r in rs) for label, rs in runs.items()}
+        print(f"  {phase:<36} {1000 * med['before']:7.0f} ms {1000 * med['after']:7.0f} ms "
+              f"{1000 * (med['after'] - med['before']):+10.0f} ms")
+    if args.seconds >= 1:
+        for label, rs in runs.items():
+            wall = statistics.median(r["master.run"] for r in rs)
+            print(f"  {label}: master.run {wall:.2f} s, real-time factor {args.seconds / wall:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
