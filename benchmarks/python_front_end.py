@@ -183,8 +183,11 @@ def main(argv=None):
     p.add_argument("--base", default=BASE)
     args = p.parse_args(argv)
     tmp = Path(tempfile.mkdtemp())
+    # Vision: projected corners, within the step (worker 0): a front-end cost, not a frame pipeline's
     path = with_duration(ROOT / "scenarios" / "experiment1.yaml", 1.0, tmp,
-                         [(r"parameters: \{save_every: 150, frames_dir: frames\}", "parameters: {save_every: 0, mode: 0}")])
+                         [(r"parameters: \{save_every: 150, frames_dir: frames[^}]*\}", "parameters: {save_every: 0, mode: 0}")])
+    if "parameters: {save_every: 0, mode: 0}" not in path.read_text():
+        raise SystemExit("scenarios/experiment1.yaml: the Vision parameters changed; update the substitution here")
     sims, instances = {}, {}
     try:
         for which in PATHS:

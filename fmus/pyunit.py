@@ -442,20 +442,25 @@ class PyUnit(Fmi2Slave):
 
     # ------------------------------------------- the front end's fast path
     # fmus/python/export_shim.c calls these directly (no pythonfmu, no per-scalar objects) for
-    # fmi2GetReal / fmi2SetReal in step mode: the master's value references and values as
-    # memoryviews over its C arrays, valid during the call only (never keep them). The plan is
-    # the same one get_real / set_real use, so the values moved are the same, bit for bit.
+    # fmi2Get/Set Real, Integer and Boolean in step mode: the master's value references and values
+    # as memoryviews over its C arrays (format 'd', or 'i' for both fmi2Integer and fmi2Boolean),
+    # valid during the call only (never keep them). The plan is the one get_real / set_real use,
+    # so the values moved are the ones pythonfmu's path moves, bit for bit.
     def _pyunit_fast_plan(self, type_, vrs, setting):
         """The plan of ``vrs`` (a memoryview of the master's value references); None when one
-        of them is unknown, of another type or not settable: pythonfmu's path then reports it."""
+        of them is unknown, of another type or not settable: pythonfmu's path then reports it.
+        None also for getting a Boolean vector (numpy's bools are not fmi2Boolean ints)."""
         try:
-            return self._pyunit_plan(type_, vrs.tolist(), setting)
+            plan = self._pyunit_plan(type_, vrs.tolist(), setting)
         except Exception:  # noqa: BLE001 — the slow path reports whatever is wrong
             return None
+        if plan is not None and type_ == "Boolean" and not setting and any(run[0] is not None for run in plan):
+            return None
+        return plan
 
     def _pyunit_fast_get(self, plan, out) -> bool:
-        """The values of ``plan`` into ``out`` (doubles). False: the front end takes pythonfmu's
-        path instead (which then reports the error)."""
+        """The values of ``plan`` into ``out``. False: the front end takes pythonfmu's path
+        instead (which then reports the error)."""
         d = self.__dict__
         try:
             for array, a, b, i, j in plan:
@@ -468,11 +473,11 @@ class PyUnit(Fmi2Slave):
         return True
 
     def _pyunit_fast_set(self, plan, values) -> bool:
-        """``values`` (doubles) into the variables of ``plan``. False: as for _pyunit_fast_get."""
+        """``values`` into the variables of ``plan``. False: as for _pyunit_fast_get."""
         d = self.__dict__
         d["_pyunit_stale"] = True
         try:
-            values = np.frombuffer(values, dtype=np.float64)
+            values = np.frombuffer(values, values.format)
             for array, a, b, i, j in plan:
                 if array is None:
                     d[a] = b(values[i])           # b: the scalar's conversion

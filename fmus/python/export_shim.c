@@ -36,8 +36,8 @@
  *    python_runtime.c (load_python_runtime); docs/export.md.
  *
  *  - Fast path. In step mode (after fmi2ExitInitializationMode, until
- *    fmi2Terminate or fmi2Reset) fmi2GetReal, fmi2SetReal and fmi2DoStep skip
- *    pythonfmu: the PyUnit instance is called directly, with memoryviews over
+ *    fmi2Terminate or fmi2Reset) fmi2Get/Set Real, Integer and Boolean and
+ *    fmi2DoStep skip pythonfmu: the PyUnit instance is called directly, with memoryviews over
  *    the master's arrays and PyUnit's get/set plan of the value references
  *    (cached here per list of them); see "the fast path" below. The status,
  *    messages and Fatal handling are pythonfmu's, done here: its log queue is
@@ -209,12 +209,26 @@ typedef struct {
     int used, next;                  /* next: the entry replaced when all are used */
 } Plans;
 
+/* The types the fast path moves: the PyUnit type name, the memoryview format of the C type. */
+enum { REAL, INTEGER, BOOLEAN, FAST_TYPES };
+static const struct {
+    const char* name;
+    const char* format;
+    size_t size;
+    const char* get_what;            /* pythonfmu's words for a failure (handle_py_exception) */
+    const char* set_what;
+} fast_type[FAST_TYPES] = {
+    {"Real", "d", sizeof(fmi2Real), "[getReal] PyObject_CallMethod", "[setReal] PyObject_CallMethod"},
+    {"Integer", "i", sizeof(fmi2Integer), "[getInteger] PyObject_CallMethod", "[setInteger] PyObject_CallMethod"},
+    {"Boolean", "i", sizeof(fmi2Boolean), "[getBoolean] PyObject_CallMethod", "[setBoolean] PyObject_CallMethod"},
+};
+
 typedef struct {
     int enabled;                     /* TELECOSIM_PYTHON_FAST_PATH is not 0, and the API resolved */
     PyObj* unit;                     /* the PyUnit instance pythonfmu created (our reference) */
     PyObj* log_queue;                /* its log queue, the list pythonfmu drains */
     int stepping;                    /* step mode: the fast path is taken */
-    Plans get, set;
+    Plans get[FAST_TYPES], set[FAST_TYPES];
     int timed;                       /* the last fmi2DoStep was a fast one: */
     double last_successful_time;     /* fmi2LastSuccessfulTime, as pythonfmu would keep it */
 } Fast;
@@ -316,17 +330,18 @@ static fmi2Status finish(Shim* s, fmi2Status st) {
 /* Interned attribute and method names, made once per process. */
 static struct {
     PyObj *fast_plan, *fast_get, *fast_set, *do_step, *get_log_queue, *msg, *category, *status,
-        *release, *real;
+        *release, *type[FAST_TYPES];
 } names;
 static int names_made = 0;
 
 static int make_names(void) {
     if (names_made) return 1;
     const char* text[] = {"_pyunit_fast_plan", "_pyunit_fast_get", "_pyunit_fast_set", "do_step",
-                          "_get_log_queue", "msg", "category", "status", "release", "Real"};
+                          "_get_log_queue", "msg", "category", "status", "release",
+                          fast_type[REAL].name, fast_type[INTEGER].name, fast_type[BOOLEAN].name};
     PyObj** slot[] = {&names.fast_plan, &names.fast_get, &names.fast_set, &names.do_step,
                       &names.get_log_queue, &names.msg, &names.category, &names.status,
-                      &names.release, &names.real};
+                      &names.release, &names.type[REAL], &names.type[INTEGER], &names.type[BOOLEAN]};
     for (size_t k = 0; k < sizeof text / sizeof text[0]; k++)
         if (!*slot[k] && !(*slot[k] = py.intern(text[k]))) return 0;
     names_made = 1;
@@ -415,8 +430,10 @@ static void plans_clear(Plans* p) {
 static void fast_release(Shim* s) {
     if (!s->fast.unit) return;
     int gil = py.gil_ensure();
-    plans_clear(&s->fast.get);
-    plans_clear(&s->fast.set);
+    for (int t = 0; t < FAST_TYPES; t++) {
+        plans_clear(&s->fast.get[t]);
+        plans_clear(&s->fast.set[t]);
+    }
     py.dec_ref(s->fast.unit);
     py.dec_ref(s->fast.log_queue);
     py.gil_release(gil);
@@ -479,11 +496,12 @@ static fmi2Status fast_fatal(Shim* s, const char* what) {
 
 /* PyUnit's plan for this list of value references (borrowed: the cache holds it), made by the
  * unit on the first call with the list; NULL if that raised (the exception is set). */
-static PyObj* plan_of(Shim* s, Plans* p, int setting, const fmi2ValueReference vr[], size_t nvr) {
+static PyObj* plan_of(Shim* s, int type, int setting, const fmi2ValueReference vr[], size_t nvr) {
+    Plans* p = setting ? &s->fast.set[type] : &s->fast.get[type];
     for (int k = 0; k < p->used; k++)
         if (p->entry[k].nvr == nvr && !memcmp(p->entry[k].vr, vr, nvr * sizeof *vr)) return p->entry[k].plan;
     PyObj* refs = view(vr, nvr, sizeof *vr, "I", 1);
-    PyObj* plan = refs ? py.call_method(s->fast.unit, names.fast_plan, names.real, refs,
+    PyObj* plan = refs ? py.call_method(s->fast.unit, names.fast_plan, names.type[type], refs,
                                         setting ? py.true_ : py.false_, NULL)
                        : NULL;
     release_view(refs);
@@ -501,23 +519,23 @@ static PyObj* plan_of(Shim* s, Plans* p, int setting, const fmi2ValueReference v
     return plan;
 }
 
-/* One fmi2GetReal (setting 0, data = the master's values out) or fmi2SetReal (1, in) by plan.
- * 1 if done (status in *st), 0 if pythonfmu's call must do it. */
-static int fast_move(Shim* s, int setting, const fmi2ValueReference vr[], size_t nvr, const fmi2Real* data,
+/* One fmi2Get<type> (setting 0, data = the master's values out) or fmi2Set<type> (1, in) by
+ * plan. 1 if done (status in *st), 0 if pythonfmu's call must do it. */
+static int fast_move(Shim* s, int type, int setting, const fmi2ValueReference vr[], size_t nvr, const void* data,
                      fmi2Status* st) {
     if (!s->fast.stepping) return 0;
     int gil = py.gil_ensure();
     int done = 0;
-    PyObj* plan = plan_of(s, setting ? &s->fast.set : &s->fast.get, setting, vr, nvr);
+    PyObj* plan = plan_of(s, type, setting, vr, nvr);
     PyObj* result = NULL;
     if (plan && plan != py.none) {
-        PyObj* values = view(data, nvr, sizeof *data, "d", setting);
+        PyObj* values = view(data, nvr, fast_type[type].size, fast_type[type].format, setting);
         result = values ? py.call_method(s->fast.unit, setting ? names.fast_set : names.fast_get, plan, values, NULL)
                         : NULL;
         release_view(values);
     }
     if (!plan || (plan != py.none && !result)) {
-        *st = fast_fatal(s, setting ? "[setReal] PyObject_CallMethod" : "[getReal] PyObject_CallMethod");
+        *st = fast_fatal(s, setting ? fast_type[type].set_what : fast_type[type].get_what);
         done = 1;
     } else if (result == py.true_) {
         drain(s);
@@ -742,24 +760,27 @@ fmi2Status fmi2Reset(fmi2Component c) {
         return finish(s, inner.Set##Name(s->inner, vr, nvr, value));                 \
     }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    SHIM(c, "fmi2GetReal");
-    if (nvr == 0) return fmi2OK;
-    fmi2Status st;
-    if (fast_move(s, 0, vr, nvr, value, &st)) return finish(s, st);
-    return finish(s, inner.GetReal(s->inner, vr, nvr, value));
-}
+#define GETSET_FAST(Name, T, TYPE)                                                   \
+    fmi2Status fmi2Get##Name(fmi2Component c, const fmi2ValueReference vr[],         \
+                             size_t nvr, T value[]) {                                \
+        SHIM(c, "fmi2Get" #Name);                                                    \
+        if (nvr == 0) return fmi2OK;                                                 \
+        fmi2Status st;                                                               \
+        if (fast_move(s, TYPE, 0, vr, nvr, value, &st)) return finish(s, st);        \
+        return finish(s, inner.Get##Name(s->inner, vr, nvr, value));                 \
+    }                                                                                \
+    fmi2Status fmi2Set##Name(fmi2Component c, const fmi2ValueReference vr[],         \
+                             size_t nvr, const T value[]) {                          \
+        SHIM(c, "fmi2Set" #Name);                                                    \
+        if (nvr == 0) return fmi2OK;                                                 \
+        fmi2Status st;                                                               \
+        if (fast_move(s, TYPE, 1, vr, nvr, value, &st)) return finish(s, st);        \
+        return finish(s, inner.Set##Name(s->inner, vr, nvr, value));                 \
+    }
 
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    SHIM(c, "fmi2SetReal");
-    if (nvr == 0) return fmi2OK;
-    fmi2Status st;
-    if (fast_move(s, 1, vr, nvr, value, &st)) return finish(s, st);
-    return finish(s, inner.SetReal(s->inner, vr, nvr, value));
-}
-
-GETSET(Integer, fmi2Integer)
-GETSET(Boolean, fmi2Boolean)
+GETSET_FAST(Real, fmi2Real, REAL)
+GETSET_FAST(Integer, fmi2Integer, INTEGER)
+GETSET_FAST(Boolean, fmi2Boolean, BOOLEAN)
 GETSET(String, fmi2String)
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,

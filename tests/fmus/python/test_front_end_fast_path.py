@@ -39,8 +39,15 @@ MIXED_YAML = """\
          description: "input scalar: < 0 logs an error, > 100 a warning, 13 rejects the step, 666 exits"}
       - {name: count, type: Integer, causality: output, description: steps done}
       - {name: c, type: Real, causality: input, size: 2, start: 0.0, unit: "1", description: input vector}
+      - {name: m, type: Integer, causality: input, start: 0, description: Integer input}
+      - {name: ms, type: Integer, causality: input, size: 2, start: 0, description: Integer input vector}
+      - {name: flag, type: Boolean, causality: input, start: false, description: Boolean input}
+      - {name: flags, type: Boolean, causality: input, size: 2, start: false, description: Boolean input vector}
       - {name: y, type: Real, causality: output, size: 4, unit: "1", description: "k (a + [c, 0], b)"}
       - {name: z, type: Real, causality: output, unit: "1", description: the sum of y}
+      - {name: ns, type: Integer, causality: output, size: 2, description: "ms + m"}
+      - {name: positive, type: Boolean, causality: output, description: "z > 0"}
+      - {name: both, type: Boolean, causality: output, size: 2, description: flags and flag}
 """
 MIXED_PY = """\
     import numpy as np
@@ -63,6 +70,9 @@ MIXED_PY = """\
             with np.errstate(all="ignore"):     # the random inputs reach 1e308 and inf
                 self.y = self.k * np.array([self.a[0] + self.c[0], self.a[1] + self.c[1], self.a[2], self.b])
                 self.z = float(self.y.sum())
+            self.ns = (self.ms.astype(np.int64) + self.m) % 2**31
+            self.positive = self.z > 0
+            self.both = self.flags & self.flag
 """
 SPECIAL = [-0.0, 0.0, 5e-324, 1e-310, np.nan, np.inf, -np.inf, 13.0, -1.0, 150.0, 1e308]
 
@@ -127,14 +137,22 @@ def raw_call(r, name, *args):
     return status, r.messages[before:]
 
 
-def get_real(r, vrs):
-    out = (fmi2Real * len(vrs))()
-    status, messages = raw_call(r, "fmi2GetReal", (ctypes.c_uint * len(vrs))(*vrs), len(vrs), out)
-    return status, messages, np.frombuffer(out, dtype=np.float64).tobytes()
+CTYPE = {"Real": fmi2Real, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}   # fmi2Boolean is an int
+
+
+def get(r, type_, vrs):
+    out = (CTYPE[type_] * len(vrs))()
+    status, messages = raw_call(r, f"fmi2Get{type_}", (ctypes.c_uint * len(vrs))(*vrs), len(vrs), out)
+    return status, messages, bytes(out)
+
+
+def set_(r, type_, vrs, values):
+    values = (CTYPE[type_] * len(vrs))(*values)
+    return raw_call(r, f"fmi2Set{type_}", (ctypes.c_uint * len(vrs))(*vrs), len(vrs), values)
 
 
 def set_real(r, vrs, values):
-    return raw_call(r, "fmi2SetReal", (ctypes.c_uint * len(vrs))(*vrs), len(vrs), (fmi2Real * len(vrs))(*values))
+    return set_(r, "Real", vrs, values)
 
 
 def do_step(r, t):
@@ -147,7 +165,11 @@ def last_successful_time(r):
     return status, np.float64(value.value).tobytes()
 
 
-def random_values(rng, n):
+def random_values(rng, type_, n):
+    if type_ == "Integer":
+        return rng.choice([0, 1, -1, 2**31 - 1, -2**31, int(rng.integers(-1000, 1000))], n).tolist()
+    if type_ == "Boolean":
+        return rng.choice([0, 1, 2, -1], n).tolist()                  # any non-zero int is true
     values = rng.normal(0.0, 10.0, n)
     special = rng.random(n) < 0.3
     values[special] = rng.choice(SPECIAL, int(special.sum()))
@@ -158,40 +180,53 @@ def agree(fast, slow, what):
     assert fast == slow, what
 
 
+def state(r, vrs_of):
+    """Every variable of every type, as the instance gets them."""
+    return [get(r, type_, vrs) for type_, vrs in vrs_of.items()]
+
+
 def test_fast_and_pythonfmu_paths_agree_on_random_calls(pair):
     fast, slow = pair
-    real_vrs = sorted(vr for name, vr in fast.vr.items() if fast.type[name] == "Real")
-    others = [fast.vr["count"], max(fast.vr.values()) + 1, 4096]      # an Integer, out of range
+    vrs_of = {type_: sorted(vr for name, vr in fast.vr.items() if fast.type[name] == type_)
+              for type_ in ("Real", "Integer", "Boolean")}
+    out_of_range = [max(fast.vr.values()) + 1, 4096]
     rng = np.random.default_rng(16)
     t, seen = 0.0, set()
-    for n in range(400):
-        if n == 200:                                                   # a new Python instance
+    for n in range(600):
+        if n == 300:                                                   # a new Python instance
             for r in pair:
                 r.reset()
                 r.initialize()
                 r.messages.clear()
-        pool = real_vrs + others if rng.random() < 0.2 else real_vrs
+        type_ = rng.choice(["Real", "Integer", "Boolean"], p=[0.6, 0.2, 0.2])
+        pool = vrs_of[type_]
+        if rng.random() < 0.2:                                         # other types, out of range
+            pool = pool + [vr for other in vrs_of.values() for vr in other] + out_of_range
         vrs = [int(v) for v in rng.choice(pool, size=int(rng.integers(1, 9)))]
         op = rng.choice(["get", "set", "step"], p=[0.4, 0.4, 0.2])
+        if n % 50 == 49:                                               # a step the unit rejects
+            op, b = "step", [fast.vr["b"]]
+            agree(set_real(fast, b, [13.0]), set_real(slow, b, [13.0]), (n, "b = 13"))
         if op == "get":
-            got = get_real(fast, vrs)
-            agree(got, get_real(slow, vrs), (n, op, vrs))
+            got = get(fast, type_, vrs)
+            agree(got, get(slow, type_, vrs), (n, op, type_, vrs))
         elif op == "set":
-            values = random_values(rng, len(vrs))
-            got = set_real(fast, vrs, values)
-            agree(got, set_real(slow, vrs, values), (n, op, vrs, values))
-            agree(get_real(fast, real_vrs), get_real(slow, real_vrs), (n, "state after the set", vrs))
+            values = random_values(rng, type_, len(vrs))
+            got = set_(fast, type_, vrs, values)
+            agree(got, set_(slow, type_, vrs, values), (n, op, type_, vrs, values))
+            agree(state(fast, vrs_of), state(slow, vrs_of), (n, "state after the set", type_, vrs))
         else:
             got = do_step(fast, t)
             agree(got, do_step(slow, t), (n, op, t))
-            agree(get_real(fast, real_vrs), get_real(slow, real_vrs), (n, "outputs after the step"))
+            agree(state(fast, vrs_of), state(slow, vrs_of), (n, "outputs after the step"))
             agree(last_successful_time(fast), last_successful_time(slow), (n, "fmi2LastSuccessfulTime"))
             t += DT
-        seen.add((op, got[0], tuple(sorted({status for status, _, _ in got[1]}))))
-    # the sequence covered what it is meant to: errors of get and set, and steps that log an
-    # error (fmi2Error), a warning (fmi2OK), nothing or info, or are rejected (fmi2Discard)
-    for case in [("get", 3, (3,)), ("set", 3, (3,)), ("step", 3, (3,)), ("step", 0, (1,)), ("step", 0, ()),
-                 ("step", 0, (0,)), ("step", 2, ()), ("get", 0, ()), ("set", 0, ())]:
+        seen.add((op, str(type_) if op != "step" else "", got[0], tuple(sorted({status for status, _, _ in got[1]}))))
+    # the sequence covered what it is meant to: errors of get and set of each type, and steps that log
+    # an error (fmi2Error), a warning (fmi2OK), nothing or info, or are rejected (fmi2Discard)
+    for case in [("step", "", 3, (3,)), ("step", "", 0, (1,)), ("step", "", 0, ()), ("step", "", 0, (0,)),
+                 ("step", "", 2, ())] + [(op, type_, status, logged) for op in ("get", "set")
+                                         for type_ in vrs_of for status, logged in ((3, (3,)), (0, ()))]:
         assert case in seen, case
 
 
