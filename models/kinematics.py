@@ -25,6 +25,7 @@ class ArmKinematics:
         for name in frame_names:
             self.frame_id(name)  # fail early on a typo
         self._q = None
+        self._frames_placed = False
 
     @property
     def nq(self) -> int:
@@ -39,23 +40,27 @@ class ArmKinematics:
         return fid
 
     def _update(self, q) -> None:
-        """Joint placements and joint Jacobians at q, then frame placements; skipped if q is unchanged
-        (a control step typically asks for a placement and a Jacobian at the same q)."""
+        """Joint placements and joint Jacobians at q; skipped if q is unchanged (a control step typically
+        asks for a placement and a Jacobian at the same q)."""
         q = np.asarray(q, dtype=float)
         key = q.tolist()   # a copy; == compares like np.array_equal (NaN != NaN), ~10x cheaper
         if key == self._q:
             return
         pin.computeJointJacobians(self.model, self.data, q)  # also runs forward kinematics
-        pin.updateFramePlacements(self.model, self.data)
         self._q = key
+        self._frames_placed = False
 
     def placement(self, q, frame: str) -> tuple[np.ndarray, np.ndarray]:
         """(R, p) of ``frame`` in the arm base frame at joint angles q [rad]."""
         self._update(q)
+        if not self._frames_placed:        # the frame placements, once per q (a Jacobian does not need them)
+            pin.updateFramePlacements(self.model, self.data)
+            self._frames_placed = True
         oMf = self.data.oMf[self.frame_id(frame)]
         return oMf.rotation.copy(), oMf.translation.copy()
 
     def jacobian_local(self, q, frame: str) -> np.ndarray:
-        """6x6 Jacobian with rows [v; omega] of ``frame``, both expressed in ``frame`` (Pinocchio LOCAL)."""
+        """6x6 Jacobian with rows [v; omega] of ``frame``, both expressed in ``frame`` (Pinocchio LOCAL).
+        Pinocchio's getFrameJacobian places the frame itself (oMi of its joint times the frame's placement)."""
         self._update(q)
         return pin.getFrameJacobian(self.model, self.data, self.frame_id(frame), pin.LOCAL)

@@ -107,9 +107,21 @@ def direction_and_distance(P) -> tuple[np.ndarray, float]:
 
 def interaction_matrix_s(s, d) -> np.ndarray:
     """Eq. (3): ``L_s = [-P_s / d, [s]x]`` (3x6, rank 2), ``s_dot = L_s [v_G; omega_G]``."""
+    return np.array(_interaction_s_flat(*_direction_rows(s), d)).reshape(3, 6)
+
+
+def _direction_rows(s) -> tuple[list[float], list[list[float]], list[list[float]]]:
+    """s as floats, P_s and [s]x as rows of floats: what (3) and (5) are built from."""
     s = _floats(s)
-    P_s, S = _projector_rows(*s), _skew_rows(*s)
-    return np.array([[-P_s[i][0] / d, -P_s[i][1] / d, -P_s[i][2] / d, *S[i]] for i in range(3)])
+    return s, _projector_rows(*s), _skew_rows(*s)
+
+
+def _interaction_s_flat(s, P_s, S, d) -> list[float]:
+    """The 18 elements of L_s (3), row by row."""
+    flat = []
+    for P_row, S_row in zip(P_s, S):
+        flat += [-P_row[0] / d, -P_row[1] / d, -P_row[2] / d, *S_row]
+    return flat
 
 
 def interaction_matrix_s_pinv(s, d) -> np.ndarray:
@@ -130,15 +142,21 @@ def null_space_basis(s, d) -> np.ndarray:
     object, P unchanged in F_G; at s = e_z, n3 is +X_G translation with rotation -lambda_3/d about Y_G, n4 is
     +Y_G translation with rotation +lambda_4/d about X_G. n3 and n4 are not orthogonal in general.
     """
-    s = _floats(s)
-    P_s, S = _projector_rows(*s), _skew_rows(*s)
+    return np.array(_null_space_flat(*_direction_rows(s), d)).reshape(6, 4)
+
+
+def _null_space_flat(s, P_s, S, d) -> list[float]:
+    """The 24 elements of N (5), row by row."""
     zero = [0.0, 0.0, 0.0]
     # M @ e_j is column j of M (``+ 0.0``: that product returns +0.0 where the column holds -0.0)
     n1 = s + zero
     n2 = zero + s
     n3 = [-S[i][1] + 0.0 for i in range(3)] + [(-P_s[i][1] + 0.0) / d for i in range(3)]
     n4 = [S[i][0] + 0.0 for i in range(3)] + [(P_s[i][0] + 0.0) / d for i in range(3)]
-    return np.array([[n1[i], n2[i], n3[i], n4[i]] for i in range(6)])
+    flat = []
+    for i in range(6):
+        flat += [n1[i], n2[i], n3[i], n4[i]]
+    return flat
 
 
 def direction_error(s, s_d) -> float:
@@ -154,8 +172,25 @@ def gripper_twist(s, d, s_d, k_G, lam) -> np.ndarray:
     s != -s_d, d unchanged) and lambda drives the null-space motions of :func:`null_space_basis`, with
     ``d_dot = -lambda_1``.
     """
-    s_d, lam = np.asarray(s_d, dtype=float), np.asarray(lam, dtype=float)
-    return k_G * interaction_matrix_s_pinv(s, d) @ s_d + null_space_basis(s, d) @ lam
+    return gripper_twist_from(gripper_primary_twist(s, d, s_d, k_G), null_space_basis(s, d), lam)
+
+
+def gripper_twist_from(primary, N, lam) -> np.ndarray:
+    """:func:`gripper_twist` from its two parts, ``k_G L_s^+ s_d`` (:func:`gripper_primary_twist`) and
+    N (:func:`null_space_basis`), which depend on the measured poses only: ``primary + N lambda``."""
+    return primary + N @ np.asarray(lam, dtype=float)
+
+
+def gripper_primary_twist(s, d, s_d, k_G) -> np.ndarray:
+    """The primary task's part of (4), ``k_G L_s^+ s_d``: a function of s and d alone (the measured poses),
+    so a controller may keep it while they do not change, and add ``N lambda`` every step.
+
+    Computed as ``(k_G * (d^2 / (1 + d^2) * L_s^T)) @ s_d``, its matrix built element by element from
+    floats in the layout that form has (the transpose of a row-major L_s): the same product, bit for bit."""
+    rows = _direction_rows(s)
+    gain = d * d / (1.0 + d * d)
+    A = np.array([k_G * (gain * x) for x in _interaction_s_flat(*rows, d)]).reshape(3, 6).T
+    return A @ np.asarray(s_d, dtype=float)
 
 
 # ------------------------------------------------------------------------------------- camera, (6)
@@ -219,17 +254,24 @@ def camera_twist_printed_from(L, p, p_d, c_v_G, k_C, L_pinv=None) -> np.ndarray:
     return L_pinv @ error + np.concatenate([np.asarray(c_v_G, dtype=float), np.zeros(3)])
 
 
-def camera_rest_twist(L, J_C, q_C, q_rest, k_rest, L_pinv=None) -> np.ndarray:
+def camera_rest_twist(L, J_C, q_C, q_rest, k_rest, L_pinv=None, projector=None) -> np.ndarray:
     """Secondary task of the camera arm in the 2-D null space of the image task (our extension).
 
     Four image features leave two camera DOFs free; the min-norm law (6) lets the arm drift along them
     into singularities. This adds ``(I - L^+ L) J_C (-k_rest (q_C - q_rest))``: the twist that pulls the
     joints back to a rest configuration, projected so that ``L`` times it is zero — p_dot is unchanged.
+    ``projector`` = :func:`image_null_projector` (L), if the caller keeps it (it depends on p alone).
     """
+    if projector is None:
+        projector = image_null_projector(L, L_pinv)
+    return projector @ (np.asarray(J_C, dtype=float) @ (-k_rest * (np.asarray(q_C) - np.asarray(q_rest))))
+
+
+def image_null_projector(L, L_pinv=None) -> np.ndarray:
+    """``I - L^+ L``, the orthogonal projector onto ker L (6x6): the camera twists that leave p unchanged."""
     if L_pinv is None:
         L_pinv = pseudo_inverse(L)
-    projector = _I6 - L_pinv @ L
-    return projector @ (np.asarray(J_C, dtype=float) @ (-k_rest * (np.asarray(q_C) - np.asarray(q_rest))))
+    return _I6 - L_pinv @ L
 
 
 def camera_quality_twist(L, J_C, grad_h_q_C, k_quality) -> np.ndarray:
@@ -275,8 +317,9 @@ def damped_inverse(J, damping: float = MU_MAX, eps: float = SINGULAR_EPS) -> np.
     """
     U, sigma, Vt = svd(J)
     sigma_min = sigma[-1]
-    mu2 = 0.0 if sigma_min >= eps else damping**2 * (1.0 - (sigma_min / eps) ** 2)
-    return (Vt.T * (sigma / (sigma**2 + mu2))) @ U.T
+    mu2 = 0.0 if sigma_min >= eps else float(damping**2 * (1.0 - (sigma_min / eps) ** 2))
+    gains = np.array([s / (s * s + mu2) for s in sigma.tolist()])   # sigma / (sigma**2 + mu2), from floats
+    return (Vt.T * gains) @ U.T
 
 
 def joint_velocities(J_G, twist, damping: float = MU_MAX, eps: float = SINGULAR_EPS) -> np.ndarray:
@@ -298,8 +341,25 @@ def joint_limit_gradient(q, q_min, q_max, q_th, k_H) -> np.ndarray:
 def joint_limit_cost_and_gradient(q, q_min, q_max, q_th, k_H) -> tuple[float, np.ndarray]:
     """H and dH/dq (:func:`joint_limit_cost`, :func:`joint_limit_gradient`) from one evaluation of the
     excesses over the thresholds."""
+    q = np.asarray(q, dtype=float)
+    if _inside_thresholds(q, q_min, q_max, q_th):   # every excess is +0.0: what the general form gives then
+        return float(k_H * 0.0), np.full(q.shape, 2.0 * k_H * 0.0)
     above, below = _limit_excess(q, q_min, q_max, q_th)
     return float(k_H * (above**2 + below**2).sum()), 2.0 * k_H * (above - below)
+
+
+def _inside_thresholds(q, q_min, q_max, q_th) -> bool:
+    """Whether every joint is strictly inside [q_min + q_th, q_max - q_th], with the differences of
+    :func:`_limit_excess` computed the same way on floats (both excesses then come out +0.0 exactly). Vectors
+    of one length only (anything else: False, and the general form decides)."""
+    q_min, q_max = np.asarray(q_min, dtype=float), np.asarray(q_max, dtype=float)
+    if not q.ndim == q_min.ndim == q_max.ndim == 1 or not q.size == q_min.size == q_max.size:
+        return False
+    q_th = float(q_th)
+    for value, low, high in zip(q.tolist(), q_min.tolist(), q_max.tolist()):
+        if not (value - (high - q_th) < 0.0 and (low + q_th) - value < 0.0):
+            return False
+    return True
 
 
 def _limit_excess(q, q_min, q_max, q_th) -> tuple[np.ndarray, np.ndarray]:

@@ -64,3 +64,19 @@ def test_pinocchio_local_jacobian_equals_dart_body_jacobian(kin):
         T = tcp.getWorldTransform().matrix()
         np.testing.assert_allclose(T[:3, :3], R, atol=1e-12)
         np.testing.assert_allclose(T[:3, 3], p, atol=1e-12)
+
+
+def test_jacobian_without_frame_placements_and_placements_after_a_jacobian(kin):
+    """jacobian_local skips updateFramePlacements (getFrameJacobian places its frame itself): the same
+    bits as with it. A placement asked for after a Jacobian at the same q places the frames then."""
+    reference = ArmKinematics()
+    for q in random_q(9, 20):
+        J = kin.jacobian_local(q, "gripper_tcp")
+        pin.computeJointJacobians(reference.model, reference.data, q)
+        pin.updateFramePlacements(reference.model, reference.data)
+        fid = reference.frame_id("gripper_tcp")
+        assert J.tobytes() == pin.getFrameJacobian(reference.model, reference.data, fid, pin.LOCAL).tobytes()
+        for frame in ("camera_optical", "gripper_tcp"):
+            R, p = kin.placement(q, frame)
+            oMf = reference.data.oMf[reference.frame_id(frame)]
+            assert R.tobytes() == oMf.rotation.tobytes() and p.tobytes() == oMf.translation.tobytes()

@@ -407,6 +407,29 @@ def test_gripper_matrices_equal_the_textbook_forms_bit_for_bit():
         assert _same_bits(sc.direction_and_distance(P)[1], float(np.linalg.norm(P)))
 
 
+def test_gripper_twist_and_damped_inverse_equal_the_textbook_forms_bit_for_bit():
+    """(4) as ``k_G * L_s^+ @ s_d + N @ lambda`` with L_s^+ = d^2/(1+d^2) L_s^T, and the damped inverse as
+    ``(V * (sigma / (sigma**2 + mu^2))) @ U^T``, in numpy: the same bits (the controllers' outputs)."""
+    rng = np.random.default_rng(24)
+    for k, s in enumerate(_test_directions()):
+        d, k_G = 0.05 + 0.1 * (k % 7), (2.0, 0.0, 0.7)[k % 3]
+        s_d, lam = random_unit(rng), rng.normal(size=4) * (k % 4 != 0)
+        P_s, S = np.eye(3) - np.outer(s, s), _textbook_skew(s)
+        N = np.column_stack([np.concatenate([s, np.zeros(3)]), np.concatenate([np.zeros(3), s]),
+                             np.concatenate([-S @ E_Y, -P_s @ E_Y / d]), np.concatenate([S @ E_X, P_s @ E_X / d])])
+        textbook = k_G * (d * d / (1.0 + d * d) * np.hstack([-P_s / d, S]).T) @ s_d + N @ lam
+        assert _same_bits(sc.gripper_twist(s, d, s_d, k_G, lam), textbook)
+    arm = ArmKinematics()
+    for k in range(200):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        if k % 2:
+            q[4] = rng.normal(0.0, 0.01)               # near the wrist singularity: sigma_min < eps, damped
+        J = arm.jacobian_local(q, "gripper_tcp")
+        U, sigma, Vt = np.linalg.svd(J)
+        mu2 = 0.0 if sigma[-1] >= sc.SINGULAR_EPS else sc.MU_MAX**2 * (1.0 - (sigma[-1] / sc.SINGULAR_EPS) ** 2)
+        assert _same_bits(sc.damped_inverse(J), (Vt.T * (sigma / (sigma**2 + mu2))) @ U.T)
+
+
 def test_camera_matrices_equal_the_textbook_forms_bit_for_bit():
     rng = np.random.default_rng(22)
     for _ in range(200):
@@ -446,6 +469,40 @@ def test_joint_limit_cost_and_gradient_together():
         assert _same_bits(grad, sc.joint_limit_gradient(q, q_min, q_max, 0.2, 3.0))
         above, below = np.maximum(q - 0.8, 0.0), np.maximum(-0.8 - q, 0.0)      # the textbook form
         assert H == float(3.0 * np.sum(above**2 + below**2)) and _same_bits(grad, 6.0 * (above - below))
+
+
+def test_joint_limit_cost_inside_the_thresholds_is_the_general_form_bit_for_bit():
+    """Inside every threshold the cost returns at once (no excess to compute): the same bits as the general
+    form, also on the thresholds themselves, at signed zeros (q = -0.0 on a threshold of +0.0), with
+    NaN and with k_H = inf (H and the gradient NaN there, as k_H * 0)."""
+    rng = np.random.default_rng(25)
+    q_min, q_max = np.deg2rad(vp.JOINT_LIMITS_DEG)
+    q_th = np.deg2rad(30.0)
+
+    def general(q, q_min, q_max, q_th, k_H):
+        with np.errstate(invalid="ignore"):          # inf * 0
+            return _general(q, q_min, q_max, q_th, k_H)
+
+    def _general(q, q_min, q_max, q_th, k_H):
+        above = np.maximum(np.asarray(q) - (np.asarray(q_max) - q_th), 0.0)
+        below = np.maximum(np.asarray(q_min) + q_th - np.asarray(q), 0.0)
+        return float(k_H * (above**2 + below**2).sum()), 2.0 * k_H * (above - below)
+
+    cases = [(rng.uniform(q_min + q_th, q_max - q_th), q_min, q_max, q_th, k) for k in (1.0, 0.0, 2.5, np.inf)
+             for _ in range(50)]
+    cases += [(rng.uniform(q_min, q_max), q_min, q_max, q_th, 1.0) for _ in range(100)]
+    on_threshold = (q_max - q_th).copy()
+    cases += [(on_threshold, q_min, q_max, q_th, 1.0), (q_min + q_th, q_min, q_max, q_th, 1.0),
+              (np.full(6, -0.0), -np.ones(6), np.full(6, 0.5), 0.5, 1.0),     # on the threshold +0.0
+              (np.full(6, np.nan), q_min, q_max, q_th, 1.0),
+              (np.zeros(6), -1.0, 1.0, 0.2, 1.0)]                               # scalar limits (broadcast)
+    inside = 0
+    for q, lo, hi, th, k_H in cases:
+        H, grad = sc.joint_limit_cost_and_gradient(q, lo, hi, th, k_H)
+        H_ref, grad_ref = general(q, lo, hi, th, k_H)
+        assert _same_bits(np.float64(H), np.float64(H_ref)) and _same_bits(grad, grad_ref)
+        inside += not np.any(grad_ref) and not np.isnan(H_ref)
+    assert inside > 150
 
 
 def _null_space_sweep(axis, rate, stop, dt=0.01, T=40.0):
