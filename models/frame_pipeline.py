@@ -145,6 +145,22 @@ class _Channel:
     def close(self) -> None:
         self._sock.close()
 
+    def close_and_await_end(self, timeout: float) -> bool:
+        """Tell the other end there is nothing more (it reads EOF), drop what it still sends, and wait until its
+        end closes (the child: when it exits); False if that takes longer than ``timeout`` s. Then close."""
+        try:
+            self._sock.shutdown(socket.SHUT_WR)
+            self._sock.settimeout(timeout)
+            while self._sock.recv(1 << 16):
+                pass
+            return True
+        except TimeoutError:
+            return False
+        except OSError:
+            return True                       # the other end is gone already
+        finally:
+            self._sock.close()
+
 
 def python_interpreter() -> str:
     """The running interpreter's own python executable (inside an FMU host, sys.executable may be the host's
@@ -278,11 +294,14 @@ class ProcessFramePipeline:
         if process is None:
             return
         import subprocess
+        ended = False
         try:
-            self._conn.close()                # the child's next read sees EOF and returns
+            # the child's next read sees EOF: it exits at once (os._exit), which closes its end of the channel.
+            # Waiting for that, not polling the process (Popen.wait with a timeout sleeps up to 50 ms a round)
+            ended = self._conn.close_and_await_end(timeout=10)
         finally:
             try:
-                process.wait(timeout=10)
+                process.wait(timeout=5 if ended else 0.001)
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait(timeout=5)
@@ -330,5 +349,23 @@ def _serve(conn: _Channel) -> None:
             return
 
 
+def _child_main(fd: int) -> None:
+    """Serve, then end the process at once: nothing is left to finalize (a frame's files are written and closed
+    within the call that saves them), and the parent waits for the exit when it stops the worker."""
+    code = 0
+    try:
+        _serve(_Channel(socket.socket(fileno=fd)))
+    except BaseException:  # noqa: BLE001 - a bug in the loop itself: its traceback on stderr, exit code 1
+        import traceback
+        traceback.print_exc()
+        code = 1
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001
+            pass
+    os._exit(code)
+
+
 if __name__ == _CHILD_RUN_NAME:       # _CHILD_BOOT: argv = [-c, this file, run name, socket fd, label]
-    _serve(_Channel(socket.socket(fileno=int(sys.argv[3]))))
+    _child_main(int(sys.argv[3]))
