@@ -37,9 +37,10 @@
  *
  *  - Fast path. In step mode (after fmi2ExitInitializationMode, until
  *    fmi2Terminate or fmi2Reset) fmi2Get/Set Real, Integer and Boolean and
- *    fmi2DoStep skip pythonfmu: the PyUnit instance is called directly, with memoryviews over
- *    the master's arrays and PyUnit's get/set plan of the value references
- *    (cached here per list of them); see "the fast path" below. The status,
+ *    fmi2DoStep skip pythonfmu: the PyUnit instance is called directly,
+ *    with memoryviews over the master's arrays and PyUnit's get/set plan of
+ *    the value references (cached here per list of them); see "the fast
+ *    path" below. The status,
  *    messages and Fatal handling are pythonfmu's, done here: its log queue is
  *    drained to the same logger after each call, an exception escaping the
  *    unit gives pythonfmu's fmi2Fatal message, and whatever the plan cannot
@@ -319,7 +320,7 @@ static fmi2Status finish(Shim* s, fmi2Status st) {
     s->worst = fmi2OK
 
 /* ---- the fast path ---------------------------------------------------------- */
-/* In step mode, fmi2GetReal / fmi2SetReal / fmi2DoStep call the PyUnit instance directly
+/* In step mode, fmi2Get/Set Real, Integer, Boolean and fmi2DoStep call the PyUnit instance directly
  * (fmus/pyunit.py, "the front end's fast path"), doing what pythonfmu's call would do around
  * it: the GIL, the method, its log queue drained to inner_logger, an escaping exception as
  * fmi2Fatal with pythonfmu's message. Every function here runs under the GIL unless it
