@@ -13,7 +13,7 @@ import pytest
 
 from orchestrator import native_loop
 from orchestrator.master import run
-from orchestrator.recorder import METADATA_FILE, Recorder
+from orchestrator.recorder import METADATA_FILE, MemoryRecorder, Recorder
 from orchestrator.runner import in_run_folder, load_scenario
 from orchestrator.scenario import ScenarioError
 
@@ -196,6 +196,28 @@ def test_a_python_unit_in_the_c_loop_identical(tmp_path, probe_fmu, pyprobe_fmu)
     results = run_both(tmp_path, pyprobe_scenario(tmp_path, probe_fmu, pyprobe_fmu))
     assert_same(results)
     assert results[1][0]["native_loop"]["units"] == ["a", "p", "c"]
+
+
+def test_with_every_unit_in_the_group_the_links_stay_in_c(tmp_path, probe_fmu, pyprobe_fmu, monkeypatch):
+    """A progress bar looks every 2 ticks (3 unit steps: fewer than MIN_UNIT_STEPS). With every unit
+    in the group each of those stretches still runs in C and the link state goes back to Python
+    only at the end; the rows are the Python loop's."""
+    from orchestrator.observers import Progress
+    releases = []
+    monkeypatch.setattr(native_loop.NativeLoop, "release_links", lambda self, release=native_loop.NativeLoop.release_links:
+                        (releases.append(self.sim.tick), release(self))[1])
+    stretches = counted_stretches(monkeypatch)
+    path = pyprobe_scenario(tmp_path, probe_fmu, pyprobe_fmu)
+    rows, looks = {}, []
+    for native in (False, True):
+        scenario = load_scenario(path)
+        recorder = MemoryRecorder(scenario)
+        assert run(scenario, [recorder, Progress(looks.append, scenario.duration_ticks)], native_loop=native)["completed"]
+        rows[native] = recorder.data
+    assert rows[True].tobytes() == rows[False].tobytes()
+    assert looks[:200] == looks[200:] == list(range(2, 401, 2))
+    assert stretches == [(n, n + 2) for n in range(0, 400, 2)]
+    assert len(releases) == 1, "the links went back to Python before the end"
 
 
 def test_a_python_unit_raising_mid_stretch_stops_the_run_with_the_python_loop_message(
