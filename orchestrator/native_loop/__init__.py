@@ -15,7 +15,8 @@ operations, so recordings are identical byte for byte (tests/orchestrator/test_n
 A signal (Ctrl-C, SIGTERM) during a stretch runs Python's handler inside a Python unit's code;
 the stretch runs under ``interrupts.deferred``, so the handler only notes it and the run stops
 as interrupted when the stretch and its rows' hand-over are complete. A stretch with Python
-units takes at most ``MAX_PYTHON_STEPS`` of their steps, which bounds that latency.
+units takes about ``MAX_PYTHON_STEPS`` of their steps at most (``stretch_ticks``), which bounds
+that latency.
 
 State moves between the two loops only at the edges of a stretch:
 - a link's state (queue, held value, loss state, statistics) is copied into C when C
@@ -507,8 +508,9 @@ def native_samplers(sim, observers) -> tuple[list, list]:
 
 
 def stretch_ticks(python_steps: list[int]) -> int:
-    """The longest stretch: MAX_STRETCH ticks, fewer if Python units (of these steps in ticks)
-    would take more than MAX_PYTHON_STEPS steps in it."""
+    """The longest stretch: MAX_STRETCH ticks, or fewer, MAX_PYTHON_STEPS over the Python units'
+    steps per tick (``python_steps``: each one's step in ticks), so that they take about
+    MAX_PYTHON_STEPS steps in it (one more each at most, for a step at the stretch's first tick)."""
     per_tick = sum(1 / st for st in python_steps)
     if per_tick == 0:
         return MAX_STRETCH

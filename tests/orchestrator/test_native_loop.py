@@ -329,7 +329,7 @@ def test_a_stale_library_is_not_loaded(tmp_path):
 
 @pytest.mark.parametrize("unit, python", [("MasterDevice", False), ("NetworkChannel", False),
                                           ("GripperController", True)])
-def test_units_that_run_python_stay_in_python(tmp_path, project_fmus, unit, python):
+def test_python_inside_tells_the_units_that_run_python(tmp_path, project_fmus, unit, python):
     from orchestrator.fmu_loader import safe_extract
     rt = type("Runtime", (), {})()
     rt.loaded = type("Loaded", (), {})()
