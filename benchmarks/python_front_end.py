@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/python_front_end.py [--calls 2000] [--repeats 5] [--steps 300]
                                                     [--check] [--plans [--base REF]]
+    .venv/bin/python benchmarks/python_front_end.py --whole-run 10 [--runs 3]
 
 Loads experiment 1 (projected corners: no camera frames needed) twice in the Python loop, once
 with TELECOSIM_PYTHON_FAST_PATH=0 (every FMI call: fmus/python/export_shim.c -> pythonfmu's C++ ->
@@ -12,9 +13,14 @@ alternating between the two paths, medians in µs per call, the FMI calls the ma
   - set inputs: the unit's Real input block (the master's one fmi2SetReal per step),
   - get outputs: its Real output block (one fmi2GetReal per step),
   - one scalar got: the fixed cost of any call,
+  - get Integer / get Boolean: its Integer and Boolean output blocks (also read every step),
   - fmi2DoStep (call by call, alternating), beside the unit's own do_step called from Python
     (in a loop of its own after them).
 ``--check`` also compares what the two paths get, value for value, before and after a set.
+``--whole-run SECONDS --runs N``: instead, experiment 1 as shipped (rendered images, Vision in its
+worker process), SECONDS simulated, N fresh processes per path, alternating: medians of the wall
+time (loading included, as /tmp/prof_run.py measured it) and of the CPU time (the process and its
+children: the one figure a loaded machine does not blur much).
 ``--plans`` adds the earlier comparison of PyUnit's get_real/set_real of REF (default: the
 commit before the plans) with this tree's, on pythonfmu's path (where those methods run),
 swapped in and out of the live instances.
@@ -115,6 +121,8 @@ def calls_of(rt) -> dict:
         cases["get outputs"] = (rt.real_block.n, rt.real_block.read)
         one = rt.loaded.block("Real", [rt.real_block.vr[0]])
         cases["one scalar got"] = (1, one.read)
+    for block, _ in rt.out_blocks:            # the Integer and Boolean outputs, read every step too
+        cases[f"get {block.type}"] = (block.n, block.read)
     return cases
 
 
@@ -173,8 +181,47 @@ def check_paths(units: dict) -> None:
               f"{', and the same after a set' if 'set inputs' in cases['fast'] else ''}")
 
 
+def one_run(seconds: float) -> None:
+    """The child of --whole-run: experiment 1 as shipped for ``seconds``; prints wall and CPU seconds."""
+    import resource
+    from orchestrator import master
+    from orchestrator.recorder import Recorder
+    from orchestrator.runner import in_run_folder, load_scenario
+    folder = Path(tempfile.mkdtemp())
+    scenario = load_scenario(with_duration(ROOT / "scenarios" / "experiment1.yaml", seconds, folder))
+    out = folder / "run"
+    out.mkdir()
+    t0 = time.perf_counter()
+    master.run(in_run_folder(scenario, out), [Recorder(out, scenario)])
+    wall = time.perf_counter() - t0
+    cpu = sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+              for f in ("ru_utime", "ru_stime"))
+    print(f"{wall} {cpu}")
+
+
+def whole_run(seconds: float, runs: int) -> None:
+    """Experiment 1 in fresh processes, alternating pythonfmu's path and the fast path: medians."""
+    got = {path: [] for path in PATHS}
+    for r in range(runs):
+        for path in PATHS if r % 2 == 0 else PATHS[::-1]:
+            env = dict(os.environ, **{FAST_PATH_ENV: "1" if path == "fast" else "0"})
+            done = subprocess.run([sys.executable, __file__, "--one-run", str(seconds)], env=env, check=True,
+                                  capture_output=True, text=True)
+            wall, cpu = map(float, done.stdout.split()[-2:])
+            got[path].append((wall, cpu))
+            print(f"  {path:<10} wall {wall:6.2f} s ({seconds / wall:.2f}x real time), CPU {cpu:6.2f} s", flush=True)
+    print(f"experiment 1 as shipped, {seconds:g} s simulated, median of {runs} fresh processes per path:")
+    for path in PATHS:
+        wall = statistics.median(w for w, _ in got[path])
+        cpu = statistics.median(c for _, c in got[path])
+        print(f"  {path:<10} wall {wall:6.2f} s ({seconds / wall:.2f}x real time, loading included), CPU {cpu:6.2f} s")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--whole-run", type=float, metavar="SECONDS")
+    p.add_argument("--runs", type=int, default=3)
+    p.add_argument("--one-run", type=float, help=argparse.SUPPRESS)
     p.add_argument("--calls", type=int, default=2000)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--steps", type=int, default=300, help="steps of each unit for the doStep comparison")
@@ -182,6 +229,10 @@ def main(argv=None):
     p.add_argument("--plans", action="store_true", help="also PyUnit's get/set of --base against this tree's")
     p.add_argument("--base", default=BASE)
     args = p.parse_args(argv)
+    if args.one_run:
+        return one_run(args.one_run) or 0
+    if args.whole_run:
+        return whole_run(args.whole_run, args.runs) or 0
     tmp = Path(tempfile.mkdtemp())
     # Vision: projected corners, within the step (worker 0): a front-end cost, not a frame pipeline's
     path = with_duration(ROOT / "scenarios" / "experiment1.yaml", 1.0, tmp,
@@ -207,9 +258,9 @@ def main(argv=None):
     print(f"  {'unit':<10}{'call':<17}{'scalars':>8}{'pythonfmu':>11}{'fast':>9}{'ratio':>8}")
     for (unit, case), (n, slow, fast) in calls.items():
         print(f"  {unit:<10}{case:<17}{n:>8}{slow:11.2f}{fast:9.2f}{slow / fast:8.2f}")
-    total = {path: sum(r[1 + k] for (u, c), r in calls.items() if c in ("set inputs", "get outputs"))
+    total = {path: sum(r[1 + k] for (u, c), r in calls.items() if c != "one scalar got")
              for k, path in enumerate(PATHS)}
-    print(f"  set + get of every Python unit, one step each: pythonfmu {total['pythonfmu']:.1f} µs, "
+    print(f"  the sets and gets of every Python unit, one step each: pythonfmu {total['pythonfmu']:.1f} µs, "
           f"fast {total['fast']:.1f} µs")
     print(f"\nµs per step, median of {args.steps} steps: fmi2DoStep on each path (alternating call by call), and "
           "the unit's own do_step called from Python (after them)")
