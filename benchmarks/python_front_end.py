@@ -13,6 +13,7 @@ alternating between the two paths, medians in µs per call, the FMI calls the ma
   - set inputs: the unit's Real input block (the master's one fmi2SetReal per step),
   - get outputs: its Real output block (one fmi2GetReal per step),
   - one scalar got: the fixed cost of any call,
+  - none got: fmi2GetReal of no value reference (it returns at once: the ctypes call alone),
   - get Integer / get Boolean: its Integer and Boolean output blocks (also read every step),
   - fmi2DoStep (call by call, alternating), beside the unit's own do_step called from Python
     (in a loop of its own after them).
@@ -121,6 +122,7 @@ def calls_of(rt) -> dict:
         cases["get outputs"] = (rt.real_block.n, rt.real_block.read)
         one = rt.loaded.block("Real", [rt.real_block.vr[0]])
         cases["one scalar got"] = (1, one.read)
+        cases["none got"] = (0, rt.loaded.block("Real", []).read)   # nvr = 0: the call alone
     for block, _ in rt.out_blocks:            # the Integer and Boolean outputs, read every step too
         cases[f"get {block.type}"] = (block.n, block.read)
     return cases
@@ -258,7 +260,7 @@ def main(argv=None):
     print(f"  {'unit':<10}{'call':<17}{'scalars':>8}{'pythonfmu':>11}{'fast':>9}{'ratio':>8}")
     for (unit, case), (n, slow, fast) in calls.items():
         print(f"  {unit:<10}{case:<17}{n:>8}{slow:11.2f}{fast:9.2f}{slow / fast:8.2f}")
-    total = {path: sum(r[1 + k] for (u, c), r in calls.items() if c != "one scalar got")
+    total = {path: sum(r[1 + k] for (u, c), r in calls.items() if c not in ("one scalar got", "none got"))
              for k, path in enumerate(PATHS)}
     print(f"  the sets and gets of every Python unit, one step each: pythonfmu {total['pythonfmu']:.1f} µs, "
           f"fast {total['fast']:.1f} µs")
