@@ -10,6 +10,8 @@ message, or are rejected, and a reset. After every call both must agree bit for 
 from __future__ import annotations
 
 import ctypes
+import sys
+import threading
 
 import numpy as np
 import pytest
@@ -17,6 +19,8 @@ from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYP
                        fmi2CallbackLoggerTYPE, fmi2Real)
 from fmu_driver import FmuDriver
 
+from fmus.python.PassivityObserver.unit import PassivityObserver
+from fmus.pyunit import FRONT_END_REGISTRY
 from fmus.python_build import build_python
 from fmus.spec import load_spec
 
@@ -250,3 +254,60 @@ def test_a_bad_switch_value_is_a_warning_naming_it(mixed_fmu, monkeypatch):
     r.close()
     assert (1, "logStatusWarning", f"{FAST_PATH_ENV}=yes: expected 0 (off) or 1 (on); the fast path stays on") \
         in r.messages
+
+
+PROBE_YAML = """\
+    name: Probe
+    kind: python
+    description: test unit that says when pythonfmu's path reads it
+    default_step: 0.001
+    default_stop: 1.0
+    variables:
+      - {name: u, type: Real, causality: input, start: 0.0, unit: "1", description: input}
+      - {name: y, type: Real, causality: output, unit: "1", description: 2 u}
+"""
+PROBE_PY = """\
+    from fmus.pyunit import PyUnit
+
+    class Probe(PyUnit):
+        def get_real(self, vrs):
+            self.log_info("get_real: pythonfmu's path")
+            return super().get_real(vrs)
+
+        def step(self, t, h):
+            self.y = 2.0 * self.u
+"""
+
+
+def test_the_fast_path_serves_step_mode_and_adopts_the_instance_a_reset_makes(tmp_path, monkeypatch):
+    spec = load_spec(write_unit(tmp_path, "Probe", PROBE_YAML, PROBE_PY))
+    fmu = build_python(spec, tmp_path / "Probe.fmu", VERSION)
+    for value, expected in (("1", []), ("0", [(0, "logAll", "get_real: pythonfmu's path")])):
+        monkeypatch.setenv(FAST_PATH_ENV, value)
+        r = Driver(fmu, instance_name="inst", logging_on=True)
+        try:
+            for life in range(2):                   # the second: after fmi2Reset, a new Python instance
+                if life:
+                    r.reset()
+                r.initialize()
+                assert set_real(r, [r.vr["u"]], [1.25 + life]) == (0, [])
+                assert do_step(r, 0.0) == (0, [])
+                r.messages.clear()
+                y = get(r, "Real", [r.vr["y"]])
+                assert y == (0, expected, np.float64(2.5 + 2 * life).tobytes()), (value, life)
+        finally:
+            r.close()
+    assert getattr(sys, FRONT_END_REGISTRY) == {}     # every slot the front end made was taken out again
+
+
+def test_a_unit_fills_only_a_slot_waiting_in_its_thread(monkeypatch):
+    registry, me = {}, threading.get_ident()
+    monkeypatch.setattr(sys, FRONT_END_REGISTRY, registry, raising=False)
+    PassivityObserver()
+    assert registry == {}                       # made in Python: nothing waits for it
+    registry[me + 1] = None
+    PassivityObserver()
+    assert registry == {me + 1: None}           # another thread's slot stays empty
+    registry[me] = None
+    unit = PassivityObserver()
+    assert registry[me] is unit
