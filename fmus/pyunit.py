@@ -449,7 +449,11 @@ class PyUnit(Fmi2Slave):
     def _pyunit_fast_plan(self, type_, vrs, setting):
         """The plan of ``vrs`` (a memoryview of the master's value references); None when one
         of them is unknown, of another type or not settable: pythonfmu's path then reports it.
-        None also for getting a Boolean vector (numpy's bools are not fmi2Boolean ints)."""
+        None also for getting a Boolean vector (numpy's bools are not fmi2Boolean ints), and when
+        the unit overrides the method pythonfmu's path would call (``get_real``, ...): it runs."""
+        method = f"{'set' if setting else 'get'}_{type_.lower()}"
+        if getattr(type(self), method, None) is not getattr(PyUnit, method):
+            return None
         try:
             plan = self._pyunit_plan(type_, vrs.tolist(), setting)
         except Exception:  # noqa: BLE001 — the slow path reports whatever is wrong

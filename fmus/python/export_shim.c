@@ -513,7 +513,14 @@ static PyObj* plan_of(Shim* s, int type, int setting, const fmi2ValueReference v
         return py.none;
     }
     memcpy(copy, vr, nvr * sizeof *vr);
-    PlanEntry* e = &p->entry[p->used < PLANS_KEPT ? p->used++ : p->next++ % PLANS_KEPT];
+    int k = p->used;
+    if (k < PLANS_KEPT) {
+        p->used++;
+    } else {                             /* all kept: replace the oldest */
+        k = p->next;
+        p->next = (p->next + 1) % PLANS_KEPT;
+    }
+    PlanEntry* e = &p->entry[k];
     free(e->vr);
     py.dec_ref(e->plan);
     *e = (PlanEntry){copy, nvr, plan};

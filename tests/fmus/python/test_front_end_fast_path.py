@@ -265,24 +265,31 @@ PROBE_YAML = """\
     variables:
       - {name: u, type: Real, causality: input, start: 0.0, unit: "1", description: input}
       - {name: y, type: Real, causality: output, unit: "1", description: 2 u}
+      - {name: big, type: Boolean, causality: output, description: y > 3}
 """
 PROBE_PY = """\
     from fmus.pyunit import PyUnit
 
     class Probe(PyUnit):
-        def get_real(self, vrs):
-            self.log_info("get_real: pythonfmu's path")
-            return super().get_real(vrs)
+        def _pyunit_get_planned(self, plan):        # PyUnit.get_real's, on pythonfmu's path only
+            self.log_info("planned get: pythonfmu's path")
+            return super()._pyunit_get_planned(plan)
+
+        def get_boolean(self, vrs):                  # a unit's own method: runs on both paths
+            self.log_info("the unit's get_boolean")
+            return super().get_boolean(vrs)
 
         def step(self, t, h):
             self.y = 2.0 * self.u
+            self.big = self.y > 3
 """
 
 
 def test_the_fast_path_serves_step_mode_and_adopts_the_instance_a_reset_makes(tmp_path, monkeypatch):
     spec = load_spec(write_unit(tmp_path, "Probe", PROBE_YAML, PROBE_PY))
     fmu = build_python(spec, tmp_path / "Probe.fmu", VERSION)
-    for value, expected in (("1", []), ("0", [(0, "logAll", "get_real: pythonfmu's path")])):
+    own_method = [(0, "logAll", "the unit's get_boolean")]
+    for value, planned in (("1", []), ("0", [(0, "logAll", "planned get: pythonfmu's path")])):
         monkeypatch.setenv(FAST_PATH_ENV, value)
         r = Driver(fmu, instance_name="inst", logging_on=True)
         try:
@@ -293,8 +300,8 @@ def test_the_fast_path_serves_step_mode_and_adopts_the_instance_a_reset_makes(tm
                 assert set_real(r, [r.vr["u"]], [1.25 + life]) == (0, [])
                 assert do_step(r, 0.0) == (0, [])
                 r.messages.clear()
-                y = get(r, "Real", [r.vr["y"]])
-                assert y == (0, expected, np.float64(2.5 + 2 * life).tobytes()), (value, life)
+                assert get(r, "Real", [r.vr["y"]]) == (0, planned, np.float64(2.5 + 2 * life).tobytes()), (value, life)
+                assert get(r, "Boolean", [r.vr["big"]]) == (0, own_method, bytes(ctypes.c_int(life))), (value, life)
         finally:
             r.close()
     assert getattr(sys, FRONT_END_REGISTRY) == {}     # every slot the front end made was taken out again
