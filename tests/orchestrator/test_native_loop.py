@@ -204,15 +204,17 @@ def test_with_every_unit_in_the_group_the_links_stay_in_c(tmp_path, probe_fmu, p
     only at the end; the rows are the Python loop's."""
     from orchestrator.observers import Progress
     releases = []
-    monkeypatch.setattr(native_loop.NativeLoop, "release_links", lambda self, release=native_loop.NativeLoop.release_links:
-                        (releases.append(self.sim.tick), release(self))[1])
+    release = native_loop.NativeLoop.release_links
+    monkeypatch.setattr(native_loop.NativeLoop, "release_links",
+                        lambda self: (releases.append(self.sim.tick), release(self))[1])
     stretches = counted_stretches(monkeypatch)
     path = pyprobe_scenario(tmp_path, probe_fmu, pyprobe_fmu)
     rows, looks = {}, []
     for native in (False, True):
         scenario = load_scenario(path)
         recorder = MemoryRecorder(scenario)
-        assert run(scenario, [recorder, Progress(looks.append, scenario.duration_ticks)], native_loop=native)["completed"]
+        progress = Progress(looks.append, scenario.duration_ticks)
+        assert run(scenario, [recorder, progress], native_loop=native)["completed"]
         rows[native] = recorder.data
     assert rows[True].tobytes() == rows[False].tobytes()
     assert looks[:200] == looks[200:] == list(range(2, 401, 2))
