@@ -318,3 +318,35 @@ def test_a_unit_fills_only_a_slot_waiting_in_its_thread(monkeypatch):
     registry[me] = None
     unit = PassivityObserver()
     assert registry[me] is unit
+
+
+def test_a_host_without_python_gets_the_same_values_on_both_paths(tmp_path):
+    """The C host of tests/export (no Python in its process: the FMU loads libpython itself)."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from fmus.native_build import fmi_include_dir
+    from orchestrator.export import export
+    export_tests = Path(__file__).resolve().parents[2] / "export"
+    sys.path.insert(0, str(export_tests))
+    try:
+        from export_helpers import BARE_ENV, HOST_SOURCE, extract, run_host
+    finally:
+        sys.path.remove(str(export_tests))
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    host = tmp_path / "host"
+    subprocess.run(["cc", "-std=c99", "-O1", "-I", str(fmi_include_dir()), str(HOST_SOURCE), "-o", str(host), "-ldl"],
+                   check=True)
+    fmu = {f.name: f.path for f in export(["PassivityObserver"], tmp_path / "fmus", log=None).fmus}["PassivityObserver"]
+    unzipdir = extract(fmu, tmp_path / "po")
+    sets = {"force[1]": 1.0, "velocity[1]": 0.5, "force[3]": -0.7, "velocity[3]": 0.3}
+    runs = {value: run_host(host, unzipdir, 300, 0.001, sets, ["power", "energy_observed", "passive", "min_energy"],
+                            every=7, env=dict(BARE_ENV, **{FAST_PATH_ENV: value}), extra=["--no-python", "--logging"])
+            for value in ("1", "0")}
+    for value, run in runs.items():
+        assert run.returncode == 0, run.stderr
+        assert "no Python in the host process: loaded" in run.stderr
+        assert ("fast path on" in run.stderr) == (value == "1"), run.stderr
+    assert len(runs["1"].rows) > 40 and runs["1"].stdout == runs["0"].stdout   # printed with 17 digits
