@@ -132,14 +132,21 @@ def counted_stretches(monkeypatch) -> list:
     return stretches
 
 
-@pytest.mark.parametrize("images", ["rendered", "projected"])
+LOSSY_LINKS = [(r"^  (up|down)link: \{delay: 0\.0\}",
+                r"  \1link: {delay: 0.05, jitter: 0.01, order: reorder, loss: {model: bernoulli, p: 0.1}}")]
+
+
+@pytest.mark.parametrize("images", ["rendered", "projected", "projected, lossy links"])
 def test_experiment1_with_every_unit_in_the_c_loop_identical(tmp_path, monkeypatch, images):
-    """Experiment 1 as shipped (Vision rendering in its worker process, worker: 2), 0.5 s, and the
-    same with projected markers (mode 0): every unit, the Python ones too, is stepped by the C loop
-    in stretches of at most MAX_PYTHON_STEPS Python steps, rows every robot step built in C."""
+    """Experiment 1 as shipped (Vision rendering in its worker process, worker: 2), 0.5 s, the same
+    with projected markers (mode 0), and with delay, jitter, reordering and loss on both links (sent
+    and received by Python units): every unit, the Python ones too, is stepped by the C loop in
+    stretches of about MAX_PYTHON_STEPS Python steps, rows every robot step built in C."""
     substitutions = [(r"^record:\n  every: 0.01", "record:\n  every: 0.002")]
-    if images == "projected":
+    if images != "rendered":
         substitutions.append((r"worker: 2\}", "worker: 2, mode: 0}"))
+    if "lossy" in images:
+        substitutions += LOSSY_LINKS
     path = scenario_copy(tmp_path, SCENARIOS / "experiment1.yaml", 0.5, substitutions)
     stretches = counted_stretches(monkeypatch)
     results = run_both(tmp_path, path)
@@ -149,6 +156,9 @@ def test_experiment1_with_every_unit_in_the_c_loop_identical(tmp_path, monkeypat
     ticks = [n1 - n0 for n0, n1 in stretches]
     assert sum(ticks) == 1500 and max(ticks) == 378 == native_loop.stretch_ticks([6, 6, 6, 6, 100])
     assert any(name.startswith("frames/") for name in results[0][1]) is (images == "rendered")
+    channels = results[1][0]["channels"]
+    if "lossy" in images:
+        assert all(c["lost"] > 0 and c["delivered"] > 0 for c in channels.values()), channels
 
 
 def test_a_stretch_with_python_units_is_bounded_by_their_steps():
