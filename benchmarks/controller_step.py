@@ -135,10 +135,31 @@ def make_unit(cls, parameters: dict, first_inputs: dict):
 
 # ------------------------------------------------------------------------------------- timing
 
+PER_STEP = ("q_G", "q_C", "lambda", "v_G", "qd_G_cmd", "qd_C_cmd")   # inputs that change at every 2 ms step
+
+
+def substeps(rows: list[dict], k: int) -> list[dict]:
+    """The 10 ms rows as k steps each, the per-step inputs (PER_STEP) interpolated linearly to the next row,
+    the others (the pose estimates, their age, s and d: new at the camera's 30 Hz) held: with k = 5, the
+    controllers see the inputs of a run's 2 ms steps, where an estimate holds for about 17 steps."""
+    if k == 1:
+        return rows
+    out = []
+    for a, b in zip(rows, rows[1:] + rows[-1:]):
+        for j in range(k):
+            out.append({name: a[name] + (b[name] - a[name]) * (j / k) if name in PER_STEP else a[name]
+                        for name in a})
+    return out
+
+
 def time_steps(unit, rows: list[dict]) -> list[float]:
-    """ns of each step() over the rows (inputs set before the clock starts, as assignments)."""
+    """ns of each step() over the rows (inputs set before the clock starts, as assignments). The cell starts
+    every pass from its start configuration (the recorded commands, integrated open loop pass after pass,
+    would otherwise drive it into its limits, which a run does not)."""
     out = []
     h = 0.002
+    if hasattr(unit, "_world"):
+        unit._world.reset()
     for n, values in enumerate(rows):
         for name, value in values.items():
             setattr(unit, name, value)
@@ -203,6 +224,8 @@ def main(argv=None) -> int:
     p.add_argument("--base", metavar="REV", help="also time the units as of this git revision, side by side")
     p.add_argument("--rounds", type=int, default=7, help="passes over the 301 recorded rows per version")
     p.add_argument("--check", action="store_true", help="with --base: verify bit-identical outputs first")
+    p.add_argument("--substeps", type=int, default=1, metavar="K",
+                   help="time K steps per recorded 10 ms row (5: a run's 2 ms steps, the estimates held; see substeps)")
     args = p.parse_args(argv)
 
     rows, params = recorded_inputs(), scenario_parameters()
@@ -219,9 +242,9 @@ def main(argv=None) -> int:
         for r in range(args.rounds):               # alternate versions within every round, in turn first
             for u in UNITS:
                 for tag in (list(versions) if r % 2 == 0 else list(versions)[::-1]):
-                    times[tag][u] += time_steps(units[tag][u], rows[u])
+                    times[tag][u] += time_steps(units[tag][u], substeps(rows[u], args.substeps))
 
-    steps = args.rounds * len(rows["gripper"])
+    steps = args.rounds * len(rows["gripper"]) * args.substeps
     print(f"median µs per step() ({steps} steps per unit and version, rounds interleaved)")
     tags = list(versions)
     print(f"  {'unit':<18}" + "".join(f"{t:>16}" for t in tags) + ("      ratio" if len(tags) == 2 else ""))
