@@ -465,8 +465,10 @@ class SlaveCellWorld:
     ``step(qd_G_cmd, qd_C_cmd, duration)`` holds the commands for ``duration`` (zero-order hold) over
     ``round(duration / physics_dt)`` DART steps. Before each DART step the command of each arm is clamped to
     ``|qd| <= speed limit`` and then to ``q_min <= q + qd dt <= q_max``, so a joint driven into a limit stops
-    exactly on it. ``limit_active`` / ``speed_clamped`` tell, per arm, whether that clamp changed the command
-    in any DART step of the last ``step`` call (``limit_joints_*`` / ``speed_joints_*``: per joint).
+    exactly on it (an arm that :meth:`_Arm.free_of_limits` finds far from its limits for the whole hold skips
+    the position clamp, which could change nothing there). ``limit_active`` / ``speed_clamped`` tell, per arm,
+    whether that clamp changed the command in any DART step of the last ``step`` call (``limit_joints_*`` /
+    ``speed_joints_*``: per joint).
     """
 
     def __init__(self, config: CellConfig | None = None):
