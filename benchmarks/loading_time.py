@@ -12,7 +12,15 @@ steps, so the run is almost all loading and closing). The phases are timed by wr
 functions; the script prints the median of each phase per tree and their difference.
 
 With ``--seconds 10`` it is the whole-run comparison of issue 16 (``master.run`` including loading,
-the real-time factor). Machines here are shared: only figures of one invocation compare.
+the real-time factor). ``--parts`` times two parts alone, alternating, medians:
+
+- each Python unit's module imported in a fresh interpreter from its extracted FMU (the after tree's
+  build), with the shipped byte-code and with the ``__pycache__`` folders removed (what every load did
+  before: the third-party imports are the same in both, the difference is compiling the bundle);
+- the Vision worker process started (up to its first answer: the Vision module imported, VisionFrames
+  built) and stopped, by each tree's models/frame_pipeline.py, in one process.
+
+Machines here are shared: only figures of one invocation compare.
 """
 from __future__ import annotations
 
@@ -71,15 +79,20 @@ t0 = time.perf_counter()
 sc = load_scenario(scenario)
 phases["load_scenario"] = time.perf_counter() - t0
 out.mkdir()
-t0 = time.perf_counter()
+import resource
+t0, c0, k0 = time.perf_counter(), time.process_time(), resource.getrusage(resource.RUSAGE_CHILDREN)
 summary = master.run(in_run_folder(sc, out), [Recorder(out, sc)])
 phases["master.run"] = time.perf_counter() - t0
+k1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+phases["master.run: CPU of the process"] = time.process_time() - c0
+phases["master.run: CPU of the worker process"] = (k1.ru_utime + k1.ru_stime) - (k0.ru_utime + k0.ru_stime)
 print(json.dumps({"completed": summary["completed"], "error": summary["error"], "phases": phases}))
 """
 
 ORDER = ("import orchestrator", "load_scenario", "extract FMUs", "instantiate native units",
          "instantiate python units", "initialize other units", "initialize vision",
-         "Simulation.load (all of the above)", "recorder start (pyarrow)", "close units", "master.run")
+         "Simulation.load (all of the above)", "recorder start (pyarrow)", "close units", "master.run",
+         "master.run: CPU of the process", "master.run: CPU of the worker process")
 
 
 def export_tree(ref: str, folder: Path, label: str) -> Path:
@@ -101,6 +114,87 @@ def probe(tree: Path, scenario: Path, out: Path) -> dict:
     return result["phases"]
 
 
+IMPORT_PROBE = r"""
+import sys, time
+t0 = time.perf_counter()
+sys.path.insert(0, sys.argv[1])
+import importlib
+importlib.import_module(sys.argv[2])
+print(time.perf_counter() - t0)
+"""
+
+WORKER_PROBE = r"""
+import importlib.util, json, sys, time
+import numpy, cv2
+root, path = sys.argv[1], sys.argv[2]
+settings = dict(mode=1, blur_px=0.8, noise_std=2.0, noise_px=0.3, seed=7, track=True, full_search_every=10,
+                occlusion=True, save_every=0, frames_dir="", latency_frames=1)
+spec = importlib.util.spec_from_file_location("frame_pipeline_probe", path)
+module = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(module)
+times = []
+for k in range(3):           # the first start in a process, then two more
+    t0 = time.perf_counter()
+    pipe = module.ProcessFramePipeline(root, "fmus.python.Vision.unit", "VisionFrames", settings, 1)
+    t1 = time.perf_counter()
+    pipe.discard()
+    times.append((t1 - t0, time.perf_counter() - t1))
+print(json.dumps(times))
+"""
+
+
+def import_time(resources: Path, module: str) -> float:
+    proc = subprocess.run([sys.executable, "-c", IMPORT_PROBE, str(resources), module], capture_output=True,
+                          text=True, cwd=resources)
+    if proc.returncode != 0:
+        raise SystemExit(f"importing {module} from {resources} failed:\n{proc.stderr[-2000:]}")
+    return float(proc.stdout.split()[-1])
+
+
+def parts(trees: dict, tmp: Path, repeats: int) -> None:
+    import shutil
+    import zipfile
+    units = ("SlaveCell", "Vision", "GripperController", "CameraController", "ForceCues")
+    print(f"\neach unit's module imported from its extracted FMU ({trees['after']}), medians of {repeats}:")
+    print(f"  {'unit':<18} {'byte-code shipped':>18} {'compiled (before)':>18} {'saved':>8}")
+    total = 0.0
+    for unit in units:
+        folders = {}
+        for label in ("shipped", "compiled"):
+            folders[label] = tmp / f"{unit}-{label}"
+            with zipfile.ZipFile(trees["after"] / "build" / "fmus" / f"{unit}.fmu") as zf:
+                zf.extractall(folders[label])
+        for cache in list((folders["compiled"] / "resources").rglob("__pycache__")):
+            shutil.rmtree(cache)
+        times = {"shipped": [], "compiled": []}
+        for k in range(repeats):
+            for label in (("shipped", "compiled") if k % 2 == 0 else ("compiled", "shipped")):
+                times[label].append(import_time(folders[label] / "resources", f"fmus.python.{unit}.unit"))
+        med = {label: statistics.median(v) for label, v in times.items()}
+        total += med["compiled"] - med["shipped"]
+        print(f"  {unit:<18} {1000 * med['shipped']:15.0f} ms {1000 * med['compiled']:15.0f} ms "
+              f"{1000 * (med['compiled'] - med['shipped']):5.0f} ms")
+    print(f"  {'all five':<18} {'':>18} {'':>18} {1000 * total:5.0f} ms")
+    root = tmp / "Vision-shipped" / "resources"
+    runs = {"before": [], "after": []}
+    for k in range(repeats):
+        for label in (("before", "after") if k % 2 == 0 else ("after", "before")):
+            proc = subprocess.run([sys.executable, "-c", WORKER_PROBE, str(root),
+                                   str(trees[label] / "models" / "frame_pipeline.py")],
+                                  capture_output=True, text=True, cwd=tmp)
+            if proc.returncode != 0:
+                raise SystemExit(f"the worker probe failed:\n{proc.stderr[-2000:]}")
+            runs[label].append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    print(f"\nthe Vision worker process of each tree's models/frame_pipeline.py, started (to its first answer: the "
+          f"Vision module imported, VisionFrames built) and stopped; 3 starts in each of {repeats} fresh processes, "
+          f"medians:")
+    rows = {"first start in a process": lambda r: r[0][0], "later starts": lambda r: r[1][0],
+            "stop": lambda r: r[1][1]}
+    for what, pick in rows.items():
+        b, a = (statistics.median(pick(r) for r in runs[label]) for label in ("before", "after"))
+        print(f"  {what:<26} before {1000 * b:6.0f} ms   after {1000 * a:6.0f} ms   {1000 * (a - b):+6.0f} ms")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--baseline", default=BASELINE, help=f"git revision to compare with (default {BASELINE})")
@@ -108,12 +202,16 @@ def main(argv=None):
     p.add_argument("--scenario", default="scenarios/experiment1.yaml", help="relative to each tree")
     p.add_argument("--seconds", type=float, default=0.01, help="simulated seconds per run")
     p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--parts", action="store_true", help="time the bundle imports and the worker start alone")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="telecosim-loading-") as tmp:
         tmp = Path(tmp)
         print(f"exporting and building {args.baseline} and {args.current or 'the working tree'} ...", flush=True)
         trees = {"before": export_tree(args.baseline, tmp, "before"),
                  "after": export_tree(args.current, tmp, "after") if args.current else ROOT}
+        if args.parts:
+            parts(trees, tmp, args.repeats)
+            return 0
         scenarios = {}
         for label, tree in trees.items():
             (tmp / f"{label}-scenario").mkdir()
@@ -128,10 +226,10 @@ def main(argv=None):
     print(f"\n{args.scenario}, {args.seconds} s simulated, medians of {args.repeats} alternating fresh processes "
           f"(before = {args.baseline}, after = {args.current or 'working tree'}), load average "
           f"{os.getloadavg()[0]:.1f}")
-    print(f"  {'phase':<36} {'before':>9} {'after':>9} {'after-before':>13}")
+    print(f"  {'phase (wall time unless CPU)':<40} {'before':>9} {'after':>9} {'after-before':>13}")
     for phase in ORDER:
         med = {label: statistics.median(r.get(phase, 0.0) for r in rs) for label, rs in runs.items()}
-        print(f"  {phase:<36} {1000 * med['before']:7.0f} ms {1000 * med['after']:7.0f} ms "
+        print(f"  {phase:<40} {1000 * med['before']:7.0f} ms {1000 * med['after']:7.0f} ms "
               f"{1000 * (med['after'] - med['before']):+10.0f} ms")
     if args.seconds >= 1:
         for label, rs in runs.items():
