@@ -153,7 +153,10 @@ def python_inputs(spec: UnitSpec, project_packages=()) -> list[Path]:
     """The files of the project whose content affects ``build_python(spec, ...)``
     (sorted, absolute; all inside the repository). The build also depends on
     :func:`python_external_inputs` and on the C compiler ``$CC`` (and, as the native units,
-    on the FMI 2.0 headers of :func:`fmus.native_build.fmi_include_dir`, frozen by the standard)."""
+    on the FMI 2.0 headers of :func:`fmus.native_build.fmi_include_dir`, frozen by the standard),
+    and on the interpreter that compiles the byte-code. fmus/build.py's fingerprint does not hold the
+    interpreter: after a change of Python version an FMU built before still runs (it compiles its
+    sources, as one without byte-code) until ``telecosim build --force`` rebuilds it."""
     files = set(_package_files(spec.source_dir))
     files.update(FMUS_DIR / name for name in FMUS_RUNTIME)
     files.update(_BUILD_FILES)
