@@ -218,17 +218,25 @@ def _range(raw, type_, start, path, where):
     return low, high
 
 
+# libyaml's parser when PyYAML has it (the same documents, ~10x faster: a run parses every unit's spec).
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _safe_load(f):
+    return yaml.load(f, Loader=_SAFE_LOADER)
+
+
 def load_units() -> dict[str, dict[str, int]]:
     """SI unit table: name -> base-unit exponents (FMI 2.0 BaseUnit attributes)."""
     with open(UNITS_FILE) as f:
-        return yaml.safe_load(f)
+        return _safe_load(f)
 
 
 def load_spec(path: Path) -> UnitSpec:
     path = Path(path)
     try:
         with open(path) as f:
-            raw = yaml.safe_load(f)
+            raw = _safe_load(f)
     except yaml.YAMLError as e:
         raise SpecError(f"{path}: malformed YAML: {e}") from None
     if not isinstance(raw, dict):
