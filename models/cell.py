@@ -515,6 +515,7 @@ class SlaveCellWorld:
             arm.skel.resetCommands()
             arm.limit_joints[:] = False
             arm.speed_joints[:] = False
+        self._limit_active = PerArm(False, False)
 
     @property
     def time(self) -> float:
@@ -540,7 +541,7 @@ class SlaveCellWorld:
 
     @property
     def limit_active(self) -> PerArm:
-        return PerArm(bool(self._gripper.limit_joints.any()), bool(self._camera.limit_joints.any()))
+        return self._limit_active
 
     @property
     def speed_clamped(self) -> PerArm:
@@ -610,6 +611,7 @@ class SlaveCellWorld:
         for arm in (g, c):
             arm.limit_joints[:] = False
             arm.speed_joints[:] = False
+        self._limit_active = PerArm(False, False)
         if n == 0:
             return 0
         q_G, q_C, dt, step = g.skel.getPositions(), c.skel.getPositions(), self.dt, self.world.step
@@ -626,6 +628,9 @@ class SlaveCellWorld:
             if not free_C:
                 q_C = c.settle()
         self._steps += n
+        if not (free_G and free_C):      # an arm that skipped the clamp has no flag set
+            self._limit_active = PerArm(not free_G and bool(g.limit_joints.any()),
+                                        not free_C and bool(c.limit_joints.any()))
         return n
 
     @staticmethod

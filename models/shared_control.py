@@ -384,6 +384,25 @@ def uniform_speed_scale(q_dot, q_dot_max) -> float:
     Scaling all joints by one factor keeps the direction of the commanded twist (so the
     primary task and the null-space motion stay decoupled), only slower.
     """
-    ratio = np.abs(np.asarray(q_dot, dtype=float)) / np.asarray(q_dot_max, dtype=float)
-    worst = float(ratio.max())
+    q_dot, q_dot_max = np.asarray(q_dot, dtype=float), np.asarray(q_dot_max, dtype=float)
+    worst = _worst_speed_ratio(q_dot, q_dot_max)
+    if worst is None:                    # not two vectors of positive limits: numpy's broadcasting and IEEE
+        worst = float((np.abs(q_dot) / q_dot_max).max())    # division by zero decide
     return 1.0 if worst <= 1.0 else 1.0 / worst
+
+
+def _worst_speed_ratio(q_dot, q_dot_max) -> float | None:
+    """``max(|q_dot| / q_dot_max)`` on floats, as numpy's maximum (a NaN wins); None unless both are vectors
+    of one length with every limit > 0."""
+    if not q_dot.ndim == q_dot_max.ndim == 1 or not 0 < q_dot.size == q_dot_max.size:
+        return None
+    worst = -math.inf
+    for value, limit in zip(q_dot.tolist(), q_dot_max.tolist()):
+        if not limit > 0.0:
+            return None
+        ratio = abs(value) / limit
+        if not ratio <= worst:           # larger, or NaN
+            worst = ratio
+            if ratio != ratio:
+                return ratio
+    return worst

@@ -385,5 +385,7 @@ def test_skipping_the_position_clamp_far_from_the_limits_changes_no_bit():
                          (fast.limit_joints_G, always_clamped.limit_joints_G),
                          (fast.limit_joints_C, always_clamped.limit_joints_C)):
                 assert a.tobytes() == b.tobytes()
+            assert fast.limit_active == always_clamped.limit_active == tuple(
+                bool(j.any()) for j in (fast.limit_joints_G, fast.limit_joints_C))
             limited += any(fast.limit_active)
     assert limited > 100 and sum(taken) > 100 and taken.count(False) > 100

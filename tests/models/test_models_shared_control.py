@@ -430,6 +430,33 @@ def test_gripper_twist_and_damped_inverse_equal_the_textbook_forms_bit_for_bit()
         assert _same_bits(sc.damped_inverse(J), (Vt.T * (sigma / (sigma**2 + mu2))) @ U.T)
 
 
+def test_uniform_speed_scale_equals_the_numpy_form_bit_for_bit():
+    """The scale on floats against ``1 / max(|q_dot| / q_dot_max)`` in numpy: random commands within and
+    beyond the limits, exactly at a limit, with NaN and infinities (a NaN scale where numpy's is NaN), and
+    the limits numpy decides (zero, negative, a scalar)."""
+    rng = np.random.default_rng(26)
+    limits = np.array([4.3633, 4.3633, 4.3633, 6.5450, 6.5450, 10.472])
+
+    def numpy_form(q_dot, q_dot_max):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            worst = float((np.abs(np.asarray(q_dot, dtype=float)) / np.asarray(q_dot_max, dtype=float)).max())
+        return 1.0 if worst <= 1.0 else 1.0 / worst
+
+    cases = [(rng.normal(0.0, 4.0, 6) * rng.uniform(0.1, 3.0), limits) for _ in range(300)]
+    cases += [(-limits, limits), (limits * np.array([1, 1, 1, 1, 1, 1.0000000000000002]), limits),
+              (np.array([0.0, -0.0, 1.0, np.nan, 50.0, 0.0]), limits), (np.array([np.inf, 0, 0, 0, 0, 0]), limits),
+              (np.full(6, np.inf), np.full(6, np.inf)), (np.ones(6), np.array([1.0, 0.0, 1, 1, 1, 1])),
+              (np.zeros(6), np.array([1.0, 0.0, 1, 1, 1, 1])), (np.ones(6) * 3, -limits), (np.ones(6) * 3, 2.0)]
+    for q_dot, q_dot_max in cases:
+        with np.errstate(divide="ignore", invalid="ignore"):        # zero limits: numpy's path, as before
+            got = sc.uniform_speed_scale(q_dot, q_dot_max)
+        expected = numpy_form(q_dot, q_dot_max)
+        if np.isnan(expected):        # a NaN (the run stops on it): its sign and payload are the CPU's
+            assert np.isnan(got), (q_dot, q_dot_max)
+        else:
+            assert _same_bits(np.float64(got), np.float64(expected)), (q_dot, q_dot_max)
+
+
 def test_camera_matrices_equal_the_textbook_forms_bit_for_bit():
     rng = np.random.default_rng(22)
     for _ in range(200):
