@@ -100,8 +100,10 @@ class FramePipeline:
 # as multiprocessing's "spawn" would), which runs this very file with ``runpy.run_path`` (a reference to the
 # standard library: the child imports none of the project's modules from the wrong place; an FMU imports its
 # bundled copies in isolation, and they are not in sys.modules afterwards). The two ends talk over a socket pair
-# (``_Channel``: length-prefixed pickles). The first message gives the child the parent's sys.path, ``root``
-# (put first on it), ``module``, ``factory`` and ``kwargs``; the child builds ``getattr(module, factory)(**kwargs)``
+# (``_Channel``: length-prefixed pickles). The first message, sent as the child starts (:class:`WorkerProcess`),
+# gives it the parent's sys.path, ``root`` (put first on it) and ``module``, which it imports at once; the second,
+# sent when the parent knows them (:class:`ProcessFramePipeline`), ``factory`` and ``kwargs``: the child builds
+# ``getattr(module, factory)(**kwargs)``, answers (the start-up's one reply, or its error, an import's included)
 # and serves calls, one at a time, until the socket closes: when the parent ends (even killed), the child's next
 # read sees the end of the stream and it exits. Not multiprocessing's Process: its start-up (the resource tracker,
 # a second interpreter the first time, and the spawn bootstrap in the child) cost ~50-90 ms of every run's
@@ -203,6 +205,41 @@ def _start_child(label: str):
     return process, _Channel(parent_end)
 
 
+class WorkerProcess:
+    """A started child process that imports ``module`` (from ``root``, first on the parent's sys.path) at once and
+    then waits to be told which object to build (:class:`ProcessFramePipeline`). Starting it costs the parent a
+    fork and exec only; the child's start-up (the interpreter, the module's imports) runs while the parent goes on,
+    and the pipeline built on it waits for what is left. :meth:`stop` (or dropping it) kills a child nobody built
+    an object in: it holds nothing but its imports."""
+
+    def __init__(self, root, module: str, label: str = "frame"):
+        self.root, self.module, self.label = str(root), module, label
+        self.process, self.channel = _start_child(f"{label} worker")
+        try:
+            self.channel.send({"sys_path": list(sys.path), "root": self.root, "module": module})
+        except OSError:
+            pass                              # the child ended at once: the pipeline's start-up says how
+
+    @property
+    def pid(self) -> int | None:
+        return None if self.process is None else self.process.pid
+
+    def stop(self) -> None:
+        """Kill the child (nothing was built in it) and wait for it; again: nothing."""
+        process, self.process = self.process, None
+        if process is None:
+            return
+        self.channel.close()
+        process.kill()
+        process.wait()
+
+    def __del__(self):
+        try:
+            self.stop()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+
 class ProcessFramePipeline:
     """:class:`FramePipeline`'s delivery (frame of call k returned by call k + ``latency_frames``) with the
     computing object built and kept in a child process: ``getattr(import(module), factory)(**kwargs)``, its
@@ -210,29 +247,38 @@ class ProcessFramePipeline:
     ``step`` delivers. ``call(name, *args)`` runs another of its methods at once (after the frame in progress)
     and returns its result. Results and arguments travel pickled: they must be built-in types or third-party
     objects (numpy arrays), since the parent may not know the child's modules by the same names (an FMU
-    imports its bundled code in isolation)."""
+    imports its bundled code in isolation). ``worker``: a :class:`WorkerProcess` started earlier on the same
+    ``root`` and ``module`` (the pipeline takes it over; default: one started now)."""
 
     def __init__(self, root, module: str, factory: str, kwargs: dict, latency_frames: int,
-                 method: str = "measure", decode: Callable[[Any], Any] | None = None, label: str = "frame"):
+                 method: str = "measure", decode: Callable[[Any], Any] | None = None, label: str = "frame",
+                 worker: WorkerProcess | None = None):
         if int(latency_frames) != latency_frames or latency_frames < 1:
             raise ValueError(f"latency_frames must be an integer >= 1, got {latency_frames!r}")
+        if worker is not None and (worker.root, worker.module) != (str(root), module):
+            raise ValueError(f"the worker was started on {worker.module!r} from {worker.root}, not on "
+                             f"{module!r} from {root}")
         self.latency_frames = int(latency_frames)
         self._method = method
         self._decode = decode or (lambda result: result)
         self._pending: float | None = None    # time of the frame sent, not yet received
         self._done: deque = deque()
-        self._process, self._conn = _start_child(f"{label} worker")
-        spec = {"sys_path": list(sys.path), "root": str(root), "module": module, "factory": factory,
-                "kwargs": kwargs}
+        worker = worker or WorkerProcess(root, module, label)
+        self._process, self._conn = worker.process, worker.channel
+        worker.process = None                 # taken over: stopped by discard(), not by the worker's stop()
         try:
-            self._conn.send(spec)
-        except OSError:
-            pass                              # the child ended at once: _receive says how
-        self._receive("start-up", None)       # the child built the object (or its error is raised here)
+            try:
+                self._conn.send({"factory": factory, "kwargs": kwargs})
+            except OSError:
+                pass                          # the child ended: _receive says how
+            self._receive("start-up", None)   # the child built the object (or its error is raised here)
+        except BaseException:
+            self.discard()
+            raise
 
     @property
     def pid(self) -> int | None:
-        return self._process.pid
+        return None if self._process is None else self._process.pid
 
     def _receive(self, what: str, t):
         try:
@@ -313,9 +359,13 @@ class ProcessFramePipeline:
             pass
 
 
+class _ImportFailed(Exception):
+    """The child could not import the module (its message is the report)."""
+
+
 def _serve(conn: _Channel) -> None:
-    """The child's loop: take the spec, build the object, then answer (method, t, args) calls until the
-    channel closes."""
+    """The child's loop: take the module and import it, take the object's settings and build it, then answer
+    (method, t, args) calls until the channel closes."""
     import importlib
     import signal
     import traceback
@@ -323,13 +373,25 @@ def _serve(conn: _Channel) -> None:
     # the run and then this child, through the channel); the child must not die in the middle of a frame
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        spec = conn.recv()
+        where = conn.recv()                   # at once: the module is imported while the parent goes on
     except (EOFError, OSError):
         return
-    sys.path[:] = [spec["root"], *spec["sys_path"]]
-    module, factory, kwargs = spec["module"], spec["factory"], spec["kwargs"]
+    sys.path[:] = [where["root"], *where["sys_path"]]
     try:
-        obj = getattr(importlib.import_module(module), factory)(**kwargs)
+        module, failed = importlib.import_module(where["module"]), None
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent when it asks for the object
+        module, failed = None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+    try:
+        build = conn.recv()                   # the object's settings (the unit's parameters)
+    except (EOFError, OSError):
+        return                                # not needed after all: the parent closed the channel
+    try:
+        if failed is not None:
+            raise _ImportFailed(failed)
+        obj = getattr(module, build["factory"])(**build["kwargs"])
+    except _ImportFailed as exc:
+        conn.send(("error", str(exc)))
+        return
     except BaseException as exc:  # noqa: BLE001 - reported to the parent
         conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
         return

@@ -123,39 +123,54 @@ class Simulation:
     # ------------------------------------------------------------ set-up
 
     def load(self):
-        """Instantiate every unit, wire them, then initialize them in listed order.
+        """Instantiate every unit and put it in initialization mode with its values, wire them, then
+        initialize them in listed order.
 
-        Initialization propagates values: each unit's connected inputs are set, in
-        initialization mode, from the outputs of units initialized before it (and
-        from scripted signals at t = 0); inputs whose source comes later keep their
-        start values. A network receiver starts out holding its producer's value at t = 0.
+        Each unit is, in listed order, extracted, instantiated and given its parameters and start values in
+        initialization mode (``begin``); only then are they initialized, in listed order (``finish``): a
+        unit that starts work when it learns its parameters (the Vision unit's worker process) does it
+        while the units after it load. Initialization propagates values: each unit's connected inputs
+        are set, in initialization mode, from the outputs of units initialized before it (and from
+        scripted signals at t = 0); inputs whose source comes later keep their start values. A network
+        receiver starts out holding its producer's value at t = 0.
         """
-        sc = self.scenario
-        for name, cfg in sc.units.items():
-            extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
-            loaded = load_unit(name, cfg.interface, extract_dir, self.log)   # FMI 2.0 or 3.0
-            rt = self.units[name] = UnitRuntime(cfg, loaded, step_size=cfg.step_ticks * sc.base_step)
-            try:
-                loaded.instantiate()
-            except Exception as e:  # noqa: BLE001 — fmpy raises plain Exception here
-                raise UnitFailure(name, 0.0, f"instantiate: {e}; {self._last_message(name)}") from None
-            self._prepare_outputs(rt)
+        for name, cfg in self.scenario.units.items():
+            self._begin_unit(name, cfg)
         self._wire()
         self._schedule = self._make_schedule()
         ready = set()
         for name, rt in self.units.items():
-            try:
-                rt.loaded.begin_initialization(0.0, sc.duration, rt.config.values)
-                for feed in rt.feeds:
-                    if feed.producer is None or feed.producer in ready:   # port by port
-                        self._block_for(name, feed.port).set(feed.source())
-                rt.loaded.end_initialization()
-            except Exception as e:  # noqa: BLE001
-                raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
-            self._read_outputs(rt, 0.0)
-            for link, positions in rt.sends:
-                link.held = rt.outputs[positions].copy()
+            self._finish_unit(name, rt, ready)
             ready.add(name)
+
+    def _begin_unit(self, name, cfg):
+        """Extract, instantiate, enter initialization mode and set the unit's parameters and start values."""
+        sc = self.scenario
+        extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
+        loaded = load_unit(name, cfg.interface, extract_dir, self.log)   # FMI 2.0 or 3.0
+        rt = self.units[name] = UnitRuntime(cfg, loaded, step_size=cfg.step_ticks * sc.base_step)
+        try:
+            loaded.instantiate()
+        except Exception as e:  # noqa: BLE001 — fmpy raises plain Exception here
+            raise UnitFailure(name, 0.0, f"instantiate: {e}; {self._last_message(name)}") from None
+        self._prepare_outputs(rt)
+        try:
+            loaded.begin_initialization(0.0, sc.duration, cfg.values)
+        except Exception as e:  # noqa: BLE001
+            raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
+
+    def _finish_unit(self, name, rt, ready):
+        """Set the inputs fed by units initialized before, exit initialization mode, read the outputs."""
+        try:
+            for feed in rt.feeds:
+                if feed.producer is None or feed.producer in ready:   # port by port
+                    self._block_for(name, feed.port).set(feed.source())
+            rt.loaded.end_initialization()
+        except Exception as e:  # noqa: BLE001
+            raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
+        self._read_outputs(rt, 0.0)
+        for link, positions in rt.sends:
+            link.held = rt.outputs[positions].copy()
 
     def _prepare_outputs(self, rt):
         """Order the numeric outputs by type (Reals first) and read each type with one call.

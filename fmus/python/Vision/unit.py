@@ -10,7 +10,7 @@ import numpy as np
 from fmus.pyunit import ParameterError, PyUnit, UnitError
 # module level, not in setup(): the FMU's entry module imports unit code in isolation from its own
 # bundle, and only then; a later import would find the host's packages (or nothing)
-from models.frame_pipeline import FrameError, FramePipeline, ProcessFramePipeline, WorkerSetupError
+from models.frame_pipeline import FrameError, FramePipeline, ProcessFramePipeline, WorkerProcess, WorkerSetupError
 from models.marker_detection import RenderedMarkerVision, draw_detections
 from models.poses import inverse, is_orientation, pose_vector, transform_from_pose
 from models.vision import PoseMeasurement, ProjectedCornerVision
@@ -90,17 +90,22 @@ WORKERS = {0: "within the step", 1: "a worker thread", 2: "a worker process"}
 
 class Vision(PyUnit):
     def setup(self):
-        self._check_parameters()
         self._discard_pipeline()
+        try:
+            self._check_parameters()
+            worker = self._worker()
+        except ParameterError:
+            self._stop_early_worker()
+            raise
         settings = dict(mode=self.mode, blur_px=self.blur_px, noise_std=self.noise_std, noise_px=self.noise_px,
                         seed=self.seed, track=self.track, full_search_every=self.full_search_every,
                         occlusion=self.occlusion, save_every=self.save_every, frames_dir=self.frames_dir,
                         latency_frames=self.latency_frames)
-        worker = self._worker()
         if self.latency_frames and worker == 2:
             self._frames = None
             self._pipeline = self._start_process(settings)
         else:
+            self._stop_early_worker()         # started for parameters set before these
             self._frames = VisionFrames(**settings)
             if self.latency_frames:
                 self._pipeline = FramePipeline(self._frames.measure, self.latency_frames, threaded=worker == 1)
@@ -124,15 +129,52 @@ class Vision(PyUnit):
             raise ParameterError("worker_thread", f"is true (worker 1) but worker is {self.worker}: set one of them")
         return 1 if self.worker_thread else self.worker
 
-    def _start_process(self, settings):
-        # the directory holding this unit's top-level package (the FMU's resources, or the checkout): the
-        # bundled modules are not in sys.modules after the FMU's isolated import, so by its folder
+    # -- worker 2: the process is started as soon as the parameters ask for it (fmi2EnterInitializationMode,
+    # or an Integer set in initialization mode: worker, latency_frames), so that its start-up (the interpreter,
+    # numpy, OpenCV, this module) overlaps what the master does before fmi2ExitInitializationMode; setup builds
+    # the vision object in it and waits for that. Parameters that no longer ask for it stop it.
+    def enter_initialization_mode(self):
+        super().enter_initialization_mode()
+        self._start_worker_early()
+
+    def set_integer(self, vrs, values):
+        super().set_integer(vrs, values)
+        if self.__dict__["_pyunit_in_init"]:
+            self._start_worker_early()
+
+    def _wants_worker_process(self):
+        return self.latency_frames > 0 and self.worker == 2 and not self.worker_thread
+
+    def _start_worker_early(self):
+        d = self.__dict__
+        try:
+            if not self._wants_worker_process():
+                self._stop_early_worker()
+            elif d.get("_early_worker") is None and d.get("_pipeline") is None:
+                d["_early_worker"] = WorkerProcess(*self._worker_module(), label=self._worker_label())
+        except Exception:  # noqa: BLE001 - setup starts it again and reports the error (WorkerSetupError: 'worker')
+            pass
+
+    def _stop_early_worker(self):
+        worker = self.__dict__.pop("_early_worker", None)
+        if worker is not None:
+            worker.stop()
+
+    def _worker_module(self):
+        """The directory holding this unit's top-level package (the FMU's resources, or the checkout), and the
+        module: the bundled modules are not in sys.modules after the FMU's isolated import, so by its folder."""
         module = type(self).__module__
-        root = type(self)._pyunit_dir.parents[module.count(".") - 1]
+        return type(self)._pyunit_dir.parents[module.count(".") - 1], module
+
+    def _worker_label(self):
+        return f"Vision {self.instance_name!r}"
+
+    def _start_process(self, settings):
+        root, module = self._worker_module()
         try:
             return ProcessFramePipeline(root, module, "VisionFrames", settings, self.latency_frames,
                                         method="measure_plain", decode=_measurements,
-                                        label=f"Vision {self.instance_name!r}")
+                                        label=self._worker_label(), worker=self.__dict__.pop("_early_worker", None))
         except WorkerSetupError as exc:
             raise ParameterError("worker", f"2 (a worker process) cannot be used here: {exc}") from exc
         except FrameError as exc:
@@ -146,8 +188,9 @@ class Vision(PyUnit):
 
     @property
     def worker_pid(self):
-        """The worker process's pid (worker = 2 with latency > 0), else None."""
-        return getattr(self.__dict__.get("_pipeline"), "pid", None)
+        """The worker process's pid (worker = 2 with latency > 0; also started, not yet set up), else None."""
+        d = self.__dict__
+        return getattr(d.get("_pipeline"), "pid", None) or getattr(d.get("_early_worker"), "pid", None)
 
     def _check_parameters(self):
         for name in ("noise_px", "blur_px", "noise_std"):
@@ -204,12 +247,18 @@ class Vision(PyUnit):
         if pipeline is not None:
             pipeline.discard()
 
+    def _stop_workers(self):
+        try:
+            self._stop_early_worker()
+        finally:
+            self._discard_pipeline()
+
     def teardown(self):
-        self._discard_pipeline()
+        self._stop_workers()
 
     def __del__(self):   # fmi2FreeInstance / fmi2Reset drop the instance: wait for the worker
         try:
-            self._discard_pipeline()
+            self._stop_workers()
         except Exception:  # noqa: BLE001 - nothing to report to at this point
             pass
 
