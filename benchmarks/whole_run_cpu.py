@@ -1,6 +1,6 @@
 """Experiment 1 in two or more trees, fresh processes alternating: medians of wall time and of CPU time.
 
-    .venv/bin/python benchmarks/whole_run_cpu.py TREE TREE [...] [--seconds 10] [--repeats 7]
+    .venv/bin/python benchmarks/whole_run_cpu.py TREE TREE [...] [--seconds 10] [--repeats 7] [--units]
 
 Each TREE is a folder holding the project at some commit with its FMUs built (a ``git worktree`` and
 ``telecosim build`` run there); each runs its own ``scenarios/experiment1.yaml`` for ``--seconds``,
@@ -8,27 +8,39 @@ recorded as it ships. Besides the wall time (loading included) it prints the CPU
 process over the run: the master, the links, the recorder and every unit stepped in that process (not
 a Vision worker process). On a machine shared with other work the wall time varies by tens of per cent
 from run to run; the CPU time of the one process much less, so it shows what a change in that
-process's work saves (docs/performance.md, *Robot units' steps*).
+process's work saves (docs/performance.md, *Robot units' steps*). With ``--units`` each unit's own
+time is measured too (the master's ``step_unit`` for it timed: set its inputs, ``fmi2DoStep``, read its
+outputs), and its median printed per tree.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import subprocess
 import sys
 from pathlib import Path
 
-# One run in a fresh interpreter whose project code is the tree given; prints "wall cpu".
+# One run in a fresh interpreter whose project code is the tree given; prints "wall cpu" and, with
+# units = 1, the seconds spent in each unit's step_unit as JSON.
 RUNNER = r"""
-import os, sys, tempfile, time
+import json, os, sys, tempfile, time
 from pathlib import Path
-root, seconds = sys.argv[1], float(sys.argv[2])
+root, seconds, units = sys.argv[1], float(sys.argv[2]), sys.argv[3] == "1"
 sys.path[:0] = [root, os.path.join(root, "benchmarks")]
 os.chdir(root)
 from scenario_copy import with_duration
 from orchestrator import master
 from orchestrator.recorder import Recorder
 from orchestrator.runner import in_run_folder, load_scenario
+costs = {}
+if units:
+    step_unit = master.Simulation.step_unit
+    def timed(self, rt, n):
+        t0 = time.perf_counter()
+        step_unit(self, rt, n)
+        costs[rt.config.name] = costs.get(rt.config.name, 0.0) + time.perf_counter() - t0
+    master.Simulation.step_unit = timed
 folder = Path(tempfile.mkdtemp())
 scenario = load_scenario(with_duration(Path("scenarios/experiment1.yaml"), seconds, folder))
 out = folder / "run"
@@ -38,17 +50,17 @@ summary = master.run(in_run_folder(scenario, out), [Recorder(out, scenario)])
 wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
 if not summary["completed"]:
     raise SystemExit(f"the run did not complete: {summary['error']}")
-print(wall, cpu)
+print(wall, cpu, json.dumps(costs))
 """
 
 
-def run_once(tree: Path, seconds: float) -> tuple[float, float]:
-    proc = subprocess.run([sys.executable, "-c", RUNNER, str(tree), str(seconds)], capture_output=True,
-                          text=True, cwd=tree)
+def run_once(tree: Path, seconds: float, units: bool) -> tuple[float, float, dict]:
+    proc = subprocess.run([sys.executable, "-c", RUNNER, str(tree), str(seconds), "1" if units else "0"],
+                          capture_output=True, text=True, cwd=tree)
     if proc.returncode != 0:
         raise SystemExit(f"run of {tree} failed:\n{proc.stderr[-3000:]}")
-    wall, cpu = proc.stdout.strip().splitlines()[-1].split()
-    return float(wall), float(cpu)
+    wall, cpu, costs = proc.stdout.strip().splitlines()[-1].split(" ", 2)
+    return float(wall), float(cpu), json.loads(costs)
 
 
 def main(argv=None) -> int:
@@ -56,6 +68,7 @@ def main(argv=None) -> int:
     p.add_argument("trees", nargs="+", type=Path, help="project folders with their FMUs built")
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
     p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--units", action="store_true", help="also time each unit's step (set, doStep, get)")
     args = p.parse_args(argv)
     for tree in args.trees:
         if not (tree / "scenarios" / "experiment1.yaml").is_file() or not (tree / "build" / "fmus").is_dir():
@@ -65,14 +78,21 @@ def main(argv=None) -> int:
     for r in range(args.repeats):                 # alternate the trees, each in turn first
         order = args.trees if r % 2 == 0 else args.trees[::-1]
         for tree in order:
-            runs[tree].append(run_once(tree, args.seconds))
-            wall, cpu = runs[tree][-1]
+            runs[tree].append(run_once(tree, args.seconds, args.units))
+            wall, cpu, _ = runs[tree][-1]
             print(f"  run {r + 1}/{args.repeats} {tree}: wall {wall:6.2f} s, CPU {cpu:6.2f} s", flush=True)
     print(f"\nexperiment1.yaml, {args.seconds} s simulated, medians of {args.repeats} alternating runs")
     for tree, values in runs.items():
-        wall, cpu = (statistics.median(v) for v in zip(*values))
+        wall, cpu = (statistics.median(v[i] for v in values) for i in (0, 1))
         print(f"  {str(tree):<30} wall {wall:6.2f} s ({args.seconds / wall:.2f}x real time)   "
               f"CPU of the master's process {cpu:6.2f} s")
+    if args.units:
+        names = sorted({name for values in runs.values() for v in values for name in v[2]})
+        print("\neach unit's step_unit (set inputs, doStep, read outputs), median s per run")
+        print(f"  {'unit':<14}" + "".join(f"{str(tree)[-16:]:>18}" for tree in runs))
+        for name in names:
+            print(f"  {name:<14}" + "".join(f"{statistics.median(v[2].get(name, 0.0) for v in values):18.3f}"
+                                         for values in runs.values()))
     return 0
 
 
