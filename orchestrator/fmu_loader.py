@@ -189,11 +189,11 @@ class LoadedUnit:
         """setupExperiment, enter initialization mode, set parameters and start values."""
         self.slave.setupExperiment(startTime=start, stopTime=stop)
         self.slave.enterInitializationMode()
-        self.initialized = True
         self.set_named(values)
 
     def end_initialization(self):
-        self.slave.exitInitializationMode()
+        self.initialized = True      # close() terminates from here on: in initialization mode FMI 2.0 allows only
+        self.slave.exitInitializationMode()   # fmi2FreeInstance (a native unit logs an error for fmi2Terminate)
 
     def set_named(self, values: dict):
         """Parameters and start values by FMI name (Enumerations as their integer, Strings as text)."""

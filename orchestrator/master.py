@@ -22,6 +22,7 @@ Whatever watches a run (the recorders, the progress bar, the real-time pacer) is
 """
 from __future__ import annotations
 
+import gc
 import math
 import tempfile
 import time
@@ -134,14 +135,31 @@ class Simulation:
         scripted signals at t = 0); inputs whose source comes later keep their start values. A network
         receiver starts out holding its producer's value at t = 0.
         """
-        for name, cfg in self.scenario.units.items():
-            self._begin_unit(name, cfg)
-        self._wire()
-        self._schedule = self._make_schedule()
-        ready = set()
-        for name, rt in self.units.items():
-            self._finish_unit(name, rt, ready)
-            ready.add(name)
+        try:
+            for name, cfg in self.scenario.units.items():
+                self._begin_unit(name, cfg)
+            self._wire()
+            self._schedule = self._make_schedule()
+            ready = set()
+            for name, rt in self.units.items():
+                self._finish_unit(name, rt, ready)
+                ready.add(name)
+        except BaseException:
+            with interrupts.shielded():
+                self._free_units_not_initialized()
+            raise
+
+    def _free_units_not_initialized(self):
+        """A failed or interrupted load: free the units still in initialization mode now (without fmi2Terminate,
+        which FMI 2.0 does not allow there), and collect their Python instances, which pythonfmu leaves in
+        reference cycles: what they started (the Vision unit's worker process) ends before the FMUs' folders go."""
+        freed = False
+        for rt in self.units.values():
+            if rt.loaded.instantiated and not rt.loaded.initialized:
+                rt.loaded.close()
+                freed = True
+        if freed:
+            gc.collect()
 
     def _begin_unit(self, name, cfg):
         """Extract, instantiate, enter initialization mode and set the unit's parameters and start values."""

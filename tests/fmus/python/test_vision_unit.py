@@ -1,8 +1,11 @@
 """The Vision FMU's processing latency (latency_frames: frames computed within the step, in a worker thread or
-in a worker process) and tracker switches, through fmpy's C interface."""
+in a worker process, and when that process starts) and tracker switches, through fmpy's C interface."""
+import gc
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -367,3 +370,207 @@ def test_the_exported_fmu_runs_worker_2_in_the_c_host(exported_vision, tmp_path)
     for w, run in runs.items():
         assert run.returncode == 0, (w, run.stderr[-3000:])
     assert runs[2].stdout == runs[0].stdout and runs[0].stdout.count("t=") == 10
+
+
+# -- worker 2 started as soon as the parameters ask for it ---------------------------------------------------------
+# before fmi2ExitInitializationMode, so that its start-up overlaps the loading of the other units; it serves the
+# run bit for bit as one started at setup would, is stopped when the parameters stop asking for it, and is never
+# left behind: not by fmi2FreeInstance before the end of initialization, not by a unit failing elsewhere during
+# loading, not by Ctrl-C during loading.
+
+SCENARIOS = Path(__file__).resolve().parents[3] / "scenarios"
+
+
+def in_initialization_mode(path, tmp_path, name, **parameters) -> FmuDriver:
+    unit = FmuDriver(path, tmp_path / name, instance_name=name)
+    unit.fmu.setupExperiment(startTime=0.0)
+    unit.fmu.enterInitializationMode()
+    unit.set(parameters)
+    return unit
+
+
+def test_the_worker_starts_when_worker_2_is_set_and_serves_the_run_as_worker_0(vision_fmu, tmp_path):
+    """Set in initialization mode, worker 2 has its process before fmi2ExitInitializationMode; the same
+    process then computes the frames, and the outputs are worker 0's, bit for bit."""
+    before = worker_processes()
+    runs = {}
+    for worker in (0, 2):
+        unit = in_initialization_mode(vision_fmu, tmp_path, f"w{worker}", latency_frames=1, seed=5, worker=worker)
+        try:
+            started = worker_processes() - before
+            assert len(started) == (worker == 2), "the worker process starts when the parameters are set"
+            unit.set(scene_inputs(0))
+            unit.fmu.exitInitializationMode()
+            assert worker_processes() - before == started, "setup builds the vision object in that process"
+            runs[worker] = run_open_loop(unit, 6)
+            assert unit.errors() == []
+        finally:
+            unit.close()
+    for k, (a, b) in enumerate(zip(runs[0], runs[2])):
+        for name in a:
+            np.testing.assert_array_equal(b[name], a[name], err_msg=f"{name} after step {k}")
+    assert worker_processes() - before == set()
+
+
+def test_values_set_before_initialization_mode_start_it_at_enter(vision_fmu, tmp_path):
+    before = worker_processes()
+    unit = FmuDriver(vision_fmu, tmp_path / "early", instance_name="early")
+    try:
+        unit.fmu.setupExperiment(startTime=0.0)
+        unit.set(latency_frames=1, worker=2)
+        assert worker_processes() - before == set(), "not before fmi2EnterInitializationMode"
+        unit.fmu.enterInitializationMode()
+        assert len(worker_processes() - before) == 1
+        unit.set(scene_inputs(0))
+        unit.fmu.exitInitializationMode()
+        assert unit.errors() == [] and unit["valid_G"]
+    finally:
+        unit.close()
+    assert worker_processes() - before == set()
+
+
+@pytest.mark.parametrize("change", [{"worker": 0}, {"latency_frames": 0}, {"worker": 1}])
+def test_a_worker_no_longer_asked_for_is_stopped_when_the_parameter_changes(vision_fmu, tmp_path, change):
+    before = worker_processes()
+    unit = in_initialization_mode(vision_fmu, tmp_path, "v", latency_frames=1, worker=2)
+    try:
+        assert len(worker_processes() - before) == 1
+        unit.set(change)
+        assert worker_processes() - before == set()
+        unit.set(scene_inputs(0))
+        unit.fmu.exitInitializationMode()
+        assert unit.errors() == [] and worker_processes() - before == set()
+    finally:
+        unit.close()
+
+
+def test_worker_thread_set_after_worker_2_stops_it_with_the_setup_error(vision_fmu, tmp_path):
+    """worker_thread (a Boolean) contradicts worker 2: the setup error as before, and the process is gone."""
+    before = worker_processes()
+    unit = in_initialization_mode(vision_fmu, tmp_path, "v", latency_frames=1, worker=2)
+    try:
+        unit.set(worker_thread=True)
+        with pytest.raises(Exception):
+            unit.fmu.exitInitializationMode()
+        assert any("parameter 'worker_thread': is true (worker 1) but worker is 2" in e for e in unit.errors())
+        assert worker_processes() - before == set()
+    finally:
+        unit.close()
+
+
+def test_free_before_the_end_of_initialization_leaves_no_worker(vision_fmu, tmp_path):
+    """fmi2Terminate + fmi2FreeInstance (what the master does) stops it at once; fmi2FreeInstance alone drops
+    the instance, whose worker ends when Python collects it (pythonfmu's instances are reference cycles)."""
+    before = worker_processes()
+    for terminate in (True, False):
+        unit = in_initialization_mode(vision_fmu, tmp_path, f"free{terminate}", latency_frames=1, worker=2)
+        assert len(worker_processes() - before) == 1
+        if terminate:
+            unit.fmu.terminate()
+            assert worker_processes() - before == set(), "fmi2Terminate in initialization mode stops it"
+        unit.fmu.freeInstance()
+        unit.freed = True
+        gc.collect()
+        assert worker_processes() - before == set()
+
+
+def test_a_worker_that_cannot_be_started_early_is_still_the_setup_parameter_error(monkeypatch, tmp_path):
+    """No python to start the worker with: nothing started when worker 2 is set, the same ParameterError at
+    setup as without the early start."""
+    from fmus.python.Vision.unit import Vision
+    from fmus.pyunit import ParameterError
+    monkeypatch.setattr(sys, "executable", str(tmp_path / "host"))
+    monkeypatch.setattr(sys, "_base_executable", str(tmp_path / "host"), raising=False)
+    for name in ("prefix", "exec_prefix", "base_prefix"):
+        monkeypatch.setattr(sys, name, str(tmp_path / "nowhere"))
+    unit = Vision(instance_name="v")
+    vr = {s.name: s.vr for s in unit.spec.scalars}
+    unit.enter_initialization_mode()
+    unit.set_integer([vr["worker"], vr["latency_frames"]], [2, 1])
+    assert unit.worker_pid is None
+    with pytest.raises(ParameterError, match=r"parameter 'worker': 2 \(a worker process\) cannot be used here: "
+                                             r"no python interpreter"):
+        unit.setup()
+
+
+# -- in the master ------------------------------------------------------------------------------------------------
+
+def experiment1(tmp_path, **changes):
+    from orchestrator.runner import load_scenario
+    document = {"extends": str(SCENARIOS / "experiment1.yaml"), "duration": 0.01, **changes}
+    return load_scenario(document, origin=tmp_path / "short.yaml")
+
+
+def test_a_unit_failing_after_vision_during_loading_leaves_no_worker(tmp_path, project_fmus, monkeypatch):
+    """The camera fails to instantiate (after the Vision unit started its worker), then the gripper fails its
+    initialization: each run fails naming the unit and the phase, and no worker process is left."""
+    from orchestrator import fmu_loader
+    from orchestrator.runner import run_in_memory
+    before = worker_processes()
+    instantiate = fmu_loader.LoadedUnit.instantiate
+    seen = {}
+
+    def failing(self):
+        if self.name == "camera":
+            seen["workers"] = worker_processes() - before
+            raise RuntimeError("no camera today")
+        return instantiate(self)
+    monkeypatch.setattr(fmu_loader.LoadedUnit, "instantiate", failing)
+    run = run_in_memory(experiment1(tmp_path))
+    assert run.summary["failed_unit"] == "camera" and "instantiate: no camera today" in run.summary["error"]
+    assert len(seen["workers"]) == 1, "the Vision unit had started its worker when the camera was instantiated"
+    assert worker_processes() - before == set()
+    monkeypatch.setattr(fmu_loader.LoadedUnit, "instantiate", instantiate)
+    run = run_in_memory(experiment1(tmp_path, units={"gripper": {"parameters": {"k_G": -1.0}}}))
+    assert run.summary["failed_unit"] == "gripper" and "initialization: " in run.summary["error"]
+    assert "parameter 'k_G'" in run.summary["error"]
+    assert worker_processes() - before == set()
+
+
+def alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_ctrl_c_during_loading_leaves_no_worker(tmp_path, project_fmus):
+    """SIGINT as soon as the run's Vision worker exists (the other units still loading): exit 1, no
+    traceback, and the worker process ends too (it ignores SIGINT: its parent ends it)."""
+    scenario = tmp_path / "long.yaml"
+    scenario.write_text(f"extends: {SCENARIOS / 'experiment1.yaml'}\nduration: 3600\n")
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out",
+                             str(tmp_path / "run"), "--quiet", "--no-plots", "--no-video"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline, child = time.monotonic() + 60, None
+        while child is None and time.monotonic() < deadline and proc.poll() is None:
+            found = worker_processes_of(proc.pid)
+            child = next(iter(found), None)
+            time.sleep(0.005)
+        assert child is not None, proc.communicate()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, (out, err)
+    assert "Traceback" not in err
+    assert "fmi2Terminate" not in err, "a unit still in initialization mode is freed, not terminated"
+    deadline = time.monotonic() + 10
+    while alive(child) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not alive(child), "the worker process outlived the interrupted run"
+
+
+def worker_processes_of(parent: int) -> set[int]:
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if fields[1] == str(parent) and "frame_pipeline worker" in cmdline:
+            found.add(int(stat.parent.name))
+    return found
