@@ -18,7 +18,10 @@ the real-time factor). ``--parts`` times two parts alone, alternating, medians:
   build), with the shipped byte-code and with the ``__pycache__`` folders removed (what every load did
   before: the third-party imports are the same in both, the difference is compiling the bundle);
 - the Vision worker process started (up to its first answer: the Vision module imported, VisionFrames
-  built) and stopped, by each tree's models/frame_pipeline.py, in one process.
+  built) and stopped, by each tree's models/frame_pipeline.py, in one process;
+- with the after tree's early start (``WorkerProcess``): the worker started, the parent busy (CPU) for 0, 100,
+  200 and 300 ms, then ``VisionFrames`` asked for: how long the parent still waits (what loading the other
+  units hides of the worker's start-up when a core is free for it).
 
 Machines here are shared: only figures of one invocation compare.
 """
@@ -143,6 +146,52 @@ print(json.dumps(times))
 """
 
 
+# The after tree's early start (models/frame_pipeline.WorkerProcess): the worker started, the parent busy for a
+# while (CPU, as loading the other units keeps it), then the object asked for; how long the parent then waits.
+EARLY_PROBE = r"""
+import importlib.util, json, sys, time
+import numpy, cv2
+root, path, delays = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
+settings = dict(mode=1, blur_px=0.8, noise_std=2.0, noise_px=0.3, seed=7, track=True, full_search_every=10,
+                occlusion=True, save_every=0, frames_dir="", latency_frames=1)
+spec = importlib.util.spec_from_file_location("frame_pipeline_probe", path)
+module = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(module)
+waits = {}
+for delay in delays:
+    worker = module.WorkerProcess(root, "fmus.python.Vision.unit", label="probe")
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < delay:
+        sum(range(1000))
+    t1 = time.perf_counter()
+    pipe = module.ProcessFramePipeline(root, "fmus.python.Vision.unit", "VisionFrames", settings, 1, worker=worker)
+    waits[delay] = time.perf_counter() - t1
+    pipe.discard()
+print(json.dumps(waits))
+"""
+EARLY_DELAYS = (0.0, 0.1, 0.2, 0.3)
+
+
+def early_start(tree: Path, root: Path, tmp: Path, repeats: int) -> None:
+    """How much of the worker's start-up a busy parent hides, by the after tree's frame_pipeline.py."""
+    path = tree / "models" / "frame_pipeline.py"
+    if "class WorkerProcess" not in path.read_text():
+        print("\n(the after tree has no WorkerProcess: no early start to time)")
+        return
+    runs = []
+    for _ in range(repeats):
+        proc = subprocess.run([sys.executable, "-c", EARLY_PROBE, str(root), str(path), json.dumps(EARLY_DELAYS)],
+                              capture_output=True, text=True, cwd=tmp)
+        if proc.returncode != 0:
+            raise SystemExit(f"the early-start probe failed:\n{proc.stderr[-2000:]}")
+        runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    print(f"\nthe Vision worker started early (the after tree), the parent busy for a while, then VisionFrames asked "
+          f"for: the parent's wait, medians of {repeats} fresh processes:")
+    for delay in EARLY_DELAYS:
+        wait = statistics.median(r[str(delay)] for r in runs)
+        print(f"  busy {1000 * delay:4.0f} ms first: waits {1000 * wait:6.0f} ms")
+
+
 def import_time(resources: Path, module: str) -> float:
     proc = subprocess.run([sys.executable, "-c", IMPORT_PROBE, str(resources), module], capture_output=True,
                           text=True, cwd=resources)
@@ -193,6 +242,7 @@ def parts(trees: dict, tmp: Path, repeats: int) -> None:
     for what, pick in rows.items():
         b, a = (statistics.median(pick(r) for r in runs[label]) for label in ("before", "after"))
         print(f"  {what:<26} before {1000 * b:6.0f} ms   after {1000 * a:6.0f} ms   {1000 * (a - b):+6.0f} ms")
+    early_start(trees["after"], root, tmp, repeats)
 
 
 def main(argv=None):
