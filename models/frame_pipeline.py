@@ -359,16 +359,10 @@ class ProcessFramePipeline:
             pass
 
 
-class _ImportFailed(Exception):
-    """The child could not import the module (its message is the report)."""
-
-
 def _serve(conn: _Channel) -> None:
     """The child's loop: take the module and import it, take the object's settings and build it, then answer
     (method, t, args) calls until the channel closes."""
-    import importlib
     import signal
-    import traceback
     # Ctrl-C in a terminal signals the whole process group: the parent decides what an interrupt does (it ends
     # the run and then this child, through the channel); the child must not die in the middle of a frame
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -376,24 +370,14 @@ def _serve(conn: _Channel) -> None:
         where = conn.recv()                   # at once: the module is imported while the parent goes on
     except (EOFError, OSError):
         return
-    sys.path[:] = [where["root"], *where["sys_path"]]
-    try:
-        module, failed = importlib.import_module(where["module"]), None
-    except BaseException as exc:  # noqa: BLE001 - reported to the parent when it asks for the object
-        module, failed = None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+    module, failed = _import_module(where)
     try:
         build = conn.recv()                   # the object's settings (the unit's parameters)
     except (EOFError, OSError):
         return                                # not needed after all: the parent closed the channel
-    try:
-        if failed is not None:
-            raise _ImportFailed(failed)
-        obj = getattr(module, build["factory"])(**build["kwargs"])
-    except _ImportFailed as exc:
-        conn.send(("error", str(exc)))
-        return
-    except BaseException as exc:  # noqa: BLE001 - reported to the parent
-        conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+    obj, failed = (None, failed) if failed else _build(module, build)
+    if failed:
+        conn.send(("error", failed))
         return
     conn.send(("ok", None))
     while True:
@@ -409,6 +393,29 @@ def _serve(conn: _Channel) -> None:
             conn.send(reply)
         except (BrokenPipeError, OSError):
             return
+
+
+def _failure(exc: BaseException) -> str:
+    import traceback
+    return f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+
+
+def _import_module(where: dict):
+    """(module, None) or (None, the failure's report): the parent hears of it when it asks for the object."""
+    import importlib
+    sys.path[:] = [where["root"], *where["sys_path"]]
+    try:
+        return importlib.import_module(where["module"]), None
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent
+        return None, _failure(exc)
+
+
+def _build(module, build: dict):
+    """(the object, None) or (None, the failure's report)."""
+    try:
+        return getattr(module, build["factory"])(**build["kwargs"]), None
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent
+        return None, _failure(exc)
 
 
 def _child_main(fd: int) -> None:

@@ -102,3 +102,90 @@ def test_a_worker_whose_object_cannot_be_built_is_an_error_at_start_up(echo_root
     with pytest.raises(FrameError, match=r"the start-up failed in the worker process: TypeError: 'module' object "
                                          r"is not callable"):
         ProcessFramePipeline(echo_root, "echo_frames", "np", {}, 1)
+
+
+# -- a worker started before its object is known (WorkerProcess), built later ------------------------------------
+
+SLOW_IMPORT_MODULE = '''
+import os, sys, time
+open(os.environ["FRAME_PIPELINE_MARKER"], "w").close()     # imported: the marker exists
+time.sleep(float(os.environ.get("FRAME_PIPELINE_IMPORT_SLEEP", "0")))
+
+
+class Echo:
+    def __init__(self, **settings):
+        self.settings = settings
+
+    def measure(self, t, value):
+        return {"t": t, "value": value, "settings": self.settings}
+'''
+
+
+@pytest.fixture
+def slow_root(tmp_path, monkeypatch):
+    (tmp_path / "root").mkdir()
+    (tmp_path / "root" / "slow_frames.py").write_text(SLOW_IMPORT_MODULE)
+    monkeypatch.setenv("FRAME_PIPELINE_MARKER", str(tmp_path / "imported"))
+    return tmp_path / "root"
+
+
+def wait_for(path: Path, timeout: float = 30.0) -> bool:
+    import time
+    deadline = time.monotonic() + timeout
+    while not path.exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return path.exists()
+
+
+def test_a_started_worker_imports_its_module_before_it_is_told_what_to_build(slow_root, tmp_path):
+    from models.frame_pipeline import WorkerProcess
+    worker = WorkerProcess(slow_root, "slow_frames", label="test")
+    pid = worker.pid
+    try:
+        assert wait_for(tmp_path / "imported"), "the child imports the module without waiting for the settings"
+        pipe = ProcessFramePipeline(slow_root, "slow_frames", "Echo", {"gain": 3}, 1, worker=worker)
+    except BaseException:
+        worker.stop()
+        raise
+    try:
+        assert pipe.pid == pid and worker.pid is None
+        assert pipe.step(0.0, (1.5,)) is None
+        assert pipe.step(1.0, (2.5,)) == (0.0, {"t": 0.0, "value": 1.5, "settings": {"gain": 3}})
+        worker.stop()                 # taken over by the pipeline: the worker's stop leaves it running
+        assert pipe.call("measure", 2.0, 7) == {"t": 2.0, "value": 7, "settings": {"gain": 3}}
+    finally:
+        pipe.discard()
+    assert not Path(f"/proc/{pid}").exists(), "discard() stops the child it took over"
+
+
+def test_stopping_a_worker_nobody_built_in_kills_it_in_its_imports(slow_root, tmp_path, monkeypatch):
+    from models.frame_pipeline import WorkerProcess
+    monkeypatch.setenv("FRAME_PIPELINE_IMPORT_SLEEP", "60")
+    worker = WorkerProcess(slow_root, "slow_frames", label="test")
+    process = worker.process
+    assert wait_for(tmp_path / "imported")
+    worker.stop()
+    assert process.returncode is not None and process.returncode < 0, "killed, not waited out (60 s import)"
+    worker.stop()                     # again: nothing
+
+
+def test_a_started_worker_reports_a_failed_import_when_asked_for_the_object(echo_root):
+    from models.frame_pipeline import WorkerProcess
+    worker = WorkerProcess(echo_root, "no_such_frames", label="test")
+    process = worker.process
+    with pytest.raises(FrameError, match=r"the start-up failed in the worker process: ModuleNotFoundError: "
+                                         r"No module named 'no_such_frames'"):
+        ProcessFramePipeline(echo_root, "no_such_frames", "Echo", {}, 1, worker=worker)
+    assert process.poll() is not None, "the failed start-up leaves no child"
+
+
+def test_a_worker_started_on_another_module_is_refused(echo_root):
+    from models.frame_pipeline import WorkerProcess
+    worker = WorkerProcess(echo_root, "echo_frames", label="test")
+    try:
+        with pytest.raises(ValueError, match=r"the worker was started on 'echo_frames' from .*, not on "
+                                             r"'other_frames' from "):
+            ProcessFramePipeline(echo_root, "other_frames", "Echo", {}, 1, worker=worker)
+    finally:
+        worker.stop()
+    assert worker.pid is None
