@@ -42,15 +42,17 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from models import markers
 from models.camera import CameraIntrinsics, project
+from models.lazy import lazy_module
 from models.markers import MarkerLayout
 from models.poses import matrix_from_quat
 from models.render import MarkerSceneRenderer, RenderConfig, aruco_dictionary
 from models.vision import EstimatorConfig, MarkerPoseEstimator, PoseMeasurement
+
+cv2 = lazy_module("cv2")   # imported on first use (models/lazy.py)
 
 # ------------------------------------------------------------------------------------------ detector
 

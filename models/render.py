@@ -72,13 +72,15 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from models.camera import CameraIntrinsics, normalized
+from models.lazy import lazy_module
 from models.markers import MARKER_BITS, MARKER_CELLS  # noqa: F401  (MARKER_BITS: re-exported, defined there)
 from models.markers import ARUCO_DICTIONARY, MarkerLayout, gripper_layout, object_layout
 from models.poses import transform_points
+
+cv2 = lazy_module("cv2")   # imported on first use (models/lazy.py)
 
 
 def aruco_dictionary():

@@ -34,11 +34,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from models import markers
 from models.camera import CameraIntrinsics, project
+from models.lazy import lazy_module
 from models.markers import (
     ARUCO_DICTIONARY,
     GRIPPER_BODY_CENTER_IN_TCP,
@@ -56,6 +56,8 @@ from models.markers import (
     object_layout,
 )
 from models.poses import homogeneous, inverse, pose_error, rotation_angle, transform_points
+
+cv2 = lazy_module("cv2")   # imported on first use (models/lazy.py)
 
 # Re-exported from models.camera, models.markers and models.poses, where they are defined (``V.project``,
 # ``V.gripper_layout``, ... keep working).

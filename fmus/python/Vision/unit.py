@@ -4,16 +4,18 @@ import math
 from collections import deque
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from fmus.pyunit import ParameterError, PyUnit, UnitError
 # module level, not in setup(): the FMU's entry module imports unit code in isolation from its own
 # bundle, and only then; a later import would find the host's packages (or nothing)
 from models.frame_pipeline import FrameError, FramePipeline, ProcessFramePipeline, WorkerProcess, WorkerSetupError
+from models.lazy import lazy_module
 from models.marker_detection import RenderedMarkerVision, draw_detections
 from models.poses import inverse, is_orientation, pose_vector, transform_from_pose
 from models.vision import PoseMeasurement, ProjectedCornerVision
+
+cv2 = lazy_module("cv2")   # imported on first use (models/lazy.py)
 
 _POSE_INPUTS = ("p_WC", "q_WC", "p_WG", "q_WG", "p_WO", "q_WO")
 
