@@ -2,7 +2,8 @@
 cost side by side, re-acquisition after a loss, and the Vision step's cost to its caller with latency.
 
     .venv/bin/python benchmarks/vision_tracking.py --accuracy 300   # the random scenes of vision_frame.py --accuracy
-    .venv/bin/python benchmarks/vision_tracking.py --speed 200      # ms per frame, full-frame vs tracked, alternating
+    .venv/bin/python benchmarks/vision_tracking.py --speed 200      # ms per frame, full-frame / tracked / tracked with
+                                                                     # only the regions rendered, rotating order
     .venv/bin/python benchmarks/vision_tracking.py --reacquire 40   # hide 1 s, reveal at a random pose
     .venv/bin/python benchmarks/vision_tracking.py --step 120       # Vision.step() in the caller: latency 0 / worker thread
 
@@ -51,8 +52,11 @@ def moved(T, rng, dp=0.003, dr_deg=1.0):
 def accuracy(n: int, seed: int = 7) -> None:
     cases = {"full frame, fresh": dict(prior=False, track=False),
              "full frame, prior": dict(prior=True, track=False),
-             "tracked, prior": dict(prior=True, track=True)}
-    visions = {name: RenderedMarkerVision(seed=seed, roi_tracking=c["track"]) for name, c in cases.items()}
+             "tracked, prior": dict(prior=True, track=True),
+             "tracked, regions": dict(prior=True, track=True, render_regions=True)}
+    visions = {name: RenderedMarkerVision(seed=seed, roi_tracking=c["track"],
+                                          render_regions=c.get("render_regions", False))
+               for name, c in cases.items()}
     print(f"{n} random poses per body (seed {seed}), each alone; prior = an estimate 3 mm / 1 deg off, one frame old")
     for which in ("gripper", "object"):
         k = 0 if which == "gripper" else 1
@@ -77,7 +81,7 @@ def accuracy(n: int, seed: int = 7) -> None:
                     E.append(e)
                     if m.n_markers >= 2:
                         E2.append(e)
-                if c["track"]:
+                if c["track"] and not c.get("render_regions"):
                     searched.append(sum(w * h for _, _, w, h in vis.last_detections.rois) / (640 * 480))
         print(f"{which}: tracked frames searched {100 * np.median(searched):.0f} % of the image (median)")
         for name, (E, E2, status) in res.items():
@@ -89,23 +93,24 @@ def speed(frames: int) -> None:
     """The cell scene of vision_frame.py (both bodies moving), the same frames to both, which goes first
     alternating; medians."""
     Tg0, To0 = cell_scene()
-    visions = {"full frame": RenderedMarkerVision(seed=0), "tracked": RenderedMarkerVision(seed=0, roi_tracking=True)}
+    visions = {"full frame": RenderedMarkerVision(seed=0), "tracked": RenderedMarkerVision(seed=0, roi_tracking=True),
+               "tracked, regions": RenderedMarkerVision(seed=0, roi_tracking=True, render_regions=True)}
     for v in visions.values():
         v.prime(Tg0, To0, 0.0)
     rng = np.random.default_rng(1)
-    times = {name: {"detect": [], "total": []} for name in visions}
+    times = {name: {"render": [], "detect": [], "total": []} for name in visions}
     order = list(visions)
     for k in range(frames + 10):
         Tg, To = perturbed(Tg0, k, rng, 0.0), perturbed(To0, k, rng, 1.0)
         for name in order:
             visions[name].measure(Tg, To, (k + 1) * DT)
             if k >= 10:
-                for part in ("detect", "total"):
+                for part in ("render", "detect", "total"):
                     times[name][part].append(visions[name].last_timing[part])
-        order.reverse()
+        order = order[1:] + order[:1]
     print(f"{frames} frames of the cell scene, alternating, {cv2.getNumThreads()} OpenCV threads (medians, ms)")
     for name, t in times.items():
-        print(f"  {name:10s}: detect {1e3 * statistics.median(t['detect']):.2f}  frame {1e3 * statistics.median(t['total']):.2f}"
+        print(f"  {name:16s}: render {1e3 * statistics.median(t['render']):.2f}  detect {1e3 * statistics.median(t['detect']):.2f}  frame {1e3 * statistics.median(t['total']):.2f}"
               f"  (p95 frame {1e3 * np.percentile(t['total'], 95):.2f})")
 
 
@@ -115,7 +120,8 @@ def reacquire(n: int, hidden_s: float = 1.0, within: int = 3) -> None:
     10 frames on, valid and coarse (< 1 cm, 5 deg: a lone marker's weakly observable tilt), valid and wrong,
     or not valid?"""
     variants = {"old rule (prior_max_age inf)": dict(estimator_config=V.EstimatorConfig(prior_max_age=math.inf)),
-                "new rule, full frame": {}, "new rule, tracked": dict(roi_tracking=True)}
+                "new rule, full frame": {}, "new rule, tracked": dict(roi_tracking=True),
+                "new rule, tracked, regions": dict(roi_tracking=True, render_regions=True)}
     Tg0, To0 = cell_scene()
     rng = np.random.default_rng(5)
     reveals = [random_facing_pose(rng, V.gripper_layout(), min_visible=2) for _ in range(n)]

@@ -34,6 +34,15 @@ and 25 % of the size), merged when they overlap; corners found in a crop are off
 coordinates and refined on the whole frame. The whole image is searched when a body is lost (its last
 frame was not valid) and every ``full_search_every``-th frame (0 = only on loss), so that a body that
 reappears away from where it was last seen is found at once, and at the latest N frames later.
+
+Rendering only what is searched (``render_regions=True``, with tracking; off by default here, on in the
+Vision unit): on a frame searched only in the regions, the renderer blurs, adds noise to and rounds only
+those regions grown by ``render_margin_px`` (the edge fit samples up to ~4 px outside a marker found in a
+region); the rest of the frame is the noise-free background. Without noise these pixels are those of the
+whole frame bit for bit, so the detections are too; with noise, the noise of the regions is a different
+draw (OpenCV's RNG seeded once per frame as before, so the whole frames, searched everywhere, get the same
+noise as without the switch). ``measure(..., whole_frame=True)`` renders the whole frame anyway (a frame to
+be saved).
 """
 
 from __future__ import annotations
@@ -357,7 +366,8 @@ class RenderedMarkerVision:
     Parameters beyond the brief's: ``render_config`` (:class:`~models.render.RenderConfig`; its blur/noise
     are replaced by ``blur_px`` / ``noise_std``), ``detector_parameters`` (default
     :func:`default_detector_parameters`), ``refine_corners`` (the edge fit, on), ``roi_tracking``,
-    ``roi_margin_px``, ``roi_max_age`` and ``full_search_every`` (tracking, see the module doc), ``estimator_config``, ``min_cell_px`` (drop markers whose cells are smaller, while the body
+    ``roi_margin_px``, ``roi_max_age`` and ``full_search_every`` (tracking, see the module doc), ``render_regions`` and
+    ``render_margin_px`` (render only the searched regions, see the module doc), ``estimator_config``, ``min_cell_px`` (drop markers whose cells are smaller, while the body
     keeps another; 0 = off) and ``drop_unrefined`` (drop markers whose edge fit failed, likewise; on).
     Use :meth:`prime` with the initial poses, as a scenario does with ``set_estimate``, so that a body
     seen through one marker is not ``"ambiguous"``.
@@ -381,6 +391,8 @@ class RenderedMarkerVision:
         estimator_config: EstimatorConfig | None = None,
         min_cell_px: float = 0.0,
         drop_unrefined: bool = True,
+        render_regions: bool = False,
+        render_margin_px: int = 6,
     ):
         self.min_cell_px, self.drop_unrefined = float(min_cell_px), bool(drop_unrefined)
         self.intrinsics = intrinsics or CameraIntrinsics()
@@ -399,6 +411,10 @@ class RenderedMarkerVision:
         self.last_timing: dict[str, float] = {}
         self._t_valid = [-math.inf, -math.inf]  # time of each body's last valid estimate
         self._tracked = [False, False]          # each body's last frame gave a valid estimate
+        self.render_regions, self.render_margin_px = bool(render_regions), int(render_margin_px)
+        if self.render_margin_px < 0:
+            raise ValueError(f"render_margin_px must be >= 0 px, got {render_margin_px}")
+        self.last_rendered_regions: list | None = None  # the regions of the last frame (None: the whole frame)
         self.full_search_every = int(full_search_every)
         if self.full_search_every < 0:
             raise ValueError(f"full_search_every must be >= 0 frames (0 = only on loss), got {full_search_every}")
@@ -441,10 +457,21 @@ class RenderedMarkerVision:
         return _merge_rois(rois) or None
 
     def detect(self, frame: np.ndarray, t: float = math.inf) -> Detections:
+        return self.detector.detect(frame, self._search_regions(t))
+
+    def _search_regions(self, t: float):
+        """:meth:`_rois`, restarting the count to the next full search when it is the whole image (None)."""
         rois = self._rois(t)
         if rois is None:
             self._frames_since_full = 0
-        return self.detector.detect(frame, rois)
+        return rois
+
+    def _render_regions(self, rois, whole_frame: bool):
+        """The regions to render (the searched ones grown by ``render_margin_px``), None = the whole frame."""
+        if rois is None or whole_frame or not self.render_regions:
+            return None
+        m = self.render_margin_px
+        return [(x - m, y - m, w + 2 * m, h + 2 * m) for x, y, w, h in rois]
 
 
     def split(self, detections: Detections) -> tuple[dict, dict]:
@@ -459,11 +486,16 @@ class RenderedMarkerVision:
             out.append(good if good else d)
         return out[0], out[1]
 
-    def measure(self, T_cam_gripper_true, T_cam_object_true, t: float) -> tuple[PoseMeasurement, PoseMeasurement]:
+    def measure(self, T_cam_gripper_true, T_cam_object_true, t: float,
+                whole_frame: bool = False) -> tuple[PoseMeasurement, PoseMeasurement]:
+        """One frame at time t; ``whole_frame``: render all of it even when only regions are searched."""
         t0 = time.perf_counter()
-        frame = self.renderer.render(T_cam_gripper_true, T_cam_object_true)
+        rois = self._search_regions(t)  # from the last estimates only: the same before or after rendering
+        regions = self._render_regions(rois, whole_frame)
+        frame = self.renderer.render(T_cam_gripper_true, T_cam_object_true, regions=regions)
+        self.last_rendered_regions = regions
         t1 = time.perf_counter()
-        det = self.detect(frame, t)
+        det = self.detector.detect(frame, rois)
         t2 = time.perf_counter()
         g, o = self.split(det)
         result = self.gripper_estimator.estimate(g, t), self.object_estimator.estimate(o, t)

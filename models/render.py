@@ -199,6 +199,48 @@ def occlusion_order(T_cam_a, half_a, T_cam_b, half_b) -> int:
     return 1 if 0.0 > split else -1
 
 
+_COLUMN_ALIGN = 16
+"""Region columns start and end at multiples of this (whole vectors of OpenCV's loops, see _render_regions)."""
+
+
+def _blur_radius(blur: float) -> int:
+    """Rows (or columns) of input beyond which a pixel of OpenCV's float Gaussian blur does not depend."""
+    return int(math.ceil(4.0 * blur)) + 1
+
+
+def _align_down(x: int) -> int:
+    return x // _COLUMN_ALIGN * _COLUMN_ALIGN
+
+
+def _align_up(x: int) -> int:
+    return -(-x // _COLUMN_ALIGN) * _COLUMN_ALIGN
+
+
+def aligned_regions(regions, width: int, height: int) -> list[tuple[int, int, int, int]]:
+    """Rectangles (x, y, w, h) -> (x0, y0, x1, y1) clipped to the image, their columns widened to multiples of
+    ``_COLUMN_ALIGN`` and merged (bounding rectangle) until none overlap; sorted by (y0, x0)."""
+    rects = []
+    for x, y, w, h in regions:
+        x0, x1 = max(0, _align_down(int(x))), min(width, _align_up(int(x) + int(w)))
+        y0, y1 = max(0, int(y)), min(height, int(y) + int(h))
+        if x1 > x0 and y1 > y0:
+            rects.append((x0, y0, x1, y1))
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(rects)):
+            for j in range(i + 1, len(rects)):
+                a, b = rects[i], rects[j]
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    rects[i] = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+                    del rects[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return sorted(rects, key=lambda r: (r[1], r[0]))
+
+
 # ------------------------------------------------------------------------------------------ textures
 
 
@@ -355,7 +397,7 @@ class MarkerSceneRenderer:
         self._light = l / np.linalg.norm(l)
         self.background = self._make_background()
         self._noise_buf = np.empty_like(self.background)
-        self._blurred_bg: dict[float, np.ndarray] = {}  # blur sigma -> blurred background
+        self._blurred_bg: dict = {}  # blur sigma -> blurred background; ("uint8", sigma) -> it rounded
         self._seed = seed
         self.rng = np.random.default_rng(seed)
         self.last_timing: dict[str, float] = {}
@@ -563,56 +605,131 @@ class MarkerSceneRenderer:
         return out
 
     def render_bodies(self, poses, blur_px: float | None = None, noise_std: float | None = None,
-                      rng: np.random.Generator | None = None) -> np.ndarray:
+                      rng: np.random.Generator | None = None, regions=None) -> np.ndarray:
         """uint8 frame with ``bodies[k]`` at ``poses[k]`` (4x4 T_cam_body, or None: not drawn).
 
         Computed as the blur of :meth:`draw`'s frame plus noise, but only the rows near the drawn bodies
         are blurred: elsewhere the blurred frame is the (cached) blurred background, exactly -- a blurred
         row depends only on the input rows within the kernel radius (<= 4 sigma + 1, OpenCV's kernel for
         float images has 2 round(4 sigma) + 1 taps), and the blur of a band of full-width rows equals the
-        blur of the whole frame on the band's rows that are farther than that radius from its cut ends."""
+        blur of the whole frame on the band's rows that are farther than that radius from its cut ends.
+
+        ``regions`` [(x, y, w, h)]: blur, add noise to and round only these rectangles (see
+        :meth:`_render_regions`); every other pixel is the noise-free blurred background. None: the whole
+        frame."""
         t0 = time.perf_counter()
         cfg = self.config
-        blur = cfg.blur_px if blur_px is None else blur_px
-        noise = cfg.noise_std if noise_std is None else noise_std
+        blur = float(cfg.blur_px if blur_px is None else blur_px)
+        noise = float(cfg.noise_std if noise_std is None else noise_std)
+        rng = self.rng if rng is None else rng
         band = self._draw_band(poses)
-        H = self._H
         t1 = time.perf_counter()
-        base = self._blurred_background(float(blur)) if blur > 0 else self.background
-        a0 = a1 = 0  # rows [a0, a1) of the blurred frame differ from base: ``rows``
-        if band is not None:
-            r0, rows = band
-            r1 = r0 + len(rows)
-            if blur > 0:
-                m = int(math.ceil(4.0 * blur)) + 1
-                lo, hi = max(0, r0 - 2 * m), min(H, r1 + 2 * m)  # input rows blurred ...
-                a0, a1 = max(0, r0 - m), min(H, r1 + m)  # ... output rows kept (= whole-frame blur)
-                src = self.background[lo:hi].copy()
-                src[r0 - lo:r1 - lo] = rows
-                rows = cv2.GaussianBlur(src, (0, 0), blur)[a0 - lo:a1 - lo]
-            else:
-                a0, a1 = r0, r1
-        t2 = time.perf_counter()
-        if noise > 0:
-            rng = self.rng if rng is None else rng
-            if cfg.fast_noise:
-                frame = self._noise_buf
-                cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-                cv2.randn(frame, 0.0, float(noise))
-            else:
-                frame = rng.standard_normal(base.shape, dtype=np.float32) * np.float32(noise)
-            for lo, hi, img in ((0, a0, base[:a0]), (a0, a1, rows if a1 > a0 else None), (a1, H, base[a1:])):
-                if hi > lo:  # noise + image, in place (a float sum does not depend on the order)
-                    cv2.add(frame[lo:hi], img, dst=frame[lo:hi])
+        if regions is not None:
+            out, t2 = self._render_regions(band, blur, noise, rng, regions)
         else:
+            base, a0, a1, rows = self._blurred_rows(band, blur)
+            t2 = time.perf_counter()
+            out = self._noisy_frame(base, a0, a1, rows, noise, rng)
+        t3 = time.perf_counter()
+        self.last_timing = {"draw": t1 - t0, "blur": t2 - t1, "noise": t3 - t2, "total": t3 - t0}
+        return out
+
+    def _blurred_rows(self, band, blur: float):
+        """The blurred frame as ``(base, a0, a1, rows)``: rows [a0, a1) are ``rows``, the others ``base``'s."""
+        H = self._H
+        base = self._blurred_background(blur) if blur > 0 else self.background
+        if band is None:
+            return base, 0, 0, None
+        r0, rows = band
+        r1 = r0 + len(rows)
+        if blur <= 0:
+            return base, r0, r1, rows
+        m = _blur_radius(blur)
+        lo, hi = max(0, r0 - 2 * m), min(H, r1 + 2 * m)  # input rows blurred ...
+        a0, a1 = max(0, r0 - m), min(H, r1 + m)  # ... output rows kept (= whole-frame blur)
+        src = self.background[lo:hi].copy()
+        src[r0 - lo:r1 - lo] = rows
+        return base, a0, a1, cv2.GaussianBlur(src, (0, 0), blur)[a0 - lo:a1 - lo]
+
+    def _noisy_frame(self, base, a0, a1, rows, noise: float, rng) -> np.ndarray:
+        """Noise + the blurred frame, rounded to nearest (half to even) and saturated to uint8."""
+        H = self._H
+        parts = ((0, a0, base[:a0]), (a0, a1, rows if a1 > a0 else None), (a1, H, base[a1:]))
+        if noise <= 0:
             frame = self._noise_buf
             frame[:] = base
             if a1 > a0:
                 frame[a0:a1] = rows
-        cv2.max(frame, 0.0, dst=frame)
-        out = cv2.convertScaleAbs(frame)  # round to nearest (half to even), saturate at 255
-        t3 = time.perf_counter()
-        self.last_timing = {"draw": t1 - t0, "blur": t2 - t1, "noise": t3 - t2, "total": t3 - t0}
+            cv2.max(frame, 0.0, dst=frame)
+            return cv2.convertScaleAbs(frame)
+        noise_img = self._noise_image(self._noise_buf, noise, rng, seed=True)
+        out = np.empty((H, self._W), np.uint8)
+        for lo, hi, img in parts:
+            if hi > lo:  # the float sum saturated to uint8 in one pass (= max(., 0), then convertScaleAbs)
+                cv2.add(noise_img[lo:hi], img, dst=out[lo:hi], dtype=cv2.CV_8U)
+        return out
+
+    def _noise_image(self, buf: np.ndarray, noise: float, rng, seed: bool) -> np.ndarray:
+        """Gaussian noise of std ``noise`` in ``buf``'s shape: ``cv2.randn`` into ``buf`` (after seeding
+        OpenCV's RNG from ``rng`` when ``seed``) with ``fast_noise``, else drawn by ``rng``."""
+        if not self.config.fast_noise:
+            return rng.standard_normal(buf.shape, dtype=np.float32) * np.float32(noise)
+        if seed:
+            cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+        cv2.randn(buf, 0.0, noise)
+        return buf
+
+    def _render_regions(self, band, blur: float, noise: float, rng, regions):
+        """The frame of :meth:`render_bodies` blurred, noised and rounded only in ``regions``.
+
+        The rectangles are widened to whole groups of ``_COLUMN_ALIGN`` columns and merged where they
+        overlap (:func:`aligned_regions`); each is blurred from its own crop of the drawn frame, grown by
+        twice the kernel radius and aligned the same way, so that OpenCV's vector loops cover its columns
+        as in the whole frame: without noise, the pixels of the rectangles are those of the whole frame
+        bit for bit (tested). The noise differs: with ``fast_noise`` OpenCV's RNG is seeded once per frame
+        from ``rng`` as for a whole frame and then draws the rectangles in order (so ``rng`` advances as
+        for a whole frame); without, ``rng`` draws them. Every other pixel is the noise-free blurred
+        background, rounded: the bodies are not drawn there. Returns (frame, time the blur ended)."""
+        W, H = self._W, self._H
+        out = self._background_uint8(blur).copy()
+        rects = aligned_regions(regions, W, H)
+        crops = [self._blurred_crop(band, blur, rect) for rect in rects]
+        t_blur = time.perf_counter()
+        if noise > 0 and self.config.fast_noise:
+            cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+        for (x0, y0, x1, y1), img in zip(rects, crops):
+            if noise > 0:
+                noise_img = self._noise_image(np.empty(img.shape, np.float32), noise, rng, seed=False)
+                out[y0:y1, x0:x1] = cv2.add(noise_img, img, dtype=cv2.CV_8U)
+            else:
+                out[y0:y1, x0:x1] = cv2.convertScaleAbs(cv2.max(img, 0.0))
+        return out, t_blur
+
+    def _blurred_crop(self, band, blur: float, rect) -> np.ndarray:
+        """The blurred frame (float32) on ``rect`` = (x0, y0, x1, y1), columns aligned: the blur of a crop of
+        :meth:`_draw_band`'s frame grown by twice the kernel radius (columns aligned too), which equals the
+        whole frame's blur there bit for bit (tested)."""
+        W, H = self._W, self._H
+        x0, y0, x1, y1 = rect
+        m = _blur_radius(blur) if blur > 0 else 0
+        ly, hy = max(0, y0 - 2 * m), min(H, y1 + 2 * m)
+        lx, hx = _align_down(max(0, x0 - 2 * m)), min(W, _align_up(x1 + 2 * m))
+        src = self.background[ly:hy, lx:hx].copy()
+        if band is not None:
+            r0, rows = band
+            o0, o1 = max(ly, r0), min(hy, r0 + len(rows))
+            if o1 > o0:
+                src[o0 - ly:o1 - ly] = rows[o0 - r0:o1 - r0, lx:hx]
+        if blur > 0:
+            src = cv2.GaussianBlur(src, (0, 0), blur)
+        return src[y0 - ly:y1 - ly, x0 - lx:x1 - lx]
+
+    def _background_uint8(self, blur: float) -> np.ndarray:
+        key = ("uint8", blur if blur > 0 else 0.0)
+        out = self._blurred_bg.get(key)
+        if out is None:
+            base = self._blurred_background(blur) if blur > 0 else self.background
+            out = self._blurred_bg[key] = cv2.convertScaleAbs(cv2.max(base, 0.0))
         return out
 
     def render(self, T_cam_gripper=None, T_cam_object=None, **kw) -> np.ndarray:
