@@ -33,10 +33,11 @@ class VisionFrames:
     it was measured (the frames still in the pipeline at the end are not saved)."""
 
     def __init__(self, mode, blur_px, noise_std, noise_px, seed, track, full_search_every, occlusion,
-                 save_every, frames_dir, latency_frames):
+                 save_every, frames_dir, latency_frames, render_regions=False):
         if mode == 1:
             self.vision = RenderedMarkerVision(blur_px=blur_px, noise_std=noise_std, seed=seed,
-                                               roi_tracking=track, full_search_every=full_search_every)
+                                               roi_tracking=track, full_search_every=full_search_every,
+                                               render_regions=render_regions)
         else:
             self.vision = ProjectedCornerVision(noise_px=noise_px, seed=seed, occlusion=occlusion)
         self._frames_dir = None
@@ -46,6 +47,7 @@ class VisionFrames:
         self._save_every = save_every
         self._latency = latency_frames
         self._frame_count = 0
+        self._measured = 0        # frames measured so far (the prime's is frame 0)
         self._unsaved = deque()   # measured frames to save once published: (t, gripper, obj, frame, detections)
 
     def prime(self, t, T_CG, T_CO):
@@ -67,16 +69,24 @@ class VisionFrames:
         return tuple(map(dataclasses.asdict, self.measure(t, T_CG, T_CO)))
 
     def _measure(self, t, T_CG, T_CO, latency):
-        gripper, obj = self.vision.measure(T_CG, T_CO, t)
+        if self._will_save(self._measured):   # a saved frame is a whole image (render_regions renders parts)
+            gripper, obj = self.vision.measure(T_CG, T_CO, t, whole_frame=True)
+        else:
+            gripper, obj = self.vision.measure(T_CG, T_CO, t)
+        self._measured += 1
         if self._frames_dir is not None:
             self._unsaved.append((t, gripper, obj, self.vision.last_frame, self.vision.last_detections))
             while len(self._unsaved) > latency:
                 self._save_frame(*self._unsaved.popleft())
         return gripper, obj
 
+    def _will_save(self, index):
+        """Is the frame measured ``index``-th (0 = the prime's) saved once published?"""
+        return self._frames_dir is not None and index % self._save_every == 0
+
     def _save_frame(self, t, gripper, obj, frame, detections):
         self._frame_count += 1
-        if (self._frame_count - 1) % self._save_every:
+        if not self._will_save(self._frame_count - 1):
             return
         image = draw_detections(frame, detections, [gripper, obj], self.vision.intrinsics)
         cv2.imwrite(str(self._frames_dir / f"frame_{self._frame_count - 1:06d}_t{t:08.3f}.png"), image)
@@ -101,7 +111,7 @@ class Vision(PyUnit):
             raise
         settings = dict(mode=self.mode, blur_px=self.blur_px, noise_std=self.noise_std, noise_px=self.noise_px,
                         seed=self.seed, track=self.track, full_search_every=self.full_search_every,
-                        occlusion=self.occlusion, save_every=self.save_every, frames_dir=self.frames_dir,
+                        render_regions=self.render_regions, occlusion=self.occlusion, save_every=self.save_every, frames_dir=self.frames_dir,
                         latency_frames=self.latency_frames)
         if self.latency_frames and worker == 2:
             self._frames = None

@@ -25,6 +25,7 @@ variables:
   - {name: worker_thread, type: Boolean, causality: parameter, start: false, description: "true = worker 1 (a worker thread; kept for older scenarios)"}
   - {name: track, type: Boolean, causality: parameter, start: true, description: "mode 1: detect the markers only in regions predicted from each body's last estimate (its marker corners projected, grown by 20 px and 25 %), the whole image when a body was lost and every full_search_every frames; false = the whole image every frame"}
   - {name: full_search_every, type: Integer, causality: parameter, start: 10, min: 0, description: "with track: search the whole image every n-th frame (0 = only when a body was lost)"}
+  - {name: render_regions, type: Boolean, causality: parameter, start: true, description: "mode 1 with track: on a frame searched only in the predicted regions, blur, add noise to and round only those regions (grown by 6 px); the rest of that frame is the noise-free background without the bodies. Frames searched whole and saved frames are rendered whole. false = every frame rendered whole (the frames, and results, of before this switch, bit for bit)"}
   - {name: occlusion, type: Boolean, causality: parameter, start: true, description: hide markers occluded by the other body}
   - {name: p_WC, type: Real, causality: input, size: 3, start: 0.0, unit: m, description: true camera position in the world}
   - {name: q_WC, type: Real, causality: input, size: 4, start: [1.0, 0.0, 0.0, 0.0], unit: "1", description: "true camera orientation in the world, quaternion (w, x, y, z)"}

@@ -221,6 +221,35 @@ def test_the_worker_process_saves_the_frames_the_step_would(vision_fmu, tmp_path
     assert saved[2] == saved[0]
 
 
+def noise_in_corner(png: Path) -> float:
+    """Fraction of the top-left 48 x 48 pixels (far from both bodies) that differ from the noise-free
+    background: ~0.8 in a whole frame (noise of 2 grey levels), 0 where only the regions were rendered."""
+    import cv2
+    from models.render import MarkerSceneRenderer
+    background = MarkerSceneRenderer(seed=0).render(None, None, noise_std=0.0)[:48, :48]
+    return float((cv2.imread(str(png))[:48, :48, 0] != background).mean())
+
+
+@pytest.mark.parametrize("worker", [0, 2])
+def test_with_render_regions_the_saved_frames_are_whole_images(vision_fmu, tmp_path, worker):
+    """render_regions (default true) renders the tracked frames in parts, but every saved frame whole; the
+    switch reaches the model (the outputs differ from render_regions = false: other noise in the regions)."""
+    runs, noise = {}, {}
+    for on in (True, False):
+        folder = tmp_path / f"frames{worker}{on}"
+        unit = vision_unit(vision_fmu, tmp_path, f"r{worker}{on}", seed=3, latency_frames=1, worker=worker,
+                           save_every=3, frames_dir=str(folder), render_regions=on)
+        try:
+            runs[on] = run_to_and_fro(unit, 10)
+        finally:
+            unit.close()
+        saved = sorted(folder.glob("*.png"))
+        assert len(saved) == 4
+        noise[on] = [noise_in_corner(f) for f in saved]
+    assert min(noise[True]) > 0.5 and min(noise[False]) > 0.5, noise
+    assert any(not np.array_equal(a["cam_p_G"], b["cam_p_G"]) for a, b in zip(runs[True], runs[False]))
+
+
 def test_worker_must_be_0_1_or_2():
     from fmus.python.Vision.unit import Vision
     from fmus.pyunit import ParameterError
