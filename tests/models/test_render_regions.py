@@ -182,3 +182,32 @@ def test_whole_frame_renders_all_of_a_tracked_frame():
 def test_a_negative_render_margin_is_refused():
     with pytest.raises(ValueError, match="render_margin_px"):
         RenderedMarkerVision(render_margin_px=-1)
+
+
+def test_the_frames_and_poses_do_not_depend_on_opencvs_thread_count():
+    """The Vision unit's cv_threads (1 by default) changes only the speed: tracked runs (with and without
+    render_regions) and whole-image detections on random scenes are the same bit for bit with 1 and 2 threads."""
+    def runs():
+        out = [moving_run(RenderedMarkerVision(seed=0, roi_tracking=True, render_regions=on), frames=25)
+               for on in (False, True)]
+        vision = RenderedMarkerVision(seed=0)
+        for Tg, To in random_scenes(10):
+            m = vision.measure(Tg, To, 0.0)
+            out.append([(vision.last_frame, None, vision.last_detections, m)])
+        return out
+    before = cv2.getNumThreads()
+    try:
+        cv2.setNumThreads(1)
+        one = runs()
+        cv2.setNumThreads(2)
+        two = runs()
+    finally:
+        cv2.setNumThreads(before)
+    for run_1, run_2 in zip(one, two):
+        for (f1, _, d1, m1), (f2, _, d2, m2) in zip(run_1, run_2):
+            np.testing.assert_array_equal(f1, f2)
+            assert d1.corners.keys() == d2.corners.keys()
+            for i in d1.corners:
+                np.testing.assert_array_equal(d1.corners[i], d2.corners[i])
+            for a, b in zip(m1, m2):
+                np.testing.assert_array_equal(a.T_cam_body, b.T_cam_body)

@@ -33,7 +33,9 @@ class VisionFrames:
     it was measured (the frames still in the pipeline at the end are not saved)."""
 
     def __init__(self, mode, blur_px, noise_std, noise_px, seed, track, full_search_every, occlusion,
-                 save_every, frames_dir, latency_frames, render_regions=False):
+                 save_every, frames_dir, latency_frames, render_regions=False, cv_threads=0):
+        if mode == 1 and cv_threads > 0:   # the process computing the frames (the worker's with worker 2)
+            cv2.setNumThreads(cv_threads)
         if mode == 1:
             self.vision = RenderedMarkerVision(blur_px=blur_px, noise_std=noise_std, seed=seed,
                                                roi_tracking=track, full_search_every=full_search_every,
@@ -111,8 +113,8 @@ class Vision(PyUnit):
             raise
         settings = dict(mode=self.mode, blur_px=self.blur_px, noise_std=self.noise_std, noise_px=self.noise_px,
                         seed=self.seed, track=self.track, full_search_every=self.full_search_every,
-                        render_regions=self.render_regions, occlusion=self.occlusion, save_every=self.save_every, frames_dir=self.frames_dir,
-                        latency_frames=self.latency_frames)
+                        render_regions=self.render_regions, cv_threads=self.cv_threads, occlusion=self.occlusion,
+                        save_every=self.save_every, frames_dir=self.frames_dir, latency_frames=self.latency_frames)
         if self.latency_frames and worker == 2:
             self._frames = None
             self._pipeline = self._start_process(settings)
@@ -219,6 +221,9 @@ class Vision(PyUnit):
         if self.latency_frames < 0:
             raise ParameterError("latency_frames", f"must be >= 0 (frames of processing latency), "
                                                    f"got {self.latency_frames}")
+        if self.cv_threads < 0:
+            raise ParameterError("cv_threads", f"must be >= 0 (OpenCV threads; 0 = OpenCV's default), "
+                                               f"got {self.cv_threads}")
         if self.worker not in WORKERS:
             raise ParameterError("worker", "must be " + ", ".join(f"{k} ({v})" for k, v in WORKERS.items())
                                  + f", got {self.worker}")

@@ -250,6 +250,28 @@ def test_with_render_regions_the_saved_frames_are_whole_images(vision_fmu, tmp_p
     assert any(not np.array_equal(a["cam_p_G"], b["cam_p_G"]) for a, b in zip(runs[True], runs[False]))
 
 
+def test_cv_threads_sets_opencvs_threads_in_the_process_computing_the_frames(vision_fmu, tmp_path):
+    """Worker 0: the frames are computed in this process, so cv_threads is OpenCV's count here after setup;
+    a negative count is a parameter error naming it."""
+    import cv2
+    from fmus.python.Vision.unit import Vision
+    from fmus.pyunit import ParameterError
+    before = cv2.getNumThreads()
+    try:
+        for n in (1, 2):
+            unit = vision_unit(vision_fmu, tmp_path, f"t{n}", latency_frames=0, cv_threads=n)
+            try:
+                assert cv2.getNumThreads() == n
+            finally:
+                unit.close()
+    finally:
+        cv2.setNumThreads(before)
+    unit = Vision(instance_name="v")
+    unit.cv_threads = -1
+    with pytest.raises(ParameterError, match=r"parameter 'cv_threads': must be >= 0 .*got -1"):
+        unit.setup()
+
+
 def test_worker_must_be_0_1_or_2():
     from fmus.python.Vision.unit import Vision
     from fmus.pyunit import ParameterError
