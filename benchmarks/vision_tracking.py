@@ -6,6 +6,7 @@ cost side by side, re-acquisition after a loss, and the Vision step's cost to it
                                                                      # only the regions rendered, rotating order
     .venv/bin/python benchmarks/vision_tracking.py --reacquire 40   # hide 1 s, reveal at a random pose
     .venv/bin/python benchmarks/vision_tracking.py --step 120       # Vision.step() in the caller: latency 0 / worker thread
+    .venv/bin/python benchmarks/vision_tracking.py --whole-run 5    # experiment 1, 10 s, three Vision settings, alternating
 
 Accuracy: the same random poses as ``vision_frame.py --accuracy`` (seed 7, each body alone, 0.5-1.5 m, >= 2
 markers visible). Tracking needs a last estimate, so each pose is measured one frame after an estimate of
@@ -179,15 +180,77 @@ def step_cost(frames: int) -> None:
           + ", ".join(f"latency {n}: {1e3 * statistics.median(t[5:]):.2f} ms" for n, t in times.items()))
 
 
+WHOLE_RUN_SETTINGS = {"before (render_regions false, cv_threads 0)": "render_regions: false, cv_threads: 0",
+                      "render_regions, cv_threads 0": "render_regions: true, cv_threads: 0",
+                      "as shipped (render_regions, cv_threads 1)": ""}
+
+
+def one_run(seconds: float, vision_parameters: str) -> None:
+    """Experiment 1 as shipped (worker 2), ``seconds`` simulated, with ``vision_parameters`` added to the Vision
+    unit's; prints wall, loading, the master process's CPU and its children's (the worker's) CPU, in s."""
+    import resource
+    import tempfile
+
+    from orchestrator import master
+    from orchestrator.recorder import Recorder
+    from orchestrator.runner import in_run_folder, load_scenario
+    from scenario_copy import with_duration
+
+    folder = Path(tempfile.mkdtemp())
+    extra = [(r"worker: 2}", f"worker: 2, {vision_parameters}}}")] if vision_parameters else []
+    scenario = load_scenario(with_duration(ROOT / "scenarios" / "experiment1.yaml", seconds, folder, extra))
+    out = folder / "run"
+    out.mkdir()
+    loading = {}
+    load = master.Simulation.load
+
+    def timed_load(self):
+        t = time.perf_counter()
+        load(self)
+        loading["s"] = time.perf_counter() - t
+
+    master.Simulation.load = timed_load
+    c0, t0 = time.process_time(), time.perf_counter()
+    summary = master.run(in_run_folder(scenario, out), [Recorder(out, scenario)])
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    assert summary["completed"], summary["error"]
+    print(f"{wall:.3f} {loading['s']:.3f} {cpu:.3f} {children.ru_utime + children.ru_stime:.3f}")
+
+
+def whole_run(repeats: int, seconds: float = 10.0) -> None:
+    """Each setting in a fresh process, the settings in turn, ``repeats`` rounds; medians."""
+    import subprocess
+
+    figures = {name: [] for name in WHOLE_RUN_SETTINGS}
+    for _ in range(repeats):
+        for name, parameters in WHOLE_RUN_SETTINGS.items():
+            out = subprocess.run([sys.executable, __file__, "--one-run", str(seconds), parameters], check=True,
+                                 capture_output=True, text=True, cwd=ROOT).stdout.split()
+            figures[name].append([float(x) for x in out[-4:]])
+    print(f"experiment 1, {seconds} s simulated, worker 2, {repeats} rounds alternating (medians; s)")
+    for name, runs in figures.items():
+        wall, loading, cpu, child = (statistics.median(r[k] for r in runs) for k in range(4))
+        print(f"  {name:44s}: wall {wall:.2f} ({seconds / wall:.2f}x real time), loading {loading:.2f}, "
+              f"master CPU {cpu:.2f}, worker CPU {child:.2f}   walls {[r[0] for r in runs]}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--accuracy", type=int, metavar="N")
     ap.add_argument("--speed", type=int, metavar="N")
     ap.add_argument("--reacquire", type=int, metavar="N")
     ap.add_argument("--step", type=int, metavar="N")
+    ap.add_argument("--whole-run", type=int, metavar="N", help="experiment 1, N rounds of the three settings")
+    ap.add_argument("--seconds", type=float, default=10.0, help="with --whole-run: simulated seconds")
+    ap.add_argument("--one-run", nargs=2, metavar=("SECONDS", "PARAMETERS"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
+    if a.one_run:
+        return one_run(float(a.one_run[0]), a.one_run[1])
+    if a.whole_run:
+        return whole_run(a.whole_run, a.seconds)
     if not any((a.accuracy, a.speed, a.reacquire, a.step)):
-        ap.error("choose --accuracy, --speed, --reacquire or --step")
+        ap.error("choose --accuracy, --speed, --reacquire, --step or --whole-run")
     for flag, fn in ((a.accuracy, accuracy), (a.speed, speed), (a.reacquire, reacquire), (a.step, step_cost)):
         if flag:
             fn(flag)
