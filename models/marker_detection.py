@@ -90,25 +90,35 @@ def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray
     return vals, inside.all(axis=0)
 
 
+_BILINEAR_CONSTANTS: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}  # (H, W, ndim) -> ...
+
+
+def _bilinear_constants(H: int, W: int, ndim: int) -> tuple[np.ndarray, np.ndarray]:
+    """For points ``P`` (2, ...) with ``ndim`` axes in an (H, W) image: the upper clip bounds (2, 1, ..., 1)
+    (W - 1.001, H - 1.001) and the int32 flat offsets (4, 1, ..., 1) 0, 1, W, W + 1 of the four neighbours."""
+    key = (H, W, ndim)
+    const = _BILINEAR_CONSTANTS.get(key)
+    if const is None:
+        tail = (1,) * (ndim - 1)
+        const = _BILINEAR_CONSTANTS[key] = (np.array((W - 1.001, H - 1.001)).reshape((2,) + tail),
+                                            np.array([0, 1, W, W + 1], np.int32).reshape((4,) + tail))
+    return const
+
+
 def _bilinear_xy(img: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_bilinear` at points ``P`` = (x, y) stacked on the first axis; (values, inside per coordinate)."""
     H, W = img.shape
+    upper, offsets = _bilinear_constants(H, W, P.ndim)
     Pc = np.maximum(P, 0)  # np.clip(P, 0, (W - 1.001, H - 1.001)) per coordinate
-    np.minimum(Pc, np.array((W - 1.001, H - 1.001)).reshape((2,) + (1,) * (P.ndim - 1)), out=Pc)
+    np.minimum(Pc, upper, out=Pc)
     inside = Pc == P  # in [0, W - 1.001] x [0, H - 1.001] (and not nan)
     P0 = Pc.astype(np.int32)
     f = (Pc - P0).astype(np.float32)
     fx, fy = f[0], f[1]
-    flat = img.reshape(-1)
     i = P0[1] * W
     i += P0[0]
-    a = flat.take(i).astype(np.float32)
-    i += 1
-    b = flat.take(i).astype(np.float32)
-    i += W
-    d = flat.take(i).astype(np.float32)
-    i -= 1
-    c = flat.take(i).astype(np.float32)
+    # the four neighbours (a b / c d) in one gather: flat[i], flat[i + 1], flat[i + W], flat[i + W + 1]
+    a, b, c, d = img.reshape(-1).take(i + offsets).astype(np.float32)
     b -= a  # top = a + fx (b - a), bot = c + fx (d - c), top + fy (bot - top), as float32
     b *= fx
     a += b
@@ -125,8 +135,8 @@ def _cross2(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-_NEXT = [1, 2, 3, 0]  # edge k runs from corner k to corner k + 1 ...
-_PREV = [3, 0, 1, 2]  # ... and corner k is the intersection of edges k - 1 and k
+_NEXT = np.array([1, 2, 3, 0])  # edge k runs from corner k to corner k + 1 ...
+_PREV = np.array([3, 0, 1, 2])  # ... and corner k is the intersection of edges k - 1 and k
 _N_PROFILE = 13  # samples per profile across an edge: w / 6 <= 0.5 px apart
 _PROFILE = np.linspace(-1.0, 1.0, _N_PROFILE)
 _ALONG: dict[int, np.ndarray] = {}  # ns -> np.linspace(0, 1, ns)
@@ -147,7 +157,7 @@ def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: i
     np.maximum(L, 1e-9, out=L)
     tdir = d / L[..., None]
     tx, ty = tdir[..., 0], tdir[..., 1]
-    tT = np.moveaxis(tdir, -1, 0)  # (2, M, 4) views: (x, y) on the first axis
+    tT = tdir.transpose(2, 0, 1)  # (2, M, 4) views: (x, y) on the first axis
     centre = np.add.reduce(corners, axis=1, keepdims=True) / 4  # = corners.mean(axis=1, keepdims=True)
     mid = 0.5 * (p0 + p1) - centre
     # outward normals n = +-(-ty, tx): the sign of the side of the edge's middle (np.sum over 2 = a + b)
@@ -162,12 +172,12 @@ def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: i
     s = margin[..., None] + (L - 2 * margin)[..., None] * along  # (M, 4, ns)
     nT = np.stack([nx, ny])
     # sample points p0 + s tdir + offs n, (2, M, 4, ns, nd) (the same operations as on (x, y) pairs)
-    P = (np.moveaxis(p0, -1, 0)[..., None] + s * tT[..., None])[..., None] + (offs * nT[..., None])[:, :, :, None, :]
+    P = (p0.transpose(2, 0, 1)[..., None] + s * tT[..., None])[..., None] + (offs * nT[..., None])[:, :, :, None, :]
     vals, inside = _bilinear_xy(img, P)
-    lo = np.add.reduce(vals[..., :2], axis=-1) / 2  # = .mean(axis=-1), in float32
-    hi = np.add.reduce(vals[..., -2:], axis=-1) / 2
+    lo = (vals[..., 0] + vals[..., 1]) / 2  # = vals[..., :2].mean(axis=-1), in float32
+    hi = (vals[..., -2] + vals[..., -1]) / 2
     contrast = hi - lo
-    ok = inside.all(axis=(0, -1)) & (contrast > min_contrast)
+    ok = (inside[0] & inside[1]).all(-1) & (contrast > min_contrast)
     q = vals
     q -= lo[..., None]
     q /= np.where(ok, contrast, 1.0)[..., None]
@@ -181,7 +191,7 @@ def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: i
         S0, S1, S2, T0, T1 = (basis * keep).sum(-1)
         det = S0 * S2 - S1 * S1
         big = np.abs(det) > 1e-9
-        good &= (S0.min(axis=1) >= 4) & big.all(axis=1)
+        good &= ((S0 >= 4) & big).all(axis=1)  # S0: a count of profiles (never nan)
         det = np.where(big, det, 1.0)
         a = (S2 * T0 - S1 * T1) / det
         b = (S0 * T1 - S1 * T0) / det
@@ -193,7 +203,7 @@ def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: i
         rows = np.arange(len(cnt))
         mad = 0.5 * (srt[rows, np.maximum(cnt - 1, 0) // 2] + srt[rows, np.minimum(cnt // 2, ns - 1)])
         keep &= res <= np.maximum(4.4478 * mad.reshape(det.shape), 0.1)[..., None]  # 3 sigma (1.4826 MAD)
-    n = np.moveaxis(nT, 0, -1)
+    n = nT.transpose(1, 2, 0)
     q0 = p0 + a[..., None] * n  # a point of each fitted line (at s = 0) ...
     u = tdir + b[..., None] * n  # ... and its direction
     # corner k = intersection of line k - 1 and line k
@@ -203,8 +213,16 @@ def _edge_pass(img, corners, half_width_cells: float, min_contrast: float, ns: i
     den = np.where(np.abs(den) > 1e-6, den, 1.0)
     tt = _cross2(q0 - qp, u) / den
     new = qp + tt[..., None] * up
-    good &= np.all(np.isfinite(new), axis=(1, 2))
+    good &= np.isfinite(new).reshape(len(new), 8).all(axis=1)  # all 4 corners, x and y
     return np.where(good[:, None, None], new, corners), good
+
+
+def _longest_move(new, old):
+    """Largest corner displacement per marker, (M, 4, 2) -> (M,): np.linalg.norm(new - old, axis=-1).max(-1)
+    as numpy computes the norm (the square root of np.add.reduce of the squares)."""
+    d = new - old
+    d *= d
+    return np.sqrt(np.add.reduce(d, axis=-1)).max(axis=-1)
 
 
 def refine_corners(img: np.ndarray, corners, max_passes: int = 4, tol_px: float = 0.03,
@@ -232,11 +250,11 @@ def refine_corners(img: np.ndarray, corners, max_passes: int = 4, tol_px: float 
         if len(idx) == 0:
             break
         new, good = _edge_pass(img, c[idx], 0.6 if k == 0 else half_width_cells, min_contrast)
-        moved = np.max(np.linalg.norm(new - c[idx], axis=-1), axis=-1)
+        moved = _longest_move(new, c[idx])
         c[idx] = new
         ok[idx] &= good
         active[idx] = moved > tol_px
-    ok &= np.max(np.linalg.norm(c - c0, axis=-1), axis=-1) <= max_shift_px
+    ok &= _longest_move(c, c0) <= max_shift_px
     c = np.where(ok[:, None, None], c, c0)
     return (c[0], bool(ok[0])) if single else (c, ok)
 
