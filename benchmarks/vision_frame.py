@@ -5,6 +5,7 @@
                                                                      # checking frames/corners/poses are equal
     .venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --check 100   # equality only, random poses
     .venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --threads 1   # OpenCV single-threaded
+    .venv/bin/python benchmarks/vision_frame.py --base a13115c --refine      # the edge fit alone, side by side
     .venv/bin/python benchmarks/vision_frame.py --roi            # ... with ROI-restricted detection
     .venv/bin/python benchmarks/vision_frame.py --accuracy 300   # accuracy over 300 random poses per body
     .venv/bin/python benchmarks/vision_frame.py --sweep 100      # object accuracy vs marker size
@@ -235,6 +236,52 @@ def check_random(n: int, rev: str, seed: int = 11) -> int:
     return n_diff
 
 
+def refine_side_by_side(frames: int, rev: str, repeats: int = 5) -> int:
+    """The edge fit alone: ``refine_corners`` of ``rev`` and of the working tree on the (frame, ArUco corners)
+    of ``frames`` tracked frames of the speed scene, alternately first, ``repeats`` rounds; the corners and
+    ok flags compared bit for bit. Returns the number of differing calls."""
+    import models.marker_detection as current
+
+    base = load_base(rev)
+    calls = []
+    refine = current.refine_corners
+
+    def recording(img, corners, **kw):
+        calls.append((img.copy(), np.array(corners, dtype=float), kw))
+        return refine(img, corners, **kw)
+
+    current.refine_corners = recording
+    try:
+        Tg0, To0 = cell_scene()
+        vis = RenderedMarkerVision(seed=0)
+        vis.prime(Tg0, To0, 0.0)
+        rng = np.random.default_rng(1)
+        for k in range(frames):
+            vis.measure(perturbed(Tg0, k, rng, 0.0), perturbed(To0, k, rng, 1.0), (k + 1) / 30.0)
+    finally:
+        current.refine_corners = refine
+    fns = {"before": base.refine_corners, "after": refine}
+    times = {w: [] for w in fns}
+    n_diff = 0
+    for r in range(repeats):
+        for k, (img, c, kw) in enumerate(calls):
+            out = {}
+            for w in (("before", "after") if (k + r) % 2 == 0 else ("after", "before")):
+                t0 = time.perf_counter()
+                out[w] = fns[w](img, c, **kw)
+                times[w].append(time.perf_counter() - t0)
+            if r == 0 and not (_same_array(out["before"][0], out["after"][0])
+                               and _same_array(out["before"][1], out["after"][1])):
+                n_diff += 1
+    b, a = (1e3 * statistics.median(times[w]) for w in ("before", "after"))
+    markers = statistics.median(len(c) for _, c, _ in calls)
+    print(f"edge fit (refine_corners) on {len(calls)} tracked frames of the cell scene (median {markers:g} markers), "
+          f"before = {rev}, after = working tree, alternating, {repeats} rounds")
+    print(f"  median ms per frame: before {b:.3f}, after {a:.3f}, after/before {a / b:.2f}")
+    print(f"  bitwise equal (corners, ok): {len(calls) - n_diff}/{len(calls)} frames" + ("" if n_diff == 0 else "   <-- DIFFERENT"))
+    return n_diff
+
+
 def _stats(E) -> str:
     E = np.asarray(E)
     if len(E) == 0:
@@ -352,11 +399,14 @@ def main(argv=None) -> None:
     ap.add_argument("--base", metavar="REV", help="run the git revision REV's vision code side by side")
     ap.add_argument("--check", type=int, metavar="N", help="with --base: bitwise equality over N random scenes")
     ap.add_argument("--threads", type=int, metavar="N", help="cv2.setNumThreads(N) (less sensitive to a busy machine)")
+    ap.add_argument("--refine", action="store_true", help="with --base: the edge fit alone on --frames tracked frames")
     a = ap.parse_args(argv)
     if a.threads:
         cv2.setNumThreads(a.threads)
     if a.base and a.check:
         sys.exit(1 if check_random(a.check, a.base) else 0)
+    elif a.base and a.refine:
+        sys.exit(1 if refine_side_by_side(a.frames, a.base) else 0)
     elif a.base:
         side_by_side(a.frames, a.base)
     elif a.accuracy:
