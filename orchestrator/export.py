@@ -102,7 +102,14 @@ def _imports(path: Path) -> set[str]:
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             names.add(node.module)
             names.update(f"{node.module}.{a.name}" for a in node.names)
+        elif _is_lazy_import(node):            # cv2 = lazy_module("cv2"): models/lazy.py
+            names.add(node.args[0].value)
     return names
+
+
+def _is_lazy_import(node) -> bool:
+    return (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "lazy_module"
+            and len(node.args) == 1 and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str))
 
 
 def unit_requirements(spec) -> list[str]:
