@@ -20,7 +20,7 @@ alternating between the two paths, medians in µs per call, the FMI calls the ma
 ``--check`` also compares what the two paths get, value for value, before and after a set.
 ``--whole-run SECONDS --runs N``: instead, experiment 1 as shipped (rendered images, Vision in its
 worker process), SECONDS simulated, N fresh processes per path, alternating: medians of the wall
-time (loading included, as /tmp/prof_run.py measured it) and of the CPU time (the process and its
+time (loading included, as benchmarks/run_probe.py measures it) and of the CPU time (the process and its
 children: the one figure a loaded machine does not blur much).
 ``--plans`` adds the earlier comparison of PyUnit's get_real/set_real of REF (default: the
 commit before the plans) with this tree's, on pythonfmu's path (where those methods run),
