@@ -132,17 +132,8 @@ def test_a_failure_in_the_worker_is_a_step_error_naming_the_unit(vision_fmu, tmp
 
 
 def worker_processes() -> set[int]:
-    """Pids of this process's worker processes (models/frame_pipeline.py's child command line)."""
-    me, found = str(os.getpid()), set()
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        if fields[1] == me and fields[0] != "Z" and "frame_pipeline worker" in cmdline:
-            found.add(int(stat.parent.name))
-    return found
+    """Pids of this process's live worker processes (models/frame_pipeline.py's child command line)."""
+    return worker_processes_of(os.getpid(), zombies=False)
 
 
 @pytest.mark.parametrize("worker", [1, 2])
@@ -614,7 +605,8 @@ def test_ctrl_c_during_loading_leaves_no_worker(tmp_path, project_fmus):
     assert not alive(child), "the worker process outlived the interrupted run"
 
 
-def worker_processes_of(parent: int) -> set[int]:
+def worker_processes_of(parent: int, zombies: bool = True) -> set[int]:
+    """Pids of the worker processes whose parent is ``parent`` (with the exited, unreaped ones unless told)."""
     found = set()
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
@@ -622,6 +614,6 @@ def worker_processes_of(parent: int) -> set[int]:
             cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
         except OSError:
             continue
-        if fields[1] == str(parent) and "frame_pipeline worker" in cmdline:
+        if fields[1] == str(parent) and (zombies or fields[0] != "Z") and "frame_pipeline worker" in cmdline:
             found.add(int(stat.parent.name))
     return found
