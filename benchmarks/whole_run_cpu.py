@@ -10,7 +10,8 @@ a Vision worker process). On a machine shared with other work the wall time vari
 from run to run; the CPU time of the one process much less, so it shows what a change in that
 process's work saves (docs/performance.md, *Robot units' steps*). With ``--units`` each unit's own
 time is measured too (the master's ``step_unit`` for it timed: set its inputs, ``fmi2DoStep``, read its
-outputs), and its median printed per tree.
+outputs), and its median printed per tree; such runs step every tick in Python (``native_loop=False``):
+in the C loop, which now steps the Python units too, no ``step_unit`` is called.
 """
 from __future__ import annotations
 
@@ -46,7 +47,7 @@ scenario = load_scenario(with_duration(Path("scenarios/experiment1.yaml"), secon
 out = folder / "run"
 out.mkdir()
 wall, cpu = time.perf_counter(), time.process_time()
-summary = master.run(in_run_folder(scenario, out), [Recorder(out, scenario)])
+summary = master.run(in_run_folder(scenario, out), [Recorder(out, scenario)], native_loop=not units)
 wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
 if not summary["completed"]:
     raise SystemExit(f"the run did not complete: {summary['error']}")
