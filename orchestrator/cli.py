@@ -237,6 +237,19 @@ DELEGATED = {
 
 
 def main(argv=None) -> int:
+    try:
+        try:
+            return _run_command(argv)
+        finally:                           # --help's SystemExit too: a reader gone away shows here, not at exit
+            if sys.stdout is not None:
+                sys.stdout.flush()
+    except BrokenPipeError:
+        if not _stdout_closed():
+            raise
+        return _silence_stdout()
+
+
+def _run_command(argv) -> int:
     import importlib
 
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -255,6 +268,26 @@ def main(argv=None) -> int:
     except TelecosimError as e:
         _err(str(e))
         return e.exit_code
+
+
+def _stdout_closed() -> bool:
+    """stdout is a pipe whose reader has gone (``telecosim validate S | head -1``): POLLERR on its write end."""
+    import select
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):   # no real file behind sys.stdout
+        return False
+
+
+def _silence_stdout() -> int:
+    """What Python's docs recommend for SIGPIPE (the signal module's "Note on SIGPIPE"): point stdout at
+    devnull, so that the interpreter's last flush does not raise again, and exit 1 (the output was cut short)."""
+    import os
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return EXIT_RUN_FAILED
 
 
 if __name__ == "__main__":
