@@ -18,6 +18,8 @@
  *      /usr/lib64, /usr/lib, /usr/local/lib.
  * The interpreter is then initialized here (so pythonfmu, finding it
  * initialized, neither initializes nor finalizes it; it is never finalized),
+ * in UTF-8 mode (PEP 540, whatever the host's locale: an `env -i` host has the C
+ * locale, whose ASCII would be the encoding of the unit's text files), and
  * with the program name set to the Python executable of the environment:
  * $TELECOSIM_PYTHON, else "executable=" of python_env.txt (e.g. a venv's
  * bin/python: Python then finds the venv's pyvenv.cfg and site-packages exactly
@@ -176,7 +178,7 @@ static int collect_child(pid_t pid, int fds[2], char* why, size_t n) {
 
 extern char** environ;
 
-/* Runs `exe -c "import numpy, yaml"` (posix_spawn: safe with threads); 1 if it succeeds. */
+/* Runs `exe -X utf8 -c "import numpy, yaml"` (posix_spawn: safe with threads); 1 if it succeeds. */
 static int spawn_check(const char* exe, char* why, size_t n) {
     int fds[2];
     if (pipe(fds) != 0) return 1;
@@ -185,7 +187,7 @@ static int spawn_check(const char* exe, char* why, size_t n) {
     posix_spawn_file_actions_adddup2(&actions, fds[1], 2);
     posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
     posix_spawn_file_actions_addclose(&actions, fds[0]);
-    char* argv[] = {(char*)exe, (char*)"-c", (char*)"import numpy, yaml", NULL};
+    char* argv[] = {(char*)exe, (char*)"-X", (char*)"utf8", (char*)"-c", (char*)"import numpy, yaml", NULL};
     pid_t pid;
     int rc = posix_spawn(&pid, exe, &actions, NULL, argv, environ);
     posix_spawn_file_actions_destroy(&actions);
@@ -201,6 +203,20 @@ static int spawn_check(const char* exe, char* why, size_t n) {
 /* ---- one start-up: what was found so far ---------------------------------- */
 
 /* The Python C API functions used here (resolved from the loaded libpython). */
+/* PyPreConfig and PyStatus of CPython 3.11 on Linux (cpython/initconfig.h; no Python
+ * header is included here): the fields in their order, all ints but PyStatus's strings. */
+typedef struct {
+    int config_init, parse_argv, isolated, use_environment, configure_locale;
+    int coerce_c_locale, coerce_c_locale_warn, utf8_mode, dev_mode, allocator;
+} PreConfig;
+
+typedef struct {
+    int type;                            /* 0 ok, 1 error, 2 exit */
+    const char* func;
+    const char* err_msg;
+    int exitcode;
+} PyStatusValue;
+
 typedef struct {
     int (*is_initialized)(void);
     const char* (*get_version)(void);
@@ -209,6 +225,8 @@ typedef struct {
     void (*initialize_ex)(int);
     int (*run)(const char*);
     void* (*save_thread)(void);
+    void (*preconfig_init)(PreConfig*);
+    PyStatusValue (*pre_initialize)(const PreConfig*);
 } PyApi;
 
 typedef struct {
@@ -363,6 +381,9 @@ static char* site_code(const Startup* st) {
     return code;
 }
 
+/* Checked after each start: a wrong PreConfig layout would otherwise go unnoticed. */
+#define UTF8_CHECK "import sys\nif not sys.flags.utf8_mode: raise RuntimeError('not in UTF-8 mode')\n"
+
 /* The forked child of trial_start: start, report on stderr (the pipe), leave. */
 static void run_trial_child(const PyApi* api, int fds[2], void* wide, const char* code) {
     close(fds[0]);
@@ -372,7 +393,7 @@ static void run_trial_child(const PyApi* api, int fds[2], void* wide, const char
     if (wide) api->set_program_name(wide);
     api->initialize_ex(0);
     api->run(code);
-    _exit(api->is_initialized() && api->run("import numpy, yaml") == 0 ? 0 : 3);
+    _exit(api->is_initialized() && api->run(UTF8_CHECK) == 0 && api->run("import numpy, yaml") == 0 ? 0 : 3);
 }
 
 /* Python aborts the process when it cannot start (e.g. no standard library found):
@@ -393,10 +414,38 @@ static int trial_start(const Startup* st, void* wide, const char* code, char* wh
     return 1;
 }
 
+/* UTF-8 mode (PEP 540) whatever the host's locale: a C host started by a service manager
+ * or `env -i` has the C locale, whose ASCII would otherwise be the encoding of every file
+ * the unit opens in text mode and of the paths. Before Py_DecodeLocale, so that the
+ * program name is decoded as the file system encoding will be. The rest is what
+ * Py_InitializeEx's own pre-initialization does (environment read, LC_CTYPE from the
+ * environment), except that the C locale is not coerced: that would set LC_CTYPE in the
+ * host's environment. */
+static int pre_initialize_utf8(Startup* st) {
+    if (!resolve(st, &st->api.preconfig_init, "PyPreConfig_InitPythonConfig") ||
+        !resolve(st, &st->api.pre_initialize, "Py_PreInitialize"))
+        return 0;
+    PreConfig pre;
+    st->api.preconfig_init(&pre);
+    pre.parse_argv = 0;
+    pre.coerce_c_locale = 0;
+    pre.coerce_c_locale_warn = 0;
+    pre.utf8_mode = 1;
+    PyStatusValue status = st->api.pre_initialize(&pre);
+    if (status.type != 0) {
+        fail(st, "the Python runtime %s cannot be pre-initialized in UTF-8 mode: %s%s%s", st->where,
+             status.func ? status.func : "", status.func ? ": " : "",
+             status.err_msg ? status.err_msg : "(no message)");
+        return 0;
+    }
+    return 1;
+}
+
 /* Initializes the interpreter in this process once the trial passed, adds the site
  * directories and releases the GIL (pythonfmu takes it with PyGILState_Ensure). */
 static int start_interpreter(Startup* st) {
-    if (!resolve(st, &st->api.decode, "Py_DecodeLocale") ||
+    if (!pre_initialize_utf8(st) ||
+        !resolve(st, &st->api.decode, "Py_DecodeLocale") ||
         !resolve(st, &st->api.set_program_name, "Py_SetProgramName") ||
         !resolve(st, &st->api.initialize_ex, "Py_InitializeEx") ||
         !resolve(st, &st->api.run, "PyRun_SimpleString") ||
@@ -425,6 +474,10 @@ static int start_interpreter(Startup* st) {
     }
     st->api.run(code);
     free(code);
+    if (st->api.run(UTF8_CHECK) != 0) {
+        fail(st, "the Python interpreter of %s did not start in UTF-8 mode", st->where);
+        return 0;
+    }
     st->api.save_thread();
     return 1;
 }

@@ -1,5 +1,5 @@
 /*
- * A minimal FMI 2.0 Co-Simulation master in C99, for the export tests.
+ * A minimal FMI 2.0 (and, with --fmi3, FMI 3.0) Co-Simulation master in C99, for the export tests.
  *
  * It links nothing but libc and libdl (in particular not libpython): it dlopens
  * the FMU's binary, resolves the fmi2 functions and drives one instance
@@ -10,9 +10,11 @@
  *
  *   SPEC  R:vr=value | I:vr=value | B:vr=0|1   set in initialization mode
  *         R:vr | I:vr | B:vr                    an output, read after every step
+ *         (FMI 3.0: R or F is Float64, I Int32, B Boolean)
  *   --every K          print the outputs every K steps (default: only after the last)
  *   --logging          instantiate with loggingOn = true
  *   --no-python        fail (exit 3) if the process already has the Python C API
+ *   --fmi3             the FMU is FMI 3.0 (GUID is then its instantiationToken)
  *   --expect-no-instance  succeed only if fmi2Instantiate returns NULL having
  *                      logged an error (exit 0), else exit 4
  *
@@ -30,6 +32,7 @@
 #include <string.h>
 
 #include "fmi2FunctionTypes.h"
+#include "fmi3FunctionTypes.h"
 
 #define MAX_SPECS 256
 
@@ -58,6 +61,11 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
             category ? category : "", buf);
 }
 
+static void logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message)
+{
+    logger(env, "host", (fmi2Status)status, category, "%s", message ? message : "");
+}
+
 static void *sym(void *lib, const char *name)
 {
     void *p = dlsym(lib, name);
@@ -81,9 +89,9 @@ static int parse_spec(const char *arg, Spec *s)
 {
     char *end;
     const char *eq;
-    if (strlen(arg) < 3 || arg[1] != ':' || !strchr("RIB", arg[0]))
+    if (strlen(arg) < 3 || arg[1] != ':' || !strchr("RFIB", arg[0]))
         return 0;
-    s->type = arg[0];
+    s->type = arg[0] == 'F' ? 'R' : arg[0];
     s->vr = (fmi2ValueReference)strtoul(arg + 2, &end, 10);
     if (end == arg + 2)
         return 0;
@@ -100,10 +108,115 @@ static int parse_spec(const char *arg, Spec *s)
     return 1;
 }
 
+static void print_row3(fmi3Instance c, double t, Spec *specs, int nspecs, fmi3GetFloat64TYPE *get_float64,
+                       fmi3GetInt32TYPE *get_int32, fmi3GetBooleanTYPE *get_boolean, int *failed)
+{
+    int i;
+    printf("t=%.17g", t);
+    for (i = 0; i < nspecs && !*failed; i++) {
+        Spec *s = &specs[i];
+        fmi3ValueReference vr = s->vr;
+        if (s->is_set)
+            continue;
+        if (s->type == 'R') {
+            fmi3Float64 v;
+            *failed |= check((fmi2Status)get_float64(c, &vr, 1, &v, 1), "fmi3GetFloat64");
+            printf(" %s=%.17g", s->text, v);
+        } else if (s->type == 'I') {
+            fmi3Int32 v;
+            *failed |= check((fmi2Status)get_int32(c, &vr, 1, &v, 1), "fmi3GetInt32");
+            printf(" %s=%d", s->text, (int)v);
+        } else {
+            fmi3Boolean v;
+            *failed |= check((fmi2Status)get_boolean(c, &vr, 1, &v, 1), "fmi3GetBoolean");
+            printf(" %s=%d", s->text, (int)v);
+        }
+    }
+    printf("\n");
+}
+
+/* One FMI 3.0 Co-Simulation instance through its life cycle; 1 if anything failed. */
+static int run_fmi3(void *lib, const char *token, const char *dir, double h, long nsteps, Spec *specs,
+                    int nspecs, int every, int logging)
+{
+    fmi3InstantiateCoSimulationTYPE *instantiate;
+    fmi3FreeInstanceTYPE *free_instance;
+    fmi3EnterInitializationModeTYPE *enter_init;
+    fmi3ExitInitializationModeTYPE *exit_init;
+    fmi3DoStepTYPE *do_step;
+    fmi3TerminateTYPE *terminate;
+    fmi3GetFloat64TYPE *get_float64;
+    fmi3GetInt32TYPE *get_int32;
+    fmi3GetBooleanTYPE *get_boolean;
+    fmi3SetFloat64TYPE *set_float64;
+    fmi3SetInt32TYPE *set_int32;
+    fmi3SetBooleanTYPE *set_boolean;
+    fmi3GetVersionTYPE *get_version;
+    char resources[PATH_MAX + 16];
+    fmi3Instance c;
+    int failed = 0, i;
+    long k;
+
+    *(void **)(&instantiate) = sym(lib, "fmi3InstantiateCoSimulation");
+    *(void **)(&free_instance) = sym(lib, "fmi3FreeInstance");
+    *(void **)(&enter_init) = sym(lib, "fmi3EnterInitializationMode");
+    *(void **)(&exit_init) = sym(lib, "fmi3ExitInitializationMode");
+    *(void **)(&do_step) = sym(lib, "fmi3DoStep");
+    *(void **)(&terminate) = sym(lib, "fmi3Terminate");
+    *(void **)(&get_float64) = sym(lib, "fmi3GetFloat64");
+    *(void **)(&get_int32) = sym(lib, "fmi3GetInt32");
+    *(void **)(&get_boolean) = sym(lib, "fmi3GetBoolean");
+    *(void **)(&set_float64) = sym(lib, "fmi3SetFloat64");
+    *(void **)(&set_int32) = sym(lib, "fmi3SetInt32");
+    *(void **)(&set_boolean) = sym(lib, "fmi3SetBoolean");
+    *(void **)(&get_version) = sym(lib, "fmi3GetVersion");
+    if (strncmp(get_version(), "3.", 2) != 0) {
+        fprintf(stderr, "host: fmi3GetVersion() = %s\n", get_version());
+        return 1;
+    }
+    snprintf(resources, sizeof resources, "%s/resources/", dir);   /* 3.0: a path, with the separator */
+    c = instantiate("host", token, resources, fmi3False, logging ? fmi3True : fmi3False, fmi3False, fmi3False,
+                    NULL, 0, NULL, logger3, NULL);
+    if (!c) {
+        fprintf(stderr, "host: fmi3InstantiateCoSimulation returned NULL\n");
+        return 1;
+    }
+    failed |= check((fmi2Status)enter_init(c, fmi3False, 0.0, 0.0, fmi3True, h * (double)nsteps),
+                    "fmi3EnterInitializationMode");
+    for (i = 0; i < nspecs && !failed; i++) {
+        Spec *s = &specs[i];
+        fmi3ValueReference vr = s->vr;
+        if (!s->is_set)
+            continue;
+        if (s->type == 'R') {
+            fmi3Float64 v = s->value;
+            failed |= check((fmi2Status)set_float64(c, &vr, 1, &v, 1), "fmi3SetFloat64");
+        } else if (s->type == 'I') {
+            fmi3Int32 v = (fmi3Int32)s->value;
+            failed |= check((fmi2Status)set_int32(c, &vr, 1, &v, 1), "fmi3SetInt32");
+        } else {
+            fmi3Boolean v = s->value != 0.0;
+            failed |= check((fmi2Status)set_boolean(c, &vr, 1, &v, 1), "fmi3SetBoolean");
+        }
+    }
+    failed |= failed ? 0 : check((fmi2Status)exit_init(c), "fmi3ExitInitializationMode");
+    for (k = 0; k < nsteps && !failed; k++) {
+        fmi3Boolean event = fmi3False, stop = fmi3False, early = fmi3False;
+        fmi3Float64 reached = 0.0;
+        failed |= check((fmi2Status)do_step(c, (double)k * h, h, fmi3True, &event, &stop, &early, &reached),
+                        "fmi3DoStep");
+        if (!failed && (k + 1 == nsteps || (every > 0 && (k + 1) % every == 0)))
+            print_row3(c, (double)(k + 1) * h, specs, nspecs, get_float64, get_int32, get_boolean, &failed);
+    }
+    failed |= check((fmi2Status)terminate(c), "fmi3Terminate");
+    free_instance(c);
+    return failed;
+}
+
 int main(int argc, char **argv)
 {
     Spec specs[MAX_SPECS];
-    int nspecs = 0, every = 0, logging = 0, no_python = 0, expect_no_instance = 0, failed = 0;
+    int nspecs = 0, every = 0, logging = 0, no_python = 0, expect_no_instance = 0, fmi3 = 0, failed = 0;
     int i;
     long k, nsteps;
     double h;
@@ -132,6 +245,8 @@ int main(int argc, char **argv)
             no_python = 1;
         else if (!strcmp(argv[i], "--expect-no-instance"))
             expect_no_instance = 1;
+        else if (!strcmp(argv[i], "--fmi3"))
+            fmi3 = 1;
         else if (nspecs < MAX_SPECS && parse_spec(argv[i], &specs[nspecs]))
             nspecs++;
         else {
@@ -147,7 +262,7 @@ int main(int argc, char **argv)
         fprintf(stderr, "host: no directory %s\n", argv[1]);
         return 2;
     }
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, argv[2]);
+    snprintf(path, sizeof path, "%s/binaries/%s/%s.so", dir, fmi3 ? "x86_64-linux" : "linux64", argv[2]);
     lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         fprintf(stderr, "host: cannot load %s: %s\n", path, dlerror());
@@ -166,7 +281,9 @@ int main(int argc, char **argv)
         }
         strcpy(q, "/resources");
     }
-    {
+    if (fmi3)
+        failed = run_fmi3(lib, argv[3], dir, h, nsteps, specs, nspecs, every, logging);
+    else {
         fmi2InstantiateTYPE *instantiate;
         fmi2FreeInstanceTYPE *free_instance;
         fmi2SetupExperimentTYPE *setup;
