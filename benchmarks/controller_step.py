@@ -52,9 +52,9 @@ INPUTS = {
 
 def recorded_inputs() -> dict[str, list[dict]]:
     """Per unit, one dict of input values per recorded row of the golden run."""
-    with gzip.open(GOLDEN / "experiment1_short.csv.gz", "rt", encoding="ascii") as f:
-        columns = f.readline().strip().split(",")
-        data = np.loadtxt(f, delimiter=",", ndmin=2)
+    from orchestrator.recorder import read_csv
+    with gzip.open(GOLDEN / "experiment1_short.csv.gz", "rt", encoding="utf-8", newline="") as f:
+        columns, data = read_csv(f)
     rows = {}
     for unit, inputs in INPUTS.items():
         rows[unit] = []

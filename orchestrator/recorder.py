@@ -94,7 +94,7 @@ def sha256(path: Path) -> str:
 
 def write_json_atomic(path: Path, data: dict) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=False, default=_jsonable) + "\n", encoding="utf-8")
     os.replace(tmp, path)
 
 
@@ -307,8 +307,8 @@ class CsvSink:
     def __init__(self, path: Path, columns: list[str], units=None, recording=None):
         self.path = Path(path)
         self.rows = 0
-        self._file = open(self.path, "w", encoding="ascii", newline="\n")
-        self._file.write(",".join(columns) + "\n")
+        self._file = open(self.path, "w", encoding="utf-8", newline="\n")
+        self._file.write(csv_header(columns))
 
     def write(self, block: np.ndarray) -> None:
         np.savetxt(self._file, block, fmt="%.17g", delimiter=",")
@@ -438,7 +438,7 @@ def recording_path(run_dir: Path) -> Path:
     run_dir = Path(run_dir)
     fmt = None
     try:
-        fmt = json.loads((run_dir / METADATA_FILE).read_text()).get("recording", {}).get("format")
+        fmt = json.loads((run_dir / METADATA_FILE).read_text(encoding="utf-8")).get("recording", {}).get("format")
     except (OSError, ValueError, AttributeError):
         pass
     if fmt is not None:
@@ -468,11 +468,24 @@ def load_signals(run_dir: Path) -> tuple[list[str], np.ndarray]:
     return read_arrow(path) if path.name == ARROW_FILE else read_csv(path)
 
 
-def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
-    with open(path) as f:
-        columns = f.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return columns, data
+def csv_header(columns: list[str]) -> str:
+    """The header line: RFC 4180 quoting (a name holding a comma, a quote or a line break is quoted, its quotes
+    doubled: ``"m[1,2]"``), ended by ``\\n`` as the rows are; plain names are written as they are."""
+    import csv
+    import io
+    line = io.StringIO()
+    csv.writer(line, lineterminator="\n").writerow(columns)
+    return line.getvalue()
+
+
+def read_csv(source) -> tuple[list[str], np.ndarray]:
+    """A recording in CSV (a path, or a text file positioned at its header): the header read per RFC 4180."""
+    if not hasattr(source, "read"):
+        with open(source, encoding="utf-8", newline="") as f:
+            return read_csv(f)
+    import csv
+    columns = next(csv.reader(source), [])
+    return columns, np.loadtxt(source, delimiter=",", ndmin=2)
 
 
 def read_arrow(path: Path) -> tuple[list[str], np.ndarray]:
@@ -482,9 +495,25 @@ def read_arrow(path: Path) -> tuple[list[str], np.ndarray]:
     row = 0
     for batch in batches:
         for j in range(len(columns)):
-            data[row:row + batch.num_rows, j] = batch.column(j).to_numpy()
+            column = batch.column(j)
+            if column.null_count:
+                raise ValueError(f"{path}: column {columns[j]!r} has {column.null_count} missing values "
+                                 f"(nulls); {EXPECTED_STREAM}")
+            data[row:row + batch.num_rows, j] = column.to_numpy(zero_copy_only=False)
         row += batch.num_rows
     return columns, data
+
+
+EXPECTED_STREAM = ("expected a recording: an Arrow IPC stream of numeric columns with a value in every row "
+                   "(telecosim writes float64 columns, 'time' first)")
+
+
+def _check_numeric(path: Path, schema) -> None:
+    """Another tool's stream may hold strings, lists, dates ...: say which column, before converting any."""
+    import pyarrow as pa
+    for field in schema:
+        if not (pa.types.is_floating(field.type) or pa.types.is_integer(field.type)):
+            raise ValueError(f"{path}: column {field.name!r} is of Arrow type {field.type}; {EXPECTED_STREAM}")
 
 
 def read_arrow_batches(path: Path):
@@ -494,8 +523,13 @@ def read_arrow_batches(path: Path):
         try:
             reader = pa.ipc.open_stream(source)
         except (pa.ArrowInvalid, OSError) as e:
+            source.seek(0)
+            if source.read(6) == b"ARROW1":     # the file format's magic
+                raise ValueError(f"{path}: an Arrow IPC file (the .arrow format, with a footer); {EXPECTED_STREAM}, "
+                                 "the stream format (pyarrow.ipc.new_stream)") from None
             raise ValueError(f"{path}: not an Arrow IPC stream of signals ({e}); an empty file is a run "
                              "stopped before it wrote its first rows") from e
+        _check_numeric(path, reader.schema)
         batches = []
         try:
             for batch in reader:

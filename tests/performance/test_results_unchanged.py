@@ -19,7 +19,7 @@ import pytest
 
 from orchestrator.runner import load_scenario
 from orchestrator.master import run
-from orchestrator.recorder import Recorder, load_signals
+from orchestrator.recorder import Recorder, load_signals, read_csv
 
 GOLDEN = Path(__file__).resolve().parents[1] / "fixtures" / "golden"
 TOLERANCE = 1e-9
@@ -29,10 +29,8 @@ GOLDEN_RUNS = ("experiment1_short",           # the Vision unit as before issue 
 
 
 def load_golden(name="experiment1_short"):
-    with gzip.open(GOLDEN / f"{name}.csv.gz", "rt", encoding="ascii") as f:
-        columns = f.readline().strip().split(",")
-        data = np.loadtxt(f, delimiter=",", ndmin=2)
-    return columns, data
+    with gzip.open(GOLDEN / f"{name}.csv.gz", "rt", encoding="utf-8", newline="") as f:
+        return read_csv(f)
 
 
 @pytest.mark.parametrize("name", GOLDEN_RUNS)
