@@ -100,17 +100,17 @@ def revision_classes(rev: str, folder: Path) -> dict[str, type]:
     """
     def show(path: str) -> str:
         return subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"], check=True,
-                              capture_output=True, text=True).stdout
+                              capture_output=True, text=True, encoding="utf-8").stdout
 
     (folder / "models").mkdir(parents=True)
     for f in MODEL_FILES:
-        (folder / "models" / f).write_text(show(f"models/{f}"))
+        (folder / "models" / f).write_text(show(f"models/{f}"), encoding="utf-8")
     unit_dirs = {}
     for unit, cls_name in UNITS.items():
         d = unit_dirs[unit] = folder / "fmus" / "python" / cls_name
         d.mkdir(parents=True)
         for f in ("unit.py", "unit.yaml"):
-            (d / f).write_text(show(f"fmus/python/{cls_name}/{f}"))
+            (d / f).write_text(show(f"fmus/python/{cls_name}/{f}"), encoding="utf-8")
 
     saved = {k: sys.modules.pop(k) for k in list(sys.modules) if k == "models" or k.startswith("models.")}
     try:

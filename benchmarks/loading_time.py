@@ -108,7 +108,7 @@ def export_tree(ref: str, folder: Path, label: str) -> Path:
 def probe(tree: Path, scenario: Path, out: Path) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
     proc = subprocess.run([sys.executable, "-c", PROBE, str(tree), str(scenario), str(out)],
-                          capture_output=True, text=True, cwd=tree, env=env)
+                          capture_output=True, text=True, cwd=tree, env=env, encoding="utf-8")
     if proc.returncode != 0:
         raise SystemExit(f"run of {tree} failed:\n{proc.stderr[-3000:]}")
     result = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -175,13 +175,13 @@ EARLY_DELAYS = (0.0, 0.1, 0.2, 0.3)
 def early_start(tree: Path, root: Path, tmp: Path, repeats: int) -> None:
     """How much of the worker's start-up a busy parent hides, by the after tree's frame_pipeline.py."""
     path = tree / "models" / "frame_pipeline.py"
-    if "class WorkerProcess" not in path.read_text():
+    if "class WorkerProcess" not in path.read_text(encoding="utf-8"):
         print("\n(the after tree has no WorkerProcess: no early start to time)")
         return
     runs = []
     for _ in range(repeats):
         proc = subprocess.run([sys.executable, "-c", EARLY_PROBE, str(root), str(path), json.dumps(EARLY_DELAYS)],
-                              capture_output=True, text=True, cwd=tmp)
+                              capture_output=True, text=True, cwd=tmp, encoding="utf-8")
         if proc.returncode != 0:
             raise SystemExit(f"the early-start probe failed:\n{proc.stderr[-2000:]}")
         runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
@@ -194,7 +194,7 @@ def early_start(tree: Path, root: Path, tmp: Path, repeats: int) -> None:
 
 def import_time(resources: Path, module: str) -> float:
     proc = subprocess.run([sys.executable, "-c", IMPORT_PROBE, str(resources), module], capture_output=True,
-                          text=True, cwd=resources)
+                          text=True, cwd=resources, encoding="utf-8")
     if proc.returncode != 0:
         raise SystemExit(f"importing {module} from {resources} failed:\n{proc.stderr[-2000:]}")
     return float(proc.stdout.split()[-1])
@@ -230,7 +230,7 @@ def parts(trees: dict, tmp: Path, repeats: int) -> None:
         for label in (("before", "after") if k % 2 == 0 else ("after", "before")):
             proc = subprocess.run([sys.executable, "-c", WORKER_PROBE, str(root),
                                    str(trees[label] / "models" / "frame_pipeline.py")],
-                                  capture_output=True, text=True, cwd=tmp)
+                                  capture_output=True, text=True, cwd=tmp, encoding="utf-8")
             if proc.returncode != 0:
                 raise SystemExit(f"the worker probe failed:\n{proc.stderr[-2000:]}")
             runs[label].append(json.loads(proc.stdout.strip().splitlines()[-1]))

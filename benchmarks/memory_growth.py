@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def rss_mb() -> float:
     """This process's resident set size in MiB (Linux /proc)."""
-    text = Path("/proc/self/status").read_text()
+    text = Path("/proc/self/status").read_text(encoding="utf-8")
     return int(re.search(r"^VmRSS:\s+(\d+) kB", text, re.M).group(1)) / 1024
 
 

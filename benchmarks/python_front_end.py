@@ -49,9 +49,9 @@ BASE = "e22240c"      # the tree before the get/set plans of issue 16
 def old_methods(ref: str) -> dict:
     """PyUnit.get_real / set_real as they were at ``ref``."""
     source = subprocess.run(["git", "-C", str(ROOT), "show", f"{ref}:fmus/pyunit.py"], check=True,
-                            capture_output=True, text=True).stdout
+                            capture_output=True, text=True, encoding="utf-8").stdout
     path = Path(tempfile.mkdtemp()) / "old_pyunit.py"
-    path.write_text(source)
+    path.write_text(source, encoding="utf-8")
     spec = importlib.util.spec_from_file_location("old_pyunit", path)
     module = importlib.util.module_from_spec(spec)
     sys.modules["old_pyunit"] = module
@@ -208,7 +208,7 @@ def whole_run(seconds: float, runs: int) -> None:
         for path in PATHS if r % 2 == 0 else PATHS[::-1]:
             env = dict(os.environ, **{FAST_PATH_ENV: "1" if path == "fast" else "0"})
             done = subprocess.run([sys.executable, __file__, "--one-run", str(seconds)], env=env, check=True,
-                                  capture_output=True, text=True)
+                                  capture_output=True, text=True, encoding="utf-8")
             wall, cpu = map(float, done.stdout.split()[-2:])
             got[path].append((wall, cpu))
             print(f"  {path:<10} wall {wall:6.2f} s ({seconds / wall:.2f}x real time), CPU {cpu:6.2f} s", flush=True)
@@ -239,7 +239,7 @@ def main(argv=None):
     # Vision: projected corners, within the step (worker 0): a front-end cost, not a frame pipeline's
     path = with_duration(ROOT / "scenarios" / "experiment1.yaml", 1.0, tmp,
                          [(r"parameters: \{save_every: 150, frames_dir: frames[^}]*\}", "parameters: {save_every: 0, mode: 0}")])
-    if "parameters: {save_every: 0, mode: 0}" not in path.read_text():
+    if "parameters: {save_every: 0, mode: 0}" not in path.read_text(encoding="utf-8"):
         raise SystemExit("scenarios/experiment1.yaml: the Vision parameters changed; update the substitution here")
     sims, instances = {}, {}
     try:

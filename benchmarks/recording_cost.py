@@ -90,7 +90,7 @@ print(json.dumps(result))
 def run_once(scenario: Path, out: Path, mode: str) -> dict:
     out.mkdir(parents=True)
     proc = subprocess.run([sys.executable, "-c", RUNNER, str(scenario), str(out), mode], capture_output=True,
-                          text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                          text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), encoding="utf-8")
     if proc.returncode != 0:
         raise SystemExit(f"the {mode} run failed:\n{proc.stderr[-3000:]}")
     result = json.loads(proc.stdout.strip().splitlines()[-1])

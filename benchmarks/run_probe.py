@@ -55,7 +55,7 @@ def main(argv=None):
     folder = Path(tempfile.mkdtemp(prefix="run_probe-"))
     text_path = with_duration(args.tree / "scenarios" / "experiment1.yaml", args.seconds, folder,
                               vision_substitutions(args.set))
-    if args.set and "worker: 2," not in text_path.read_text():
+    if args.set and "worker: 2," not in text_path.read_text(encoding="utf-8"):
         raise SystemExit(f"{text_path}: the Vision unit's 'worker: 2}}' was not found, --set cannot apply")
     scenario = load_scenario(text_path)
     out = folder / "run"

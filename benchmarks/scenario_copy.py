@@ -10,9 +10,9 @@ from pathlib import Path
 
 def with_duration(scenario: Path, seconds: float, folder: Path, substitutions=()) -> Path:
     """`folder/<name>`: the scenario's text with `duration: seconds`, then each (pattern, replacement)."""
-    text = re.sub(r"^duration:.*$", f"duration: {seconds}", Path(scenario).read_text(), count=1, flags=re.M)
+    text = re.sub(r"^duration:.*$", f"duration: {seconds}", Path(scenario).read_text(encoding="utf-8"), count=1, flags=re.M)
     for pattern, replacement in substitutions:
         text = re.sub(pattern, replacement, text)
     path = Path(folder) / Path(scenario).name
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     return path

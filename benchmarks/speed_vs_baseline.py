@@ -99,7 +99,7 @@ def timing_copy(scenario: Path, seconds: float, folder: Path, projected: bool = 
 
 def run_once(tree: Path, scenario: Path, out: Path, profile: bool) -> dict:
     proc = subprocess.run([sys.executable, "-c", RUNNER, str(tree), str(scenario), str(out), "1" if profile else "0"],
-                          capture_output=True, text=True, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)))
+                          capture_output=True, text=True, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)), encoding="utf-8")
     if proc.returncode != 0:
         raise SystemExit(f"run of {tree} failed:\n{proc.stderr[-3000:]}")
     result = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -146,7 +146,7 @@ def main(argv=None):
                       f"real-time factor {r['rtf']:5.2f}", flush=True)
         profiled = run_once(ROOT, scenarios["current"], tmp / "profiled", profile=True)
     wall = {label: statistics.median(r["wall"] for r in rs) for label, rs in results.items()}
-    has_vision = "fmu: Vision" in Path(args.scenario).read_text()
+    has_vision = "fmu: Vision" in Path(args.scenario).read_text(encoding="utf-8")
     vision = (" (projected corners)" if args.projected else " (rendered images)") if has_vision else ""
     print(f"\n{Path(args.scenario).name}{vision}, {args.seconds} s simulated, median of {args.repeats} "
           f"alternating runs (wall time includes loading the FMUs)")

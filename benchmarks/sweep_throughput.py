@@ -37,7 +37,7 @@ def main(argv=None) -> int:
         sweep_file = tmp / "sweep.yaml"
         seeds = ", ".join(str(s) for s in range(args.runs))
         sweep_file.write_text(f"scenario: {ROOT / 'scenarios' / 'haptic_loop.yaml'}\nduration: {args.seconds}\n"
-                              f"axes:\n  seed: [{seeds}]\nmetrics: [passivity.min_margin_J]\n")
+                              f"axes:\n  seed: [{seeds}]\nmetrics: [passivity.min_margin_J]\n", encoding="utf-8")
         walls = {1: [], 2: []}
         for k in range(args.repeats):
             for w in walls:

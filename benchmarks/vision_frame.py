@@ -122,12 +122,12 @@ def load_base(rev: str):
         return sys.modules[pkg + ".marker_detection"]
     root = Path(tempfile.mkdtemp(prefix="vision_base_"))
     (root / pkg).mkdir()
-    (root / pkg / "__init__.py").write_text("")
+    (root / pkg / "__init__.py").write_text("", encoding="utf-8")
     for name in _VISION_MODULES:
         src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:models/{name}.py"], check=True,
-                             capture_output=True, text=True).stdout
+                             capture_output=True, text=True, encoding="utf-8").stdout
         src = re.sub(r"\bmodels\.(" + "|".join(_VISION_MODULES) + r")\b", pkg + r".\1", src)
-        (root / pkg / f"{name}.py").write_text(src)
+        (root / pkg / f"{name}.py").write_text(src, encoding="utf-8")
     sys.path.insert(0, str(root))
     return importlib.import_module(pkg + ".marker_detection")
 

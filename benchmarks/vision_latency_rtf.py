@@ -33,7 +33,7 @@ VARIANTS = {"latency 0, whole image": "{save_every: 0, latency_frames: 0, track:
 
 def run_once(scenario: Path, out: Path) -> dict:
     proc = subprocess.run([sys.executable, "-c", RUNNER, str(ROOT), str(scenario), str(out), "1"],
-                          capture_output=True, text=True, cwd=ROOT)
+                          capture_output=True, text=True, cwd=ROOT, encoding="utf-8")
     if proc.returncode:
         raise SystemExit(f"run of {scenario} failed:\n{proc.stderr[-3000:]}")
     result = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -54,7 +54,7 @@ def main(argv=None) -> None:
             folder = Path(tmp) / f"v{k}"
             folder.mkdir()
             path = with_duration(a.scenario, a.seconds, folder, [(VISION_PARAMETERS, r"\g<1>" + params)])
-            if params not in path.read_text():
+            if params not in path.read_text(encoding="utf-8"):
                 raise SystemExit(f"{a.scenario}: no 'vision: ... parameters: {{...}}' block to replace")
             scenarios[name] = path
         results = {name: [] for name in VARIANTS}

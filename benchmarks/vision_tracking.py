@@ -226,7 +226,7 @@ def whole_run(repeats: int, seconds: float = 10.0) -> None:
     for _ in range(repeats):
         for name, parameters in WHOLE_RUN_SETTINGS.items():
             out = subprocess.run([sys.executable, __file__, "--one-run", str(seconds), parameters], check=True,
-                                 capture_output=True, text=True, cwd=ROOT).stdout.split()
+                                 capture_output=True, text=True, cwd=ROOT, encoding="utf-8").stdout.split()
             figures[name].append([float(x) for x in out[-4:]])
     print(f"experiment 1, {seconds} s simulated, worker 2, {repeats} rounds alternating (medians; s)")
     for name, runs in figures.items():

@@ -57,7 +57,7 @@ print(wall, cpu, json.dumps(costs))
 
 def run_once(tree: Path, seconds: float, units: bool) -> tuple[float, float, dict]:
     proc = subprocess.run([sys.executable, "-c", RUNNER, str(tree), str(seconds), "1" if units else "0"],
-                          capture_output=True, text=True, cwd=tree)
+                          capture_output=True, text=True, cwd=tree, encoding="utf-8")
     if proc.returncode != 0:
         raise SystemExit(f"run of {tree} failed:\n{proc.stderr[-3000:]}")
     wall, cpu, costs = proc.stdout.strip().splitlines()[-1].split(" ", 2)

@@ -32,7 +32,7 @@ def project_version() -> str:
 def _compiler_id() -> str:
     cc = os.environ.get("CC", "cc")
     try:
-        return subprocess.run([cc, "--version"], capture_output=True, text=True, check=True).stdout.splitlines()[0]
+        return subprocess.run([cc, "--version"], capture_output=True, text=True, check=True, encoding="utf-8").stdout.splitlines()[0]
     except (OSError, subprocess.CalledProcessError, IndexError):
         return f"{cc} (unknown version)"
 
@@ -81,7 +81,7 @@ def build_unit(spec: UnitSpec, out_dir: Path = DEFAULT_OUT, force: bool = False)
     fmu = out_dir / f"{spec.name}.fmu"
     stamp = out_dir / ".stamps" / f"{spec.name}.sha256"
     digest = fingerprint(spec)
-    if not force and fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
+    if not force and fmu.is_file() and stamp.is_file() and stamp.read_text(encoding="utf-8").strip() == digest:
         return BuildResult(spec.name, fmu, False)
     if spec.kind == "native":
         from fmus.native_build import build_native
@@ -90,7 +90,7 @@ def build_unit(spec: UnitSpec, out_dir: Path = DEFAULT_OUT, force: bool = False)
         from fmus.python_build import build_python
         build_python(spec, fmu, project_version(), PROJECT_PACKAGES)
     stamp.parent.mkdir(exist_ok=True)
-    stamp.write_text(digest + "\n")
+    stamp.write_text(digest + "\n", encoding="utf-8")
     return BuildResult(spec.name, fmu, True)
 
 

@@ -34,7 +34,7 @@ def units_markdown() -> str:
 
 
 def main() -> int:
-    DOC_PATH.write_text(units_markdown())
+    DOC_PATH.write_text(units_markdown(), encoding="utf-8")
     print(f"wrote {DOC_PATH}")
     return 0
 

@@ -242,7 +242,7 @@ def _compile(spec: UnitSpec, version: str, workdir: Path) -> tuple[dict[str, byt
     out = f"../{spec.name}.so"
     cmd = [*cc, *CFLAGS, "-I.", "-I", str(fmi_include_dir()), *COMPILED_SOURCES, "-o", out,
            *LDLIBS]
-    proc = subprocess.run(cmd, cwd=src, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=src, capture_output=True, text=True, encoding="utf-8")
     if proc.returncode != 0:
         raise BuildError(f"{spec.name}: compilation failed ({shlex.join(cmd)}):\n"
                          f"{proc.stdout}{proc.stderr}")

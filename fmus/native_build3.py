@@ -85,7 +85,7 @@ def _compile3(spec: UnitSpec, version: str, workdir: Path) -> tuple[dict[str, by
     cc = shlex.split(os.environ.get("CC") or "cc")
     cmd = [*cc, *CFLAGS, "-I.", "-I", str(fmi_include_dir()), *COMPILED_SOURCES3, "-o",
            f"../{spec.name}.so", *LDLIBS]
-    proc = subprocess.run(cmd, cwd=src, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=src, capture_output=True, text=True, encoding="utf-8")
     if proc.returncode != 0:
         raise BuildError(f"{spec.name}: FMI 3.0 compilation failed ({shlex.join(cmd)}):\n"
                          f"{proc.stdout}{proc.stderr}")
@@ -136,10 +136,10 @@ def build_all3(out_dir: Path = DEFAULT_OUT3, names=None, force: bool = False,
         fmu = out_dir / f"{spec.name}.fmu"
         stamp = out_dir / ".stamps" / f"{spec.name}.sha256"
         digest = fingerprint3(spec, version)
-        if force or not fmu.is_file() or not stamp.is_file() or stamp.read_text().strip() != digest:
+        if force or not fmu.is_file() or not stamp.is_file() or stamp.read_text(encoding="utf-8").strip() != digest:
             build_native3(spec, fmu, version)
             stamp.parent.mkdir(parents=True, exist_ok=True)
-            stamp.write_text(digest + "\n")
+            stamp.write_text(digest + "\n", encoding="utf-8")
         paths.append(fmu)
     return paths
 

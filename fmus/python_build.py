@@ -195,7 +195,7 @@ def _compile_shim(source_digest: str, guid: str, model: str, cc: str) -> bytes:
                "-Wall", "-Wextra", "-Werror", f'-DTELECOSIM_GUID="{guid}"', f'-DTELECOSIM_MODEL="{model}"',
                "-I", str(fmi_include_dir()), "-o", str(out), *map(str, SHIM_C_SOURCES), "-ldl", "-lpthread"]
         try:
-            run = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            run = subprocess.run(cmd, capture_output=True, text=True, check=False, encoding="utf-8")
         except OSError as e:
             raise BuildError(f"cannot run the C compiler '{cc}' (set $CC): {e}") from None
         if run.returncode != 0:

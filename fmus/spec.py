@@ -228,14 +228,14 @@ def _safe_load(f):
 
 def load_units() -> dict[str, dict[str, int]]:
     """SI unit table: name -> base-unit exponents (FMI 2.0 BaseUnit attributes)."""
-    with open(UNITS_FILE) as f:
+    with open(UNITS_FILE, encoding="utf-8") as f:
         return _safe_load(f)
 
 
 def load_spec(path: Path) -> UnitSpec:
     path = Path(path)
     try:
-        with open(path) as f:
+        with open(path, encoding="utf-8") as f:
             raw = _safe_load(f)
     except yaml.YAMLError as e:
         raise SpecError(f"{path}: malformed YAML: {e}") from None

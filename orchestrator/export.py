@@ -357,7 +357,7 @@ def export(units, out_dir, scenario_path=None, network_fmus: bool = False, param
             for w in result.ssp.warnings:
                 log(f"warning: {w}")
     result.readme = out_dir / "README.txt"
-    result.readme.write_text(_readme(result, scenario, network_fmus))
+    result.readme.write_text(_readme(result, scenario, network_fmus), encoding="utf-8")
     return result
 
 

@@ -88,7 +88,7 @@ def scenario_yaml_from_ssp(ssp_path, workdir, duration: float | None = None, ste
             "# scenario (no channels, no scripted inputs: SSP does not carry them).\n"
             + yaml.safe_dump(doc, sort_keys=False, default_flow_style=False, width=1000))
     out = workdir / "scenario.yaml"
-    out.write_text(text)
+    out.write_text(text, encoding="utf-8")
     return out
 
 

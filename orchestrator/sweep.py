@@ -194,7 +194,7 @@ def execute_run(text: str, out_dir: str, mapping: dict | None = None) -> dict:
             shutil.rmtree(out)                    # an interrupted or stale run starts again from nothing
         out.mkdir(parents=True)
         path = out / "scenario.yaml"
-        path.write_text(text)
+        path.write_text(text, encoding="utf-8")
         scenario = load_scenario(mapping, origin=path) if mapping is not None else load_scenario(path)
         meta = run_to_folder(scenario, out, ["sweep", str(path)], plots=False,
                              metadata={"sweep_fingerprint": fingerprint(path)})
@@ -202,7 +202,7 @@ def execute_run(text: str, out_dir: str, mapping: dict | None = None) -> dict:
                 "summary": meta.get("summary", {}), "wall_s": time.perf_counter() - t0}
     except Exception as e:  # noqa: BLE001 — a failed run is a result, not the sweep's end
         if out.is_dir():
-            (out / "error.txt").write_text(f"{type(e).__name__}: {e}\n")
+            (out / "error.txt").write_text(f"{type(e).__name__}: {e}\n", encoding="utf-8")
         return {"completed": False, "error": f"{type(e).__name__}: {e}", "summary": {},
                 "wall_s": time.perf_counter() - t0}
 
@@ -210,8 +210,8 @@ def execute_run(text: str, out_dir: str, mapping: dict | None = None) -> dict:
 def previous_result(folder: Path, text: str, log=print):
     """The result a folder holds, if it completed running exactly what the sweep asks now."""
     try:
-        data = json.loads((folder / DONE).read_text())
-        ran = (folder / "scenario.yaml").read_text()
+        data = json.loads((folder / DONE).read_text(encoding="utf-8"))
+        ran = (folder / "scenario.yaml").read_text(encoding="utf-8")
     except (OSError, ValueError):
         return None                               # missing, truncated or unreadable: run it (again)
     if not isinstance(data, dict) or not data.get("completed"):

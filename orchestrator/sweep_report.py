@@ -267,7 +267,7 @@ def write_summary(sweep: dict, rows: list[dict], out: Path) -> None:
     specs = unique_names(metric_specs(sweep))
     axes = list(sweep["axes"])
     structured = [a for a in axes if any(isinstance(v, (dict, list)) for v in sweep["axes"][a])]
-    with open(out / "summary.csv", "w", newline="") as f:
+    with open(out / "summary.csv", "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(["run", *axes, "completed", "error", *specs, "violates", *[f"{a} (value)" for a in structured]])
         for r in rows:
@@ -631,4 +631,4 @@ def report_text(sweep: dict, rows: list[dict], out: Path, figures: list[str]) ->
 
 
 def write_report(sweep: dict, rows: list[dict], out: Path, figures: list[str]) -> None:
-    (Path(out) / "report.md").write_text(report_text(sweep, rows, out, figures))
+    (Path(out) / "report.md").write_text(report_text(sweep, rows, out, figures), encoding="utf-8")

@@ -3,7 +3,7 @@ from fmus.docs import DOC_PATH, units_markdown
 
 
 def test_units_doc_is_generated_from_the_declarations():
-    assert DOC_PATH.read_text() == units_markdown(), "run: python -m fmus.docs"
+    assert DOC_PATH.read_text(encoding="utf-8") == units_markdown(), "run: python -m fmus.docs"
 
 
 FORBIDDEN = ("../" + "shared", "DESIGN" + ".md")   # spelled apart, so that this file does not name them

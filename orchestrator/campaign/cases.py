@@ -46,7 +46,7 @@ class Case:
         path = folder / f"{self.name}.yaml"
         text = (f"# {self.kind} case, seed {self.seed}: {self.label}\n"
                 f"# reproduce: python -m orchestrator.campaign --case {self.spec}\n")
-        path.write_text(text + dump_yaml(self.document(folder)))
+        path.write_text(text + dump_yaml(self.document(folder)), encoding="utf-8")
         return path
 
     def describe(self) -> str:

@@ -18,7 +18,7 @@ def write_csv(path: Path, rows: list[dict]):
     keys = []
     for r in rows:
         keys += [k for k in r if k not in keys]
-    with open(path, "w", newline="") as f:
+    with open(path, "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         for r in rows:
@@ -106,5 +106,5 @@ def write_report(res: Results, out: Path, full: bool, seed: int, wall_s: float) 
     lines += _unit_versions(res)
     lines += ["## Timing", "", md_table([{"part": k, "wall_s": v} for k, v in res.timing.items()], ["part", "wall_s"]),
               ""]
-    (out / "report.md").write_text("\n".join(lines))
+    (out / "report.md").write_text("\n".join(lines), encoding="utf-8")
     return summary

@@ -85,7 +85,7 @@ def save(folder: Path, res: Results, *, full: bool, seed: int, wall_s: float) ->
     doc = {"format": FORMAT, "version": VERSION, "full": bool(full), "seed": int(seed), "wall_s": float(wall_s),
            "results": encode({"rows": res.rows, "traces": res.traces, "extra": res.extra, "timing": res.timing})}
     path = folder / FILE
-    path.write_text(json.dumps(doc, allow_nan=False, ensure_ascii=False, separators=(",", ":")))
+    path.write_text(json.dumps(doc, allow_nan=False, ensure_ascii=False, separators=(",", ":")), encoding="utf-8")
     return path
 
 

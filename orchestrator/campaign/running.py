@@ -37,7 +37,7 @@ def run_document(doc: dict, folder: Path, name: str) -> Run:
     from orchestrator.runner import load_scenario, run_in_memory
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.yaml"
-    path.write_text(dump_yaml(doc))
+    path.write_text(dump_yaml(doc), encoding="utf-8")
     scenario = load_scenario(doc, origin=path)
     t0 = time.perf_counter()
     result = run_in_memory(scenario)

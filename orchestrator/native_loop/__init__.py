@@ -79,7 +79,7 @@ def _fingerprint() -> str:
     h = hashlib.sha256(_source_digest().encode())
     h.update(" ".join([*_compiler(), *CFLAGS]).encode())
     try:
-        h.update(subprocess.run([*_compiler(), "--version"], capture_output=True, text=True).stdout.encode())
+        h.update(subprocess.run([*_compiler(), "--version"], capture_output=True, text=True, encoding="utf-8").stdout.encode())
     except OSError:
         pass
     return h.hexdigest()
@@ -91,18 +91,18 @@ def build(out_dir: Path = LIBRARY_DIR, force: bool = False) -> tuple[Path, bool]
     out_dir.mkdir(parents=True, exist_ok=True)
     library, stamp = out_dir / LIBRARY.name, out_dir / (LIBRARY.name + ".sha256")
     digest = _fingerprint()
-    if not force and library.is_file() and stamp.is_file() and stamp.read_text().split() == [digest, _source_digest()]:
+    if not force and library.is_file() and stamp.is_file() and stamp.read_text(encoding="utf-8").split() == [digest, _source_digest()]:
         return library, False
     tmp = library.with_suffix(".so.tmp")
     cmd = [*_compiler(), *CFLAGS, str(SOURCE), "-o", str(tmp), "-lm"]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        proc = subprocess.run(cmd, capture_output=True, text=True, encoding="utf-8")
     except OSError as e:
         raise BuildError(f"native loop: no C compiler ({e})") from None
     if proc.returncode != 0:
         raise BuildError(f"native loop: compilation failed ({shlex.join(cmd)}):\n{proc.stdout}{proc.stderr}")
     os.replace(tmp, library)
-    stamp.write_text(f"{digest}\n{_source_digest()}\n")     # the build's fingerprint, the source's digest
+    stamp.write_text(f"{digest}\n{_source_digest()}\n", encoding="utf-8")     # the build's fingerprint, the source's digest
     return library, True
 
 
@@ -117,7 +117,7 @@ def load_library(path: Path = LIBRARY):
     if not path.is_file():
         return f"{path} is not built (telecosim build builds it)"
     stamp = path.with_name(path.name + ".sha256")
-    recorded = stamp.read_text().split() if stamp.is_file() else []
+    recorded = stamp.read_text(encoding="utf-8").split() if stamp.is_file() else []
     if len(recorded) != 2 or recorded[1] != _source_digest():     # built from another group_loop.c
         return f"{path} is older than {SOURCE.name} (telecosim build rebuilds it)"
     try:

@@ -305,7 +305,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     stats = simulate(args.port, args.duration)
     if args.stats:
-        with open(args.stats, "w") as f:
+        with open(args.stats, "w", encoding="utf-8") as f:
             json.dump(stats, f)
     return 0
 

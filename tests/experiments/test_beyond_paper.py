@@ -188,7 +188,7 @@ fmu.freeInstance()
 def test_bad_term_parameters_are_rejected_naming_them(project_fmus, tmp_path, name, value, message):
     # in a process of its own, like tests/fmus/python/test_robot_units.py (pythonfmu and failed instances)
     run = subprocess.run([sys.executable, "-c", BAD_PARAMETER_SCRIPT, str(project_fmus["ForceCues"]),
-                          str(tmp_path / "x"), name, str(value)], capture_output=True, text=True, timeout=120)
+                          str(tmp_path / "x"), name, str(value)], capture_output=True, text=True, timeout=120, encoding="utf-8")
     assert run.returncode == 0, run.stderr
     assert "REJECTED" in run.stdout
     assert f"parameter '{name}'" in run.stdout + run.stderr and message in run.stdout + run.stderr

@@ -31,7 +31,7 @@ def host_exe(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("host") / "host"
     cmd = [cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-I", str(fmi_include_dir()),
            str(HOST_SOURCE), "-o", str(out), "-ldl"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, encoding="utf-8")
     assert proc.returncode == 0, proc.stderr
     return out
 
@@ -55,10 +55,10 @@ def third_party_only(tmp_path_factory) -> Path:
     lines = [sysconfig.get_paths()["purelib"]]
     if importlib.util.find_spec("cmeel_pth") is not None:   # Pinocchio's wheels find their libraries through it
         lines.append("import cmeel_pth")
-    (site / "third_party.pth").write_text("\n".join(lines) + "\n")
+    (site / "third_party.pth").write_text("\n".join(lines) + "\n", encoding="utf-8")
     python = root / "env" / "bin" / "python"
     probe = subprocess.run([str(python), "-c", "import importlib.util as u, numpy, fmpy, cv2, yaml; "
                             "print(u.find_spec('models') is None and u.find_spec('orchestrator') is None)"],
-                           cwd=root, capture_output=True, text=True)
+                           cwd=root, capture_output=True, text=True, encoding="utf-8")
     assert probe.stdout.strip() == "True", (probe.stdout, probe.stderr)
     return python

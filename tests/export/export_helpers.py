@@ -65,5 +65,5 @@ def run_host(host: Path, unzipdir: Path, steps: int, step: float | None = None, 
         names[key] = name
         args.append(key)
     proc = subprocess.run(args, capture_output=True, text=True, env=env if env is not None else dict(os.environ),
-                          timeout=timeout)
+                          timeout=timeout, encoding="utf-8")
     return HostRun(proc, names)

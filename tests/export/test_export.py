@@ -83,7 +83,7 @@ def test_cli_with_scenario_and_network_fmus(tmp_path, capsys):
     assert code == 0, capsys.readouterr().err
     files = sorted(p.name for p in out.iterdir())
     assert files == ["PassivityObserver.fmu", "README.txt", "haptic_loop.ssp"]   # no channel on a unit link
-    readme = (out / "README.txt").read_text()
+    readme = (out / "README.txt").read_text(encoding="utf-8")
     for words in ("SSP 1.0", "per-unit communication steps", "exchange order", "scripted input pspm.f",
                   "NetworkChannel", "not numpy's", "Python-backed: needs Python 3.11 with numpy, PyYAML"):
         assert words in readme, words
@@ -91,12 +91,12 @@ def test_cli_with_scenario_and_network_fmus(tmp_path, capsys):
 
 def test_cli_scenario_units_by_default(tmp_path, capsys, monkeypatch):
     import yaml
-    doc = yaml.safe_load((ROOT / "scenarios" / "haptic_loop.yaml").read_text())
+    doc = yaml.safe_load((ROOT / "scenarios" / "haptic_loop.yaml").read_text(encoding="utf-8"))
     doc["connections"].append({"from": "operator.tau_h", "to": "pspm.f", "channel": "downlink",
                                "counter": "pspm.packet_count"})
     doc.pop("inputs")
     scen = tmp_path / "s.yaml"
-    scen.write_text(yaml.safe_dump(doc))
+    scen.write_text(yaml.safe_dump(doc), encoding="utf-8")
     out = tmp_path / "out"
     assert export_mod.main(["--out", str(out), "--scenario", str(scen), "--network-fmus", "--ssv-files"]) == 0
     files = sorted(p.name for p in out.iterdir())
@@ -115,7 +115,7 @@ def test_cli_scenario_units_by_default(tmp_path, capsys, monkeypatch):
     units = {v.name: v.unit for v in md.modelVariables}
     assert units["in[1]"] == units["out[4]"] == "N" and units["in[5]"] == "1"
     assert validate_fmu(str(channel)) == []
-    assert "net_downlink_pspm_f" in (out / "README.txt").read_text()
+    assert "net_downlink_pspm_f" in (out / "README.txt").read_text(encoding="utf-8")
 
 
 @pytest.mark.parametrize("argv, words", [
@@ -128,7 +128,7 @@ def test_cli_bad_input_is_exit_2(tmp_path, capsys, argv, words):
 
 
 def test_cli_refuses_a_non_empty_folder(tmp_path, capsys):
-    (tmp_path / "keep.txt").write_text("x")
+    (tmp_path / "keep.txt").write_text("x", encoding="utf-8")
     assert export_mod.main(["MasterDevice", "--out", str(tmp_path)]) == 2
     assert "not empty" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
@@ -136,10 +136,10 @@ def test_cli_refuses_a_non_empty_folder(tmp_path, capsys):
 
 def test_cli_refuses_an_out_that_is_a_file(tmp_path, capsys):
     target = tmp_path / "a_file"
-    target.write_text("x")
+    target.write_text("x", encoding="utf-8")
     assert export_mod.main(["MasterDevice", "--out", str(target)]) == 2
     assert "names a file, not a folder" in capsys.readouterr().err
-    assert target.read_text() == "x"
+    assert target.read_text(encoding="utf-8") == "x"
 
 
 def test_native_units_are_exported_as_fmi3_too(exported):

@@ -48,7 +48,7 @@ def test_host_links_no_python(host_exe):
     readelf = shutil.which("readelf")
     if readelf is None:
         pytest.skip("no readelf")
-    dynamic = subprocess.run([readelf, "-d", str(host_exe)], capture_output=True, text=True, check=True).stdout
+    dynamic = subprocess.run([readelf, "-d", str(host_exe)], capture_output=True, text=True, check=True, encoding="utf-8").stdout
     needed = [line for line in dynamic.splitlines() if "NEEDED" in line]
     assert needed and not any("python" in line for line in needed), needed
 

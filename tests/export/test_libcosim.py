@@ -36,7 +36,7 @@ def in_libcosim(haptic_ssp, third_party_only, tmp_path_factory) -> dict:
     labels = [f"{s}[{k}]" for s in SIGNALS if s != "master.work_human" for k in range(1, 5)] + ["master.work_human"]
     run = subprocess.run([str(third_party_only), str(HERE / "libcosim_driver.py"), str(haptic_ssp), str(DURATION),
                           str(STEP), *labels], cwd=tmp_path_factory.mktemp("libcosim"), capture_output=True,
-                         text=True, timeout=600)
+                         text=True, timeout=600, encoding="utf-8")
     assert run.returncode == 0, run.stderr[-3000:]
     result = json.loads(run.stdout.strip().splitlines()[-1])
     assert result["completed"]
@@ -45,7 +45,7 @@ def in_libcosim(haptic_ssp, third_party_only, tmp_path_factory) -> dict:
 
 def telecosim_run(ssp: Path, work: Path, exchange: str):
     """The SSP's system as telecosim reads it back, in the given exchange order."""
-    doc = yaml.safe_load(scenario_yaml_from_ssp(ssp, work, duration=DURATION).read_text())
+    doc = yaml.safe_load(scenario_yaml_from_ssp(ssp, work, duration=DURATION).read_text(encoding="utf-8"))
     doc.update(exchange=exchange, record={"every": STEP, "signals": SIGNALS})
     result = run_in_memory(load_scenario(doc, build=False, origin=work / "scenario.yaml"))
     assert result.summary["completed"], result.summary["error"]
@@ -89,11 +89,11 @@ def test_experiment1_runs_whole_in_libcosim_as_in_telecosim(third_party_only, tm
     steps it the same way (every component at libcosim's one step, Jacobi order)."""
     ssp = export([], tmp_path / "e1", SCENARIOS / "experiment1.yaml", network_fmus=True, log=None).ssp.path
     run = subprocess.run([str(third_party_only), str(HERE / "libcosim_driver.py"), str(ssp), str(E1_DURATION),
-                          str(STEP), *E1_SIGNALS], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+                          str(STEP), *E1_SIGNALS], cwd=tmp_path, capture_output=True, text=True, timeout=600, encoding="utf-8")
     assert run.returncode == 0, run.stderr[-3000:]
     result = json.loads(run.stdout.strip().splitlines()[-1])
     assert result["completed"]
-    doc = yaml.safe_load(scenario_yaml_from_ssp(ssp, tmp_path / "w", duration=E1_DURATION, step=STEP).read_text())
+    doc = yaml.safe_load(scenario_yaml_from_ssp(ssp, tmp_path / "w", duration=E1_DURATION, step=STEP).read_text(encoding="utf-8"))
     doc.update(exchange="jacobi", record={"every": STEP, "signals": sorted({s.split("[")[0] for s in E1_SIGNALS})})
     ours = run_in_memory(load_scenario(doc, build=False, origin=tmp_path / "w" / "scenario.yaml"))
     assert ours.summary["completed"], ours.summary["error"]

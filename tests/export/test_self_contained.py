@@ -22,7 +22,7 @@ PYTHON_UNITS = [s.name for s in all_specs() if s.kind == "python"]
 def test_every_python_fmu_runs_without_the_project(third_party_only, exported, tmp_path):
     fmus = [str(exported[name]) for name in PYTHON_UNITS]
     run = subprocess.run([str(third_party_only), str(HERE / "isolated_driver.py"), *fmus], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=600)
+                         capture_output=True, text=True, timeout=600, encoding="utf-8")
     assert run.returncode == 0, run.stderr[-2000:]
     report = json.loads(run.stdout.strip().splitlines()[-1])
     failed = {Path(k).stem: v["error"] for k, v in report["results"].items() if not v["ok"]}

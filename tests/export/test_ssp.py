@@ -21,14 +21,14 @@ EXPERIMENT1 = ROOT / "scenarios" / "experiment1.yaml"
 def haptic_variant(tmp_path, name="v", **changes) -> Path:
     """haptic_doc(...) as the file ``tmp_path/<name>.yaml``."""
     path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(haptic_doc(name, **changes), sort_keys=False))
+    path.write_text(yaml.safe_dump(haptic_doc(name, **changes), sort_keys=False), encoding="utf-8")
     return path
 
 
 def haptic_doc(name="v", duration=5.0, channels=None, extra_connections=(), start_f=None,
                replace=None, steps=None) -> dict:
     """haptic_loop.yaml without its scripted cue (SSP cannot carry it) and its plots."""
-    doc = yaml.safe_load(HAPTIC.read_text())
+    doc = yaml.safe_load(HAPTIC.read_text(encoding="utf-8"))
     doc["name"] = name
     doc["duration"] = duration
     for key in ("record", "plots", "summary", "inputs"):
@@ -117,7 +117,7 @@ def test_parameter_sets_as_ssv_files(tmp_path):
     assert {p.name for p in binding.parameterValues[0].parameters} >= {"M[1]", "K_lambda[4]"}
     # and the values survive the round trip
     yaml_path = scenario_yaml_from_ssp(report.path, tmp_path / "w")
-    doc = yaml.safe_load(yaml_path.read_text())
+    doc = yaml.safe_load(yaml_path.read_text(encoding="utf-8"))
     assert doc["units"]["master"]["parameters"]["K_lambda[2]"] == 5.0
 
 
@@ -156,7 +156,7 @@ def test_a_scenario_built_in_memory_exports(tmp_path, extends):
     # the same scenario from a file: the same archive, byte for byte
     (tmp_path / "file").mkdir()
     file = tmp_path / "file" / "mem.yaml"
-    file.write_text(scenario.text)
+    file.write_text(scenario.text, encoding="utf-8")
     from_file = write_ssp(load_scenario(file), tmp_path / "file.ssp")
     assert from_file.path.read_bytes() == report.path.read_bytes()
     # and it reads back as the system
@@ -279,7 +279,7 @@ def test_fmpys_ssp_master_runs_the_system(tmp_path, channel_fmu):
 def test_step_override_and_defaults(tmp_path):
     scenario = load_scenario(haptic_variant(tmp_path))
     report = write_ssp(scenario, tmp_path / "h.ssp")
-    doc = yaml.safe_load(scenario_yaml_from_ssp(report.path, tmp_path / "a", duration=1.0, step=0.002).read_text())
+    doc = yaml.safe_load(scenario_yaml_from_ssp(report.path, tmp_path / "a", duration=1.0, step=0.002).read_text(encoding="utf-8"))
     assert doc["duration"] == 1.0 and {u["step"] for u in doc["units"].values()} == {0.002}
     assert "base_step" not in doc
 
@@ -289,7 +289,7 @@ def test_experiment1_system_with_network_fmus_matches(tmp_path, channel_fmu):
     channels as NetworkChannel FMUs, base tick 1/3000 s) for 1 s: bit for bit."""
     path = tmp_path / "e1.yaml"
     path.write_text(f"extends: {EXPERIMENT1}\nname: e1short\nduration: 1.0\nrecord: !replace {{every: 0.002}}\n"
-                    "plots: []\nsummary: !replace {}\n")
+                    "plots: []\nsummary: !replace {}\n", encoding="utf-8")
     scenario = load_scenario(path)
     ref = run_scenario(scenario, tmp_path / "ref")
     report = write_ssp(scenario, tmp_path / "e1.ssp", network_fmus=True, channel_fmu=channel_fmu)

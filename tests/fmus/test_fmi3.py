@@ -270,12 +270,12 @@ def test_unsupported_functions_return_error_with_a_message(slave3):
 
 
 def _mixed_scenario(tmp_path, fmus2, fmus3, fmi3_units, duration=3.0) -> Path:
-    raw = yaml.safe_load((ROOT / "scenarios" / "haptic_loop.yaml").read_text())
+    raw = yaml.safe_load((ROOT / "scenarios" / "haptic_loop.yaml").read_text(encoding="utf-8"))
     raw["duration"] = duration
     for key, unit in raw["units"].items():
         unit["fmu"] = str((fmus3 if key in fmi3_units else fmus2)[unit["fmu"]])
     path = tmp_path / f"haptic_{'_'.join(sorted(fmi3_units)) or 'fmi2'}.yaml"
-    path.write_text(yaml.safe_dump(raw))
+    path.write_text(yaml.safe_dump(raw), encoding="utf-8")
     return path
 
 

@@ -27,11 +27,11 @@ def header_sets(tmp_path_factory) -> dict[str, Path]:
     old = tmp_path_factory.mktemp("fmi2.0")
     for header in new.glob("fmi2*.h"):
         shutil.copy(header, old / header.name)
-    types = (old / "fmi2FunctionTypes.h").read_text()
+    types = (old / "fmi2FunctionTypes.h").read_text(encoding="utf-8")
     struct = re.search(r"typedef struct \{(.*?)\} fmi2CallbackFunctions;", types, re.S)
     consted = re.sub(r"^(\s+)(fmi2\w+\s+\w+;)", r"\1const \2", struct.group(1), flags=re.M)
     assert consted.count("const ") == 5
-    (old / "fmi2FunctionTypes.h").write_text(types.replace(struct.group(1), consted))
+    (old / "fmi2FunctionTypes.h").write_text(types.replace(struct.group(1), consted), encoding="utf-8")
     return {"2.0.1+": new, "2.0": old}
 
 
@@ -50,7 +50,7 @@ def test_sources_are_declared_and_compile_with_either_header_set(project_fmus, h
     for label, include in header_sets.items():
         out = tmp_path / f"{label}.so"
         run = subprocess.run(["cc", *CFLAGS, "-I", str(src), "-I", str(include), *(str(src / f) for f in files),
-                              "-o", str(out), "-lm"], capture_output=True, text=True)
+                              "-o", str(out), "-lm"], capture_output=True, text=True, encoding="utf-8")
         assert run.returncode == 0, (label, run.stderr)
 
 
@@ -60,7 +60,7 @@ def test_the_other_c_front_ends_compile_with_either_header_set(header_sets, tmp_
     defines = ['-DTELECOSIM_GUID="{x}"', '-DTELECOSIM_MODEL="X"'] if what == "python front end" else []
     for label, include in header_sets.items():
         run = subprocess.run(["cc", "-std=gnu11", *WARNINGS, "-c", *defines, "-I", str(include), *sources],
-                             cwd=tmp_path, capture_output=True, text=True)
+                             cwd=tmp_path, capture_output=True, text=True, encoding="utf-8")
         assert run.returncode == 0, (label, run.stderr)
 
 

@@ -39,9 +39,9 @@ def echo_root(tmp_path, monkeypatch):
     """A worker module in ``tmp_path/root`` that imports a module the parent can reach only through a sys.path
     entry it added at run time (not in the environment the child inherits)."""
     (tmp_path / "root").mkdir()
-    (tmp_path / "root" / "echo_frames.py").write_text(ECHO_MODULE)
+    (tmp_path / "root" / "echo_frames.py").write_text(ECHO_MODULE, encoding="utf-8")
     (tmp_path / "extra").mkdir()
-    (tmp_path / "extra" / "only_on_the_parents_path.py").write_text("MARKER = 'parent path'\n")
+    (tmp_path / "extra" / "only_on_the_parents_path.py").write_text("MARKER = 'parent path'\n", encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path / "extra"))
     return tmp_path / "root"
 
@@ -79,7 +79,7 @@ pipe.discard()
 def test_starting_a_worker_starts_one_process_and_no_multiprocessing_machinery(echo_root):
     """multiprocessing's spawn also started its resource tracker (a second interpreter) at the first worker."""
     run = subprocess.run([sys.executable, "-c", CHILDREN_SCRIPT, str(echo_root), str(ROOT)], capture_output=True,
-                         text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(echo_root.parent / "extra")})
+                         text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(echo_root.parent / "extra")}, encoding="utf-8")
     assert run.returncode == 0, run.stderr
     seen = json.loads(run.stdout.strip().splitlines()[-1])
     assert seen["children"] == [str(seen["pid"])]
@@ -124,7 +124,7 @@ class Echo:
 @pytest.fixture
 def slow_root(tmp_path, monkeypatch):
     (tmp_path / "root").mkdir()
-    (tmp_path / "root" / "slow_frames.py").write_text(SLOW_IMPORT_MODULE)
+    (tmp_path / "root" / "slow_frames.py").write_text(SLOW_IMPORT_MODULE, encoding="utf-8")
     monkeypatch.setenv("FRAME_PIPELINE_MARKER", str(tmp_path / "imported"))
     return tmp_path / "root"
 

@@ -51,6 +51,6 @@ def test_the_master_process_imports_opencv_only_when_it_renders(tmp_path, worker
         print("cv2" in sys.modules)
         sim.close()
     """)
-    run = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    run = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120, encoding="utf-8")
     assert run.returncode == 0, run.stderr
     assert run.stdout.split()[-1] == str(imported)

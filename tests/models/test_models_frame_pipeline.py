@@ -101,7 +101,7 @@ class Frames:
 
 
 def child_pipeline(tmp_path, latency=1, **kwargs) -> ProcessFramePipeline:
-    (tmp_path / "child_frames.py").write_text(CHILD_MODULE)
+    (tmp_path / "child_frames.py").write_text(CHILD_MODULE, encoding="utf-8")
     return ProcessFramePipeline(tmp_path, "child_frames", "Frames", {"scale": 10, **kwargs}, latency)
 
 
@@ -110,7 +110,7 @@ def gone(pid: int, timeout: float = 20.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            state = Path(f"/proc/{pid}/stat").read_text(encoding="utf-8").rsplit(")", 1)[1].split()[0]
         except (FileNotFoundError, ProcessLookupError):
             return True
         if state == "Z":
@@ -140,7 +140,7 @@ def test_the_caller_goes_on_while_the_child_computes(tmp_path):
         pipe.step(0.0, (0,))
         assert pipe.step(1.0, (1,))[0] == 0.0
         assert pipe.busy
-        gate.write_text("")
+        gate.write_text("", encoding="utf-8")
         assert pipe.step(2.0, (2,))[1][:2] == (1.0, 10)
     finally:
         pipe.discard()
@@ -194,11 +194,11 @@ os.kill(os.getpid(), signal.SIGKILL)
 
 @pytest.mark.parametrize("child", ["idle", "computing"])
 def test_the_child_exits_when_its_parent_is_killed(tmp_path, child):
-    (tmp_path / "child_frames.py").write_text(CHILD_MODULE)
+    (tmp_path / "child_frames.py").write_text(CHILD_MODULE, encoding="utf-8")
     root = Path(__file__).resolve().parents[2]
     # not run(): the child inherits the pipes, reading them to the end would wait for the child
     parent = subprocess.Popen([sys.executable, "-c", KILLED_PARENT, str(root), str(tmp_path), child],
-                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, encoding="utf-8")
     pid = int(parent.stdout.readline())
     assert parent.wait(timeout=60) == -signal.SIGKILL
     parent.stdout.close()
@@ -207,7 +207,7 @@ def test_the_child_exits_when_its_parent_is_killed(tmp_path, child):
 
 def test_the_interpreter_is_the_running_python_even_when_the_executable_is_a_host(monkeypatch, tmp_path):
     host = tmp_path / "fmu_host"
-    host.write_text("")
+    host.write_text("", encoding="utf-8")
     monkeypatch.setattr(sys, "executable", str(host))
     monkeypatch.setattr(sys, "_base_executable", str(host), raising=False)
     found = python_interpreter()

@@ -76,7 +76,7 @@ def test_the_demo_run_gets_a_video_with_its_metadata(robot_run):
     assert (run_dir / video["file"]).is_file() and video["size"] == [800, 450]
     assert video["frames"] == int(DURATION / (AnimationSettings().speed / AnimationSettings().fps)) + 1
     assert "warnings" not in meta
-    assert json.loads((run_dir / "metadata.json").read_text())["video"] == video
+    assert json.loads((run_dir / "metadata.json").read_text(encoding="utf-8"))["video"] == video
 
 
 @pytest.mark.parametrize("fmt", ["mp4", "gif"])
@@ -133,7 +133,7 @@ def test_a_failing_animation_is_a_warning_and_the_run_still_succeeds(tmp_path, m
     out, meta, notes = _haptic_run(tmp_path)
     assert meta["completed"] and meta["video"] is None
     assert meta["warnings"] == ["animation failed: RuntimeError: encoder exploded"]
-    assert json.loads((out / "metadata.json").read_text())["warnings"] == meta["warnings"]
+    assert json.loads((out / "metadata.json").read_text(encoding="utf-8"))["warnings"] == meta["warnings"]
     assert len(notes) == 1 and notes[0].startswith("warning:")
 
 

@@ -84,7 +84,7 @@ def scenario_with(tmp_path, fmu: Path) -> Path:
           a:
             step: 0.001
             fmu: {fmu}
-        """))
+        """), encoding="utf-8")
     return path
 
 

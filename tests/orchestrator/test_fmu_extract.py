@@ -23,8 +23,8 @@ def test_an_archive_extracts_whole_into_an_empty_or_absent_folder(tmp_path):
         if target.name == "empty":
             target.mkdir()
         root = safe_extract(fmu, target)
-        assert (root / "resources" / "a" / "b.py").read_text() == "B"
-        assert (root / "binaries" / "linux64" / "x.so").read_text() == "X"
+        assert (root / "resources" / "a" / "b.py").read_text(encoding="utf-8") == "B"
+        assert (root / "binaries" / "linux64" / "x.so").read_text(encoding="utf-8") == "X"
 
 
 @pytest.mark.parametrize("link", ["resources", "resources/victim.txt"])
@@ -32,7 +32,7 @@ def test_a_link_already_in_the_folder_cannot_lead_an_entry_out(tmp_path, link):
     outside = tmp_path / "outside"
     outside.mkdir()
     victim = outside / "victim.txt"
-    victim.write_text("untouched")
+    victim.write_text("untouched", encoding="utf-8")
     target = tmp_path / "target"
     (target / "resources").mkdir(parents=True)
     if link == "resources":
@@ -43,4 +43,4 @@ def test_a_link_already_in_the_folder_cannot_lead_an_entry_out(tmp_path, link):
     fmu = archive(tmp_path / "a.fmu", {"resources/victim.txt": "overwritten"})
     with pytest.raises(UnsafeArchive, match=r"entry 'resources/victim.txt' escapes the extraction folder"):
         safe_extract(fmu, target)
-    assert victim.read_text() == "untouched"
+    assert victim.read_text(encoding="utf-8") == "untouched"

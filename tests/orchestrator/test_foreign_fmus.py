@@ -42,7 +42,7 @@ def scenario(tmp_path, fmu, body, name="foreign"):
     """A scenario file in tmp_path: ``name`` and ``body``, FMU standing for the foreign FMU's path."""
     text = f"name: {name}\n" + textwrap.dedent(body).replace("FMU", str(fmu))
     path = tmp_path / f"{name}.yaml"
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     return path
 
 
@@ -63,7 +63,7 @@ TWO_UNITS = """\
 
 def run_ok(path, out):
     code = main(["run", str(path), "--out", str(out), "--quiet", "--no-plots"])
-    return code, json.loads((out / "metadata.json").read_text())
+    return code, json.loads((out / "metadata.json").read_text(encoding="utf-8"))
 
 
 def col(columns, data, name):

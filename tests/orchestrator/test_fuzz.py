@@ -432,8 +432,8 @@ def test_sweep_mutated(request, capfd, fmus):
     def case(doc):
         text = _dump(doc)
         with tempfile.TemporaryDirectory() as probe:     # would it start the cluster?
-            (Path(probe) / "base.yaml").write_text(base_text)
-            (Path(probe) / "sweep.yaml").write_text(text)
+            (Path(probe) / "base.yaml").write_text(base_text, encoding="utf-8")
+            (Path(probe) / "sweep.yaml").write_text(text, encoding="utf-8")
             try:
                 sweep = parse_sweep(Path(probe) / "sweep.yaml")
                 starts = True

@@ -28,7 +28,7 @@ CUES = {
 def random_case(seed):
     """A haptic-loop scenario with a random network and cue, as a dict."""
     rng = np.random.default_rng(seed)
-    base = yaml.safe_load((SCENARIOS / "haptic_loop.yaml").read_text())
+    base = yaml.safe_load((SCENARIOS / "haptic_loop.yaml").read_text(encoding="utf-8"))
     base.update(name=f"case{seed}", duration=2.5, seed=seed)
     delay = float(rng.choice([0.0, rng.uniform(0, 1.0)]))
     loss_kind = rng.choice(["none", "bernoulli", "gilbert_elliott"])
@@ -70,7 +70,7 @@ def test_pspm_passive_for_random_networks_and_cues(tmp_path, project_fmus, seed)
 
 def test_without_pspm_the_same_loop_generates_energy(tmp_path, project_fmus):
     """The counter-example: the shipped haptic loop with PSPM off violates the bound."""
-    case = yaml.safe_load((SCENARIOS / "haptic_loop_pspm_off.yaml").read_text())
+    case = yaml.safe_load((SCENARIOS / "haptic_loop_pspm_off.yaml").read_text(encoding="utf-8"))
     case["record"]["signals"] = PASSIVITY
     case["plots"], case["summary"] = [], {}
     off = run_case(tmp_path, case, enabled=False)

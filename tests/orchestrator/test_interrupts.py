@@ -14,13 +14,13 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 def start_run(tmp_path, duration=3600.0):      # long: the native loop runs the haptic side at > 100x real time
     scenario = tmp_path / "long.yaml"
-    scenario.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nduration: {duration}\n")
+    scenario.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nduration: {duration}\n", encoding="utf-8")
     temp = tmp_path / "tmp"
     temp.mkdir()
     env = {**os.environ, "TMPDIR": str(temp)}
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out",
                              str(tmp_path / "run"), "--quiet", "--no-plots"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, encoding="utf-8")
     return proc, tmp_path / "run", temp
 
 
@@ -44,7 +44,7 @@ def test_a_signal_mid_run_keeps_the_data_and_exits_1(tmp_path, project_fmus, sig
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 1, (out, err)
     assert "Traceback" not in err
-    meta = json.loads((run_dir / "metadata.json").read_text())
+    meta = json.loads((run_dir / "metadata.json").read_text(encoding="utf-8"))
     assert meta["completed"] is False and word in meta["error"]
     from orchestrator.recorder import load_signals
     _, rows = load_signals(run_dir)

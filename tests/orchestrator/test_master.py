@@ -42,13 +42,13 @@ def probe_scenario(tmp_path, probe_fmu, extra_units="", connections="", duration
         record: {{every: 0.001}}
         """)
     path = tmp_path / "probe.yaml"
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     return path
 
 
 def run_ok(path, out):
     code = main(["run", str(path), "--out", str(out), "--quiet", "--no-plots"])
-    meta = json.loads((out / "metadata.json").read_text())
+    meta = json.loads((out / "metadata.json").read_text(encoding="utf-8"))
     return code, meta
 
 
@@ -85,9 +85,9 @@ def test_rates_and_exchange_order(tmp_path, probe_fmu):
 
 def test_unit_error_stops_cleanly_and_keeps_data(tmp_path, probe_fmu):
     path = probe_scenario(tmp_path, probe_fmu, duration=0.1)
-    text = path.read_text().replace("b: {fmu: " + str(probe_fmu) + ", step: 0.002}",
+    text = path.read_text(encoding="utf-8").replace("b: {fmu: " + str(probe_fmu) + ", step: 0.002}",
                                     "b: {fmu: " + str(probe_fmu) + ", step: 0.002, parameters: {fail_at: 0.05}}")
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     code, meta = run_ok(path, tmp_path / "run")
     assert code == 1
     assert meta["completed"] is False
@@ -99,9 +99,9 @@ def test_unit_error_stops_cleanly_and_keeps_data(tmp_path, probe_fmu):
 
 def test_nan_output_stops_the_run_naming_the_variable(tmp_path, probe_fmu):
     path = probe_scenario(tmp_path, probe_fmu, duration=0.1)
-    text = path.read_text().replace("a: {fmu: " + str(probe_fmu) + ", step: 0.001}",
+    text = path.read_text(encoding="utf-8").replace("a: {fmu: " + str(probe_fmu) + ", step: 0.001}",
                                     "a: {fmu: " + str(probe_fmu) + ", step: 0.001, parameters: {nan_at: 0.02}}")
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     code, meta = run_ok(path, tmp_path / "run")
     assert code == 1 and not meta["completed"]
     assert meta["failed_unit"] == "a" and "'y'" in meta["error"] and "not finite" in meta["error"]
@@ -109,9 +109,9 @@ def test_nan_output_stops_the_run_naming_the_variable(tmp_path, probe_fmu):
 
 
 def test_haptic_loop_is_deterministic(tmp_path, project_fmus):
-    text = (SCENARIOS / "haptic_loop.yaml").read_text().replace("duration: 20.0", "duration: 3.0")
+    text = (SCENARIOS / "haptic_loop.yaml").read_text(encoding="utf-8").replace("duration: 20.0", "duration: 3.0")
     path = tmp_path / "short.yaml"
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     for out in ("one", "two"):
         code, meta = run_ok(path, tmp_path / out)
         assert code == 0
@@ -119,7 +119,7 @@ def test_haptic_loop_is_deterministic(tmp_path, project_fmus):
     two = recording_path(tmp_path / "two").read_bytes()
     assert one == two and len(one) > 10000
     # a different seed changes the network realisation
-    path.write_text(text.replace("seed: 42", "seed: 43"))
+    path.write_text(text.replace("seed: 42", "seed: 43"), encoding="utf-8")
     run_ok(path, tmp_path / "three")
     assert recording_path(tmp_path / "three").read_bytes() != one
 
@@ -136,7 +136,7 @@ def test_run_folder_never_overwritten(tmp_path, probe_fmu):
 def test_metadata_contents(tmp_path, probe_fmu):
     path = probe_scenario(tmp_path, probe_fmu)
     code, meta = run_ok(path, tmp_path / "run")
-    assert meta["seed"] == 0 and meta["scenario_text"] == path.read_text()
+    assert meta["seed"] == 0 and meta["scenario_text"] == path.read_text(encoding="utf-8")
     assert meta["packages"]["fmpy"] and meta["real_time_factor"] > 0
     assert set(meta["fmus"]) == {"a", "b", "c"} and len(meta["fmus"]["a"]["sha256"]) == 64
 
@@ -172,7 +172,7 @@ def test_realtime_pacing_follows_the_wall_clock(tmp_path, probe_fmu):
     t0 = _time.perf_counter()
     code = main(["run", str(path), "--out", str(tmp_path / "rt"), "--quiet", "--no-plots", "--realtime"])
     wall = _time.perf_counter() - t0
-    meta = json.loads((tmp_path / "rt" / "metadata.json").read_text())
+    meta = json.loads((tmp_path / "rt" / "metadata.json").read_text(encoding="utf-8"))
     assert code == 0 and meta["realtime"]["periods"] == 300
     # pacing never runs ahead of the wall clock (it may fall behind on a loaded machine: counted as misses)
     assert meta["simulated_time_s"] / meta["wall_time_s"] <= 1.01
@@ -192,9 +192,9 @@ def test_realtime_pacing_follows_the_wall_clock(tmp_path, probe_fmu):
 def test_messages_reach_the_unit_that_sent_them(tmp_path, probe_fmu):
     """fmpy's logger proxy is one callback for the process; messages are routed by instance name (issue 13)."""
     path = probe_scenario(tmp_path, probe_fmu, duration=0.1)
-    text = path.read_text().replace("a: {fmu: " + str(probe_fmu) + ", step: 0.001}",
+    text = path.read_text(encoding="utf-8").replace("a: {fmu: " + str(probe_fmu) + ", step: 0.001}",
                                     "a: {fmu: " + str(probe_fmu) + ", step: 0.001, parameters: {fail_at: 0.03}}")
-    path.write_text(text)        # a is instantiated before b: the proxy's callback is b's
+    path.write_text(text, encoding="utf-8")        # a is instantiated before b: the proxy's callback is b's
     code, meta = run_ok(path, tmp_path / "run")
     assert code == 1 and meta["failed_unit"] == "a"
     assert "requested failure at t = 0.03" in meta["error"], "the failing unit's own reason is quoted"
@@ -205,7 +205,7 @@ def test_messages_reach_the_unit_that_sent_them(tmp_path, probe_fmu):
 def test_jacobi_exchange_feeds_every_unit_the_values_before_the_tick(tmp_path, probe_fmu):
     """exchange: jacobi (libcosim's order): b, listed after a, now sees a's output of the previous tick."""
     path = probe_scenario(tmp_path, probe_fmu)
-    path.write_text(path.read_text().replace("base_step: 0.001", "base_step: 0.001\nexchange: jacobi"))
+    path.write_text(path.read_text(encoding="utf-8").replace("base_step: 0.001", "base_step: 0.001\nexchange: jacobi"), encoding="utf-8")
     code, meta = run_ok(path, tmp_path / "run")
     assert code == 0
     columns, data = load_signals(tmp_path / "run")
@@ -216,5 +216,5 @@ def test_jacobi_exchange_feeds_every_unit_the_values_before_the_tick(tmp_path, p
     assert np.allclose(y_b[1:], np.maximum(b_start[1:] - 1, 0) * 0.001), "one tick of latency, listed after a"
     assert np.allclose(y_c[1:], np.maximum(c_start[1:] - 1, 0) * 0.001), "the same as before for c"
     assert main(["validate", str(path)]) == 0
-    path.write_text(path.read_text().replace("exchange: jacobi", "exchange: parallel"))
+    path.write_text(path.read_text(encoding="utf-8").replace("exchange: jacobi", "exchange: parallel"), encoding="utf-8")
     assert main(["validate", str(path)]) == 2

@@ -28,12 +28,12 @@ def library(project_fmus):
 
 
 def scenario_copy(tmp_path, source: Path, seconds: float, substitutions=()) -> Path:
-    text = re.sub(r"^duration:.*$", f"duration: {seconds}", source.read_text(), count=1, flags=re.M)
+    text = re.sub(r"^duration:.*$", f"duration: {seconds}", source.read_text(encoding="utf-8"), count=1, flags=re.M)
     for pattern, replacement in substitutions:
         text, count = re.subn(pattern, replacement, text, flags=re.M)
         assert count, pattern
     path = tmp_path / source.name
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     return path
 
 
@@ -198,7 +198,7 @@ def pyprobe_scenario(tmp_path, probe_fmu, pyprobe_fmu, p_parameters="{}"):
             signal: {{type: sum, terms: [{{type: table, times: [0.0, 10.0], values: [0.0, 10.0]}},
                                          {{type: noise, std: 0.1}}]}}
         record: {{every: 0.002, signals: [a.y, p.u, p.y, p.steps, p.t_end, c.y, c.steps]}}
-        """))
+        """), encoding="utf-8")
     return path
 
 
@@ -282,7 +282,7 @@ def probe_scenario(tmp_path, probe_fmu, b_parameters="{}", a_parameters="{}", ex
             signal: {{type: sum, terms: [{{type: table, times: [0.0, 10.0], values: [0.0, 10.0]}},
                                          {{type: noise, std: 0.1}}]}}
         record: {{every: 0.002}}
-        """))
+        """), encoding="utf-8")
     return path
 
 
@@ -334,7 +334,7 @@ def test_not_built_falls_back_to_python_and_says_why(tmp_path, monkeypatch):
 
 def test_a_stale_library_is_not_loaded(tmp_path):
     library, _ = native_loop.build(tmp_path)
-    (tmp_path / (library.name + ".sha256")).write_text("0" * 64 + "\n")
+    (tmp_path / (library.name + ".sha256")).write_text("0" * 64 + "\n", encoding="utf-8")
     reason = native_loop.load_library(library)
     assert isinstance(reason, str) and "older than group_loop.c" in reason
 
@@ -419,7 +419,7 @@ def test_python_ticks_between_stretches_hand_over_the_scripted_values(tmp_path, 
             rate: 0.003
             signal: {{type: noise, std: 1.0}}
         record: {{every: 0.001, signals: [a.y, po.energy_observed]}}
-        """))
+        """), encoding="utf-8")
     results = run_both(tmp_path, path, native_loop_python=False)
     assert_same(results)
     assert results[1][0]["native_loop"]["outside"] == {"po": "runs Python (native_loop_python off)"}

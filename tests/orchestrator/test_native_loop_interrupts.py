@@ -28,10 +28,10 @@ def library(project_fmus):
 
 def experiment1(tmp_path, seconds: float) -> Path:
     """Experiment 1 as shipped (rendered images, Vision worker 2), ``seconds`` long."""
-    text = re.sub(r"^duration:.*$", f"duration: {seconds}", (SCENARIOS / "experiment1.yaml").read_text(),
+    text = re.sub(r"^duration:.*$", f"duration: {seconds}", (SCENARIOS / "experiment1.yaml").read_text(encoding="utf-8"),
                   count=1, flags=re.M)
     path = tmp_path / "experiment1.yaml"
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     return path
 
 

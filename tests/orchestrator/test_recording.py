@@ -50,7 +50,7 @@ def probe_path(tmp_path, probe_fmu, duration=0.5, fail_at=-1.0) -> Path:
           - to: a.u
             signal: {{type: table, times: [0.0, 10.0], values: [0.0, 10.0]}}
         record: {{every: 0.001}}
-        """))
+        """), encoding="utf-8")
     return path
 
 
@@ -197,7 +197,7 @@ def test_a_full_disk_is_exit_1_with_the_file_named(tmp_path, probe_fmu, monkeypa
         real_init(sink, full, *args)
     monkeypatch.setattr(R.ArrowSink, "__init__", to_dev_full)
     assert main(["run", str(path), "--out", str(tmp_path / "run"), "--quiet", "--no-plots"]) == 1
-    meta = json.loads((tmp_path / "run" / "metadata.json").read_text())
+    meta = json.loads((tmp_path / "run" / "metadata.json").read_text(encoding="utf-8"))
     assert not meta["completed"] and "full" in meta["error"] and "No space left" in meta["error"]
     assert "INCOMPLETE" in capsys.readouterr().out
 
@@ -233,7 +233,7 @@ def test_a_run_stopped_midway_keeps_every_row_so_far(tmp_path, probe_fmu, stop):
 def test_a_killed_run_leaves_the_whole_batches_readable(tmp_path, project_fmus):
     """SIGKILL: no end-of-stream marker, maybe a half-written batch; every whole batch reads back."""
     scenario = tmp_path / "long.yaml"
-    scenario.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nduration: 600.0\n")
+    scenario.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nduration: 600.0\n", encoding="utf-8")
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(run_dir),
                              "--quiet", "--no-plots"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT)
@@ -255,10 +255,10 @@ def test_a_killed_run_leaves_the_whole_batches_readable(tmp_path, project_fmus):
 def test_the_folder_says_its_format_and_bad_folders_are_named(tmp_path):
     columns, data = awkward_table(10)
     R.write_recording(tmp_path, columns, data, "csv")
-    (tmp_path / R.METADATA_FILE).write_text(json.dumps({"recording": {"format": "arrow"}}))
+    (tmp_path / R.METADATA_FILE).write_text(json.dumps({"recording": {"format": "arrow"}}), encoding="utf-8")
     with pytest.raises(FileNotFoundError, match=r"signals\.arrows.*recorded as arrow"):
         R.load_signals(tmp_path)
-    (tmp_path / R.METADATA_FILE).write_text(json.dumps({"recording": {"format": "parquet"}}))
+    (tmp_path / R.METADATA_FILE).write_text(json.dumps({"recording": {"format": "parquet"}}), encoding="utf-8")
     with pytest.raises(ValueError, match=r"metadata\.json: recording\.format 'parquet': expected one of arrow, csv"):
         R.load_signals(tmp_path)
     (tmp_path / R.METADATA_FILE).unlink()

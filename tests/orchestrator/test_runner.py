@@ -43,7 +43,7 @@ def probe_document(probe_fmu) -> dict:
 def test_a_mapping_runs_exactly_as_its_file(tmp_path, probe_fmu):
     doc = probe_document(probe_fmu)
     path = tmp_path / "probe.yaml"
-    path.write_text(yaml.safe_dump(doc))
+    path.write_text(yaml.safe_dump(doc), encoding="utf-8")
     from_file = load_scenario(path, build=False)
     out = tmp_path / "run"
     out.mkdir()
@@ -64,7 +64,7 @@ def test_a_bad_mapping_is_named_by_its_origin(tmp_path, probe_fmu):
 
 def test_a_mapping_extends_a_file_and_replaces_a_mapping(tmp_path, probe_fmu):
     base = tmp_path / "base.yaml"
-    base.write_text(yaml.safe_dump(probe_document(probe_fmu)))
+    base.write_text(yaml.safe_dump(probe_document(probe_fmu)), encoding="utf-8")
     scenario = load_scenario({"extends": "base.yaml", "duration": 0.01,
                               "record": Replace({"every": 0.002})}, build=False, origin=tmp_path / "child.yaml")
     assert scenario.duration == 0.01 and scenario.record_every == 0.002
@@ -104,7 +104,7 @@ def test_units_write_their_files_inside_the_run_folder_only(tmp_path, project_fm
     """The Vision unit's frames_dir is a parameter the scenario sets; the runner places it in the run folder."""
     path = tmp_path / "frames.yaml"
     path.write_text(f"extends: {GOLDEN / 'experiment1_short.yaml'}\nduration: 0.1\n"
-                    "units: {vision: {parameters: !replace {mode: 1, save_every: 1, frames_dir: shots/cam}}}\n")
+                    "units: {vision: {parameters: !replace {mode: 1, save_every: 1, frames_dir: shots/cam}}}\n", encoding="utf-8")
     scenario = load_scenario(path)
     assert scenario.units["vision"].run_folder_parameters == ("frames_dir",)
     out = tmp_path / "run"
@@ -123,7 +123,7 @@ def test_units_write_their_files_inside_the_run_folder_only(tmp_path, project_fm
 def test_a_unit_folder_outside_the_run_folder_is_refused(tmp_path, project_fmus, folder):
     path = tmp_path / "frames.yaml"
     path.write_text(f"extends: {GOLDEN / 'experiment1_short.yaml'}\n"
-                    f"units: {{vision: {{parameters: {{frames_dir: '{folder}'}}}}}}\n")
+                    f"units: {{vision: {{parameters: {{frames_dir: '{folder}'}}}}}}\n", encoding="utf-8")
     with pytest.raises(ScenarioError, match="units.vision.parameters.frames_dir.*inside the run folder"):
         load_scenario(path, build=False)
 

@@ -9,12 +9,12 @@ from orchestrator.cli import main
 from orchestrator.yamlsource import ScenarioError
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
-HAPTIC = (SCENARIOS / "haptic_loop.yaml").read_text()
+HAPTIC = (SCENARIOS / "haptic_loop.yaml").read_text(encoding="utf-8")
 
 
 def write(tmp_path, text, name="bad.yaml"):
     p = tmp_path / name
-    p.write_text(textwrap.dedent(text))
+    p.write_text(textwrap.dedent(text), encoding="utf-8")
     return p
 
 
@@ -114,7 +114,7 @@ def test_yaml_tags_are_not_executed(tmp_path, capsys):
 def test_run_refuses_nonempty_out_and_writes_nothing(tmp_path, capsys, project_fmus):
     out = tmp_path / "out"
     out.mkdir()
-    (out / "keep.txt").write_text("precious")
+    (out / "keep.txt").write_text("precious", encoding="utf-8")
     assert main(["run", str(SCENARIOS / "haptic_loop.yaml"), "--out", str(out), "--quiet"]) == 2
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
     assert "not empty" in capsys.readouterr().err
@@ -186,7 +186,7 @@ def test_a_signal_recorded_twice_is_refused(tmp_path, capsys):
 def test_an_inherited_bad_connection_names_the_file_it_is_in(tmp_path, capsys):
     parent = write(tmp_path, mutate("  - master.x_M -> operator.x_M", "  - master.x_MX -> operator.x_M"), "parent.yaml")
     path, err = error_of(tmp_path, "extends: parent.yaml\nduration: 1.0\n", capsys)
-    assert f"{parent}:{line_of(parent.read_text(), 'x_MX')}: connections[1].from" in err
+    assert f"{parent}:{line_of(parent.read_text(encoding='utf-8'), 'x_MX')}: connections[1].from" in err
 
 
 @pytest.mark.parametrize("old, new, field", [

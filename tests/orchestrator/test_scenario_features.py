@@ -13,7 +13,7 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 def test_extends_merges_mappings_and_replaces_the_rest(tmp_path, project_fmus):
     child = tmp_path / "child.yaml"
     child.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nname: child\nduration: 1.0\n"
-                     "units:\n  pspm:\n    parameters: {E_init: 0.5}\n")
+                     "units:\n  pspm:\n    parameters: {E_init: 0.5}\n", encoding="utf-8")
     sc = resolve_scenario(parse_scenario(child))
     assert sc.name == "child" and sc.duration == 1.0
     assert sc.units["pspm"].values["E_init"] == 0.5           # overridden alone
@@ -24,15 +24,15 @@ def test_extends_merges_mappings_and_replaces_the_rest(tmp_path, project_fmus):
 
 def test_error_in_the_child_names_the_child_file(tmp_path):
     child = tmp_path / "child.yaml"
-    child.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nchannels:\n  downlink: " + "{delay: -1.0}\n")
+    child.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nchannels:\n  downlink: " + "{delay: -1.0}\n", encoding="utf-8")
     with pytest.raises(ScenarioError) as e:
         parse_scenario(child)
     assert Path(e.value.file) == child and e.value.line == 3
 
 
 def test_extends_cycle_is_an_error(tmp_path):
-    (tmp_path / "a.yaml").write_text("extends: b.yaml\n")
-    (tmp_path / "b.yaml").write_text("extends: a.yaml\n")
+    (tmp_path / "a.yaml").write_text("extends: b.yaml\n", encoding="utf-8")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\n", encoding="utf-8")
     with pytest.raises(ScenarioError, match="no cycle"):
         parse_scenario(tmp_path / "a.yaml")
 

@@ -144,7 +144,7 @@ def test_violations_are_marked_in_the_figure_and_in_summary_csv(tmp_path):
         assert len(hatched) == (6 if off else 0)
         assert ("6 of 6 violate" if off else "0 of 6 violate") in ax.get_title()
     write_summary(sweep, rows, tmp_path)
-    table = list(csv.DictReader(open(tmp_path / "summary.csv")))
+    table = list(csv.DictReader(open(tmp_path / "summary.csv", encoding="utf-8")))
     for r in table:
         bad = r["units.pspm.parameters.enabled"] == "false"
         assert r["violates"] == (f"{MARGIN} >= -1e-09" if bad else "")
@@ -159,7 +159,7 @@ def test_failed_runs_are_neither_values_nor_violations(tmp_path):
     assert cell.failed and not cell.violating and math.isnan(cell.value)
     assert "1 run failed" in plan.title
     write_summary(sweep, rows, tmp_path)
-    table = list(csv.DictReader(open(tmp_path / "summary.csv")))
+    table = list(csv.DictReader(open(tmp_path / "summary.csv", encoding="utf-8")))
     assert [r["violates"] for r in table] == [f"{MARGIN} >= -1e-09", ""]
 
 
@@ -188,7 +188,7 @@ def test_structured_values_get_short_labels_and_keep_the_full_value(tmp_path):
     assert label(0.15) == "0.15" and label(True) == "true" and label([1.0, 5.0]) == "[1.0, 5.0]"
     sweep, rows = synthetic(AXES)
     write_summary(sweep, rows, tmp_path)
-    table = list(csv.DictReader(open(tmp_path / "summary.csv")))
+    table = list(csv.DictReader(open(tmp_path / "summary.csv", encoding="utf-8")))
     assert table[1]["channels.downlink.loss"] in ("bernoulli p=0.0", "bernoulli p=0.3")
     assert {r["channels.downlink.loss (value)"] for r in table} == \
         {'{"model": "bernoulli", "p": 0.0}', '{"model": "bernoulli", "p": 0.3}'}
@@ -204,7 +204,7 @@ def test_report_says_what_ran_what_failed_and_how_to_rerun_the_worst(tmp_path):
     sweep, rows = synthetic({"channels.downlink.delay": [0.0, 0.15, 0.5, -1.0], "channels.downlink.loss": BERN,
                              "units.pspm.parameters.enabled": [True, False]}, fail={13})
     write_summary(sweep, rows, tmp_path)
-    text = (tmp_path / "report.md").read_text()
+    text = (tmp_path / "report.md").read_text(encoding="utf-8")
     assert "runs: 16: 15 completed, 1 failed" in text
     assert "| `channels.downlink.loss` | bernoulli p=0.0, bernoulli p=0.3 | 2 |" in text
     assert "run0013" in text and "delay must be non-negative" in text
@@ -223,7 +223,7 @@ def test_report_says_what_ran_what_failed_and_how_to_rerun_the_worst(tmp_path):
 def sweep_file(tmp_path, metrics):
     path = tmp_path / "s.yaml"
     path.write_text(f"scenario: {SCENARIOS / 'haptic_loop.yaml'}\n"
-                    f"axes: {{seed: [1, 2], channels.downlink.delay: [0.0, 0.1]}}\nduration: 0.3\nmetrics:\n{metrics}")
+                    f"axes: {{seed: [1, 2], channels.downlink.delay: [0.0, 0.1]}}\nduration: 0.3\nmetrics:\n{metrics}", encoding="utf-8")
     return path
 
 
@@ -271,15 +271,15 @@ def test_a_tiny_real_sweep_writes_summary_figures_and_report(tmp_path, project_f
     path.write_text(f"scenario: {SCENARIOS / 'haptic_loop.yaml'}\nduration: 0.3\naxes:\n"
                     "  channels.downlink.loss: [{model: bernoulli, p: 0.0}, {model: bernoulli, p: 0.3}]\n"
                     "  units.pspm.parameters.enabled: [true, false]\n"
-                    "metrics: [passivity.min_margin_J]\n")
+                    "metrics: [passivity.min_margin_J]\n", encoding="utf-8")
     out = tmp_path / "out"
     assert main([str(path), "--out", str(out), "--workers", "1"]) == 0
     for name in ("summary.csv", "report.md", "sweep_passivity_min_margin_J.png"):
         assert (out / name).is_file(), name
-    table = list(csv.DictReader(open(out / "summary.csv")))
+    table = list(csv.DictReader(open(out / "summary.csv", encoding="utf-8")))
     assert [r["channels.downlink.loss"] for r in table] == ["bernoulli p=0.0"] * 2 + ["bernoulli p=0.3"] * 2
     assert all(r["violates"] == "" for r in table if r["units.pspm.parameters.enabled"] == "true")
-    report = (out / "report.md").read_text()
+    report = (out / "report.md").read_text(encoding="utf-8")
     assert "runs: 4: 4 completed, 0 failed" in report
     worst = report.split("### `passivity.min_margin_J`")[1]
     assert f"`telecosim run {(out / 'run0000').resolve()}" in worst or f"`telecosim run {out.resolve()}/run" in worst
@@ -291,5 +291,5 @@ def test_a_metric_listed_twice_gets_two_figures_and_one_column(tmp_path):
     assert sorted(p.name for p in tmp_path.glob("*.png")) == [
         "sweep_passivity_min_margin_J.png", "sweep_passivity_min_margin_J_over_seed.png",
         "sweep_passivity_min_margin_J_v2.png"]
-    header = next(csv.reader(open(tmp_path / "summary.csv")))
+    header = next(csv.reader(open(tmp_path / "summary.csv", encoding="utf-8")))
     assert header.count(MARGIN) == 1

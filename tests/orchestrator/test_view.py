@@ -115,7 +115,7 @@ def test_telecosim_view_writes_the_recording_and_says_how_to_open_it(rr, robot_r
 
 
 def test_without_rerun_sdk_view_says_what_to_install(tmp_path, monkeypatch, capsys):
-    (tmp_path / "signals.csv").write_text("time\n0\n")
+    (tmp_path / "signals.csv").write_text("time\n0\n", encoding="utf-8")
     monkeypatch.setitem(sys.modules, "rerun", None)      # import rerun -> ImportError
     assert cli.main(["view", str(tmp_path)]) == 2
     assert "pip install 'telecosim[view]'" in capsys.readouterr().err

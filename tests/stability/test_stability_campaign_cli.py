@@ -38,7 +38,7 @@ def test_rerender_refuses_a_pickle_only_folder(tmp_path, capsys):
 
 
 def test_rerender_refuses_a_file_that_is_not_campaign_results(tmp_path, capsys):
-    (tmp_path / "results.json").write_text('{"format": "something else"}')
+    (tmp_path / "results.json").write_text('{"format": "something else"}', encoding="utf-8")
     assert campaign.main(["--rerender", str(tmp_path)]) == 2
     assert "not a campaign's results" in capsys.readouterr().err
 
@@ -52,7 +52,7 @@ def test_results_round_trip_through_json(tmp_path):
     res.extra["fmus"] = {"PSPM": "0123"}
     res.timing["part"] = 1.2
     stored.save(tmp_path, res, full=True, seed=7, wall_s=12.5)
-    text = (tmp_path / "results.json").read_text()
+    text = (tmp_path / "results.json").read_text(encoding="utf-8")
     json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(AssertionError(f"non-standard JSON {c}")))
     back, meta = stored.load(tmp_path)
     assert meta == {"full": True, "seed": 7, "wall_s": 12.5}
@@ -79,16 +79,16 @@ def test_rerender_from_json_reproduces_the_report(tmp_path, project_fmus):
     copy.mkdir()
     shutil.copy(out / "results.json", copy / "results.json")
     assert campaign.main(["--rerender", str(copy)]) == 0
-    assert (copy / "report.md").read_text() == (out / "report.md").read_text()
+    assert (copy / "report.md").read_text(encoding="utf-8") == (out / "report.md").read_text(encoding="utf-8")
     tables = sorted(p.name for p in out.glob("*.csv"))
     assert tables == sorted(p.name for p in copy.glob("*.csv")) and "p2.csv" in tables and "p3_wall.csv" in tables
     for name in tables:
-        assert (copy / name).read_text() == (out / name).read_text(), name
+        assert (copy / name).read_text(encoding="utf-8") == (out / name).read_text(encoding="utf-8"), name
     assert sorted(p.name for p in out.glob("*.png")) == sorted(p.name for p in copy.glob("*.png"))
 
 
 def test_the_command_is_telecosim_campaign(tmp_path, capsys):
     assert campaign.build_parser().prog == "telecosim campaign"
-    (tmp_path / "something").write_text("")
+    (tmp_path / "something").write_text("", encoding="utf-8")
     assert campaign.main(["--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err.startswith("telecosim campaign: error:")

@@ -17,7 +17,7 @@ SHIPPED = sorted(campaign.SCENARIOS.glob("*.yaml")) + sorted(campaign.STABILITY.
 
 def variant(tmp_path, base, over, name):
     path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(campaign.compose(base, {"name": name, **over})))
+    path.write_text(yaml.safe_dump(campaign.compose(base, {"name": name, **over})), encoding="utf-8")
     return load_scenario(path)
 
 

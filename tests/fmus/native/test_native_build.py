@@ -70,7 +70,7 @@ def test_only_fmi2_symbols_exported(unzipped, name):
         pytest.skip("nm not available")
     so = unzipped[name] / "binaries" / "linux64" / f"{name}.so"
     out = subprocess.run([nm, "-D", "--defined-only", str(so)], capture_output=True, text=True,
-                         check=True).stdout
+                         check=True, encoding="utf-8").stdout
     symbols = {line.split()[-1] for line in out.splitlines() if line.strip()}
     assert symbols and all(s.startswith("fmi2") for s in symbols), sorted(symbols)
     for required in ("fmi2Instantiate", "fmi2DoStep", "fmi2GetFMUstate", "fmi2GetRealStatus",

@@ -47,6 +47,6 @@ def write_unit(root: Path, name: str, yaml_text: str, py_text: str) -> Path:
     """A test-only unit folder ``root/name`` with unit.yaml and unit.py; returns the yaml path."""
     folder = root / name
     folder.mkdir(parents=True)
-    (folder / "unit.yaml").write_text(textwrap.dedent(yaml_text))
-    (folder / "unit.py").write_text(textwrap.dedent(py_text))
+    (folder / "unit.yaml").write_text(textwrap.dedent(yaml_text), encoding="utf-8")
+    (folder / "unit.py").write_text(textwrap.dedent(py_text), encoding="utf-8")
     return folder / "unit.yaml"

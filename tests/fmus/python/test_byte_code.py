@@ -78,7 +78,7 @@ print(json.dumps({"compiled": [p for p in compiled if p.startswith(root)], "ship
 
 def load_in_fresh_process(fmu: Path, cache_tag: str = "") -> dict:
     run = subprocess.run([sys.executable, "-c", LOAD_SCRIPT, str(fmu), cache_tag], capture_output=True, text=True,
-                         timeout=120, env={**os.environ, "PYTHONPATH": str(HELPERS)})
+                         timeout=120, env={**os.environ, "PYTHONPATH": str(HELPERS)}, encoding="utf-8")
     assert run.returncode == 0, run.stderr
     return json.loads(run.stdout.strip().splitlines()[-1])
 
@@ -105,7 +105,7 @@ def another_python() -> str | None:
             continue
         try:
             tag = subprocess.run([path, "-S", "-c", "import sys; print(sys.implementation.cache_tag)"],
-                                 capture_output=True, text=True, timeout=20)
+                                 capture_output=True, text=True, timeout=20, encoding="utf-8")
         except (OSError, subprocess.TimeoutExpired):
             continue
         if tag.returncode == 0 and tag.stdout.strip() not in ("", sys.implementation.cache_tag):
@@ -120,7 +120,7 @@ def test_another_python_version_imports_the_sources(po_fmu, tmp_path):
     run = subprocess.run([another_python(), "-S", "-B", "-c",
                           "import sys; sys.path.insert(0, sys.argv[1]); import fmus.errors as e; "
                           "print(sys.implementation.cache_tag, e.EXIT_BAD_INPUT, e.__file__)",
-                          str(tmp_path / "resources")], capture_output=True, text=True, timeout=60)
+                          str(tmp_path / "resources")], capture_output=True, text=True, timeout=60, encoding="utf-8")
     assert run.returncode == 0, run.stderr
     tag, code, path = run.stdout.split()
     assert tag != sys.implementation.cache_tag and code == "2" and path.endswith("fmus/errors.py")

@@ -78,7 +78,7 @@ def test_value_references_match_pythonfmu_registration(po_fmu, po_spec, tmp_path
     with zipfile.ZipFile(po_fmu) as zf:
         zf.extractall(tmp_path)
     resources = tmp_path / "resources"
-    entry = (resources / "slavemodule.txt").read_text()
+    entry = (resources / "slavemodule.txt").read_text(encoding="utf-8")
     spec = importlib.util.spec_from_file_location(entry, resources / f"{entry}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -114,8 +114,8 @@ def test_deterministic(po_spec, tmp_path):
 def test_python_inputs(po_spec, tmp_path):
     pkg = tmp_path / "models"
     (pkg / "__pycache__").mkdir(parents=True)
-    (pkg / "__init__.py").write_text("")
-    (pkg / "robot.urdf").write_text("<robot/>")
+    (pkg / "__init__.py").write_text("", encoding="utf-8")
+    (pkg / "robot.urdf").write_text("<robot/>", encoding="utf-8")
     (pkg / "__pycache__" / "x.cpython-311.pyc").write_bytes(b"")
     files = python_inputs(po_spec, [pkg])
     assert files == sorted(files)
@@ -370,7 +370,7 @@ def test_wrong_guid_fails_cleanly(po_fmu, running):
 def test_modified_resources_are_detected(po_fmu, running):
     def tamper(directory):
         unit_py = directory / "resources" / "fmus" / "python" / "PassivityObserver" / "unit.py"
-        unit_py.write_text(unit_py.read_text() + "\n# edited after extraction\n")
+        unit_py.write_text(unit_py.read_text(encoding="utf-8") + "\n# edited after extraction\n", encoding="utf-8")
 
     messages = []
     with pytest.raises(Exception, match="Failed to instantiate"):
@@ -418,12 +418,12 @@ ISOLATED_PY = """\
 def test_fmu_runs_its_bundled_code_not_the_hosts(tmp_path, running, monkeypatch):
     pkg = tmp_path / "src" / "projpkg"
     pkg.mkdir(parents=True)
-    (pkg / "__init__.py").write_text("")
-    (pkg / "consts.py").write_text("VALUE = 1.0\n")
+    (pkg / "__init__.py").write_text("", encoding="utf-8")
+    (pkg / "consts.py").write_text("VALUE = 1.0\n", encoding="utf-8")
     spec = load_spec(write_unit(tmp_path / "units", "Isolated", ISOLATED_YAML, ISOLATED_PY))
     fmu = build_python(spec, tmp_path / "Isolated.fmu", VERSION, [pkg])
     # the source changes after the build, and the host imports the changed version
-    (pkg / "consts.py").write_text("VALUE = 2.0\n")
+    (pkg / "consts.py").write_text("VALUE = 2.0\n", encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path / "src"))
     import projpkg.consts
     assert projpkg.consts.VALUE == 2.0

@@ -84,7 +84,7 @@ def test_controller_rejects_bad_parameter_with_a_message(project_fmus, tmp_path)
     import subprocess
     import sys
     run = subprocess.run([sys.executable, "-c", PARAMETER_ERROR_SCRIPT, str(project_fmus["GripperController"]),
-                          str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+                          str(tmp_path / "x")], capture_output=True, text=True, timeout=120, encoding="utf-8")
     assert run.returncode == 0, run.stderr
     assert "REJECTED fmi2ExitInitializationMode failed with status 3" in run.stdout
     assert "parameter 'k_G': must be >= 0 (0: primary task off), got -1.0" in run.stdout + run.stderr

@@ -122,7 +122,7 @@ def test_a_failure_in_the_worker_is_a_step_error_naming_the_unit(vision_fmu, tmp
     helpers = here.parents[1] / "helpers"
     run = subprocess.run([sys.executable, "-c", f"import sys; sys.path.insert(0, {str(helpers)!r})\n"
                           + WORKER_FAILURE_SCRIPT, str(vision_fmu), str(tmp_path / "x"), str(here), str(worker)],
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=120, encoding="utf-8")
     assert run.returncode == 0, run.stderr
     assert "STARTED" in run.stdout and "FAILED fmi2DoStep failed with status 3" in run.stdout, run.stdout
     log = run.stdout.split("LOG", 1)[1]
@@ -373,7 +373,7 @@ def third_party_python(root: Path) -> Path:
     import venv
     venv.EnvBuilder(with_pip=False).create(root / "env")
     site = next((root / "env" / "lib").glob("python*/site-packages"))
-    (site / "third_party.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    (site / "third_party.pth").write_text(sysconfig.get_paths()["purelib"] + "\n", encoding="utf-8")
     return root / "env" / "bin" / "python"
 
 
@@ -382,10 +382,10 @@ def test_the_exported_fmu_runs_worker_2_in_an_interpreter_without_the_project(ex
     and publish what worker 0 publishes, bit for bit."""
     python = third_party_python(tmp_path)
     probe = subprocess.run([str(python), "-c", "import importlib.util as u; print(u.find_spec('models'))"],
-                           cwd=tmp_path, capture_output=True, text=True)
+                           cwd=tmp_path, capture_output=True, text=True, encoding="utf-8")
     assert probe.stdout.strip() == "None", probe
     run = subprocess.run([str(python), "-c", ISOLATED_DRIVER, str(exported_vision)], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=300, encoding="utf-8")
     assert run.returncode == 0, run.stderr[-3000:]
     import json
     rows = json.loads(run.stdout.strip().splitlines()[-1])
@@ -571,7 +571,7 @@ def test_a_unit_failing_after_vision_during_loading_leaves_no_worker(tmp_path, p
 
 def alive(pid: int) -> bool:
     try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        return Path(f"/proc/{pid}/stat").read_text(encoding="utf-8").rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
         return False
 
@@ -580,10 +580,10 @@ def test_ctrl_c_during_loading_leaves_no_worker(tmp_path, project_fmus):
     """SIGINT as soon as the run's Vision worker exists (the other units still loading): exit 1, no
     traceback, and the worker process ends too (it ignores SIGINT: its parent ends it)."""
     scenario = tmp_path / "long.yaml"
-    scenario.write_text(f"extends: {SCENARIOS / 'experiment1.yaml'}\nduration: 3600\n")
+    scenario.write_text(f"extends: {SCENARIOS / 'experiment1.yaml'}\nduration: 3600\n", encoding="utf-8")
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out",
                              str(tmp_path / "run"), "--quiet", "--no-plots", "--no-video"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, encoding="utf-8")
     try:
         deadline, child = time.monotonic() + 60, None
         while child is None and time.monotonic() < deadline and proc.poll() is None:
@@ -610,7 +610,7 @@ def worker_processes_of(parent: int, zombies: bool = True) -> set[int]:
     found = set()
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
+            fields = stat.read_text(encoding="utf-8").rsplit(")", 1)[1].split()
             cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
         except OSError:
             continue
