@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
-from orchestrator.fmu_loader import BadFmu, LoadedUnit, check_binary, raw_function
+from orchestrator.fmu_loader import BadFmu, LoadedUnit, check_binary, check_token, raw_function
 
 FMI3_WARNING = 1             # statuses above it (discard, error, fatal) fail the call
 PLATFORM_DIR3 = "binaries/x86_64-linux"
@@ -48,6 +48,7 @@ def check_model_description3(fmu_path: Path, md) -> None:
     """FMI 3.0 Co-Simulation with a plain model identifier and a binary for this platform."""
     if getattr(md, "fmiVersion", None) != "3.0":
         raise BadFmu(f"{fmu_path}: fmiVersion {getattr(md, 'fmiVersion', None)!r}, not '3.0'")
+    check_token(fmu_path, "instantiationToken", md.instantiationToken)
     if md.coSimulation is None:
         raise BadFmu(f"{fmu_path}: no Co-Simulation interface (FMI 3.0 Model Exchange or "
                      "Scheduled Execution only)")

@@ -26,7 +26,6 @@ MAX_INFLATED = 1 << 30            # bytes an FMU may unpack to (ours: < 1 MiB; a
 MAX_MODEL_DESCRIPTION = 16 << 20
 PLATFORM_DIR = "binaries/linux64"
 IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-FMI_VERSION = re.compile(rb"<fmiModelDescription\b[^>]*?\bfmiVersion\s*=\s*[\"']([^\"']*)[\"']")
 
 
 class BadFmu(BadInput, ValueError):
@@ -78,11 +77,28 @@ def inspect_archive(fmu_path: Path) -> None:
             raise BadFmu(f"{fmu_path}: no modelDescription.xml at the top of the archive") from None
         if info.file_size > MAX_MODEL_DESCRIPTION:
             raise BadFmu(f"{fmu_path}: modelDescription.xml is {info.file_size / 2**20:.0f} MiB")
-        head = zf.read(info)[:4096]
-    if b"<!DOCTYPE" in head or b"<!ENTITY" in head:
+        document = zf.read(info)
+    _check_version(fmu_path, plain_fmi_version(fmu_path, document))
+
+
+def plain_fmi_version(fmu_path: Path, document: bytes):
+    """The fmiVersion of a modelDescription.xml read whole by expat, which stops at a DTD or an entity
+    declaration wherever it is (before anything is expanded: FMI allows neither, and fmpy's parser would
+    expand them); None if the root element has no fmiVersion."""
+    from xml.parsers import expat
+
+    def refuse(*_):
         raise BadFmu(f"{fmu_path}: modelDescription.xml declares a DTD or entities (FMI allows neither)")
-    version = FMI_VERSION.search(head)
-    _check_version(fmu_path, version.group(1).decode(errors="replace") if version else None)
+
+    found = []
+    parser = expat.ParserCreate()
+    parser.StartDoctypeDeclHandler = parser.EntityDeclHandler = parser.ExternalEntityRefHandler = refuse
+    parser.StartElementHandler = lambda name, attributes: found or found.append(attributes.get("fmiVersion"))
+    try:
+        parser.Parse(document, True)
+    except expat.ExpatError as e:
+        raise BadFmu(f"{fmu_path}: malformed modelDescription.xml ({e})") from None
+    return found[0] if found else None
 
 
 def _check_version(fmu_path: Path, version) -> None:
@@ -97,9 +113,18 @@ def check_model_description(fmu_path: Path, md) -> None:
         from orchestrator.fmu3_loader import check_model_description3
         return check_model_description3(fmu_path, md)
     _check_version(fmu_path, getattr(md, "fmiVersion", None))
+    check_token(fmu_path, "guid", md.guid)
     if md.coSimulation is None:
         raise BadFmu(f"{fmu_path}: no Co-Simulation interface (Model Exchange only)")
     check_binary(fmu_path, md.coSimulation.modelIdentifier, PLATFORM_DIR)
+
+
+def check_token(fmu_path: Path, attribute: str, value) -> None:
+    """The string a host passes back at instantiation (2.0: ``guid``, 3.0: ``instantiationToken``), which FMI
+    requires: without it the binary cannot check that it was given its own modelDescription."""
+    if not isinstance(value, str) or not value.strip():
+        raise BadFmu(f"{fmu_path}: modelDescription.xml has no {attribute} (the <fmiModelDescription> attribute "
+                     "FMI requires, passed to the binary at instantiation)")
 
 
 def check_binary(fmu_path: Path, ident, platform_dir: str) -> None:

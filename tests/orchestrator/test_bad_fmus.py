@@ -53,6 +53,10 @@ CASES = {
     "entity bomb": (lambda src, dst: rewrite(src, dst, md_edit(
         b'<fmiModelDescription', b'<!DOCTYPE x [<!ENTITY a "aaaa"><!ENTITY b "&a;&a;&a;">]><fmiModelDescription')),
         "DTD or entities"),
+    "entity bomb after 4 KiB": (lambda src, dst: rewrite(src, dst, md_edit(   # the check once read 4 KiB only
+        b'<fmiModelDescription', b'<!--' + b' ' * 5000 + b'--><!DOCTYPE x [<!ENTITY a "aaaa">]><fmiModelDescription')),
+        "DTD or entities"),
+    "no guid": (lambda src, dst: rewrite(src, dst, md_edit(b'guid="', b'nothing="')), "no guid"),
     "FMI 1.0": (lambda src, dst: rewrite(src, dst, md_edit(b'fmiVersion="2.0"', b'fmiVersion="1.0"')),
                 "fmiVersion"),
     "FMI 4.0": (lambda src, dst: rewrite(src, dst, md_edit(b'fmiVersion="2.0"', b'fmiVersion="4.0"')),
