@@ -40,7 +40,8 @@ import yaml
 
 from fmus.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, BadInput
 from orchestrator import interrupts
-from orchestrator.sweep_report import label, metric, parse_metrics, plot_summary, write_summary  # noqa: F401 — re-exported
+from orchestrator.sweep_report import (check_metric_names, label, metric, parse_metrics,  # noqa: F401 — re-exported
+                                       plot_summary, write_summary)
 from orchestrator.yamlsource import Mapping, Replace, ScenarioError, finite_number, is_file, load_yaml, plain
 
 SCHEDULER_TIMEOUT_S = 10
@@ -323,13 +324,15 @@ def main(argv=None) -> int:
 
 
 def _validate_base(sweep: dict) -> None:
-    """The base scenario, checked once before any run (building its FMUs if stale)."""
+    """The base scenario, checked once before any run (building its FMUs if stale), and the metrics against
+    what its analyses report."""
     from orchestrator.runner import load_scenario
     try:
-        load_scenario(sweep["base"])
+        base = load_scenario(sweep["base"])
     except ScenarioError as e:
         raise ScenarioError(sweep["path"], sweep["scenario_line"], "scenario", "a valid base scenario",
                             _Said(str(e))) from None
+    check_metric_names(sweep, base.summary)
 
 
 class _Said(str):

@@ -124,8 +124,8 @@ def parse_metrics(root, path) -> list[Metric]:
             if "." not in item:
                 raise ScenarioError(path, line, where, "an 'analysis.key' name", item)
             default = DEFAULT_BOUNDS.get(item)
-            out.append(Metric(item, parse_bound(default) if default else None,
-                              bound_from="analysis default" if default else ""))
+            out.append(_placed(Metric(item, parse_bound(default) if default else None,
+                                      bound_from="analysis default" if default else ""), line, where))
             continue
         if not isinstance(item, dict):
             raise ScenarioError(path, line, where, "an 'analysis.key' name or a mapping with 'name'", item)
@@ -158,8 +158,14 @@ def parse_metrics(root, path) -> list[Metric]:
         over, how = (), "worst"
         if "aggregate" in item:
             over, how = _parse_aggregate(item["aggregate"], axes, path, at("aggregate"), f"{where}.aggregate")
-        out.append(Metric(name, bound, worse, over, how, bound_from))
+        out.append(_placed(Metric(name, bound, worse, over, how, bound_from), at("name"), f"{where}.name"))
     return out
+
+
+def _placed(m: Metric, line, field: str) -> Metric:
+    """Where the sweep file names the metric (kept in this process only: for check_metric_names's message)."""
+    m.line, m.field = line, field
+    return m
 
 
 def _parse_aggregate(agg, axes, path, line, where):
@@ -181,6 +187,54 @@ def _parse_aggregate(agg, axes, path, line, where):
     if how not in HOW:
         raise ScenarioError(path, at("how"), f"{where}.how", "'worst' or 'mean'", how)
     return tuple(dict.fromkeys(over)), how
+
+
+# ---------------------------------------------------------------- which metrics exist
+
+# The numbers each analysis of orchestrator/analysis.py reports (a metric is '<analysis>.<key>'): the keys every
+# run has, then those an option of the analysis adds. Lists and nested mappings (phases, H_term_max) are not
+# metrics. tests/orchestrator/test_sweep_metrics.py holds these against what the analyses return.
+ANALYSIS_METRICS = {
+    "passivity": ("bound_J", "min_margin_J", "min_margin_time_s", "final_work_J", "final_reservoir_J", "holds"),
+    "pspm": ("attenuated_fraction", "attenuated_fraction_with_cue", "min_scale", "cue_delivered_fraction",
+             "max_abs_y_minus_y_bar", "reservoir_min_J", "reservoir_final_J"),
+    "shared_control": ("task_angle_max_deg", "task_angle_p95_deg", "image_error_max", "image_error_p95",
+                       "cue_max_where_H_zero_N", "samples_H_zero", "task_angle_start_deg", "image_error_start",
+                       "task_decay_rate", "task_fit_window_s", "image_decay_rate", "image_fit_window_s",
+                       # a run without samples near the limits, or none between convergence and the first
+                       # command, leaves these out
+                       "cue_opposes_command_fraction", "cue_largest_on_commanded_axis_fraction",
+                       "samples_near_limits", "task_residual_max_deg", "image_residual_max"),
+    "cue_terms": ("sigma_min", "sigma_min_time_s"),
+}
+_SHARED_CONTROL_OPTIONS = {"push_stage": ("pushes", "push_H_start_max"), "f_max": ("cue_clip_time_s", "cue_clip_fraction"),
+                           "limit": ("joint_clamp_time_s",)}
+
+
+def analysis_metrics(name: str, spec) -> list[str]:
+    """The metric names ('<analysis>.<key>') the analysis ``name`` reports with the options ``spec``."""
+    keys = list(ANALYSIS_METRICS.get(name, ()))
+    if name == "cue_terms":
+        from orchestrator.cue_terms_analysis import OBSTACLES
+        keys += [f"distance_min_{o}_{unit}" for o in OBSTACLES for unit in ("m", "time_s")]
+    if name == "shared_control" and isinstance(spec, dict):
+        keys += [k for option, added in _SHARED_CONTROL_OPTIONS.items() if option in spec for k in added]
+        letgo = spec.get("letgo") if isinstance(spec.get("letgo"), list) else []
+        keys += [f"letgo{k}_H_{what}" for k in range(1, len(letgo) + 1) for what in ("before", "after", "ratio")]
+    return [f"{name}.{k}" for k in keys]
+
+
+def check_metric_names(sweep: dict, summary: dict) -> None:
+    """Every metric of the sweep is one the base scenario's analyses (its ``summary:``) report: a misspelled
+    one would be a column of blanks, and its bound would hold in every run. ScenarioError naming the sweep
+    file, the metric's line and field, and the known metrics."""
+    known = [m for name, spec in (summary or {}).items() for m in analysis_metrics(name, spec)]
+    for i, m in enumerate(sweep["metrics"]):
+        if str(m) not in known:
+            expected = (f"a metric the base scenario's analyses report, one of {', '.join(known)}" if known else
+                        "a metric of the base scenario's analyses, but its summary: names none")
+            raise ScenarioError(sweep["path"], getattr(m, "line", None), getattr(m, "field", f"metrics[{i}]"),
+                                expected, str(m))
 
 
 def metric_specs(sweep: dict) -> list[Metric]:
