@@ -498,9 +498,11 @@ int load_python_runtime(const char* resources, char* error, size_t error_size, c
     st.env_sites = getenv("TELECOSIM_PYTHONPATH");
     if (!find_libpython(&st) || !check_version(&st)) return 0;
     choose_executable(&st);
-    if (!st.api.is_initialized() && !start_interpreter(&st)) return 0;
-    snprintf(note, note_size, "no Python in the host process: loaded %s (Python %.12s), "
-             "program name %s", st.where, st.version, *st.exe ? st.exe : "(default)");
+    int started = !st.api.is_initialized();    /* else another loader's interpreter, as it is */
+    if (started && !start_interpreter(&st)) return 0;
+    snprintf(note, note_size, "no Python in the host process: loaded %s (Python %.12s%s), "
+             "program name %s", st.where, st.version, started ? ", UTF-8 mode" : ", already running",
+             *st.exe ? st.exe : "(default)");
     return 1;
 }
 

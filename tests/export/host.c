@@ -104,7 +104,7 @@ static int parse_spec(const char *arg, Spec *s)
     } else if (*end) {
         return 0;
     }
-    snprintf(s->text, sizeof s->text, "%c:%u", s->type, (unsigned)s->vr);
+    snprintf(s->text, sizeof s->text, "%c:%u", arg[0], (unsigned)s->vr);   /* printed as given */
     return 1;
 }
 
