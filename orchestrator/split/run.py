@@ -84,7 +84,7 @@ class SideProcess:
 
     def result(self) -> dict | None:
         try:
-            return json.loads((self.dir / "result.json").read_text())
+            return json.loads((self.dir / "result.json").read_text(encoding="utf-8"))
         except (OSError, ValueError):
             return None
 
@@ -183,13 +183,13 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
                       "peer_timeout": peer_timeout, "init_timeout": init_timeout, "host": "127.0.0.1",
                       "device": device, **scheduling[side]}
             cfg = Path(tmp_root) / f"{side}.json"
-            cfg.write_text(json.dumps(config))
+            cfg.write_text(json.dumps(config), encoding="utf-8")
             env = {**os.environ, "TMPDIR": tmp_root,
                    "PYTHONPATH": os.pathsep.join([str(PROJECT_ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
-            log = open(side_dir / "side.log", "w")
+            log = open(side_dir / "side.log", "w", encoding="utf-8")
             proc = subprocess.Popen([sys.executable, "-m", "orchestrator.split.side", str(cfg)],
                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, text=True,
-                                    cwd=str(PROJECT_ROOT), env=env, preexec_fn=_die_with_parent)
+                                    cwd=str(PROJECT_ROOT), env=env, preexec_fn=_die_with_parent, encoding="utf-8")
             procs[side] = SideProcess(side, side_dir, proc, log)
         deadline = time.monotonic() + START_TIMEOUT_S
         for sp in procs.values():

@@ -31,7 +31,7 @@ SCENARIOS = ROOT / "scenarios"
 
 
 def _experiment1(duration=1.0, **channels):
-    raw = yaml.safe_load((SCENARIOS / "experiment1.yaml").read_text())
+    raw = yaml.safe_load((SCENARIOS / "experiment1.yaml").read_text(encoding="utf-8"))
     raw["duration"] = duration
     raw["channels"] = channels or {
         "uplink": {"delay": 0.002},
@@ -40,7 +40,7 @@ def _experiment1(duration=1.0, **channels):
 
 
 def _haptic(duration=None):
-    raw = yaml.safe_load((SCENARIOS / "haptic_loop.yaml").read_text())
+    raw = yaml.safe_load((SCENARIOS / "haptic_loop.yaml").read_text(encoding="utf-8"))
     if duration is not None:
         raw["duration"] = duration
     return load_scenario(raw, origin=SCENARIOS / "haptic_loop.yaml")
@@ -57,7 +57,7 @@ def private_tmp(tmp_path, monkeypatch):
 
 def _alive(pid: int) -> bool:
     try:
-        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+        state = Path(f"/proc/{pid}/stat").read_text(encoding="utf-8").split(")")[-1].split()[0]
     except OSError:
         return False
     return state != "Z"
@@ -100,7 +100,7 @@ def test_zero_delay_crossing_is_refused():
     with pytest.raises(SplitError, match="uplink"):
         plan_split(jitter_eats_delay)
     cli = subprocess.run([sys.executable, "-m", "orchestrator.split", "validate", str(SCENARIOS / "experiment1.yaml")],
-                         capture_output=True, text=True, cwd=ROOT)
+                         capture_output=True, text=True, cwd=ROOT, encoding="utf-8")
     assert cli.returncode == 2 and "zero-delay exchange" in cli.stderr
 
 
@@ -178,7 +178,7 @@ def test_a_stalled_side_is_noticed_within_the_peer_timeout(tmp_path, private_tmp
 def test_cli_exit_status_names_the_failed_side(tmp_path):
     """A run whose peer is killed exits 1 and says which side failed (the command line end to end)."""
     long_run = tmp_path / "haptic_long.yaml"
-    long_run.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nname: haptic_long\nduration: 400.0\n")
+    long_run.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nname: haptic_long\nduration: 400.0\n", encoding="utf-8")
     code = ("import os, signal, sys, threading, time\n"
             "from orchestrator.split import run as R\n"
             "orig = R.run_split\n"
@@ -189,7 +189,7 @@ def test_cli_exit_status_names_the_failed_side(tmp_path):
             "from orchestrator.split.__main__ import main\n"
             f"sys.argv = ['x', 'run', {str(long_run)!r}, '--out', {str(tmp_path / 'run')!r}, '--no-plots', '--peer-timeout', '1']\n"
             "sys.exit(main(sys.argv[1:]))\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60, encoding="utf-8")
     assert done.returncode == 1, done.stderr
     assert "split run failed: the robot side died" in done.stderr
 
@@ -198,14 +198,14 @@ def test_cli_exit_status_names_the_failed_side(tmp_path):
 
 def _simulated_device(duration):
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.split.device", "simulate", "--duration",
-                             str(duration)], stdout=subprocess.PIPE, text=True, cwd=ROOT)
+                             str(duration)], stdout=subprocess.PIPE, text=True, cwd=ROOT, encoding="utf-8")
     line = proc.stdout.readline()
     assert line.startswith("DEVICE PORT "), line
     return proc, int(line.split()[2])
 
 
 def _experiment1_for_device(duration):
-    raw = yaml.safe_load((SCENARIOS / "experiment1.yaml").read_text())
+    raw = yaml.safe_load((SCENARIOS / "experiment1.yaml").read_text(encoding="utf-8"))
     raw["duration"] = duration
     raw["units"]["vision"]["parameters"]["mode"] = 0          # projected corners: a light robot side
     raw["channels"] = {"uplink": {"delay": 0.002}, "downlink": {"delay": 0.002}}
@@ -257,7 +257,7 @@ def test_the_cli_runs_split_and_refuses_a_zero_delay_cut(tmp_path, project_fmus,
     assert main(["validate", str(SCENARIOS / "haptic_loop.yaml")]) == 0
     assert "split (inferred from the channels)" in capsys.readouterr().out
     short = tmp_path / "short.yaml"
-    short.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nduration: 0.5\n")
+    short.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nduration: 0.5\n", encoding="utf-8")
     assert main(["run", str(short), "--split", "--out", str(tmp_path / "run"), "--quiet", "--no-plots",
                  "--format", "csv"]) == 0
     assert (tmp_path / "run" / "signals.csv").is_file() and (tmp_path / "run" / "sides" / "robot" / "signals.arrows").is_file()
