@@ -52,7 +52,7 @@ def write_stream(path, tbl):
 
 def telecosim_csv(run_dir):
     return subprocess.run([sys.executable, "-m", "orchestrator.cli", "csv", str(run_dir)], capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=120, encoding="utf-8")
 
 
 @pytest.mark.parametrize("columns, what", [
