@@ -183,7 +183,9 @@ def _usage_section(spec, md, requirements: list[str]) -> str:
             "the environment of <code>$TELECOSIM_PYTHON</code> or of the <code>executable</code> in "
             "<code>python_env.txt</code> (a virtual environment's python finds its site-packages); "
             "<code>$TELECOSIM_PYTHONPATH</code> adds site directories. If no libpython is found, "
-            "<code>fmi2Instantiate</code> logs the reason and returns NULL.</p>")
+            "<code>fmi2Instantiate</code> logs the reason and returns NULL. No locale is needed: the "
+            "interpreter it starts runs in UTF-8 mode, and the unit reads its files as UTF-8 in any "
+            "host, so an empty environment (<code>env -i</code>, the C locale) works.</p>")
     else:
         parts.append("<p>Native C: no run-time dependency beyond the C library and libm.</p>")
     return "\n".join(parts) + "\n"
@@ -243,7 +245,9 @@ def _readme(result: ExportResult, scenario, network_fmus: bool) -> str:
               "Python-backed FMUs in a host without Python (a C/C++ master) load libpython themselves",
               "(resources/python_env.txt names the exporting machine's; override with TELECOSIM_LIBPYTHON,",
               "TELECOSIM_PYTHON, TELECOSIM_PYTHONPATH). On Debian/Ubuntu: apt-get install libpython3.11,",
-              "then pip install the packages above into the environment TELECOSIM_PYTHON points to.", ""]
+              "then pip install the packages above into the environment TELECOSIM_PYTHON points to.",
+              "No FMU depends on the locale: they run with an empty environment (env -i, the C",
+              "locale); the Python-backed ones start their interpreter in UTF-8 mode.", ""]
     if result.ssp is not None:
         r = result.ssp
         lines += [f"System: {r.path.name} (SSP 1.0: SystemStructure.ssd + resources/*.fmu)", "",
