@@ -12,6 +12,14 @@ from orchestrator.split import protocol as P
 from orchestrator.split.plan import SplitPlan
 
 HEARTBEAT_S = 0.1           # a side sends something at least this often
+FLOW_WINDOW = 200           # ticks a side may run ahead of its peer when nothing else bounds it
+REALTIME_SLACK_S = 0.5      # real time: how far a peer's clock may seem ahead of this side's (start-up, pacing)
+
+
+def window(plan: SplitPlan, side: str) -> int:
+    """W of ``side``: before stepping tick n it waits for its peer to complete n - W (exact mode)."""
+    into = plan.lookahead_into(side)
+    return min(into, FLOW_WINDOW) if into is not None else FLOW_WINDOW
 
 
 class PeerFailure(RuntimeError):
@@ -42,7 +50,7 @@ class Outgoing:
         self.count = 0
 
     def send(self, tick: int, value) -> None:
-        self.transport.send(P.pack(P.SAMPLE, link=self.id, seq=self.count, tick=tick, values=value))
+        self.transport.send(P.SAMPLE, link=self.id, seq=self.count, tick=tick, values=value)
         self.count += 1
 
 
@@ -68,7 +76,12 @@ class LinkNetStats:
 
 
 class Peer:
-    """The other side as this side sees it: its progress, its samples, its state."""
+    """The other side as this side sees it: its progress, its samples, its state.
+
+    What it says is checked against what it can have done (``_check``): no sample or progress beyond the
+    ticks it can have reached (exact mode: this side's progress plus the peer's window; real time: the
+    wall clock since this side said READY), no more samples on a link than its sender's rate allows by
+    that tick, no sample of another width than its link's. Anything else is a protocol error of the peer."""
 
     def __init__(self, name, transport, plan: SplitPlan, side: str, realtime: bool, timeout: float):
         self.name = name
@@ -77,6 +90,12 @@ class Peer:
         self.timeout = timeout
         self.base_step = plan.scenario.base_step
         self.incoming = plan.incoming(side)          # id order = the peer's outgoing order
+        self.plans = {lk.id: lk for lk in self.incoming}
+        self.last_tick = plan.scenario.duration_ticks - 1
+        self.peer_window = window(plan, plan.peer(side))
+        self.slack_ticks = int(REALTIME_SLACK_S / self.base_step)
+        self.own_done = -1                           # this side's last completed tick
+        self.started = None                          # time.monotonic() when this side first said READY
         self.links: dict[int, SplitLink] = {}        # id -> Link, filled by the SideSimulation
         self.next_seq = {lk.id: 0 for lk in self.incoming}
         self.buffer = {lk.id: {} for lk in self.incoming}
@@ -108,29 +127,74 @@ class Peer:
         self.messages += 1
         kind = msg.type
         if kind == P.SAMPLE:
+            self._check_sample(msg)
             self._sample(msg)
         elif kind in (P.PROGRESS, P.FINISHED):
             counts = msg.payload
             if len(counts) != len(self.incoming):
                 raise PeerFailure(f"the {self.name} side reports {len(counts)} links, this side expects "
                                   f"{len(self.incoming)}: the two sides disagree on the split", self.name)
+            self._check_progress(msg.tick, counts)
             self.pending.append((msg.tick, counts))
             self._covered()
             if kind == P.FINISHED:
                 self.finished = True
                 self.final_counts = counts
         elif kind == P.INIT:
+            self._check_width(msg, "an initial value")
             self.init_values[msg.link] = msg.payload
         elif kind == P.READY:
             self.ready = True
         elif kind == P.FAILED:
             raise PeerFailure(f"the {self.name} side failed: {msg.payload}", self.name)
 
+    # -------------------------------------------------------------- what the peer can have sent
+
+    def reachable(self) -> int:
+        """The last tick the peer can have completed by now."""
+        if self.started is None:                     # it starts once it has this side's READY
+            return -1
+        if self.realtime:
+            ticks = int((time.monotonic() - self.started) / self.base_step) + self.slack_ticks
+        else:
+            ticks = self.own_done + self.peer_window
+        return min(ticks, self.last_tick)
+
+    def _broken(self, what: str) -> PeerFailure:
+        return PeerFailure(f"the {self.name} side broke the protocol: {what}", self.name)
+
+    def _check_width(self, msg, what: str) -> None:
+        lk = self.plans.get(msg.link)
+        if lk is None:
+            raise PeerFailure(f"the {self.name} side sent {what} on link {msg.link}, which does not cross into "
+                              f"this side: the two sides disagree on the split", self.name)
+        if len(msg.payload) != lk.width:
+            raise self._broken(f"{what} of {len(msg.payload)} values on link {lk.name}, which carries {lk.width}")
+
+    def _check_sample(self, msg) -> None:
+        self._check_width(msg, "a sample")
+        lk = self.plans[msg.link]
+        reachable = self.reachable()
+        if not 0 <= msg.tick <= reachable + 1:       # sent while stepping the tick after the last completed
+            raise self._broken(f"a sample on link {lk.name} sent at tick {msg.tick}, but it can have reached "
+                               f"tick {reachable + 1} at most")
+        if msg.seq > msg.tick // lk.sender_step + 1:
+            raise self._broken(f"sample number {msg.seq} on link {lk.name} at tick {msg.tick}, but its sender "
+                               f"(every {lk.sender_step} ticks) can have sent {msg.tick // lk.sender_step + 1}")
+
+    def _check_progress(self, tick: int, counts) -> None:
+        reachable = self.reachable()
+        if not -1 <= tick <= reachable:
+            raise self._broken(f"progress to tick {tick}, but it can have completed tick {reachable} at most")
+        for lk, count in zip(self.incoming, counts):
+            if count > tick // lk.sender_step + 2:
+                raise self._broken(f"{count} samples sent on link {lk.name} by tick {tick}, but its sender "
+                                   f"(every {lk.sender_step} ticks) can have sent {tick // lk.sender_step + 1}")
+
+    # -------------------------------------------------------------- samples in order
+
     def _sample(self, msg) -> None:
         lid = msg.link
-        if lid not in self.next_seq:
-            raise PeerFailure(f"the {self.name} side sent a sample on link {lid}, which does not cross into this "
-                              f"side: the two sides disagree on the split", self.name)
         net = self.net[lid]
         net.received += 1
         net.latency.append(msg.received - msg.wall)

@@ -44,10 +44,10 @@ from orchestrator.observers import RealtimePacer
 from orchestrator.split import protocol as P
 from orchestrator.split.plan import SplitPlan
 
-FLOW_WINDOW = 200           # ticks a side may run ahead of its peer when nothing else bounds it
+from orchestrator.split.peer import FLOW_WINDOW, HEARTBEAT_S, Outgoing, Peer, PeerFailure, SplitLink, window  # noqa: F401
+
 DEFAULT_PEER_TIMEOUT_S = 3.0
 DEFAULT_INIT_TIMEOUT_S = 300.0
-from orchestrator.split.peer import HEARTBEAT_S, Outgoing, Peer, PeerFailure, SplitLink
 
 
 class SideSimulation(Simulation):
@@ -106,7 +106,7 @@ class SideSimulation(Simulation):
             self._read_outputs(rt, 0.0)
             for link, positions in rt.sends:
                 if isinstance(link, Outgoing):
-                    self.transport.send(P.pack(P.INIT, link=link.id, values=rt.outputs[positions]))
+                    self.transport.send(P.INIT, link=link.id, values=rt.outputs[positions])
                 else:
                     link.held = rt.outputs[positions].copy()
             ready.add(name)
@@ -198,11 +198,8 @@ class Side:
         self.sim.init_timeout = init_timeout
         if device is not None and plan.side_of.get(device.get("unit", "master")) == side:
             self.sim.device = device
-        into = plan.lookahead_into(side)
-        self.window = min(into, FLOW_WINDOW) if into is not None else FLOW_WINDOW
-        into_peer = plan.lookahead_into(plan.peer(side))
-        peer_window = min(into_peer, FLOW_WINDOW) if into_peer is not None else FLOW_WINDOW
-        self.progress_every = max(1, peer_window // 2) if not realtime else 1 << 62   # real time: heartbeats only
+        self.window = window(plan, side)
+        self.progress_every = max(1, self.peer.peer_window // 2) if not realtime else 1 << 62   # real time: heartbeats only
         self.done = -1
         self.sent_done = -2
         self.last_send = time.monotonic()
@@ -210,7 +207,7 @@ class Side:
     # -------------------------------------------------------------- messages
 
     def send_progress(self, done: int, kind=P.PROGRESS) -> None:
-        self.transport.send(P.pack(kind, tick=done, counts=[o.count for o in self.sim.outgoing]))
+        self.transport.send(kind, tick=done, counts=[o.count for o in self.sim.outgoing])
         self.sent_done = done
         self.last_send = time.monotonic()
 
@@ -219,7 +216,7 @@ class Side:
 
     def send_failed(self, text: str) -> None:
         for _ in range(3):
-            self.transport.send(P.pack(P.FAILED, text=text))
+            self.transport.send(P.FAILED, text=text)
 
     # -------------------------------------------------------------- around a tick
 
@@ -243,7 +240,7 @@ class Side:
                   self.send_progress_now)
 
     def after_tick(self, n: int) -> None:
-        self.done = n
+        self.done = self.peer.own_done = n
         if (n + 1) % self.progress_every == 0 or time.monotonic() - self.last_send > HEARTBEAT_S:
             self.send_progress(n)
 
@@ -279,9 +276,10 @@ class Side:
             beater.start()
             try:
                 sim.load()
-                self.transport.send(P.pack(P.READY))
+                self.peer.started = time.monotonic()      # the peer's first tick comes after this READY
+                self.transport.send(P.READY)
                 self.peer.wait(lambda: self.peer.ready, f"the {self.peer.name} side to initialize",
-                               lambda: self.transport.send(P.pack(P.READY)), timeout=self.init_timeout)
+                               lambda: self.transport.send(P.READY), timeout=self.init_timeout)
             finally:
                 beating.set()
                 beater.join()
@@ -318,18 +316,25 @@ class Side:
                 summary.update(wall_time_s=wall, simulated_time_s=sim_time,
                                real_time_factor=(sim_time / wall) if wall > 0 else math.inf,
                                channels=sim.channel_stats(), network=self.peer.net_stats(),
-                               transport={"sent": self.transport.sent, "undecodable": self.transport.bad,
-                                          "address": list(self.transport.address)})
+                               transport=self.transport.stats())
                 try:
                     for obs in started:
                         summary.update(obs.simulation_finished(view, ticks_done) or {})
                 finally:
                     sim.close()
+                    self._device_report(summary)
         return summary
+
+    def _device_report(self, summary: dict) -> None:
+        """The device bridge's statistics, and its warnings (a slow device) among the side's."""
+        rt = self.sim.units.get(self.sim.device.get("unit", "master")) if self.sim.device else None
+        if rt is not None and hasattr(rt.loaded, "report"):
+            summary["device"] = rt.loaded.report()
+            summary.setdefault("warnings", []).extend(summary["device"]["warnings"])
 
     def _beat_while_loading(self, stop: threading.Event) -> None:
         while not stop.wait(HEARTBEAT_S):
-            self.transport.send(P.pack(P.PROGRESS, tick=-1, counts=[0] * len(self.plan.outgoing(self.side))))
+            self.transport.send(P.PROGRESS, tick=-1, counts=[0] * len(self.plan.outgoing(self.side)))
 
 
 def pace_ticks(scenario, plan: SplitPlan, side: str) -> int:
@@ -479,6 +484,20 @@ def main(argv=None) -> int:
                         summary["blame"] = _STOP_REASON.get("blame", summary.get("blame"))
                 write_json_atomic(result_path, summary)
     return 0 if summary.get("completed") else 1
+
+
+def _told_as_interrupted(summary: dict) -> None:
+    """A side that did not complete because of a signal says so: the signal, not the unit it cut into;
+    stopped from outside (SIGTERM, or STOP from the coordinator), it is not the side at fault."""
+    if summary.get("completed"):
+        return
+    if _SIGNALLED and summary.get("failed_unit"):
+        summary.update(error=_SIGNALLED[0], failed_unit=None, blame=summary["side"])
+    if summary.get("error") == interrupts.HANDLED["SIGTERM"]:
+        summary["stopped_from_outside"] = True     # not this side's own failure
+        if _STOPPED.is_set():
+            summary["error"] = f"stopped by the coordinator: {_STOP_REASON.get('why')}"
+            summary["blame"] = _STOP_REASON.get("blame", summary.get("blame"))
 
 
 if __name__ == "__main__":

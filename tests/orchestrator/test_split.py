@@ -119,10 +119,11 @@ def test_declared_sides_are_checked_against_the_units():
 
 
 def test_packet_format_round_trips():
-    data = P.pack(P.SAMPLE, link=3, seq=17, tick=-1 + 2**40, values=[1.5, -2.0, np.pi], wall=12.25)
-    assert len(data) == 40 + 24 and data[:4] == b"TCS1"
+    token = bytes(range(1, 17))
+    data = P.pack(P.SAMPLE, link=3, seq=17, tick=-1 + 2**40, values=[1.5, -2.0, np.pi], wall=12.25, token=token)
+    assert len(data) == 56 + 24 and data[:4] == b"TCS2" and data[40:56] == token
     msg = P.unpack(data)
-    assert (msg.type, msg.link, msg.seq, msg.tick, msg.wall) == (P.SAMPLE, 3, 17, 2**40 - 1, 12.25)
+    assert (msg.type, msg.link, msg.seq, msg.tick, msg.wall, msg.token) == (P.SAMPLE, 3, 17, 2**40 - 1, 12.25, token)
     assert np.array_equal(msg.payload, [1.5, -2.0, np.pi])
     assert P.unpack(P.pack(P.PROGRESS, tick=-1, counts=[0, 5])).payload == [0, 5]
     assert P.unpack(P.pack(P.FAILED, text="unit 'x' failed")).payload == "unit 'x' failed"
