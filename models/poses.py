@@ -2,9 +2,11 @@
 errors (numpy only), used across the project.
 
 Conventions: a pose is a 4x4 homogeneous matrix ``T = [[R, p], [0, 1]]`` mapping coordinates in the child
-frame to the parent frame. Quaternions are unit, **scalar first** ``(w, x, y, z)``, with the canonical sign
-``w >= 0`` (for a rotation by exactly pi, where w = 0, the first nonzero of x, y, z is made positive), so
-that one rotation has one quaternion. A pose vector is 7 numbers ``(px, py, pz, w, x, y, z)``.
+frame to the parent frame. Quaternions are unit, **scalar first** ``(w, x, y, z)``, with one canonical sign:
+the first of w, x, y, z whose magnitude exceeds ``SIGN_TOLERANCE`` is made positive (so ``w > 0`` unless the
+rotation is within ``2 SIGN_TOLERANCE`` rad of a half turn), so that one rotation has one quaternion on
+every machine: near a half turn, w is rounding noise whose sign depends on the CPU's and the BLAS
+kernel's rounding, and a rule on the sign of w alone would flip the whole quaternion there. A pose vector is 7 numbers ``(px, py, pz, w, x, y, z)``.
 """
 
 from __future__ import annotations
@@ -21,21 +23,25 @@ def norm(v) -> float:
     return math.sqrt(v @ v)
 
 
+# A unit quaternion's component at or below this magnitude cannot decide its sign: it is rounding noise
+# (1e-16 for a matrix rounded once, ~1e-12 after seconds of a closed loop on another CPU) far below it,
+# and no shipped pose is designed to sit at it.
+SIGN_TOLERANCE = 1e-9
+
+
 def _canonical(q) -> list[float]:
     """The unit quaternion of the 4 floats ``q`` (w, x, y, z) with the canonical sign, as a list: exactly
-    ``q / norm(q)``, then ``-q`` if w < 0 (or, for w = 0, if the first nonzero of x, y, z is negative).
+    ``q / norm(q)``, then ``-q`` if the first component of magnitude above ``SIGN_TOLERANCE`` is negative.
     The norm is numpy's (``norm``: a dot product, whose rounding is BLAS's); the divisions and
     negations are IEEE operations on Python floats, the same as numpy's element-wise ones."""
     n = norm(np.array(q, dtype=float))
     q = [c / n for c in q]
-    w = q[0]
-    if w < 0.0 or (w == 0.0 and next((c for c in q[1:] if c != 0.0), 0.0) < 0.0):
-        return [-c for c in q]
-    return q
+    leading = next((c for c in q if abs(c) > SIGN_TOLERANCE), 0.0)   # |q| = 1: one is >= 0.5
+    return [-c for c in q] if leading < 0.0 else q
 
 
 def quat_from_matrix(R) -> np.ndarray:
-    """Unit quaternion (w, x, y, z), w >= 0, of the rotation matrix R (Shepperd's method: the largest of
+    """Unit quaternion (w, x, y, z), canonical sign, of the rotation matrix R (Shepperd's method: the largest of
     w, x, y, z is computed from the diagonal, the others from off-diagonal sums, so it is accurate for
     every rotation, including angles near pi). Scalar arithmetic on Python floats (the same IEEE
     operations numpy would do, without its per-call overhead)."""

@@ -82,6 +82,19 @@ def _T_to_rvec_tvec(T) -> tuple[np.ndarray, np.ndarray]:
     return rvec.reshape(3, 1), np.asarray(T[:3, 3], dtype=float).reshape(3, 1).copy()
 
 
+def gauss_newton_steps(obj, img, K, dist, rvec, tvec, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """``steps`` Gauss-Newton steps on the reprojection error of the (N, 3) points ``obj`` against the (N, 2)
+    pixels ``img`` from the pose (rvec, tvec): each solves ``J d = -r`` (least squares; ``cv2.projectPoints``
+    gives r and its Jacobian J) and moves the pose by d. A fixed count, so that no stopping test (whose
+    outcome a last-bit difference could flip) decides where the estimate ends."""
+    pose = np.concatenate([np.ravel(rvec), np.ravel(tvec)]).astype(float)
+    for _ in range(steps):
+        uv, J = cv2.projectPoints(obj, pose[:3].copy(), pose[3:].copy(), K, dist)
+        residual = (uv.reshape(-1, 2) - img).ravel()
+        pose = pose + np.linalg.lstsq(J[:, :6], -residual, rcond=None)[0]
+    return pose[:3].reshape(3, 1), pose[3:].reshape(3, 1)
+
+
 # ------------------------------------------------------------------------------------------ visibility
 
 VISIBLE, BEHIND, FACING_AWAY, OUTSIDE = "visible", "behind", "facing_away", "outside"
@@ -190,6 +203,11 @@ class EstimatorConfig:
     ambiguity_ratio: float = 2.0
     ambiguity_min_error_px: float = 1.0
     refine: bool = True  # cv2.solvePnPRefineLM after SQPnP / IPPE
+    # Gauss-Newton steps after the LM (refine): OpenCV's LM stops up to ~3e-7 short of the least-squares
+    # minimum, at a point that its BLAS kernel's rounding moves (so a CPU changed every later frame); the
+    # minimum itself is well conditioned (cond ~300 for one marker) and GN converges to it linearly (x300
+    # per step), so 4 steps reach it within ~1e-14 on any kernel. 0 = the LM's result (the results before).
+    polish_steps: int = 4
     prior_max_age: float = 0.2  # [s] older, the last estimate picks a single-marker solution only near it
 
 
@@ -247,6 +265,7 @@ class MarkerPoseEstimator:
             return T
         rvec, tvec = _T_to_rvec_tvec(T)
         rvec, tvec = cv2.solvePnPRefineLM(obj, img, self._K, self._dist, rvec, tvec)
+        rvec, tvec = gauss_newton_steps(obj, img, self._K, self._dist, rvec, tvec, self.config.polish_steps)
         return _rvec_tvec_to_T(rvec, tvec)
 
     def _solve_multi(self, obj, img) -> np.ndarray | None:

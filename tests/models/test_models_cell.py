@@ -50,10 +50,11 @@ def test_quaternion_special_rotations():
         # exact rotations by pi: w = 0, the first nonzero of the vector part is made positive
         R = 2.0 * np.outer(axis, axis) - np.eye(3)
         np.testing.assert_array_equal(poses.quat_from_matrix(R), np.concatenate([[0.0], axis]))
-        # rounded ones (w ~ 1e-17 of either sign): the sign follows w >= 0, the rotation is still exact
+        # rounded ones (w ~ 1e-17 of either sign): w is below SIGN_TOLERANCE, so the axis' first
+        # component decides, and pi and -pi (the same rotation) give the same quaternion
         for angle in (np.pi, -np.pi):
             q = poses.quat_from_matrix(pin.exp3(angle * axis))
-            assert q[0] >= 0.0 and abs(abs(q[1:] @ axis) - 1.0) < 1e-15
+            assert abs(q[0]) < 1e-15 and abs(q[1:] @ axis - 1.0) < 1e-15
             np.testing.assert_allclose(poses.matrix_from_quat(q), pin.exp3(angle * axis), atol=1e-15)
     R = vp.rot_z(np.pi / 2)
     np.testing.assert_allclose(poses.quat_from_matrix(R), [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-15)
@@ -174,6 +175,7 @@ def test_tcp_and_object_project_inside_the_image(start):
     assert np.linalg.norm(start.pixel_G - start.pixel_O) > 150.0  # well apart in the image
 
 
+@pytest.mark.determinism
 def test_initial_state_is_deterministic_and_checked():
     cfg = CellConfig()
     a = initial_state.__wrapped__(cfg)

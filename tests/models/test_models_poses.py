@@ -50,8 +50,8 @@ def _textbook_quat(R):
         r = np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2.0
         q = np.array([(R[1, 0] - R[0, 1]) / r, (R[0, 2] + R[2, 0]) / r, (R[1, 2] + R[2, 1]) / r, 0.25 * r])
     q = q / np.linalg.norm(q)
-    nonzero = np.flatnonzero(q)
-    return -q if q[nonzero[0]] < 0.0 else q
+    leading = np.flatnonzero(np.abs(q) > poses.SIGN_TOLERANCE)
+    return -q if q[leading[0]] < 0.0 else q
 
 
 def _rotations(seed, n):
@@ -85,3 +85,22 @@ def test_pose_vector_names_what_is_not_a_pose():
         poses.pose_vector(np.eye(3))
     with pytest.raises(ValueError, match="rotation matrix"):
         poses.quat_from_matrix(np.full((3, 3), np.nan))
+
+
+@pytest.mark.determinism
+def test_a_half_turn_has_one_quaternion_whatever_the_rounding_of_w():
+    """Near a half turn w is rounding noise: its sign comes from the CPU's and the BLAS kernel's rounding
+    (the camera arm starts there: w = +-1e-16 on two kernels flipped every recorded component). The sign is
+    decided by the first component above SIGN_TOLERANCE, so both roundings give one quaternion; a rule on
+    the sign of w alone gives two (q and -q)."""
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        for tiny in (1e-16, 1e-13, 1e-10):
+            pair = [poses.quat_from_matrix(poses.matrix_from_quat([s * tiny, *axis])) for s in (1.0, -1.0)]
+            np.testing.assert_allclose(pair[0], pair[1], atol=3e-10)
+            assert pair[0][1] > 0.0 and abs(abs(pair[0][1:] @ axis) - 1.0) < 1e-12   # x decides here
+    # above the tolerance, w decides as before
+    q = poses.quat_from_matrix(poses.matrix_from_quat([-1e-6, 0.0, -1.0, 0.0]))
+    assert q[0] > 0.0 and q[2] > 0.0

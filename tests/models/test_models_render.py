@@ -209,6 +209,7 @@ def test_object_in_front_hides_the_gripper_markers_and_vice_versa():
 # ------------------------------------------------------------------------------------------ determinism
 
 
+@pytest.mark.determinism
 def test_same_seed_same_frames_and_measurements():
     rng = np.random.default_rng(2)
     poses = [(random_facing_pose(rng, GRIPPER, INTR), random_facing_pose(rng, OBJECT, INTR)) for _ in range(3)]

@@ -381,6 +381,7 @@ def test_bad_corners_are_rejected_by_the_reprojection_check():
     np.testing.assert_allclose(m.T_cam_body, T0, atol=1e-9)
 
 
+@pytest.mark.determinism
 def test_determinism_with_the_seed():
     rng = np.random.default_rng(5)
     traj = [(random_body_pose(rng, LAYOUTS["gripper"]), random_body_pose(rng, LAYOUTS["object"]))
@@ -407,3 +408,38 @@ def test_determinism_with_the_seed():
     again = vis.corners(*traj[0])
     for d1, d2 in zip(first, again):
         assert d1.keys() == d2.keys() and all(np.array_equal(d1[i], d2[i]) for i in d1)
+
+
+def _gradient_of_reprojection(obj, img, T):
+    """J^T r of the reprojection error at the pose T, relative to |J| |r|: 0 at the least-squares minimum."""
+    rvec, tvec = V._T_to_rvec_tvec(T)
+    uv, J = cv2.projectPoints(obj, rvec, tvec, INTR.K, INTR.dist_coeffs)
+    r = (uv.reshape(-1, 2) - img).ravel()
+    J = J[:, :6]
+    return np.linalg.norm(J.T @ r) / (np.linalg.norm(J) * np.linalg.norm(r))
+
+
+@pytest.mark.determinism
+def test_polish_steps_reach_the_least_squares_minimum_from_any_start():
+    """OpenCV's LM stops short of the minimum (at a point a BLAS kernel's rounding moves: experiment 1 then
+    differed by 1e-4..5e-2 between kernels); the Gauss-Newton steps end at the minimum: the gradient of the
+    reprojection error vanishes there, and two starts 1e-7 apart (what two kernels gave) end within 1e-12."""
+    rng = np.random.default_rng(21)
+    layout = LAYOUTS["gripper"]
+    vis = V.ProjectedCornerVision(INTR, noise_px=0.0, occlusion=False)
+    lm_gradients, polished_gradients = [], []
+    for k in range(20):
+        T = random_body_pose(rng, layout, min_visible=1 + k % 2)
+        corners = {i: c + rng.normal(scale=0.3, size=c.shape) for i, c in vis.visible_corners(layout, T).items()}
+        ids = sorted(corners)
+        img = np.concatenate([corners[i] for i in ids])
+        obj = np.ascontiguousarray(np.concatenate([layout.marker(i)._corners_body for i in ids]))
+        results = {}
+        for steps in (0, 4):
+            est = V.MarkerPoseEstimator(INTR, layout, V.EstimatorConfig(polish_steps=steps, gate=False))
+            results[steps] = [est._refine(start, obj, img) for start in (T, shifted(T, [1e-7, -1e-7, 1e-7]))]
+        lm_gradients.append(_gradient_of_reprojection(obj, img, results[0][0]))
+        polished_gradients.append(_gradient_of_reprojection(obj, img, results[4][0]))
+        assert np.abs(results[4][0] - results[4][1]).max() < 1e-12, k
+        assert polished_gradients[-1] < 1e-9, (k, polished_gradients[-1])
+    assert max(polished_gradients) < 1e-3 * max(lm_gradients)   # the LM alone is not at the minimum

@@ -108,6 +108,7 @@ def test_nan_output_stops_the_run_naming_the_variable(tmp_path, probe_fmu):
     assert meta["failed_time"] == pytest.approx(0.021)
 
 
+@pytest.mark.determinism
 def test_haptic_loop_is_deterministic(tmp_path, project_fmus):
     text = (SCENARIOS / "haptic_loop.yaml").read_text(encoding="utf-8").replace("duration: 20.0", "duration: 3.0")
     path = tmp_path / "short.yaml"

@@ -81,6 +81,7 @@ def test_gilbert_elliott_loss_rate_and_burstiness():
     assert conditional > 2 * rate
 
 
+@pytest.mark.determinism
 def test_same_seed_same_stream_different_seed_differs():
     kw = dict(delay=0.02, jitter=0.01, order="reorder", loss=LossModel("bernoulli", p=0.3))
     a = run_stream(make_link(seed=9, **kw), 3000)

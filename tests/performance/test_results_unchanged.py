@@ -1,15 +1,14 @@
-"""The performance pass (issue 7) must not change results.
+"""Optimizations must not change results; results change only in declared ways.
 
-`tests/fixtures/golden/experiment1_short.csv.gz` is the recording of
-`experiment1_short.yaml` (3 s of experiment 1 with rendered vision, every null-space axis
-commanded) made with the code as it was before the optimizations (commit noted in
-docs/performance.md); `experiment1_short_defaults.csv.gz` is the same scenario with the Vision
-unit's defaults of issue 16 (one frame of latency, in a worker thread; the tracker), recorded
-when they were introduced. A fresh run must reproduce it: same columns, same rows and every
-value within TOLERANCE of the reference. What was measured (bit for bit, 0.0) is in
-docs/performance.md; the tolerance leaves room only for a CPU whose SIMD kernels round
-differently (the closed loop grows a last-bit difference to ~1e-12 in 3 s), while any
-change of the maths moves some signal by far more (vision noise alone is ~1e-4).
+`tests/fixtures/golden/experiment1_short.csv.gz` is the recording of `experiment1_short.yaml` (3 s of
+experiment 1 with rendered vision, every null-space axis commanded) with the Vision unit as it was before
+issue 16 (no latency, no tracker); `experiment1_short_defaults.csv.gz` is the same scenario with today's
+Vision defaults. Both were rebased when the Vision unit's `polish_steps` made the pose estimates
+independent of the BLAS kernel (`polish_steps: 0` gives the previous recordings byte for byte, on the
+kernel they were made with; docs/determinism.md). A fresh run must reproduce them: same columns, same rows
+and every value within TOLERANCE. On the kernel they were recorded with the difference is 0.0; on the
+other kernels (test_blas_kernels.py) the closed loop grows last-bit differences to ~3e-12 in 3 s, while
+any change of the maths moves some signal by far more (vision noise alone is ~1e-4).
 """
 import gzip
 from pathlib import Path
@@ -33,6 +32,7 @@ def load_golden(name="experiment1_short"):
         return read_csv(f)
 
 
+@pytest.mark.determinism
 @pytest.mark.parametrize("name", GOLDEN_RUNS)
 def test_experiment1_short_reproduces_the_reference_recording(tmp_path, project_fmus, name):
     scenario = load_scenario(GOLDEN / f"{name}.yaml")

@@ -13,7 +13,7 @@ from models.frame_pipeline import FrameError, FramePipeline, ProcessFramePipelin
 from models.lazy import lazy_module
 from models.marker_detection import RenderedMarkerVision, draw_detections
 from models.poses import inverse, is_orientation, pose_vector, transform_from_pose
-from models.vision import PoseMeasurement, ProjectedCornerVision
+from models.vision import EstimatorConfig, PoseMeasurement, ProjectedCornerVision
 
 cv2 = lazy_module("cv2")   # imported on first use (models/lazy.py)
 
@@ -33,15 +33,18 @@ class VisionFrames:
     it was measured (the frames still in the pipeline at the end are not saved)."""
 
     def __init__(self, mode, blur_px, noise_std, noise_px, seed, track, full_search_every, occlusion,
-                 save_every, frames_dir, latency_frames, render_regions=False, cv_threads=0):
+                 save_every, frames_dir, latency_frames, render_regions=False, cv_threads=0,
+                 polish_steps=EstimatorConfig.polish_steps):
         if mode == 1 and cv_threads > 0:   # the process computing the frames (the worker's with worker 2)
             cv2.setNumThreads(cv_threads)
+        estimator = EstimatorConfig(polish_steps=polish_steps)
         if mode == 1:
             self.vision = RenderedMarkerVision(blur_px=blur_px, noise_std=noise_std, seed=seed,
                                                roi_tracking=track, full_search_every=full_search_every,
-                                               render_regions=render_regions)
+                                               render_regions=render_regions, estimator_config=estimator)
         else:
-            self.vision = ProjectedCornerVision(noise_px=noise_px, seed=seed, occlusion=occlusion)
+            self.vision = ProjectedCornerVision(noise_px=noise_px, seed=seed, occlusion=occlusion,
+                                                estimator_config=estimator)
         self._frames_dir = None
         if mode == 1 and save_every > 0 and frames_dir:
             self._frames_dir = Path(frames_dir)
@@ -114,7 +117,8 @@ class Vision(PyUnit):
         settings = dict(mode=self.mode, blur_px=self.blur_px, noise_std=self.noise_std, noise_px=self.noise_px,
                         seed=self.seed, track=self.track, full_search_every=self.full_search_every,
                         render_regions=self.render_regions, cv_threads=self.cv_threads, occlusion=self.occlusion,
-                        save_every=self.save_every, frames_dir=self.frames_dir, latency_frames=self.latency_frames)
+                        save_every=self.save_every, frames_dir=self.frames_dir, latency_frames=self.latency_frames,
+                        polish_steps=self.polish_steps)
         if self.latency_frames and worker == 2:
             self._frames = None
             self._pipeline = self._start_process(settings)
@@ -213,6 +217,8 @@ class Vision(PyUnit):
                 raise ParameterError(name, f"must be >= 0, got {value}")
         if self.mode not in (0, 1):
             raise ParameterError("mode", f"must be 0 (projected corners) or 1 (rendered images), got {self.mode}")
+        if self.polish_steps < 0:
+            raise ParameterError("polish_steps", f"must be >= 0, got {self.polish_steps}")
         if self.save_every < 0:
             raise ParameterError("save_every", f"must be >= 0, got {self.save_every}")
         if self.full_search_every < 0:
