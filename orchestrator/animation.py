@@ -38,6 +38,8 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
+from orchestrator import interrupts
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
@@ -447,6 +449,11 @@ def _writer(settings: AnimationSettings, run_dir: Path):
         def grab_frame(self, **savefig_kwargs):     # the canvas as drawn, not a full redraw by savefig
             self._proc.stdin.write(self.fig.canvas.buffer_rgba())
 
+        def _run(self):     # matplotlib's, with ffmpeg in a process group of its own: a Ctrl-C at the terminal
+            import subprocess   # reaches telecosim only, which ends the video (ffmpeg killed by it would fail)
+            self._proc = subprocess.Popen(self._args(), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                          stderr=subprocess.PIPE, process_group=0)
+
     class BlitPillowWriter(animation.PillowWriter):
         def grab_frame(self, **savefig_kwargs):     # palette images: a quarter of the memory of RGBA
             from PIL import Image
@@ -523,16 +530,38 @@ def video_for_run(run_dir, settings: AnimationSettings | None = None, *, progres
     except AnimationSkipped as e:
         note(f"video: skipped ({e})")
         return {"video": None, "video_skipped": str(e)}
+    except KeyboardInterrupt:   # Ctrl-C, SIGTERM, SIGHUP: the run's interrupt (exit 1), not a failed extra
+        with interrupts.shielded():
+            _remove_partial(run_dir)
+        raise
     except Exception as e:   # an extra: it must not fail the run
-        for stem in (f"{VIDEO_STEM}.mp4", f"{VIDEO_STEM}.gif"):
-            try:
-                (Path(run_dir) / stem).unlink(missing_ok=True)
-            except OSError:
-                pass
+        _remove_partial(run_dir)
+        interrupt = _interrupt_behind(e)
+        if interrupt is not None:       # the signal came first and the encoder's failure after it, in cleanup
+            raise interrupt from None
         note(f"warning: the animation failed: {type(e).__name__}: {e}")
         return {"video": None, "warnings": [f"animation failed: {type(e).__name__}: {e}"]}
     note(f"video: {Path(run_dir) / info['file']} ({info['frames']} frames, {info['wall_time_s']:.1f} s)")
     return {"video": info}
+
+
+def _remove_partial(run_dir) -> None:
+    for stem in (f"{VIDEO_STEM}.mp4", f"{VIDEO_STEM}.gif"):
+        try:
+            (Path(run_dir) / stem).unlink(missing_ok=True)
+        except OSError:
+            pass
+
+
+def _interrupt_behind(error: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt an exception was raised while handling (a writer's cleanup failing after a signal)."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, KeyboardInterrupt):
+            return error
+        seen.add(id(error))
+        error = error.__context__
+    return None
 
 
 def save_frame(run_dir, t: float, path, settings: AnimationSettings | None = None) -> float:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator import master
+from orchestrator import interrupts, master
 from orchestrator.observers import Progress, RealtimePacer
 from orchestrator.recorder import (DEFAULT_FORMAT, METADATA_FILE, MemoryRecorder, Recorder, base_metadata,
                                    write_json_atomic)
@@ -121,30 +121,70 @@ def run_to_folder(scenario: Scenario, run_dir: Path, command: list[str], *, log=
     if progress is not None:
         observers.append(Progress(progress, scenario.duration_ticks))
     summary = master.run(in_run_folder(scenario, run_dir), observers, keep_log)
-    meta.update(summary)
-    meta["log"] = log_lines[-LOG_LINES_KEPT:]
-    recorded = recorder.rows_written and recorder.path.is_file()   # a write that failed may have left no file
-    meta.update(analyze_folder(scenario, run_dir, plots) if recorded else {"plots": []})
-    if video and recorded:
-        from orchestrator.animation import video_for_run
-        write_json_atomic(meta_path, meta)      # the video reads the metadata (which unit is which)
-        entries = video_for_run(run_dir, progress=video_progress, note=video_note or (lambda line: None))
-        if entries.get("warnings"):
-            entries["warnings"] = meta.get("warnings", []) + entries["warnings"]
-        meta.update(entries)
-    write_json_atomic(meta_path, meta)
+    stages = [s for s, wanted in (("summary", True), ("plots", plots), ("video", video)) if wanted]
+    try:                # from here on a signal leaves complete metadata saying what was not done (exit 1)
+        meta.update(summary)
+        meta["log"] = log_lines[-LOG_LINES_KEPT:]
+        recorded = recorder.rows_written and recorder.path.is_file()   # a write that failed may have left no file
+        if recorded:
+            analyze_folder(scenario, run_dir, plots, into=meta, not_done=stages)
+        else:
+            meta["plots"] = []
+            stages.clear()                      # nothing to analyze or show
+        if "video" in stages:
+            from orchestrator.animation import video_for_run
+            write_json_atomic(meta_path, meta)      # the video reads the metadata (which unit is which)
+            entries = video_for_run(run_dir, progress=video_progress, note=video_note or (lambda line: None))
+            if entries.get("warnings"):
+                entries["warnings"] = meta.get("warnings", []) + entries["warnings"]
+            meta.update(entries)
+            _done(stages, "video")
+        write_json_atomic(meta_path, meta)
+    except KeyboardInterrupt as e:
+        with interrupts.shielded():
+            if "simulated_time_s" not in meta:  # the signal came before the run's summary was taken in
+                meta.update(summary)
+            mark_interrupted(meta, e, stages)
+            write_json_atomic(meta_path, meta)
     return meta
 
 
-def analyze_folder(scenario: Scenario, run_dir: Path, plots: bool = True) -> dict:
-    """The scenario's analyses of a run folder's signals, and its plots: {"summary", "plots"}."""
+STAGE_TEXT = {"summary": "computing the summary", "plots": "writing the plots", "video": "writing the video"}
+
+
+def mark_interrupted(meta: dict, error: KeyboardInterrupt, not_done: list[str]) -> None:
+    """A run's metadata after a signal while its results were written: incomplete, why and during which
+    stage (after the run's own error, if it had one), and the stages not done (``not_done``)."""
+    what = interrupts.reason(error) + (f" while {STAGE_TEXT[not_done[0]]}" if not_done else "")
+    if meta.get("completed"):
+        what += " (the simulation had completed)"
+    meta.update(completed=False, error=f"{meta['error']}; then {what}" if meta.get("error") else what,
+                not_done=list(not_done))
+
+
+def analyze_folder(scenario: Scenario, run_dir: Path, plots: bool = True, into: dict | None = None,
+                   not_done: list | None = None) -> dict:
+    """The scenario's analyses of a run folder's signals, and its plots: {"summary", "plots"}, entered into
+    ``into`` (the run's metadata) as each is done, "summary" and "plots" then taken off ``not_done``: what an
+    interrupt leaves is known."""
     from orchestrator import analysis
     from orchestrator import plots as plotting
     from orchestrator.recorder import load_signals
+    out = {} if into is None else into
+    not_done = [] if not_done is None else not_done
     columns, data = load_signals(run_dir)
+    out["summary"] = analysis.summarize(scenario, columns, data)
+    _done(not_done, "summary")
     files = []
     if plots:
         files = (plotting.scenario_plots(scenario, columns, data, run_dir)
                  + plotting.unit_overviews(columns, data, run_dir)
                  + plotting.camera_frames_sheet(run_dir, _unit_folders(in_run_folder(scenario, run_dir))))
-    return {"summary": analysis.summarize(scenario, columns, data), "plots": [f.name for f in files]}
+    out["plots"] = [f.name for f in files]
+    _done(not_done, "plots")
+    return out
+
+
+def _done(stages: list, stage: str) -> None:
+    if stage in stages:
+        stages.remove(stage)

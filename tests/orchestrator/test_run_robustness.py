@@ -1,0 +1,117 @@
+"""A run interrupted after its simulation, while its results are written (the summary, the plots, the video):
+exit 1 as an interrupt, the recording kept, metadata.json complete and saying what was not done."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from orchestrator.animation import ffmpeg_binary
+from orchestrator.recorder import load_signals
+
+ROOT = Path(__file__).resolve().parents[2]
+
+# The command as a user runs it, in a process whose chosen stage is slowed down (it says when it got there),
+# so that the signal lands inside it. Everything else is the real run: FMUs, recording, plots, the encoder.
+DRIVER = textwrap.dedent("""\
+    import sys, time
+    from pathlib import Path
+    stage, marker, *command = sys.argv[1:]
+    if stage == "plots":
+        from orchestrator import plots
+        original = plots.unit_overviews
+        def slowed(*args, **kwargs):
+            Path(marker).touch()
+            time.sleep(120)
+            return original(*args, **kwargs)
+        plots.unit_overviews = slowed
+    else:
+        from orchestrator import animation
+        original = animation._Frames.render
+        def slowed(self):
+            original(self)
+            Path(marker).touch()
+            time.sleep(1.0)
+        animation._Frames.render = slowed
+    from orchestrator.cli import main
+    sys.exit(main(command))
+    """)
+
+
+def interrupted_run(tmp_path, stage, env=None):
+    """Run 2 s of experiment 1 to a folder; Ctrl-C (SIGINT to the process group, as a terminal sends it) once
+    ``stage`` is reached. Returns (process, stderr, run folder, metadata)."""
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(f"extends: {ROOT / 'scenarios' / 'experiment1.yaml'}\nduration: 2.0\n", encoding="utf-8")
+    driver, marker, run_dir = tmp_path / "driver.py", tmp_path / "reached", tmp_path / "run"
+    driver.write_text(DRIVER, encoding="utf-8")
+    proc = subprocess.Popen([sys.executable, str(driver), stage, str(marker), "run", str(scenario), "--out",
+                             str(run_dir), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, cwd=ROOT, env={**os.environ, **(env or {})})
+    deadline = time.monotonic() + 240
+    while not marker.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"the run never reached its {stage}"
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    return proc, out + err, run_dir, json.loads((run_dir / "metadata.json").read_text(encoding="utf-8"))
+
+
+def assert_interrupted(proc, err, run_dir, meta, stage_text, not_done):
+    assert proc.returncode == 1, err
+    assert "INCOMPLETE" in err and stage_text in err, err
+    assert "Traceback" not in err and "animation failed" not in err, err
+    assert meta["completed"] is False and not meta.get("warnings"), meta.get("warnings")
+    assert meta["error"] == f"interrupted by the user (SIGINT) while {stage_text} (the simulation had completed)"
+    assert meta["not_done"] == not_done
+    assert meta["simulated_time_s"] == pytest.approx(2.0) and "channels" in meta, "the run's own entries are kept"
+    assert meta["summary"]["passivity"]["holds"] is True, "the summary, taken before the plots, is kept"
+    _, rows = load_signals(run_dir)
+    assert len(rows) > 100 and rows[-1, 0] == pytest.approx(2.0), "the recording is whole"
+
+
+def test_a_signal_while_the_plots_are_written_leaves_complete_metadata(tmp_path, project_fmus):
+    proc, err, run_dir, meta = interrupted_run(tmp_path, "plots")
+    assert_interrupted(proc, err, run_dir, meta, "writing the plots", ["plots", "video"])
+    assert "plots" not in meta or meta["plots"] == []
+    assert not list(run_dir.glob("animation.*"))
+
+
+def without_ffmpeg_on_the_path() -> dict:
+    dirs = [d for d in os.environ.get("PATH", "").split(os.pathsep) if not (Path(d) / "ffmpeg").exists()]
+    return {"PATH": os.pathsep.join(dirs)}
+
+
+def _has_imageio_ffmpeg() -> bool:
+    import importlib.util
+    return importlib.util.find_spec("imageio_ffmpeg") is not None
+
+
+ENCODERS = [pytest.param("gif", marks=pytest.mark.skipif(_has_imageio_ffmpeg(), reason="imageio-ffmpeg: always MP4")),
+            pytest.param("mp4", marks=pytest.mark.skipif(ffmpeg_binary() is None, reason="no ffmpeg binary"))]
+
+
+@pytest.mark.parametrize("encoder", ENCODERS)
+def test_ctrl_c_at_the_video_stage_is_an_interrupt_not_a_failed_animation(tmp_path, project_fmus, encoder):
+    """MP4: the terminal's SIGINT reaches ffmpeg too; it used to die first and the run said "the animation failed",
+    exit 0. GIF: the run stopped with exit 1 but metadata.json said completed, a partial GIF left."""
+    proc, err, run_dir, meta = interrupted_run(tmp_path, "video", without_ffmpeg_on_the_path() if encoder == "gif" else {})
+    assert_interrupted(proc, err, run_dir, meta, "writing the video", ["video"])
+    assert meta["plots"], "the plots were written before the video"
+    assert "video" not in meta or meta["video"] is None
+    assert not list(run_dir.glob("animation.*")), "the partial video is removed"
+    left = [p for p in Path("/proc").iterdir() if p.name.isdigit() and str(run_dir).encode() in _cmdline(p)]
+    assert not left, "no encoder left behind"
+
+
+def _cmdline(proc_dir: Path) -> bytes:
+    try:
+        return (proc_dir / "cmdline").read_bytes()
+    except OSError:
+        return b""
