@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-FOLDERS = ("fmus", "models", "orchestrator", "benchmarks", "tests")
+FOLDERS = ("fmus", "models", "orchestrator", "benchmarks", "tests", "docs")   # every .py of the repository
 MODE = re.compile(r"^[rwxabt+U]+$")
 COMPRESSED = {"gzip", "bz2", "lzma"}
 TEMPFILES = {"NamedTemporaryFile", "TemporaryFile", "SpooledTemporaryFile"}
