@@ -52,7 +52,7 @@ def interrupted_run(tmp_path, stage, env=None):
     driver.write_text(DRIVER, encoding="utf-8")
     proc = subprocess.Popen([sys.executable, str(driver), stage, str(marker), "run", str(scenario), "--out",
                              str(run_dir), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, cwd=ROOT, env={**os.environ, **(env or {})})
+                            start_new_session=True, cwd=ROOT, env={**os.environ, **(env or {})}, encoding="utf-8")
     deadline = time.monotonic() + 240
     while not marker.exists():
         assert proc.poll() is None, proc.communicate()
