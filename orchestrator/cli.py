@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from fmus.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, BuildError, TelecosimError
+from fmus.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, BadInput, BuildError, TelecosimError
 from orchestrator import interrupts
 
 # The run machinery (numpy, fmpy, the recorder) is imported inside the commands, once the signal
@@ -63,12 +63,14 @@ def cmd_run(args) -> int:
         if level in ("ERROR", "FATAL", "WARNING"):
             tqdm.write(f"[{unit}] {level}: {text}", file=sys.stderr)
 
+    split = _split_options(args)           # bad options: exit 2 before anything is read
     scenario = load_scenario(args.scenario, log=print)
     for warning in scenario_warnings(scenario):
         print(f"warning: {warning}", file=sys.stderr)
     if args.split:                         # refuses a bad cut (exit 2) before any folder
         from orchestrator.split.plan import plan_split
-        plan_split(scenario, realtime=args.realtime)
+        from orchestrator.split.run import device_scenario
+        plan_split(device_scenario(scenario, split.get("device")), split["sides"], args.realtime)
     try:
         run_dir = new_run_dir(Path(args.runs_dir), scenario.name, Path(args.out) if args.out else None)
     except (FileExistsError, OSError) as e:
@@ -88,8 +90,8 @@ def cmd_run(args) -> int:
 
     if args.split:                         # two processes (docs/split.md); no video yet
         from orchestrator.split.run import run_split_to_folder
-        meta = run_split_to_folder(scenario, run_dir, sys.argv, realtime=args.realtime, plots=not args.no_plots,
-                                   record_format=args.format)
+        meta = run_split_to_folder(scenario, run_dir, sys.argv, plots=not args.no_plots, record_format=args.format,
+                                   **split)
     else:
         meta = run_to_folder(scenario, run_dir, sys.argv, log=log, progress=progress, realtime=args.realtime,
                              plots=not args.no_plots, video=not args.no_video, video_note=note,
@@ -97,6 +99,16 @@ def cmd_run(args) -> int:
     bar.close()
     _print_summary(scenario, run_dir, meta)
     return EXIT_OK if meta["completed"] else EXIT_RUN_FAILED
+
+
+def _split_options(args) -> dict:
+    """``run_split_to_folder``'s options (orchestrator/split/options.py); refused without ``--split``."""
+    from orchestrator.split import options
+    if not args.split:
+        if options.given(args):
+            raise BadInput(f"{', '.join(options.given(args))}: an option of a split run only: add --split")
+        return {}
+    return options.run_options(args)
 
 
 def _print_summary(scenario, run_dir, meta):
@@ -199,6 +211,8 @@ def build_parser():
                    help="pace the run to wall-clock time tick by tick and report missed deadlines")
     r.add_argument("--split", action="store_true",
                    help="run the operator side and the robot side as two processes joined by UDP (docs/split.md)")
+    from orchestrator.split.options import add_run_options
+    add_run_options(r.add_argument_group("split run (with --split)"))
     r.add_argument("--format", choices=FORMATS, default=DEFAULT_FORMAT,
                    help="the recording: arrow (signals.arrows, the default) or csv (signals.csv); "
                         "'telecosim csv RUN' writes the CSV of any run")

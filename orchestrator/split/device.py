@@ -466,18 +466,53 @@ def simulate(port: int = 0, duration: float = 60.0, M: float = 0.3, B: float = 0
     return stats
 
 
+PROG = "python -m orchestrator.split.device"
+
+
+def _port(text: str) -> int:
+    if not text.isdigit() or not 0 <= int(text) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a UDP port from 0 (any free one) to 65535, got {text!r}")
+    return int(text)
+
+
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m orchestrator.split.device")
+    """Exit 0: the device ran its duration; 1: it failed or was interrupted; 2: bad options, or a port it
+    cannot listen on (nothing written)."""
+    import errno
+    from pathlib import Path
+
+    from orchestrator import interrupts
+    from orchestrator.split.options import seconds
+    p = argparse.ArgumentParser(prog=PROG)
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("simulate", help="a simulated 4-axis device on UDP (prints 'DEVICE PORT n')")
-    s.add_argument("--port", type=int, default=0)
-    s.add_argument("--duration", type=float, default=60.0, help="seconds to run once a bridge has connected")
+    s.add_argument("--port", type=_port, default=0, help="the UDP port on 127.0.0.1 (default: any free one)")
+    s.add_argument("--duration", type=seconds, default=60.0, help="seconds to run once a bridge has connected")
     s.add_argument("--stats", help="write the device's statistics (JSON) here at the end")
     args = p.parse_args(argv)
-    stats = simulate(args.port, args.duration)
-    if args.stats:
-        with open(args.stats, "w", encoding="utf-8") as f:
-            json.dump(stats, f)
+    stats_path = Path(args.stats) if args.stats else None
+    if stats_path is not None and (stats_path.is_dir() or not stats_path.parent.is_dir()):
+        print(f"{PROG}: error: --stats {args.stats}: expected a file in an existing folder", file=sys.stderr)
+        return 2
+    try:
+        with interrupts.handled():
+            stats = simulate(args.port, args.duration)
+    except KeyboardInterrupt as e:
+        print(f"{PROG}: {interrupts.reason(e)}: stopped", file=sys.stderr)
+        return 1
+    except OSError as e:
+        if e.errno in (errno.EADDRINUSE, errno.EACCES, errno.EADDRNOTAVAIL):
+            print(f"{PROG}: error: --port {args.port}: cannot listen on UDP 127.0.0.1:{args.port}: "
+                  f"{e.strerror}", file=sys.stderr)
+            return 2
+        print(f"{PROG}: error: the simulated device failed: {e}", file=sys.stderr)
+        return 1
+    if stats_path is not None:
+        try:
+            stats_path.write_text(json.dumps(stats), encoding="utf-8")
+        except OSError as e:
+            print(f"{PROG}: error: writing --stats {args.stats} failed: {e.strerror or e}", file=sys.stderr)
+            return 1
     return 0
 
 

@@ -18,6 +18,8 @@ from __future__ import annotations
 import ctypes
 import json
 import os
+import pickle
+import secrets
 import select
 import shutil
 import signal
@@ -31,10 +33,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from orchestrator import interrupts
 from orchestrator.recorder import (DEFAULT_FORMAT, METADATA_FILE, base_metadata, column_units, has_recording,
                                    load_signals, recording_metadata, write_json_atomic, write_recording)
 from orchestrator.runner import load_scenario
 from orchestrator.scenario import PROJECT_ROOT
+from orchestrator.split.options import check_run
 from orchestrator.split.plan import SplitPlan, plan_split
 from orchestrator.split.side import DEFAULT_INIT_TIMEOUT_S, DEFAULT_PEER_TIMEOUT_S
 
@@ -45,19 +49,25 @@ STOP_GRACE_S = 2.0            # after STOP, before SIGTERM; after SIGTERM, befor
 
 # ------------------------------------------------------------------ the scenario, in a child
 
-def scenario_config(scenario) -> dict:
-    """How a child re-reads the same scenario: its file if it is one, else its text and origin."""
-    path = Path(scenario.path)
-    try:
-        if path.is_file() and path.read_text(encoding="utf-8") == scenario.text:
-            return {"path": str(path.resolve())}
-    except OSError:
-        pass
-    return {"text": scenario.text, "origin": str(path)}
+SCENARIO_FILE = "scenario.pickle"
+
+
+def write_scenario(scenario, folder: Path) -> dict:
+    """The resolved scenario, as the coordinator read and recorded it, for the children to run as it is.
+
+    Not its path: a file (or a base it extends) edited while the run starts would otherwise run other
+    values than metadata.json records. The pickle is in the coordinator's private temporary folder
+    (mkdtemp: mode 0700), so nobody else can put another in its place."""
+    path = Path(folder) / SCENARIO_FILE
+    path.write_bytes(pickle.dumps(scenario, protocol=pickle.HIGHEST_PROTOCOL))
+    return {"resolved": str(path)}
 
 
 def scenario_from_config(config: dict):
+    """A side's scenario: the coordinator's resolved one, or (a side started by hand) a file or a text."""
     source = config["scenario"]
+    if "resolved" in source:
+        return pickle.loads(Path(source["resolved"]).read_bytes())
     if "path" in source:
         return load_scenario(Path(source["path"]), build=False)
     return load_scenario(yaml.safe_load(source["text"]), build=False, origin=Path(source["origin"]))
@@ -81,6 +91,7 @@ class SideProcess:
     log: object
     port: int | None = None
     exited_at: float | None = None
+    scheduling: dict | None = None      # what the child applied of its CPUs and priority (its SCHEDULING line)
 
     def result(self) -> dict | None:
         try:
@@ -145,6 +156,9 @@ def _read_port(side: SideProcess, deadline: float) -> int:
             if not line:
                 break
             buf += line
+            if line.startswith("SCHEDULING "):     # written with the PORT line after it, in one flush:
+                side.scheduling = json.loads(line.split(maxsplit=1)[1])
+                line = out.readline()              # already read into the buffer, select would not see it
             if line.startswith("PORT "):
                 return int(line.split()[1])
     raise RuntimeError(f"the {side.name} side did not start: {_exit_text(side.proc.poll()) if side.proc.poll() is not None else 'no port reported'}"
@@ -155,7 +169,8 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
               realtime: bool = False, run_dir: Path | None = None, peer_timeout: float = DEFAULT_PEER_TIMEOUT_S,
               init_timeout: float = DEFAULT_INIT_TIMEOUT_S, grace: float | None = None,
               on_started=None, pin: bool | None = None, rt_priority: int | None = None,
-              nice: int | None = None, device: dict | None = None, record_format: str = DEFAULT_FORMAT) -> dict:
+              nice: int | None = None, device: dict | None = None, record_format: str = DEFAULT_FORMAT,
+              warn=None) -> dict:
     """Run both sides into ``out_dir/sides/<side>/``, merge their recordings into ``out_dir`` (in ``record_format``,
     orchestrator/recorder.py): (summary, columns, data).
 
@@ -163,25 +178,35 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
     is called once both run (the tests use it to kill or stop one). ``pin`` (default: in real time, on a
     machine of 2 CPUs or more): the haptic side on the last CPU, the other side on the rest (measured: letting
     the robot side share the haptic CPU under SCHED_FIFO did not help it and cost the haptic side a 10 ms stall). ``rt_priority``
-    (SCHED_FIFO) and ``nice`` apply to the haptic side only, if the OS allows."""
-    if device:
-        scenario = _device_scenario(scenario, device)
+    (SCHED_FIFO) and ``nice`` apply to the haptic side only, in real time only; what the OS refused is said
+    by ``warn(text)`` (default: on stderr) as soon as the side has started, and kept in the summary's
+    ``warnings``. Bad options are ``BadInput`` before anything is started."""
+    check_run(realtime, rt_priority, nice, peer_timeout, device)
+    warnings = []
+
+    def warned(text):
+        warnings.append(text)
+        (warn or (lambda t: print(f"telecosim: warning: {t}", file=sys.stderr, flush=True)))(text)
+    scenario = device_scenario(scenario, device)
     plan = plan or plan_split(scenario, sides, realtime)
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).resolve()           # the children run in another folder
+    run_dir = Path(run_dir).resolve() if run_dir else None
     grace = peer_timeout + 5.0 if grace is None else grace
     tmp_root = tempfile.mkdtemp(prefix="telecosim-split-")
+    token = secrets.token_hex(16)    # the run's: in the configs of tmp_root (mode 0700), never on a command line
     procs: dict[str, SideProcess] = {}
     wall0 = time.perf_counter()
-    failure = None
+    failure = interrupted = None
     scheduling = _scheduling(scenario, plan, realtime, pin, rt_priority, nice)
     try:
+        resolved = write_scenario(scenario, tmp_root)
         for side in plan.names:
             side_dir = out_dir / SIDES_DIR / side
             side_dir.mkdir(parents=True, exist_ok=True)
-            config = {"side": side, "side_dir": str(side_dir), "scenario": scenario_config(scenario),
+            config = {"side": side, "side_dir": str(side_dir), "scenario": resolved,
                       "sides": plan.sides, "realtime": realtime, "run_dir": str(run_dir) if run_dir else None,
                       "peer_timeout": peer_timeout, "init_timeout": init_timeout, "host": "127.0.0.1",
-                      "device": device, **scheduling[side]}
+                      "token": token, "device": device, **scheduling[side]}
             cfg = Path(tmp_root) / f"{side}.json"
             cfg.write_text(json.dumps(config), encoding="utf-8")
             env = {**os.environ, "TMPDIR": tmp_root,
@@ -194,6 +219,8 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
         deadline = time.monotonic() + START_TIMEOUT_S
         for sp in procs.values():
             sp.port = _read_port(sp, deadline)
+            for problem in scheduling_problems(sp, scheduling[sp.name]):
+                warned(problem)
         for sp in procs.values():
             sp.proc.stdin.write(f"PEER 127.0.0.1 {procs[plan.peer(sp.name)].port}\n")
             sp.proc.stdin.flush()
@@ -202,20 +229,27 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
         # a side that completed first leaves its peer time to finish: in real time a late robot side may
         # still have up to the whole run to catch up; as fast as possible the peer had already finished
         _supervise(procs, grace, grace + 10.0 + (scenario.duration if realtime else 0.0))
-    except KeyboardInterrupt as e:
-        failure = f"coordinator: {e or 'interrupted'}"
+    except KeyboardInterrupt as e:          # the whole run was interrupted, not one side
+        interrupted = interrupts.reason(e)
     except RuntimeError as e:
         failure = str(e)
     finally:
         for sp in procs.values():
             sp.stop()
         shutil.rmtree(tmp_root, ignore_errors=True)
-    return _summarize(scenario, plan, procs, out_dir, time.perf_counter() - wall0, failure, record_format)
+    summary = _summarize(scenario, plan, procs, out_dir, time.perf_counter() - wall0, failure, record_format)
+    if warnings:
+        summary[0]["warnings"] = warnings
+    if interrupted:
+        summary[0].update(completed=False, error=interrupted, failed_side=None, failed_unit=None,
+                          failed_time=None, interrupted=True)
+    return summary
 
 
-def _device_scenario(scenario, device: dict):
+def device_scenario(scenario, device: dict | None):
+    """The scenario with its MasterDevice driven by ``device`` (None: as it is)."""
     from orchestrator.split.device import with_device
-    if getattr(scenario, "device_unit", None):
+    if not device or getattr(scenario, "device_unit", None):
         return scenario
     return with_device(scenario, device.get("unit", "master"), device.get("drop", ["operator"]))
 
@@ -233,6 +267,17 @@ def _scheduling(scenario, plan, realtime, pin, rt_priority, nice) -> dict:
     if nice:
         out[haptic]["nice"] = nice
     return out
+
+
+def scheduling_problems(side: SideProcess, asked: dict) -> list[str]:
+    """What a side was asked to apply of CPUs and priority and could not, one line each."""
+    done = side.scheduling or {}
+    what = {"cpus_error": f"pinning to CPUs {asked.get('cpus')}",
+            "policy_error": f"--rt-priority {asked.get('rt_priority')} (SCHED_FIFO)",
+            "nice_error": f"--nice {asked.get('nice')}"}
+    return [f"the {side.name} side runs without {what[key]}: {done[key]} (needs root or CAP_SYS_NICE, see "
+            f"docs/split.md, Real time)" if key != "cpus_error" else
+            f"the {side.name} side runs without {what[key]}: {done[key]}" for key in what if key in done]
 
 
 def _supervise(procs: dict, grace: float, after_success: float) -> None:
@@ -428,8 +473,8 @@ def run_split_to_folder(scenario, run_dir: Path, command: list[str], *, sides: d
     """``runner.run_to_folder`` split in two processes: metadata first, the sides' folders, the merged
     recording (``record_format``), the analyses and plots, metadata.json completed last."""
     from orchestrator.runner import analyze_folder
-    if kwargs.get("device"):
-        scenario = _device_scenario(scenario, kwargs["device"])
+    check_run(realtime, kwargs.get("rt_priority"), kwargs.get("nice"), kwargs.get("peer_timeout"), kwargs.get("device"))
+    scenario = device_scenario(scenario, kwargs.get("device"))
     plan = plan_split(scenario, sides, realtime)
     run_dir = Path(run_dir)
     meta = {**base_metadata(scenario, command, record_format), **(metadata or {})}

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmus.errors import UnitFailure
+from fmus.errors import BadInput, UnitFailure
 from orchestrator import interrupts
 from orchestrator.fmu3_loader import load_unit
 from orchestrator.fmu_loader import safe_extract
@@ -422,67 +422,159 @@ _STOPPED = threading.Event()
 _STOP_REASON: dict = {}
 
 
+PROG = "python -m orchestrator.split.side"
+_SIGNALLED: list = []        # the reasons of the handled signals that reached this side
+
+
+def _note_signals() -> None:
+    """Inside ``interrupts.handled()``: remember each signal as well. One that lands in a Python unit's step
+    comes back as that unit's failure (pythonfmu turns the exception into an error status), and must still
+    be told as the interrupt it was, not blamed on the unit."""
+    for name in interrupts.HANDLED:
+        if hasattr(signal, name):
+            sig = getattr(signal, name)
+            handler = signal.getsignal(sig)
+
+            def noting(signum, frame, handler=handler):
+                _SIGNALLED.append(interrupts.HANDLED[signal.Signals(signum).name])
+                handler(signum, frame)
+            signal.signal(sig, noting)
+
+
+def read_config(path: Path) -> dict:
+    """The side's CONFIG.json, checked: ``BadInput`` naming the file and the field."""
+    from orchestrator.split.options import check_run
+    try:
+        config = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise BadInput(f"{path}: cannot read the side's configuration: {e.strerror or e}") from None
+    except ValueError as e:                     # not JSON, or not UTF-8
+        raise BadInput(f"{path}: not a JSON configuration: {e}") from None
+    if not isinstance(config, dict):
+        raise BadInput(f"{path}: expected a JSON object of the side's settings, got {type(config).__name__}")
+    fields = [("side", "the side's name"), ("side_dir", "a folder for its results"),
+              ("host", "the address to bind, e.g. 127.0.0.1 or 0.0.0.0")]
+    for key, what in fields:
+        if (key in config or key != "host") and not (isinstance(config.get(key), str) and config.get(key)):
+            raise BadInput(f"{path}: {key}: expected {what}, got {config.get(key)!r}")
+    if not isinstance(config.get("scenario"), dict):
+        raise BadInput(f'{path}: scenario: expected {{"path": FILE}} or {{"text": YAML, "origin": FILE}}, '
+                       f"got {config.get('scenario')!r}")
+    if not {"resolved", "path", "text"} & set(config["scenario"]):
+        raise BadInput(f'{path}: scenario: expected {{"path": FILE}} or {{"text": YAML, "origin": FILE}}, '
+                       f"got {config['scenario']!r}")
+    port = config.get("port", 0)
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise BadInput(f"{path}: port: expected a UDP port from 0 (any free one) to 65535, got {port!r}")
+    try:
+        check_run(config.get("realtime", False), config.get("rt_priority"), config.get("nice"),
+                  config.get("peer_timeout"), config.get("device"))
+        if config.get("init_timeout") is not None:
+            from orchestrator.split.options import check_seconds
+            check_seconds("init_timeout", config["init_timeout"])
+    except BadInput as e:
+        raise BadInput(f"{path}: {e}") from None
+    return config
+
+
+def _listen(config: dict, path: Path):
+    host, port = config.get("host", "127.0.0.1"), config.get("port", 0)
+    try:
+        token = P.parse_token(config.get("token"), f"{path}: token")     # the run's, shared with the peer
+    except ValueError as e:
+        raise BadInput(str(e)) from None
+    try:
+        return P.Transport(host, port, token)
+    except (OSError, OverflowError, UnicodeError) as e:      # busy port, an address not of this machine
+        raise BadInput(f"{path}: cannot listen on UDP {host}:{port}: {getattr(e, 'strerror', None) or e}") from None
+
+
+def _read_peer(transport) -> None:
+    words = sys.stdin.readline().split()
+    if len(words) != 3 or words[0] != "PEER" or not words[2].isdigit() or not 1 <= int(words[2]) <= 65535:
+        raise BadInput(f"expected 'PEER HOST PORT' (a port from 1 to 65535) on stdin, got {' '.join(words)!r}")
+    try:
+        transport.connect(words[1], int(words[2]))
+    except (OSError, UnicodeError) as e:
+        raise BadInput(f"PEER {words[1]} {words[2]}: cannot reach it: {getattr(e, 'strerror', None) or e}") from None
+
+
 def main(argv=None) -> int:
+    """Exit 0: completed; 1: the side failed or was stopped (result.json says why); 2: bad configuration,
+    port or PEER line (said on stderr; nothing written)."""
+    parser = argparse.ArgumentParser(prog=PROG)
+    parser.add_argument("config")
+    args = parser.parse_args(argv)
+    try:
+        with interrupts.handled():
+            _note_signals()
+            return _run_side(Path(args.config))
+    except KeyboardInterrupt as e:               # before the side started (nothing to keep)
+        print(f"{PROG}: {interrupts.reason(e)}: stopped", file=sys.stderr)
+        return 1
+    except BadInput as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run_side(config_path: Path) -> int:
     from orchestrator.recorder import Recorder, write_json_atomic
     from orchestrator.runner import in_run_folder
     from orchestrator.split.plan import plan_split
-    from orchestrator.split.run import scenario_from_config
+    from orchestrator.split.run import device_scenario, scenario_from_config
 
-    parser = argparse.ArgumentParser(prog="python -m orchestrator.split.side")
-    parser.add_argument("config")
-    args = parser.parse_args(argv)
-    config = json.loads(Path(args.config).read_text())
+    config = read_config(config_path)
     side = config["side"]
+    scenario = device_scenario(scenario_from_config(config), config.get("device"))
+    plan = plan_split(scenario, config.get("sides"), config.get("realtime", False))
+    if side not in plan.names:
+        raise BadInput(f"{config_path}: side: expected one of {', '.join(plan.names)}, got {side!r}")
     side_dir = Path(config["side_dir"])
-    result_path = side_dir / "result.json"
-    summary = {"side": side, "completed": False, "error": None, "blame": side}
     scheduling = apply_scheduling(config)
-    with interrupts.handled():
-        transport = P.Transport(config.get("host", "127.0.0.1"), int(config.get("port", 0)))
+    transport = _listen(config, config_path)
+    summary = {"side": side, "completed": False, "error": None, "blame": side}
+    try:
+        print(f"SCHEDULING {json.dumps(scheduling)}\nPORT {transport.address[1]}", flush=True)   # one write
+        _read_peer(transport)
+        side_dir.mkdir(parents=True, exist_ok=True)
+        threading.Thread(target=_watch_stdin, args=(_STOP_REASON,), daemon=True).start()
+        run_dir = config.get("run_dir")
+        scenario = in_run_folder(scenario, Path(run_dir) if run_dir else None)
+        realtime = config.get("realtime", False)
+        runner = Side(scenario, plan, side, transport, realtime=realtime,
+                      peer_timeout=config.get("peer_timeout", DEFAULT_PEER_TIMEOUT_S),
+                      init_timeout=config.get("init_timeout", DEFAULT_INIT_TIMEOUT_S), device=config.get("device"))
+        recorder = Recorder.for_run(side_dir, runner.sim.scenario, realtime)
+        observers = [recorder]
+        if realtime:
+            observers.append(pacer_for(runner.sim, plan, side, fifo="policy" in scheduling))
+        summary = runner.run(observers)
+        summary["rows_written"] = recorder.rows_written
+        summary["scheduling"] = scheduling
+        summary["columns"] = recorder.columns
+    except BadInput:
+        raise
+    except KeyboardInterrupt as e:
+        summary["error"] = interrupts.reason(e)
+    except Exception as e:  # noqa: BLE001 — whatever it is, it is this side's failure, reported
+        summary["error"] = f"{type(e).__name__}: {e}"
         try:
-            print(f"PORT {transport.address[1]}", flush=True)
-            line = sys.stdin.readline().split()
-            if len(line) != 3 or line[0] != "PEER":
-                raise RuntimeError(f"expected 'PEER host port' on stdin, got {' '.join(line)!r}")
-            transport.connect(line[1], int(line[2]))
-            threading.Thread(target=_watch_stdin, args=(_STOP_REASON,), daemon=True).start()
-            scenario = scenario_from_config(config)
-            device = config.get("device")
-            if device:
-                from orchestrator.split.device import with_device
-                scenario = with_device(scenario, device.get("unit", "master"), device.get("drop", ["operator"]))
-            plan = plan_split(scenario, config.get("sides"), config.get("realtime", False))
-            run_dir = config.get("run_dir")
-            scenario = in_run_folder(scenario, Path(run_dir) if run_dir else None)
-            runner = Side(scenario, plan, side, transport, realtime=config.get("realtime", False),
-                          peer_timeout=config.get("peer_timeout", DEFAULT_PEER_TIMEOUT_S),
-                          init_timeout=config.get("init_timeout", DEFAULT_INIT_TIMEOUT_S), device=device)
-            realtime = config.get("realtime", False)
-            recorder = Recorder.for_run(side_dir, runner.sim.scenario, realtime)
-            observers = [recorder]
-            if realtime:
-                observers.append(pacer_for(runner.sim, plan, side, fifo="policy" in scheduling))
-            summary = runner.run(observers)
-            summary["rows_written"] = recorder.rows_written
-            summary["scheduling"] = scheduling
-            summary["columns"] = recorder.columns
-        except KeyboardInterrupt as e:
-            summary["error"] = interrupts.reason(e)
-        except Exception as e:  # noqa: BLE001 — whatever it is, it is this side's failure, reported
-            summary["error"] = f"{type(e).__name__}: {e}"
-            try:
-                transport.send(P.pack(P.FAILED, text=summary["error"]))
-            except OSError:
-                pass
-        finally:
-            with interrupts.shielded():
-                transport.close()
-                if summary.get("error") == interrupts.HANDLED["SIGTERM"]:
-                    summary["stopped_from_outside"] = True     # not this side's own failure
-                    if _STOPPED.is_set():
-                        summary["error"] = f"stopped by the coordinator: {_STOP_REASON.get('why')}"
-                        summary["blame"] = _STOP_REASON.get("blame", summary.get("blame"))
-                write_json_atomic(result_path, summary)
+            transport.send(P.FAILED, text=summary["error"])
+        except OSError:
+            pass
+    finally:
+        with interrupts.shielded():
+            transport.close()
+    with interrupts.shielded():
+        _told_as_interrupted(summary)
+        try:
+            side_dir.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(side_dir / "result.json", summary)
+        except OSError as e:
+            print(f"{PROG}: error: writing {side_dir / 'result.json'} failed: {e}", file=sys.stderr)
+            return 1
+    if not summary.get("completed"):
+        print(f"{PROG}: the {side} side stopped: {summary.get('error')}", file=sys.stderr)
     return 0 if summary.get("completed") else 1
 
 
