@@ -202,7 +202,6 @@ static int spawn_check(const char* exe, char* why, size_t n) {
 
 /* ---- one start-up: what was found so far ---------------------------------- */
 
-/* The Python C API functions used here (resolved from the loaded libpython). */
 /* PyPreConfig and PyStatus of CPython 3.11 on Linux (cpython/initconfig.h; no Python
  * header is included here): the fields in their order, all ints but PyStatus's strings. */
 typedef struct {
@@ -217,6 +216,7 @@ typedef struct {
     int exitcode;
 } PyStatusValue;
 
+/* The Python C API functions used here (resolved from the loaded libpython). */
 typedef struct {
     int (*is_initialized)(void);
     const char* (*get_version)(void);
@@ -500,9 +500,9 @@ int load_python_runtime(const char* resources, char* error, size_t error_size, c
     choose_executable(&st);
     int started = !st.api.is_initialized();    /* else another loader's interpreter, as it is */
     if (started && !start_interpreter(&st)) return 0;
-    snprintf(note, note_size, "no Python in the host process: loaded %s (Python %.12s%s), "
-             "program name %s", st.where, st.version, started ? ", UTF-8 mode" : ", already running",
-             *st.exe ? st.exe : "(default)");
+    snprintf(note, note_size, "no Python in the host process: loaded %s (Python %.*s%s), "
+             "program name %s", st.where, (int)strcspn(st.version, " "), st.version,
+             started ? ", UTF-8 mode" : ", already running", *st.exe ? st.exe : "(default)");
     return 1;
 }
 

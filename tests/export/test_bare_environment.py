@@ -53,6 +53,15 @@ def test_every_fmu_steps_in_the_c_host_with_an_empty_environment(host_exe, expor
         assert "no Python in the host process" in run.stderr and "UTF-8 mode" in run.stderr, run.stderr
 
 
+def test_the_embedded_interpreter_stays_in_utf8_mode_when_the_host_says_otherwise(host_exe, exported, tmp_path):
+    """PYTHONUTF8=0 in the host's environment is for the host's own Python, if any: the unit's
+    interpreter still runs in UTF-8 mode (else the front end's check would refuse the start)."""
+    unzipdir = extract(exported["CameraController"], tmp_path / "cc")
+    run = run_host(host_exe, unzipdir, STEPS, env={"PYTHONUTF8": "0"}, extra=["--no-python", "--logging"])
+    assert run.returncode == 0, run.stderr
+    assert "(Python 3.11" in run.stderr and ", UTF-8 mode)" in run.stderr, run.stderr
+
+
 def test_every_fmu_passes_a_checker_in_a_python_host_whose_encoding_is_ascii(exported):
     paths = [str(_fmu(exported, name, version)) for name, version in FMUS]
     proc = subprocess.run([sys.executable, str(HERE / "bare_checker.py"), str(STEPS), *paths],
