@@ -174,10 +174,10 @@ class Peer:
     def _check_sample(self, msg) -> None:
         self._check_width(msg, "a sample")
         lk = self.plans[msg.link]
-        reachable = self.reachable()
-        if not 0 <= msg.tick <= reachable + 1:       # sent while stepping the tick after the last completed
+        reachable = min(self.reachable() + 1, self.last_tick)     # stepping the tick after its last completed
+        if not 0 <= msg.tick <= reachable:
             raise self._broken(f"a sample on link {lk.name} sent at tick {msg.tick}, but it can have reached "
-                               f"tick {reachable + 1} at most")
+                               f"tick {reachable} at most")
         if msg.seq > msg.tick // lk.sender_step + 1:
             raise self._broken(f"sample number {msg.seq} on link {lk.name} at tick {msg.tick}, but its sender "
                                f"(every {lk.sender_step} ticks) can have sent {msg.tick // lk.sender_step + 1}")
