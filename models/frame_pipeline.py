@@ -24,6 +24,7 @@ import socket
 import struct
 import sys
 import threading
+import time
 from collections import deque
 from typing import Any, Callable
 
@@ -112,6 +113,10 @@ class FramePipeline:
 _CHILD_RUN_NAME = "__frame_pipeline_child__"
 _CHILD_BOOT = ("import runpy, sys; runpy.run_path(sys.argv[1], run_name=sys.argv[2])  # frame_pipeline worker")
 _LENGTH = struct.Struct("!Q")
+REPLY_TIMEOUT_S = 60.0
+"""How long the parent waits for one reply of its worker process (a frame, a call, the start-up) before it
+counts the child as stalled (stopped, deadlocked, swapped out) and kills it. A rendered frame takes 10-40 ms
+and the start-up 0.2-2 s, so a minute is beyond any load short of a stall. The Vision unit's ``worker_timeout``."""
 
 
 class WorkerSetupError(RuntimeError):
@@ -130,14 +135,19 @@ class _Channel:
         data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
         self._sock.sendall(_LENGTH.pack(len(data)) + data, socket.MSG_NOSIGNAL)
 
-    def recv(self):
-        (size,) = _LENGTH.unpack(self._exactly(_LENGTH.size))
-        return pickle.loads(self._exactly(size))
+    def recv(self, timeout: float | None = None):
+        """The next message; with ``timeout`` (s) TimeoutError if it has not arrived whole by then (the channel
+        is then out of step: close it)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        (size,) = _LENGTH.unpack(self._exactly(_LENGTH.size, deadline))
+        return pickle.loads(self._exactly(size, deadline))
 
-    def _exactly(self, size: int) -> bytearray:
+    def _exactly(self, size: int, deadline: float | None = None) -> bytearray:
         buf = bytearray(size)
         view, got = memoryview(buf), 0
         while got < size:
+            if deadline is not None:
+                self._sock.settimeout(max(deadline - time.monotonic(), 0.0) or 1e-6)
             n = self._sock.recv_into(view[got:])
             if n == 0:
                 raise EOFError("the other end closed the connection")
@@ -248,13 +258,18 @@ class ProcessFramePipeline:
     and returns its result. Results and arguments travel pickled: they must be built-in types or third-party
     objects (numpy arrays), since the parent may not know the child's modules by the same names (an FMU
     imports its bundled code in isolation). ``worker``: a :class:`WorkerProcess` started earlier on the same
-    ``root`` and ``module`` (the pipeline takes it over; default: one started now)."""
+    ``root`` and ``module`` (the pipeline takes it over; default: one started now). ``timeout``: seconds to wait
+    for each reply (:data:`REPLY_TIMEOUT_S`); a child that does not answer within it is killed and the call
+    raises :class:`FrameError` saying so."""
 
     def __init__(self, root, module: str, factory: str, kwargs: dict, latency_frames: int,
                  method: str = "measure", decode: Callable[[Any], Any] | None = None, label: str = "frame",
-                 worker: WorkerProcess | None = None):
+                 worker: WorkerProcess | None = None, timeout: float = REPLY_TIMEOUT_S):
         if int(latency_frames) != latency_frames or latency_frames < 1:
             raise ValueError(f"latency_frames must be an integer >= 1, got {latency_frames!r}")
+        if not (isinstance(timeout, (int, float)) and 0 < timeout < float("inf")):
+            raise ValueError(f"timeout must be a positive, finite number of seconds, got {timeout!r}")
+        self.timeout = float(timeout)
         if worker is not None and (worker.root, worker.module) != (str(root), module):
             raise ValueError(f"the worker was started on {worker.module!r} from {worker.root}, not on "
                              f"{module!r} from {root}")
@@ -280,9 +295,20 @@ class ProcessFramePipeline:
     def pid(self) -> int | None:
         return None if self._process is None else self._process.pid
 
+    def _check_alive(self) -> None:
+        if self._process is None:
+            raise FrameError("the worker process was stopped (it stalled, or the pipeline was discarded)")
+
     def _receive(self, what: str, t):
+        self._check_alive()
         try:
-            status, value = self._conn.recv()
+            status, value = self._conn.recv(self.timeout)
+        except TimeoutError:
+            pid = self._process.pid
+            self._kill()
+            raise FrameError(f"the worker process (pid {pid}) delivered nothing for {self.timeout:g} s, waiting "
+                             f"for the {what}" + ("" if t is None else f" at t={t!r}")
+                             + ": stalled (stopped, or hung); it was killed") from None
         except (EOFError, OSError):
             raise FrameError(f"the worker process (pid {self._process.pid}) ended (exit code "
                              f"{self._exit_code()}) before it delivered the {what}"
@@ -314,6 +340,7 @@ class ProcessFramePipeline:
         return self._receive(f"call {name}", t)
 
     def _send(self, name, t, args) -> None:
+        self._check_alive()
         try:
             self._conn.send((name, t, args))
         except (BrokenPipeError, OSError):
@@ -331,6 +358,15 @@ class ProcessFramePipeline:
     @property
     def busy(self) -> bool:
         return self._pending is not None
+
+    def _kill(self) -> None:
+        """A stalled child: killed at once (SIGKILL ends a stopped process too) and waited for."""
+        process, self._process = self._process, None
+        self._pending = None
+        self._conn.close()
+        if process is not None:
+            process.kill()
+            process.wait()
 
     def discard(self) -> None:
         """Stop the child (it finishes the frame in progress, whose result is dropped) and wait for it."""

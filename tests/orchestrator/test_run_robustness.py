@@ -115,3 +115,60 @@ def _cmdline(proc_dir: Path) -> bytes:
         return (proc_dir / "cmdline").read_bytes()
     except OSError:
         return b""
+
+
+# -- a stalled Vision worker process: a bounded wait, then a clean failure naming the unit
+
+STALL_TIMEOUT_S = 3.0
+
+
+def worker_processes_of(parent: int) -> set[int]:
+    """Pids of the frame-pipeline worker processes whose parent is ``parent`` (exited, unreaped ones included)."""
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text(encoding="utf-8").rsplit(")", 1)[1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if fields[1] == str(parent) and "frame_pipeline worker" in cmdline:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def test_a_stopped_vision_worker_fails_the_run_within_its_timeout(tmp_path, project_fmus):
+    scenario = tmp_path / "long.yaml"
+    scenario.write_text(f"extends: {ROOT / 'scenarios' / 'experiment1.yaml'}\nduration: 170.0\n"
+                        f"units:\n  vision:\n    parameters: {{worker: 2, worker_timeout: {STALL_TIMEOUT_S}}}\n",
+                        encoding="utf-8")
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(run_dir),
+                             "--quiet", "--no-plots", "--no-video"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not ((run_dir / "signals.arrows").is_file() and (run_dir / "signals.arrows").stat().st_size > 50_000):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the run recorded nothing"
+            time.sleep(0.1)
+        (worker,) = worker_processes_of(proc.pid)
+        os.kill(worker, signal.SIGSTOP)
+        stopped = time.monotonic()
+        out, err = proc.communicate(timeout=STALL_TIMEOUT_S + 60)
+        waited = time.monotonic() - stopped
+    finally:
+        if proc.poll() is None:                        # the old code: it waits for the worker forever
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            for pid in worker_processes_of(proc.pid):
+                os.kill(pid, signal.SIGKILL)
+    assert proc.returncode == 1, (out, err)
+    assert "Traceback" not in err
+    assert STALL_TIMEOUT_S <= waited < STALL_TIMEOUT_S + 30
+    meta = json.loads((run_dir / "metadata.json").read_text(encoding="utf-8"))
+    assert meta["completed"] is False and meta["failed_unit"] == "vision"
+    assert f"delivered nothing for {STALL_TIMEOUT_S:g} s" in meta["error"] and "stalled" in meta["error"]
+    assert "unit 'vision'" in out + err
+    _, rows = load_signals(run_dir)
+    assert len(rows) > 10 and rows[-1, 0] == pytest.approx(meta["simulated_time_s"], abs=0.011), "the data is kept"
+    assert not Path(f"/proc/{worker}").exists(), "the stalled worker was killed and reaped"

@@ -192,7 +192,8 @@ class Vision(PyUnit):
         try:
             return ProcessFramePipeline(root, module, "VisionFrames", settings, self.latency_frames,
                                         method="measure_plain", decode=_measurements,
-                                        label=self._worker_label(), worker=self.__dict__.pop("_early_worker", None))
+                                        label=self._worker_label(), worker=self.__dict__.pop("_early_worker", None),
+                                        timeout=self.worker_timeout)
         except WorkerSetupError as exc:
             raise ParameterError("worker", f"2 (a worker process) cannot be used here: {exc}") from exc
         except FrameError as exc:
@@ -227,6 +228,9 @@ class Vision(PyUnit):
         if self.latency_frames < 0:
             raise ParameterError("latency_frames", f"must be >= 0 (frames of processing latency), "
                                                    f"got {self.latency_frames}")
+        if not (math.isfinite(self.worker_timeout) and self.worker_timeout > 0):
+            raise ParameterError("worker_timeout", f"must be a positive, finite number of seconds (how long to wait "
+                                                   f"for the worker process), got {self.worker_timeout}")
         if self.cv_threads < 0:
             raise ParameterError("cv_threads", f"must be >= 0 (OpenCV threads; 0 = OpenCV's default), "
                                                f"got {self.cv_threads}")
