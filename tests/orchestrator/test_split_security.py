@@ -414,3 +414,15 @@ def test_the_c_reference_device_serves_only_its_bridge(tmp_path, attacker):
         except BlockingIOError:
             break
     assert len(got) == 6 and all(m.type == P.FAILED and m.payload.startswith("busy") for m in got)
+
+
+def test_a_slow_device_is_a_warning_of_the_split_run(tmp_path):
+    from orchestrator.split.run import run_split_to_folder
+    said = []
+    with FakeDevice(lambda k, n: np.zeros(8), period=0.05) as device:      # 20 Hz
+        meta = run_split_to_folder(_haptic(1.0), tmp_path, ["test"], realtime=True, plots=False, warn=said.append,
+                                   device={"host": "127.0.0.1", "port": device.port, "timeout": 0.5})
+    assert meta["completed"], meta["error"]
+    assert meta["split"]["sides"]["operator"]["device"]["state_rate_hz"] < 40
+    slow = [w for w in meta["warnings"] if f"the device at 127.0.0.1:{device.port} sent its state at" in w]
+    assert len(slow) == 1 and "far below the haptic rate of 1000 Hz" in slow[0] and said == meta["warnings"]
