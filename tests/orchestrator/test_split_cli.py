@@ -144,16 +144,30 @@ def _robot_scenario(duration):
 
 
 def test_a_stalled_robot_side_is_blamed_not_the_unit_its_stop_lands_in(tmp_path, project_fmus):
-    """The robot side (Python units) stopped with SIGSTOP: its peer times out, the coordinator stops it
-    (SIGCONT, STOP, its SIGTERM), and that SIGTERM lands in a Python unit's step, which pythonfmu turns
-    into that unit's failure. The run still names the stall, not the unit."""
-    pids = []
+    """The robot side hangs inside a Python unit's step (its Vision worker process stopped with SIGSTOP, so
+    the Vision step waits for its frame): its peer times out, the coordinator stops it (STOP, its own
+    SIGTERM), and that SIGTERM lands in the Vision step, which pythonfmu turns into the unit's failure.
+    The run still names the stall of the robot side, not a failure of the unit."""
+    pids, workers = [], []
+
+    def stop_the_worker(robot_pid):
+        time.sleep(4.0)
+        workers.extend(_children(robot_pid))
+        for pid in workers:
+            os.kill(pid, signal.SIGSTOP)
 
     def on_started(procs):
         pids.extend(sp.proc.pid for sp in procs.values())
-        threading.Timer(4.0, os.kill, (procs["robot"].proc.pid, signal.SIGSTOP)).start()
-    meta = run_split_to_folder(_robot_scenario(60.0), tmp_path, ["test"], plots=False, peer_timeout=1.0,
-                               on_started=on_started)
+        threading.Thread(target=stop_the_worker, args=(procs["robot"].proc.pid,), daemon=True).start()
+    scenario = _robot_scenario(60.0)
+    assert scenario.units["vision"].values["worker"] == 2
+    try:
+        meta = run_split_to_folder(scenario, tmp_path, ["test"], plots=False, peer_timeout=1.0, on_started=on_started)
+    finally:
+        for pid in workers:                          # a stopped worker is this test's to end
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert workers, "the Vision unit had no worker process"
     assert not meta["completed"]
     assert meta["failed_side"] == "robot" and meta["failed_unit"] is None, meta["error"]
     assert meta["error"].startswith("the robot side stalled: no message for 1."), meta["error"]
@@ -296,8 +310,10 @@ def test_ctrl_c_stops_a_side_started_by_hand_cleanly(tmp_path, project_fmus):
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             encoding="utf-8", env={**os.environ, "PYTHONPATH": str(ROOT)})
     try:
-        lines = [proc.stdout.readline(), proc.stdout.readline()]
-        assert lines[1].startswith("PORT "), lines          # it waits for PEER on stdin now
+        lines = [proc.stdout.readline()]
+        while not lines[-1].startswith("PORT ") and lines[-1] and len(lines) < 3:
+            lines.append(proc.stdout.readline())
+        assert lines[-1].startswith("PORT "), lines        # it waits for PEER on stdin now
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:
