@@ -46,7 +46,9 @@ SHORT["name"], SHORT["duration"] = "haptic_short", SHORT_DURATION
 SHORT["plots"] = SHORT["plots"][:1]
 SWEEP = {"scenario": "base.yaml", "mode": "grid", "duration": SHORT_DURATION, "seed": 0,
          "axes": {"channels.downlink.delay": [0.0], "units.pspm.parameters.enabled": [True]},
-         "metrics": ["passivity.min_margin_J"]}
+         "metrics": ["passivity.min_margin_J",          # the report's options (orchestrator/sweep_report.py) too
+                     {"name": "passivity.final_reservoir_J", "bound": "<= 2.5", "worse": "higher",
+                      "aggregate": {"over": ["channels.downlink.delay"], "how": "worst"}}]}
 
 RUN_WATCHDOG_S = 30         # a run still going after this is interrupted (SIGINT: exit 1, data kept)
 VALID_SWEEPS = {"ci": 2, "full": 6}   # sweeps that pass parse time start a Dask cluster (~3 s each)
@@ -423,7 +425,7 @@ def test_run_mutated_short_scenario(request, capfd, fmus):
 def test_sweep_mutated(request, capfd, fmus):
     """Mutations of a sweep file over the short haptic_loop through `telecosim sweep --out DIR`;
     those that pass parse time (a Dask cluster, ~3 s) are capped at a handful."""
-    from orchestrator.sweep import parse_sweep
+    from orchestrator.sweep import check_metric_names, parse_sweep
     valid_left = [VALID_SWEEPS["full" if request.config.getoption("--full") else "ci"]]
     base_text = _dump(SHORT)
 
@@ -436,6 +438,7 @@ def test_sweep_mutated(request, capfd, fmus):
             (Path(probe) / "sweep.yaml").write_text(text, encoding="utf-8")
             try:
                 sweep = parse_sweep(Path(probe) / "sweep.yaml")
+                check_metric_names(sweep, SHORT["summary"])
                 starts = True
                 if sweep["runs"] > 2 or (sweep["duration"] or 0) > SHORT_DURATION:
                     return                              # valid but long: not for the fuzz budget
