@@ -238,6 +238,9 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
             sp.stop()
         shutil.rmtree(tmp_root, ignore_errors=True)
     summary = _summarize(scenario, plan, procs, out_dir, time.perf_counter() - wall0, failure, record_format)
+    for side in summary[0]["split"]["sides"].values():       # what a side saw at the end (a slow device)
+        for text in side.get("warnings", []):
+            warned(text)
     if warnings:
         summary[0]["warnings"] = warnings
     if interrupted:
