@@ -78,7 +78,7 @@ class LinkNetStats:
 class Peer:
     """The other side as this side sees it: its progress, its samples, its state.
 
-    What it says is checked against what it can have done (``_check``): no sample or progress beyond the
+    What it says is checked against what it can have done (``_check_sample``, ``_check_progress``): no sample or progress beyond the
     ticks it can have reached (exact mode: this side's progress plus the peer's window; real time: the
     wall clock since this side said READY), no more samples on a link than its sender's rate allows by
     that tick, no sample of another width than its link's. Anything else is a protocol error of the peer."""

@@ -91,10 +91,12 @@ def test_a_500_N_cue_from_another_socket_is_not_fed(monkeypatch, attacker):
     assert _dropped(split, "operator") == 1
 
 
-def test_a_forged_progress_does_not_let_a_side_run_ahead(monkeypatch, attacker):
-    """READY and 'the robot side has completed tick 10^6' would let the operator side run without the cue
-    while the robot side is held (SIGSTOP for 1 s): the run would complete, but not as one process."""
-    forged = [P.pack(P.READY), P.pack(P.PROGRESS, tick=10**6, counts=[0])]
+@pytest.mark.parametrize("kind", [P.PROGRESS, P.FINISHED])
+def test_a_forged_progress_does_not_let_a_side_run_ahead(monkeypatch, attacker, kind):
+    """READY and 'the robot side has completed tick 10^6' (PROGRESS; FINISHED: 'and sent no cue at all')
+    would let the operator side run without the cue while the robot side is held (SIGSTOP for 1 s): the
+    run would complete, but not as one process (with FINISHED, the cue link silenced to the end)."""
+    forged = [P.pack(P.READY), P.pack(kind, tick=10**6, counts=[0])]
     _in_the_gap(monkeypatch, attacker, "operator", forged)
 
     def hold_robot(procs):
