@@ -4,7 +4,9 @@
 starts, once per side. The child binds a UDP socket on an OS-chosen port, prints ``PORT <n>``, reads
 ``PEER <host> <port>`` on stdin, runs, writes ``result.json`` in its side folder and exits 0 (completed)
 or 1. A line ``STOP`` on stdin, or stdin closing (the coordinator is gone), stops it like SIGTERM: at the
-current tick, keeping its data.
+current tick, keeping its data. It reads only datagrams from the peer's address that carry the run's
+token (``token`` in CONFIG.json, drawn by the coordinator); what the peer says is checked against what it
+can have sent (orchestrator/split/peer.py).
 
 Exactness (as fast as possible). Each crossing Link lives on its receiver, created exactly as the single
 process creates it (name, channel, seeded RNG). The sender ships raw samples (link id, seq, send tick,
