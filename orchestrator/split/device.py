@@ -98,8 +98,11 @@ def state_problem(state) -> str | None:
 
 def force_limits(value) -> np.ndarray:
     """The per-axis force limit from a number or a list of 4 (N), each finite and > 0."""
-    limits = np.broadcast_to(np.asarray(value, dtype=float), (AXES,)).copy()
-    if not (np.all(np.isfinite(limits)) and np.all(limits > 0)):
+    try:
+        limits = np.broadcast_to(np.asarray(value, dtype=float), (AXES,)).copy()
+    except (TypeError, ValueError):
+        limits = np.full(AXES, math.nan)
+    if isinstance(value, bool) or not (np.all(np.isfinite(limits)) and np.all(limits > 0)):
         raise ValueError(f"device force_limit: expected a finite number of N > 0 (or {AXES} of them), got {value!r}")
     return limits
 

@@ -119,6 +119,12 @@ def check_run(realtime=False, rt_priority=None, nice=None, peer_timeout=None, de
         check_seconds("--peer-timeout", peer_timeout)
     if device and "timeout" in device:
         check_seconds("--device-timeout", device["timeout"])
+    if device and "force_limit" in device:
+        from orchestrator.split.device import force_limits
+        try:
+            force_limits(device["force_limit"])
+        except ValueError as e:
+            raise BadInput(str(e)) from None
 
 
 def run_options(args) -> dict:

@@ -428,3 +428,13 @@ def test_a_slow_device_is_a_warning_of_the_split_run(tmp_path):
     assert meta["split"]["sides"]["operator"]["device"]["state_rate_hz"] < 40
     slow = [w for w in meta["warnings"] if f"the device at 127.0.0.1:{device.port} sent its state at" in w]
     assert len(slow) == 1 and "far below the haptic rate of 1000 Hz" in slow[0] and said == meta["warnings"]
+
+
+@pytest.mark.parametrize("limit", [0.0, -5.0, math.nan, math.inf, [1.0, 2.0], "ten", True])
+def test_a_bad_force_limit_is_refused_before_anything_starts(tmp_path, limit):
+    from fmus.errors import BadInput
+    with pytest.raises(BadInput, match=r"device force_limit: expected a finite number of N > 0 \(or 4 of them\)"):
+        R.run_split(_haptic(1.0), tmp_path / "run", realtime=True,
+                    device={"host": "127.0.0.1", "port": 9, "force_limit": limit})
+    assert not (tmp_path / "run").exists()
+    assert D.force_limits([1.0, 2.0, 3.0, 4.0]).tolist() == [1.0, 2.0, 3.0, 4.0]
