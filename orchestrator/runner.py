@@ -121,11 +121,22 @@ def run_to_folder(scenario: Scenario, run_dir: Path, command: list[str], *, log=
     if progress is not None:
         observers.append(Progress(progress, scenario.duration_ticks))
     summary = master.run(in_run_folder(scenario, run_dir), observers, keep_log)
+    summary["log"] = log_lines[-LOG_LINES_KEPT:]
+    recorded = bool(recorder.rows_written and recorder.path.is_file())   # a failed write may have left no file
+    return write_results(scenario, run_dir, meta, summary, recorded, plots=plots, video=video,
+                         video_note=video_note, video_progress=video_progress)
+
+
+def write_results(scenario: Scenario, run_dir: Path, meta: dict, summary: dict, recorded: bool, *,
+                  plots: bool = True, video: bool = False, video_note=None, video_progress: bool = False) -> dict:
+    """After the simulation: its ``summary`` into the metadata ``meta``, then (with a ``recorded`` recording) the
+    analyses, the plots and the video, and metadata.json written complete — also when a signal (Ctrl-C,
+    SIGTERM, SIGHUP) lands in any of them: then ``completed`` is false, the error names the stage and
+    ``not_done`` the stages left (the command exits 1). Returns ``meta``."""
+    meta_path = Path(run_dir) / METADATA_FILE
     stages = [s for s, wanted in (("summary", True), ("plots", plots), ("video", video)) if wanted]
-    try:                # from here on a signal leaves complete metadata saying what was not done (exit 1)
+    try:
         meta.update(summary)
-        meta["log"] = log_lines[-LOG_LINES_KEPT:]
-        recorded = recorder.rows_written and recorder.path.is_file()   # a write that failed may have left no file
         if recorded:
             analyze_folder(scenario, run_dir, plots, into=meta, not_done=stages)
         else:
