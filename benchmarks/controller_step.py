@@ -22,7 +22,6 @@ import argparse
 import gzip
 import importlib.util
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -30,9 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from harness import ROOT, rotation, source_at
 
 GOLDEN = ROOT / "tests" / "fixtures" / "golden"
 UNITS = {"cell": "SlaveCell", "gripper": "GripperController", "camera": "CameraController", "cues": "ForceCues"}
@@ -99,8 +96,7 @@ def revision_classes(rev: str, folder: Path) -> dict[str, type]:
     The classes keep their own module globals, so the working tree's ``models`` is restored after.
     """
     def show(path: str) -> str:
-        return subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"], check=True,
-                              capture_output=True, text=True, encoding="utf-8").stdout
+        return source_at(rev, path)
 
     (folder / "models").mkdir(parents=True)
     for f in MODEL_FILES:
@@ -241,7 +237,7 @@ def main(argv=None) -> int:
         times = {tag: {u: [] for u in UNITS} for tag in versions}
         for r in range(args.rounds):               # alternate versions within every round, in turn first
             for u in UNITS:
-                for tag in (list(versions) if r % 2 == 0 else list(versions)[::-1]):
+                for tag in rotation(list(versions), r):
                     times[tag][u] += time_steps(units[tag][u], substeps(rows[u], args.substeps))
 
     steps = args.rounds * len(rows["gripper"]) * args.substeps

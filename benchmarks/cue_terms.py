@@ -15,21 +15,16 @@
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from models.cell import CellConfig, initial_state  # noqa: E402
-from models.cost_terms import CellKinematics, build_cost, object_direction_and_distance  # noqa: E402
-from models.shared_control import force_cues, null_space_basis  # noqa: E402
-from models.viper850 import JOINT_LIMITS_DEG  # noqa: E402
+from harness import SCENARIOS, alternate, median, medians
+from models.cell import CellConfig, initial_state
+from models.cost_terms import CellKinematics, build_cost, object_direction_and_distance
+from models.shared_control import force_cues, null_space_basis
+from models.viper850 import JOINT_LIMITS_DEG
 
 PARAMETERS = {"q_min": np.deg2rad(JOINT_LIMITS_DEG[0]), "q_max": np.deg2rad(JOINT_LIMITS_DEG[1]),
               "q_th": np.deg2rad(20.0), "k_H": 10.0, "sigma_th": 0.12, "k_sigma": 300.0,
@@ -74,24 +69,24 @@ def per_step(rounds: int) -> None:
     print(f"median µs per step (evaluate + eq. (10) when active; {rounds} rounds x 200 steps, interleaved)")
     print(f"  {'terms':18s}" + "".join(f"{c:>14s}" for c in CONFIGURATIONS))
     for v in VARIANTS:
-        print(f"  {v:18s}" + "".join(f"{statistics.median(times[(v, c)]):14.1f}" for c in CONFIGURATIONS))
+        print(f"  {v:18s}" + "".join(f"{median(times[(v, c)]):14.1f}" for c in CONFIGURATIONS))
 
 
 def whole_run(runs: int, duration: float) -> None:
     from orchestrator.runner import load_scenario, run_in_memory
 
-    scenarios = ROOT / "scenarios"
-    walls = {1.0: [], 0.0: []}
-    for _ in range(runs):
-        for w in (1.0, 0.0):
-            doc = {"extends": "beyond/table_push.yaml", "name": "bench", "duration": duration,
-                   "units": {"cues": {"parameters": {"w_collision": w, "k_collision": 0.0}}}}
-            scenario = load_scenario(doc, origin=scenarios / "bench.yaml")
-            t0 = time.perf_counter()
-            result = run_in_memory(scenario)
-            walls[w].append(time.perf_counter() - t0)
-            assert result.summary["completed"], result.summary["error"]
-    on, off = statistics.median(walls[1.0]), statistics.median(walls[0.0])
+    def timed(w: float) -> float:
+        doc = {"extends": "beyond/table_push.yaml", "name": "bench", "duration": duration,
+               "units": {"cues": {"parameters": {"w_collision": w, "k_collision": 0.0}}}}
+        scenario = load_scenario(doc, origin=SCENARIOS / "bench.yaml")
+        t0 = time.perf_counter()
+        result = run_in_memory(scenario)
+        if not result.summary["completed"]:
+            raise SystemExit(f"the table_push run did not complete: {result.summary['error']}")
+        return time.perf_counter() - t0
+
+    walls = medians(alternate({1.0: lambda _: timed(1.0), 0.0: lambda _: timed(0.0)}, runs))
+    on, off = walls[1.0], walls[0.0]
     print(f"table_push cut to {duration:g} s, {runs} runs each, alternating: median wall time with the collision "
           f"term evaluated (no effect): {on:.1f} s, not evaluated: {off:.1f} s, ratio {on / off:.2f}")
 

@@ -24,10 +24,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from scenario_copy import with_duration
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from harness import SCENARIOS, alternate, median, with_duration
 
 
 def whole_run(path: Path, out: Path | None, native: bool) -> tuple[float, int]:
@@ -161,7 +158,7 @@ def native_run_profile(path: Path) -> dict[str, float]:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "haptic_loop.yaml"))
+    p.add_argument("scenario", nargs="?", default=str(SCENARIOS / "haptic_loop.yaml"))
     p.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per run")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--profile-ticks", type=int, default=5000)
@@ -169,14 +166,12 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         path = with_duration(Path(args.scenario), args.seconds, tmp)
-        walls = defaultdict(list)
-        ticks = 0
-        for r in range(args.repeats):
-            order = [(False, True), (True, True), (False, False), (True, False)]
-            for native, recording in (order if r % 2 == 0 else order[::-1]):
-                out = tmp / f"run-{r}-{native}-{recording}" if recording else None
-                wall, ticks = whole_run(path, out, native)
-                walls[(native, recording)].append(wall)
+        variants = {(native, recording): (lambda r, native=native, recording=recording: whole_run(
+                        path, tmp / f"run-{r}-{native}-{recording}" if recording else None, native))
+                    for native, recording in [(False, True), (True, True), (False, False), (True, False)]}
+        runs = alternate(variants, args.repeats)
+        walls = {variant: [wall for wall, _ in results] for variant, results in runs.items()}
+        ticks = runs[(False, True)][0][1]
         python_parts = python_tick_profile(path, args.profile_ticks)
         whole = python_parts.pop("(whole tick: mean, timers included)")
         native_parts = native_tick_profile(path)
@@ -185,7 +180,7 @@ def main(argv=None):
           f"{args.repeats} alternating runs of each; wall time of the stepping (loading excluded)")
     print(f"{'':28}{'Python loop':>26}{'native loop':>26}{'speed-up':>10}")
     for recording in (True, False):
-        py, c = (statistics.median(walls[(native, recording)]) for native in (False, True))
+        py, c = (median(walls[(native, recording)]) for native in (False, True))
         label = "with its recording" if recording else "no observer"
         print(f"  {label:<26}{py:8.3f} s {seconds / py:6.1f}x {py / ticks * 1e6:6.1f} us"
               f"{c:8.3f} s {seconds / c:6.1f}x {c / ticks * 1e6:6.1f} us{py / c:9.1f}x")

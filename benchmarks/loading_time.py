@@ -3,8 +3,8 @@
     .venv/bin/python benchmarks/loading_time.py [--baseline a525aee] [--current REF] [--repeats 7]
                                                 [--scenario scenarios/experiment1.yaml] [--seconds 0.01]
 
-Each tree (the baseline and, by default, this working tree; ``--current REF`` exports a commit instead)
-is exported with `git archive` and its FMUs built there, as benchmarks/speed_vs_baseline.py does. Then
+Each tree (the baseline and, by default, this working tree; ``--current REF`` checks out a commit instead)
+is checked out into a temporary git worktree and its FMUs built there (benchmarks/harness.py). Then
 the two alternate, each run a fresh interpreter that does what ``telecosim run`` does before the first
 tick: import the orchestrator, ``load_scenario`` (parse, check the FMUs are built, resolve), and
 ``master.run`` of the tree's own copy of the scenario cut to ``--seconds`` (default 0.01 s: 5 robot
@@ -36,19 +36,16 @@ import sys
 import tempfile
 from pathlib import Path
 
-from scenario_copy import with_duration
-from speed_vs_baseline import export_baseline
+from harness import alternate, load_average, medians, rotation, run_python, trees as checked_out, with_duration
 
-ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "a525aee"   # issue 16 before the loading work
 
-# One run in a fresh interpreter whose project code is the tree given; prints the phases as JSON.
+# One run in a fresh interpreter started in the tree to run (harness.run_python); prints the phases as JSON.
 PROBE = r"""
 import json, sys, time
 t_start = time.perf_counter()
 from pathlib import Path
-root, scenario, out = sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3])
-sys.path.insert(0, root)
+scenario, out = Path(sys.argv[1]), Path(sys.argv[2])
 from orchestrator import master
 from orchestrator.recorder import Recorder
 from orchestrator.runner import in_run_folder, load_scenario
@@ -98,31 +95,19 @@ ORDER = ("import orchestrator", "load_scenario", "extract FMUs", "instantiate na
          "master.run: CPU of the process", "master.run: CPU of the worker process")
 
 
-def export_tree(ref: str, folder: Path, label: str) -> Path:
-    """`git archive REF` with its FMUs built, in folder/label."""
-    sub = folder / label
-    sub.mkdir()
-    return export_baseline(ref, sub)
-
-
 def probe(tree: Path, scenario: Path, out: Path) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    proc = subprocess.run([sys.executable, "-c", PROBE, str(tree), str(scenario), str(out)],
-                          capture_output=True, text=True, cwd=tree, env=env, encoding="utf-8")
-    if proc.returncode != 0:
-        raise SystemExit(f"run of {tree} failed:\n{proc.stderr[-3000:]}")
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    result = run_python(tree, PROBE, scenario, out)
     if not result["completed"]:
         raise SystemExit(f"run of {tree} did not complete: {result['error']}")
     return result["phases"]
 
 
+# Started in the FMU's extracted resources folder, which -c puts first on the path, as the FMU's front end does.
 IMPORT_PROBE = r"""
 import sys, time
 t0 = time.perf_counter()
-sys.path.insert(0, sys.argv[1])
 import importlib
-importlib.import_module(sys.argv[2])
+importlib.import_module(sys.argv[1])
 print(time.perf_counter() - t0)
 """
 
@@ -178,13 +163,8 @@ def early_start(tree: Path, root: Path, tmp: Path, repeats: int) -> None:
     if "class WorkerProcess" not in path.read_text(encoding="utf-8"):
         print("\n(the after tree has no WorkerProcess: no early start to time)")
         return
-    runs = []
-    for _ in range(repeats):
-        proc = subprocess.run([sys.executable, "-c", EARLY_PROBE, str(root), str(path), json.dumps(EARLY_DELAYS)],
-                              capture_output=True, text=True, cwd=tmp, encoding="utf-8")
-        if proc.returncode != 0:
-            raise SystemExit(f"the early-start probe failed:\n{proc.stderr[-2000:]}")
-        runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    runs = [run_python(tree, EARLY_PROBE, root, path, json.dumps(EARLY_DELAYS), cwd=tmp, env=os.environ)
+            for _ in range(repeats)]
     print(f"\nthe Vision worker started early (the after tree), the parent busy for a while, then VisionFrames asked "
           f"for: the parent's wait, medians of {repeats} fresh processes:")
     for delay in EARLY_DELAYS:
@@ -193,7 +173,7 @@ def early_start(tree: Path, root: Path, tmp: Path, repeats: int) -> None:
 
 
 def import_time(resources: Path, module: str) -> float:
-    proc = subprocess.run([sys.executable, "-c", IMPORT_PROBE, str(resources), module], capture_output=True,
+    proc = subprocess.run([sys.executable, "-c", IMPORT_PROBE, module], capture_output=True,
                           text=True, cwd=resources, encoding="utf-8")
     if proc.returncode != 0:
         raise SystemExit(f"importing {module} from {resources} failed:\n{proc.stderr[-2000:]}")
@@ -217,7 +197,7 @@ def parts(trees: dict, tmp: Path, repeats: int) -> None:
             shutil.rmtree(cache)
         times = {"shipped": [], "compiled": []}
         for k in range(repeats):
-            for label in (("shipped", "compiled") if k % 2 == 0 else ("compiled", "shipped")):
+            for label in rotation(["shipped", "compiled"], k):
                 times[label].append(import_time(folders[label] / "resources", f"fmus.python.{unit}.unit"))
         med = {label: statistics.median(v) for label, v in times.items()}
         total += med["compiled"] - med["shipped"]
@@ -225,15 +205,9 @@ def parts(trees: dict, tmp: Path, repeats: int) -> None:
               f"{1000 * (med['compiled'] - med['shipped']):5.0f} ms")
     print(f"  {'all five':<18} {'':>18} {'':>18} {1000 * total:5.0f} ms")
     root = tmp / "Vision-shipped" / "resources"
-    runs = {"before": [], "after": []}
-    for k in range(repeats):
-        for label in (("before", "after") if k % 2 == 0 else ("after", "before")):
-            proc = subprocess.run([sys.executable, "-c", WORKER_PROBE, str(root),
-                                   str(trees[label] / "models" / "frame_pipeline.py")],
-                                  capture_output=True, text=True, cwd=tmp, encoding="utf-8")
-            if proc.returncode != 0:
-                raise SystemExit(f"the worker probe failed:\n{proc.stderr[-2000:]}")
-            runs[label].append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    runs = alternate({label: (lambda _, label=label: run_python(
+        trees[label], WORKER_PROBE, root, trees[label] / "models" / "frame_pipeline.py", cwd=tmp, env=os.environ))
+        for label in ("before", "after")}, repeats)
     print(f"\nthe Vision worker process of each tree's models/frame_pipeline.py, started (to its first answer: the "
           f"Vision module imported, VisionFrames built) and stopped; 3 starts in each of {repeats} fresh processes, "
           f"medians:")
@@ -254,11 +228,10 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--parts", action="store_true", help="time the bundle imports and the worker start alone")
     args = p.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="telecosim-loading-") as tmp:
+    print(f"checking out and building {args.baseline} and {args.current or 'the working tree'} ...", flush=True)
+    with (tempfile.TemporaryDirectory(prefix="telecosim-loading-") as tmp,
+          checked_out({"before": args.baseline, "after": args.current}) as trees):
         tmp = Path(tmp)
-        print(f"exporting and building {args.baseline} and {args.current or 'the working tree'} ...", flush=True)
-        trees = {"before": export_tree(args.baseline, tmp, "before"),
-                 "after": export_tree(args.current, tmp, "after") if args.current else ROOT}
         if args.parts:
             parts(trees, tmp, args.repeats)
             return 0
@@ -266,19 +239,18 @@ def main(argv=None):
         for label, tree in trees.items():
             (tmp / f"{label}-scenario").mkdir()
             scenarios[label] = with_duration(tree / args.scenario, args.seconds, tmp / f"{label}-scenario")
-        runs = {label: [] for label in trees}
-        for k in range(args.repeats):
-            for label in (("before", "after") if k % 2 == 0 else ("after", "before")):
-                phases = probe(trees[label], scenarios[label], tmp / f"{label}{k}")
-                runs[label].append(phases)
-                print(f"  run {k + 1}/{args.repeats} {label:<6} load_scenario {phases['load_scenario']:5.2f} s  "
-                      f"master.run {phases['master.run']:5.2f} s", flush=True)
+        runs = alternate(
+            {label: (lambda k, label=label: probe(trees[label], scenarios[label], tmp / f"{label}{k}"))
+             for label in trees}, args.repeats,
+            log=lambda label, k, phases: print(f"  run {k + 1}/{args.repeats} {label:<6} load_scenario "
+                                               f"{phases['load_scenario']:5.2f} s  master.run "
+                                               f"{phases['master.run']:5.2f} s", flush=True))
     print(f"\n{args.scenario}, {args.seconds} s simulated, medians of {args.repeats} alternating fresh processes "
           f"(before = {args.baseline}, after = {args.current or 'working tree'}), load average "
-          f"{os.getloadavg()[0]:.1f}")
+          f"{load_average()}")
     print(f"  {'phase (wall time unless CPU)':<40} {'before':>9} {'after':>9} {'after-before':>13}")
     for phase in ORDER:
-        med = {label: statistics.median(r.get(phase, 0.0) for r in rs) for label, rs in runs.items()}
+        med = medians(runs, lambda r, phase=phase: r.get(phase, 0.0))
         print(f"  {phase:<40} {1000 * med['before']:7.0f} ms {1000 * med['after']:7.0f} ms "
               f"{1000 * (med['after'] - med['before']):+10.0f} ms")
     if args.seconds >= 1:

@@ -17,9 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from scenario_copy import with_duration
-
-ROOT = Path(__file__).resolve().parents[1]
+from harness import SCENARIOS, with_duration
 
 
 def rss_mb() -> float:
@@ -30,11 +28,10 @@ def rss_mb() -> float:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "experiment1.yaml"))
+    p.add_argument("scenario", nargs="?", default=str(SCENARIOS / "experiment1.yaml"))
     p.add_argument("--seconds", type=float, default=3600.0, help="simulated seconds")
     p.add_argument("--samples", type=int, default=60, help="RSS samples over the run")
     args = p.parse_args(argv)
-    sys.path.insert(0, str(ROOT))
     from orchestrator.master import run
     from orchestrator.observers import Progress
     from orchestrator.recorder import Recorder, recording_path

@@ -28,15 +28,11 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-from scenario_copy import with_duration
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from harness import SCENARIOS, rotation, with_duration
 
 VARIANTS = {"python": {"native_loop": False},
             "native C units": {"native_loop_python": False},
@@ -96,7 +92,7 @@ def profiled(path: Path, tmp: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "experiment1.yaml"))
+    parser.add_argument("scenario", nargs="?", default=str(SCENARIOS / "experiment1.yaml"))
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--profile", action="store_true", help="one cProfile run per variant instead")
@@ -111,7 +107,8 @@ def main() -> None:
     reference = None
     timed_stretches()
     for r in range(args.repeats):
-        for name, options in VARIANTS.items():
+        for name in rotation(list(VARIANTS), r):
+            options = VARIANTS[name]
             counted = len(STRETCH_WALLS)
             wall, step_wall, cpu, recording, native = one_run(path, tmp / f"{r}-{name.replace(' ', '_')}", options)
             reference = reference or recording

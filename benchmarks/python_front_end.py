@@ -39,17 +39,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from scenario_copy import with_duration
+from harness import SCENARIOS, alternate, median, source_at, with_duration
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 BASE = "e22240c"      # the tree before the get/set plans of issue 16
 
 
 def old_methods(ref: str) -> dict:
     """PyUnit.get_real / set_real as they were at ``ref``."""
-    source = subprocess.run(["git", "-C", str(ROOT), "show", f"{ref}:fmus/pyunit.py"], check=True,
-                            capture_output=True, text=True, encoding="utf-8").stdout
+    source = source_at(ref, "fmus/pyunit.py")
     path = Path(tempfile.mkdtemp()) / "old_pyunit.py"
     path.write_text(source, encoding="utf-8")
     spec = importlib.util.spec_from_file_location("old_pyunit", path)
@@ -190,7 +187,7 @@ def one_run(seconds: float) -> None:
     from orchestrator.recorder import Recorder
     from orchestrator.runner import in_run_folder, load_scenario
     folder = Path(tempfile.mkdtemp())
-    scenario = load_scenario(with_duration(ROOT / "scenarios" / "experiment1.yaml", seconds, folder))
+    scenario = load_scenario(with_duration(SCENARIOS / "experiment1.yaml", seconds, folder))
     out = folder / "run"
     out.mkdir()
     t0 = time.perf_counter()
@@ -203,19 +200,19 @@ def one_run(seconds: float) -> None:
 
 def whole_run(seconds: float, runs: int) -> None:
     """Experiment 1 in fresh processes, alternating pythonfmu's path and the fast path: medians."""
-    got = {path: [] for path in PATHS}
-    for r in range(runs):
-        for path in PATHS if r % 2 == 0 else PATHS[::-1]:
-            env = dict(os.environ, **{FAST_PATH_ENV: "1" if path == "fast" else "0"})
-            done = subprocess.run([sys.executable, __file__, "--one-run", str(seconds)], env=env, check=True,
-                                  capture_output=True, text=True, encoding="utf-8")
-            wall, cpu = map(float, done.stdout.split()[-2:])
-            got[path].append((wall, cpu))
-            print(f"  {path:<10} wall {wall:6.2f} s ({seconds / wall:.2f}x real time), CPU {cpu:6.2f} s", flush=True)
+    def run(path: str) -> tuple[float, float]:
+        env = dict(os.environ, **{FAST_PATH_ENV: "1" if path == "fast" else "0"})
+        done = subprocess.run([sys.executable, __file__, "--one-run", str(seconds)], env=env, check=True,
+                              capture_output=True, text=True, encoding="utf-8")
+        wall, cpu = map(float, done.stdout.split()[-2:])
+        return wall, cpu
+
+    got = alternate({path: (lambda _, path=path: run(path)) for path in PATHS}, runs,
+                    log=lambda path, _, r: print(f"  {path:<10} wall {r[0]:6.2f} s ({seconds / r[0]:.2f}x real time), "
+                                                 f"CPU {r[1]:6.2f} s", flush=True))
     print(f"experiment 1 as shipped, {seconds:g} s simulated, median of {runs} fresh processes per path:")
     for path in PATHS:
-        wall = statistics.median(w for w, _ in got[path])
-        cpu = statistics.median(c for _, c in got[path])
+        wall, cpu = median(got[path], 0), median(got[path], 1)
         print(f"  {path:<10} wall {wall:6.2f} s ({seconds / wall:.2f}x real time, loading included), CPU {cpu:6.2f} s")
 
 
@@ -237,7 +234,7 @@ def main(argv=None):
         return whole_run(args.whole_run, args.runs) or 0
     tmp = Path(tempfile.mkdtemp())
     # Vision: projected corners, within the step (worker 0): a front-end cost, not a frame pipeline's
-    path = with_duration(ROOT / "scenarios" / "experiment1.yaml", 1.0, tmp,
+    path = with_duration(SCENARIOS / "experiment1.yaml", 1.0, tmp,
                          [(r"parameters: \{save_every: 150, frames_dir: frames[^}]*\}", "parameters: {save_every: 0, mode: 0}")])
     if "parameters: {save_every: 0, mode: 0}" not in path.read_text(encoding="utf-8"):
         raise SystemExit("scenarios/experiment1.yaml: the Vision parameters changed; update the substitution here")

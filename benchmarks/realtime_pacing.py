@@ -15,9 +15,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from scenario_copy import with_duration
-
-ROOT = Path(__file__).resolve().parents[1]
+from harness import SCENARIOS, with_duration
 
 
 def main(argv=None) -> int:
@@ -39,7 +37,7 @@ def paced_run(seconds: float, label: str) -> None:
     from orchestrator.recorder import Recorder
     from orchestrator.runner import load_scenario
     with tempfile.TemporaryDirectory() as tmp:
-        scenario = load_scenario(with_duration(ROOT / "scenarios" / "haptic_loop.yaml", seconds, Path(tmp)))
+        scenario = load_scenario(with_duration(SCENARIOS / "haptic_loop.yaml", seconds, Path(tmp)))
         out = Path(tmp) / "run"
         out.mkdir()
         summary = run(scenario, [Recorder.for_run(out, scenario, realtime=True),

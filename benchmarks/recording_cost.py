@@ -25,18 +25,14 @@ and noisy: only the figures of one invocation compare.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from scenario_copy import with_duration
+from harness import ROOT, SCENARIOS, median, rotation, run_python, with_duration
 
-ROOT = Path(__file__).resolve().parents[1]
 HOUR_S = 3600.0
 
 # One run in a fresh interpreter: prints JSON with its wall time, peak RSS and the recording's size.
@@ -89,18 +85,10 @@ print(json.dumps(result))
 
 def run_once(scenario: Path, out: Path, mode: str) -> dict:
     out.mkdir(parents=True)
-    proc = subprocess.run([sys.executable, "-c", RUNNER, str(scenario), str(out), mode], capture_output=True,
-                          text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), encoding="utf-8")
-    if proc.returncode != 0:
-        raise SystemExit(f"the {mode} run failed:\n{proc.stderr[-3000:]}")
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    result = run_python(ROOT, RUNNER, scenario, out, mode)
     if not result["completed"]:
         raise SystemExit(f"the {mode} run did not complete: {result['error']}")
     return result
-
-
-def median(runs: list[dict], key: str) -> float:
-    return statistics.median(r[key] for r in runs)
 
 
 def report_runs(results: dict, seconds: float) -> None:
@@ -226,7 +214,7 @@ def paced(seconds: float, repeats: int) -> None:
     from orchestrator.runner import load_scenario
     stats = {fmt: [] for fmt in FORMATS}
     with tempfile.TemporaryDirectory(prefix="telecosim-paced-") as tmp:
-        scenario = load_scenario(with_duration(ROOT / "scenarios" / "haptic_loop.yaml", seconds, Path(tmp)))
+        scenario = load_scenario(with_duration(SCENARIOS / "haptic_loop.yaml", seconds, Path(tmp)))
         for k in range(repeats):
             for fmt in FORMATS:
                 out = Path(tmp) / f"{fmt}-{k}"
@@ -245,7 +233,7 @@ def paced(seconds: float, repeats: int) -> None:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--scenario", default=str(ROOT / "scenarios" / "experiment1.yaml"))
+    p.add_argument("--scenario", default=str(SCENARIOS / "experiment1.yaml"))
     p.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per run")
     p.add_argument("--repeats", type=int, default=3, help="runs per mode")
     p.add_argument("--modes", default="none,csv,arrow", help="comma-separated: none, csv, arrow")
@@ -254,11 +242,9 @@ def main(argv=None):
                    help="only this: the haptic loop paced to the wall clock for SECONDS per run, CSV against Arrow")
     args = p.parse_args(argv)
     if args.paced:
-        sys.path.insert(0, str(ROOT))
         paced(args.paced, args.repeats)
         return 0
     modes = args.modes.split(",")
-    sys.path.insert(0, str(ROOT))
     from orchestrator.runner import load_scenario
     with tempfile.TemporaryDirectory(prefix="telecosim-recording-") as tmp:
         tmp = Path(tmp)
@@ -269,7 +255,7 @@ def main(argv=None):
               f"{args.seconds:g} s simulated; {args.repeats} runs per mode, alternating: {', '.join(modes)}")
         results = {m: [] for m in modes}
         for k in range(args.repeats):
-            for mode in modes:
+            for mode in rotation(modes, k):
                 results[mode].append(run_once(scenario, tmp / f"{mode}-{k}", mode))
                 print(f"  run {k + 1} {mode:<6} {results[mode][-1]['wall_s']:.2f} s", flush=True)
         report_runs(results, args.seconds)

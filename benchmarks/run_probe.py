@@ -20,20 +20,20 @@ import tempfile
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
+from harness import ROOT, rerun_in, runs_code_of, with_duration
 
 
 def parse(argv):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a Vision parameter")
-    p.add_argument("--tree", type=Path, default=HERE.parent, help="the checkout whose code and build/ run")
+    p.add_argument("--tree", type=Path, default=ROOT, help="the checkout whose code and build/ run")
     p.add_argument("--profile", action="store_true")
     return p.parse_args(argv)
 
 
 def vision_substitutions(settings):
-    """(pattern, replacement) pairs for scenario_copy: the parameters go into the Vision unit's mapping."""
+    """(pattern, replacement) pairs for harness.with_duration: the parameters go into the Vision unit's mapping."""
     extra = []
     for item in settings:
         name, sep, value = item.partition("=")
@@ -45,9 +45,9 @@ def vision_substitutions(settings):
 
 def main(argv=None):
     args = parse(argv)
-    sys.path.insert(0, str(args.tree.resolve()))
-    sys.path.insert(1, str(HERE))
-    from scenario_copy import with_duration
+    args.tree = args.tree.resolve()
+    if not runs_code_of(args.tree):           # another checkout: this script again, on that tree's code
+        return rerun_in(args.tree, __file__, [*(sys.argv[1:] if argv is None else argv), "--tree", str(args.tree)])
     from orchestrator import master
     from orchestrator.recorder import Recorder
     from orchestrator.runner import in_run_folder, load_scenario

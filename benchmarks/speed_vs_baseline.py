@@ -3,8 +3,8 @@
     .venv/bin/python benchmarks/speed_vs_baseline.py [--baseline REF] [--seconds 10] [--repeats 3]
                                                      [--scenario scenarios/experiment1.yaml] [--projected]
 
-The baseline (default: the commit before the performance pass of issue 7) is exported
-with `git archive` into a temporary folder and its FMUs are built there. Runs of the
+The baseline (default: the commit before the performance pass of issue 7) is checked out
+into a temporary git worktree and its FMUs are built there (benchmarks/harness.py). Runs of the
 baseline and of this tree then alternate, each in a fresh process, and the script prints
 the median wall time, the real-time factor and their ratio, and for this tree where the
 time goes (each unit's share of the run: set inputs + doStep + read outputs; the rest is
@@ -15,26 +15,19 @@ figures of one invocation compare. --projected runs the Vision unit in mode 0
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import statistics
-import subprocess
 import sys
-import tarfile
 import tempfile
 from pathlib import Path
 
-from scenario_copy import with_duration
+from harness import ROOT, SCENARIOS, alternate, checkout, medians, run_python, with_duration
 
-ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "3f900f3"   # the golden recording's commit: the code before the performance pass
 
-# Runs one scenario in a fresh interpreter whose project code is the tree given; prints JSON.
+# Runs one scenario in a fresh interpreter started in the tree to run (harness.run_python); prints JSON.
 RUNNER = r"""
 import json, sys, time
 from pathlib import Path
-root, scenario, out, profile = sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3]), sys.argv[4] == "1"
-sys.path.insert(0, root)
+scenario, out, profile = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == "1"
 from orchestrator import master
 from orchestrator.recorder import Recorder
 try:                                   # this tree: one run path, observers
@@ -77,20 +70,6 @@ print(json.dumps({"completed": summary["completed"], "error": summary["error"],
 """
 
 
-def export_baseline(ref: str, folder: Path) -> Path:
-    """`git archive REF` into folder/baseline, with its FMUs built (in a subprocess of that tree)."""
-    tree = folder / "baseline"
-    tree.mkdir()
-    archive = folder / "baseline.tar"
-    subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", "-o", str(archive), ref], check=True)
-    with tarfile.open(archive) as tar:
-        tar.extractall(tree, filter="data")   # refuses absolute paths, traversal and links outside
-    subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, sys.argv[1]);"
-                    "from fmus.build import DEFAULT_OUT, build_all; build_all(DEFAULT_OUT, log=None)", str(tree)],
-                   check=True, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)))
-    return tree
-
-
 def timing_copy(scenario: Path, seconds: float, folder: Path, projected: bool = False) -> Path:
     """No frames to disk while timing (and, if asked, projected corners instead of images)."""
     vision = "save_every: 0, mode: 0" if projected else "save_every: 0"
@@ -98,11 +77,7 @@ def timing_copy(scenario: Path, seconds: float, folder: Path, projected: bool = 
 
 
 def run_once(tree: Path, scenario: Path, out: Path, profile: bool) -> dict:
-    proc = subprocess.run([sys.executable, "-c", RUNNER, str(tree), str(scenario), str(out), "1" if profile else "0"],
-                          capture_output=True, text=True, cwd=tree, env=dict(os.environ, PYTHONPATH=str(tree)), encoding="utf-8")
-    if proc.returncode != 0:
-        raise SystemExit(f"run of {tree} failed:\n{proc.stderr[-3000:]}")
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    result = run_python(tree, RUNNER, scenario, out, "1" if profile else "0")
     if not result["completed"]:
         raise SystemExit(f"run of {tree} did not complete: {result['error']}")
     return result
@@ -111,7 +86,7 @@ def run_once(tree: Path, scenario: Path, out: Path, profile: bool) -> dict:
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--baseline", default=BASELINE, help=f"git revision to compare with (default {BASELINE})")
-    p.add_argument("--scenario", default=str(ROOT / "scenarios" / "experiment1.yaml"))
+    p.add_argument("--scenario", default=str(SCENARIOS / "experiment1.yaml"))
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--projected", action="store_true", help="Vision mode 0 (projected corners) instead of images")
@@ -122,10 +97,9 @@ def main(argv=None):
                    help="each tree runs its own copy of the scenario file: the experiment as each version ships "
                         "it (before/after of the whole product, parameters included)")
     args = p.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="telecosim-bench-") as tmp:
+    print(f"checking out and building the baseline {args.baseline} ...", flush=True)
+    with tempfile.TemporaryDirectory(prefix="telecosim-bench-") as tmp, checkout(args.baseline) as baseline:
         tmp = Path(tmp)
-        print(f"exporting and building the baseline {args.baseline} ...", flush=True)
-        baseline = export_baseline(args.baseline, tmp)
         source = Path(args.scenario)
         if args.baseline_scenario:
             source = baseline / source.resolve().relative_to(ROOT)
@@ -137,15 +111,14 @@ def main(argv=None):
                 folder.mkdir()
                 scenarios[label] = timing_copy(tree / Path(args.scenario).resolve().relative_to(ROOT),
                                                args.seconds, folder, args.projected)
-        results = {"baseline": [], "current": []}
-        for k in range(args.repeats):
-            for label, tree in (("baseline", baseline), ("current", ROOT)):
-                r = run_once(tree, scenarios[label], tmp / f"{label}{k}", profile=False)
-                results[label].append(r)
-                print(f"  run {k + 1}/{args.repeats} {label:<8} wall {r['wall']:6.2f} s  "
-                      f"real-time factor {r['rtf']:5.2f}", flush=True)
+        trees = {"baseline": baseline, "current": ROOT}
+        results = alternate(
+            {label: (lambda k, label=label: run_once(trees[label], scenarios[label], tmp / f"{label}{k}", False))
+             for label in trees}, args.repeats,
+            log=lambda label, k, r: print(f"  run {k + 1}/{args.repeats} {label:<8} wall {r['wall']:6.2f} s  "
+                                          f"real-time factor {r['rtf']:5.2f}", flush=True))
         profiled = run_once(ROOT, scenarios["current"], tmp / "profiled", profile=True)
-    wall = {label: statistics.median(r["wall"] for r in rs) for label, rs in results.items()}
+    wall = medians(results, "wall")
     has_vision = "fmu: Vision" in Path(args.scenario).read_text(encoding="utf-8")
     vision = (" (projected corners)" if args.projected else " (rendered images)") if has_vision else ""
     print(f"\n{Path(args.scenario).name}{vision}, {args.seconds} s simulated, median of {args.repeats} "

@@ -23,19 +23,17 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from orchestrator.recorder import load_signals  # noqa: E402
-from orchestrator.runner import load_scenario, run_to_folder  # noqa: E402
-from orchestrator.split.run import run_split_to_folder  # noqa: E402
+from harness import SCENARIOS, load_average
+from orchestrator.recorder import load_signals
+from orchestrator.runner import load_scenario, run_to_folder
+from orchestrator.split.run import run_split_to_folder
 
 AGE = "net.downlink.pspm.f.age"
 
 
 def _scenario(duration: float):
     raw = {"extends": "experiment1.yaml", "name": "experiment1_realtime_bench", "duration": duration}
-    return load_scenario(raw, origin=ROOT / "scenarios" / "experiment1_realtime_bench.yaml")
+    return load_scenario(raw, origin=SCENARIOS / "experiment1_realtime_bench.yaml")
 
 
 def _rt_line(label: str, rt: dict) -> str:
@@ -87,7 +85,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     scenario = _scenario(args.duration)
     print(f"experiment 1, rendered images, {args.duration:g} s paced; {os.cpu_count()} CPUs; "
-          f"load average before {os.getloadavg()[0]:.2f}", flush=True)
+          f"load average before {load_average()}", flush=True)
     with tempfile.TemporaryDirectory(prefix="split-bench-") as tmp:
         if args.only != "split":
             (Path(tmp) / "single").mkdir()
@@ -100,7 +98,7 @@ def main(argv=None) -> int:
                 (Path(tmp) / "split_fifo").mkdir()
                 run_split(scenario, Path(tmp) / "split_fifo", args.rt_priority, False if args.no_pin else None,
                           args.peer_timeout)
-    print(f"load average after {os.getloadavg()[0]:.2f}", flush=True)
+    print(f"load average after {load_average()}", flush=True)
     return 0
 
 

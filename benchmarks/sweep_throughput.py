@@ -8,13 +8,12 @@ invocation, and prints the median runs per minute and the ratio (cluster start-u
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from harness import SCENARIOS, alternate, medians
 
 
 def timed_sweep(sweep_file: Path, out: Path, workers: int) -> float:
@@ -36,14 +35,12 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         sweep_file = tmp / "sweep.yaml"
         seeds = ", ".join(str(s) for s in range(args.runs))
-        sweep_file.write_text(f"scenario: {ROOT / 'scenarios' / 'haptic_loop.yaml'}\nduration: {args.seconds}\n"
+        sweep_file.write_text(f"scenario: {SCENARIOS / 'haptic_loop.yaml'}\nduration: {args.seconds}\n"
                               f"axes:\n  seed: [{seeds}]\nmetrics: [passivity.min_margin_J]\n", encoding="utf-8")
-        walls = {1: [], 2: []}
-        for k in range(args.repeats):
-            for w in walls:
-                walls[w].append(timed_sweep(sweep_file, tmp / f"w{w}-{k}", w))
-                print(f"  sweep {k + 1}/{args.repeats}, {w} worker(s): {walls[w][-1]:6.1f} s", flush=True)
-        times = {w: statistics.median(ts) for w, ts in walls.items()}
+        walls = alternate({w: (lambda k, w=w: timed_sweep(sweep_file, tmp / f"w{w}-{k}", w)) for w in (1, 2)},
+                          args.repeats, log=lambda w, k, t: print(f"  sweep {k + 1}/{args.repeats}, {w} worker(s): "
+                                                                  f"{t:6.1f} s", flush=True))
+        times = medians(walls)
     print(f"{args.runs} runs of {args.seconds} s simulated (haptic loop), local Dask cluster, cluster start included, "
           f"median of {args.repeats}")
     for w, t in times.items():

@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import math
 import re
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -32,17 +32,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from models import vision as V  # noqa: E402
-from models.marker_detection import (  # noqa: E402
+from harness import rotation, source_at
+from models import vision as V
+from models.marker_detection import (
     MarkerDetector,
     RenderedMarkerVision,
     random_facing_pose,
 )
-from models.render import MarkerSceneRenderer  # noqa: E402
+from models.render import MarkerSceneRenderer
 
 
 def _rot(rvec) -> np.ndarray:
@@ -116,19 +113,22 @@ _VISION_MODULES = ("vision", "render", "marker_detection")
 
 def load_base(rev: str):
     """``models.marker_detection`` (and the render / vision modules it uses) as of git revision ``rev``,
-    imported from a temporary package ``vision_base_<rev>`` (the rest of ``models`` is today's)."""
+    imported from a temporary package ``vision_base_<rev>`` (the rest of ``models`` is today's), registered
+    in ``sys.modules`` by its own spec: no search path changes."""
     pkg = "vision_base_" + re.sub(r"\W", "_", rev)
     if pkg + ".marker_detection" in sys.modules:
         return sys.modules[pkg + ".marker_detection"]
-    root = Path(tempfile.mkdtemp(prefix="vision_base_"))
-    (root / pkg).mkdir()
-    (root / pkg / "__init__.py").write_text("", encoding="utf-8")
+    folder = Path(tempfile.mkdtemp(prefix="vision_base_")) / pkg
+    folder.mkdir()
+    (folder / "__init__.py").write_text("", encoding="utf-8")
     for name in _VISION_MODULES:
-        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:models/{name}.py"], check=True,
-                             capture_output=True, text=True, encoding="utf-8").stdout
+        src = source_at(rev, f"models/{name}.py")
         src = re.sub(r"\bmodels\.(" + "|".join(_VISION_MODULES) + r")\b", pkg + r".\1", src)
-        (root / pkg / f"{name}.py").write_text(src, encoding="utf-8")
-    sys.path.insert(0, str(root))
+        (folder / f"{name}.py").write_text(src, encoding="utf-8")
+    spec = importlib.util.spec_from_file_location(pkg, folder / "__init__.py", submodule_search_locations=[str(folder)])
+    package = importlib.util.module_from_spec(spec)
+    sys.modules[pkg] = package
+    spec.loader.exec_module(package)
     return importlib.import_module(pkg + ".marker_detection")
 
 
@@ -177,7 +177,7 @@ def side_by_side(frames: int, rev: str) -> None:
     for k in range(frames + 10):
         t = (k + 1) / 30.0
         Tg, To = perturbed(Tg0, k, rng, 0.0), perturbed(To0, k, rng, 1.0)
-        order = ("before", "after") if k % 2 == 0 else ("after", "before")
+        order = rotation(["before", "after"], k)
         m = {w: vis[w].measure(Tg, To, t) for w in order}
         diff = differences(vis["before"], vis["after"], m["before"], m["after"])
         if diff:
@@ -266,7 +266,7 @@ def refine_side_by_side(frames: int, rev: str, repeats: int = 5) -> int:
     for r in range(repeats):
         for k, (img, c, kw) in enumerate(calls):
             out = {}
-            for w in (("before", "after") if (k + r) % 2 == 0 else ("after", "before")):
+            for w in rotation(["before", "after"], k + r):
                 t0 = time.perf_counter()
                 out[w] = fns[w](img, c, **kw)
                 times[w].append(time.perf_counter() - t0)

@@ -27,14 +27,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-for p in (ROOT, ROOT / "benchmarks"):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
-
-from models import vision as V  # noqa: E402
-from models.marker_detection import RenderedMarkerVision, random_facing_pose  # noqa: E402
-from vision_frame import _stats, cell_scene, perturbed  # noqa: E402
+from harness import ROOT, SCENARIOS, alternate, median, with_duration
+from models import vision as V
+from models.marker_detection import RenderedMarkerVision, random_facing_pose
+from vision_frame import _stats, cell_scene, perturbed
 
 DT = 1 / 30
 BEHIND = np.diag([1.0, 1.0, 1.0, 1.0])
@@ -194,11 +190,10 @@ def one_run(seconds: float, vision_parameters: str) -> None:
     from orchestrator import master
     from orchestrator.recorder import Recorder
     from orchestrator.runner import in_run_folder, load_scenario
-    from scenario_copy import with_duration
 
     folder = Path(tempfile.mkdtemp())
     extra = [(r"worker: 2}", f"worker: 2, {vision_parameters}}}")] if vision_parameters else []
-    scenario = load_scenario(with_duration(ROOT / "scenarios" / "experiment1.yaml", seconds, folder, extra))
+    scenario = load_scenario(with_duration(SCENARIOS / "experiment1.yaml", seconds, folder, extra))
     out = folder / "run"
     out.mkdir()
     loading = {}
@@ -222,15 +217,16 @@ def whole_run(repeats: int, seconds: float = 10.0) -> None:
     """Each setting in a fresh process, the settings in turn, ``repeats`` rounds; medians."""
     import subprocess
 
-    figures = {name: [] for name in WHOLE_RUN_SETTINGS}
-    for _ in range(repeats):
-        for name, parameters in WHOLE_RUN_SETTINGS.items():
-            out = subprocess.run([sys.executable, __file__, "--one-run", str(seconds), parameters], check=True,
-                                 capture_output=True, text=True, cwd=ROOT, encoding="utf-8").stdout.split()
-            figures[name].append([float(x) for x in out[-4:]])
+    def run(parameters: str) -> list[float]:
+        out = subprocess.run([sys.executable, __file__, "--one-run", str(seconds), parameters], check=True,
+                             capture_output=True, text=True, cwd=ROOT, encoding="utf-8").stdout.split()
+        return [float(x) for x in out[-4:]]
+
+    figures = alternate({name: (lambda _, p=parameters: run(p)) for name, parameters in WHOLE_RUN_SETTINGS.items()},
+                        repeats)
     print(f"experiment 1, {seconds} s simulated, worker 2, {repeats} rounds alternating (medians; s)")
     for name, runs in figures.items():
-        wall, loading, cpu, child = (statistics.median(r[k] for r in runs) for k in range(4))
+        wall, loading, cpu, child = (median(runs, k) for k in range(4))
         print(f"  {name:44s}: wall {wall:.2f} ({seconds / wall:.2f}x real time), loading {loading:.2f}, "
               f"master CPU {cpu:.2f}, worker CPU {child:.2f}   walls {[r[0] for r in runs]}")
 

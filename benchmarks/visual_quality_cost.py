@@ -9,11 +9,11 @@ the visual orbit where the index is active (H > 0, its gradients and the camera'
 """
 import argparse
 import dataclasses
-import statistics
 import time
 
 import numpy as np
 
+from harness import alternate, median
 from models.camera import project_point
 from models.cell import CellConfig, initial_state
 from models.cost_terms import CellKinematics, build_cost
@@ -74,13 +74,11 @@ def main():
         "camera: visual quality (null_objective 1)": camera_objective(1),
     }
     for label, args in configurations().items():
-        times = {name: [] for name in variants}
-        for _ in range(a.rounds):                  # alternate the variants, round after round
-            for name, fn in variants.items():
-                times[name].append(per_call_us(fn, args, a.calls))
+        times = alternate({name: (lambda _, fn=fn: per_call_us(fn, args, a.calls)) for name, fn in variants.items()},
+                          a.rounds)
         print(f"{label}: median of {a.rounds} rounds x {a.calls} calls, us per call")
         for name, ts in times.items():
-            print(f"  {name:44s} {statistics.median(ts):8.1f}   (min {min(ts):.1f}, max {max(ts):.1f})")
+            print(f"  {name:44s} {median(ts):8.1f}   (min {min(ts):.1f}, max {max(ts):.1f})")
 
 
 if __name__ == "__main__":

@@ -16,21 +16,18 @@ in the C loop, which now steps the Python units too, no ``step_unit`` is called.
 from __future__ import annotations
 
 import argparse
-import json
-import statistics
-import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
-# One run in a fresh interpreter whose project code is the tree given; prints "wall cpu" and, with
-# units = 1, the seconds spent in each unit's step_unit as JSON.
+from harness import alternate, median, run_python, with_duration
+
+# One run in a fresh interpreter started in the tree to run (harness.run_python), of the tree's scenario
+# copied with the run's duration; prints [wall, cpu, {unit: seconds in its step_unit}] (with units = 1).
 RUNNER = r"""
-import json, os, sys, tempfile, time
+import json, sys, time
 from pathlib import Path
-root, seconds, units = sys.argv[1], float(sys.argv[2]), sys.argv[3] == "1"
-sys.path[:0] = [root, os.path.join(root, "benchmarks")]
-os.chdir(root)
-from scenario_copy import with_duration
+path, out, units = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == "1"
 from orchestrator import master
 from orchestrator.recorder import Recorder
 from orchestrator.runner import in_run_folder, load_scenario
@@ -42,26 +39,22 @@ if units:
         step_unit(self, rt, n)
         costs[rt.config.name] = costs.get(rt.config.name, 0.0) + time.perf_counter() - t0
     master.Simulation.step_unit = timed
-folder = Path(tempfile.mkdtemp())
-scenario = load_scenario(with_duration(Path("scenarios/experiment1.yaml"), seconds, folder))
-out = folder / "run"
+scenario = load_scenario(path)
 out.mkdir()
 wall, cpu = time.perf_counter(), time.process_time()
 summary = master.run(in_run_folder(scenario, out), [Recorder(out, scenario)], native_loop=not units)
 wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
 if not summary["completed"]:
     raise SystemExit(f"the run did not complete: {summary['error']}")
-print(wall, cpu, json.dumps(costs))
+print(json.dumps([wall, cpu, costs]))
 """
 
 
-def run_once(tree: Path, seconds: float, units: bool) -> tuple[float, float, dict]:
-    proc = subprocess.run([sys.executable, "-c", RUNNER, str(tree), str(seconds), "1" if units else "0"],
-                          capture_output=True, text=True, cwd=tree, encoding="utf-8")
-    if proc.returncode != 0:
-        raise SystemExit(f"run of {tree} failed:\n{proc.stderr[-3000:]}")
-    wall, cpu, costs = proc.stdout.strip().splitlines()[-1].split(" ", 2)
-    return float(wall), float(cpu), json.loads(costs)
+def run_once(tree: Path, seconds: float, units: bool, folder: Path) -> tuple[float, float, dict]:
+    folder.mkdir()
+    path = with_duration(tree / "scenarios" / "experiment1.yaml", seconds, folder)
+    wall, cpu, costs = run_python(tree, RUNNER, path, folder / "run", "1" if units else "0")
+    return wall, cpu, costs
 
 
 def main(argv=None) -> int:
@@ -75,16 +68,14 @@ def main(argv=None) -> int:
         if not (tree / "scenarios" / "experiment1.yaml").is_file() or not (tree / "build" / "fmus").is_dir():
             raise SystemExit(f"{tree}: expected a project folder with scenarios/experiment1.yaml and built "
                              f"FMUs in build/fmus (run `telecosim build` there)")
-    runs = {tree: [] for tree in args.trees}
-    for r in range(args.repeats):                 # alternate the trees, each in turn first
-        order = args.trees if r % 2 == 0 else args.trees[::-1]
-        for tree in order:
-            runs[tree].append(run_once(tree, args.seconds, args.units))
-            wall, cpu, _ = runs[tree][-1]
-            print(f"  run {r + 1}/{args.repeats} {tree}: wall {wall:6.2f} s, CPU {cpu:6.2f} s", flush=True)
+    with tempfile.TemporaryDirectory(prefix="telecosim-cpu-") as tmp:
+        variants = {tree: (lambda r, k=k, tree=tree: run_once(tree, args.seconds, args.units, Path(tmp) / f"{k}-{r}"))
+                    for k, tree in enumerate(args.trees)}
+        runs = alternate(variants, args.repeats, log=lambda tree, r, res: print(
+            f"  run {r + 1}/{args.repeats} {tree}: wall {res[0]:6.2f} s, CPU {res[1]:6.2f} s", flush=True))
     print(f"\nexperiment1.yaml, {args.seconds} s simulated, medians of {args.repeats} alternating runs")
     for tree, values in runs.items():
-        wall, cpu = (statistics.median(v[i] for v in values) for i in (0, 1))
+        wall, cpu = median(values, 0), median(values, 1)
         print(f"  {str(tree):<30} wall {wall:6.2f} s ({args.seconds / wall:.2f}x real time)   "
               f"CPU of the master's process {cpu:6.2f} s")
     if args.units:
@@ -92,7 +83,7 @@ def main(argv=None) -> int:
         print("\neach unit's step_unit (set inputs, doStep, read outputs), median s per run")
         print(f"  {'unit':<14}" + "".join(f"{str(tree)[-16:]:>18}" for tree in runs))
         for name in names:
-            print(f"  {name:<14}" + "".join(f"{statistics.median(v[2].get(name, 0.0) for v in values):18.3f}"
+            print(f"  {name:<14}" + "".join(f"{median(values, lambda v: v[2].get(name, 0.0)):18.3f}"
                                          for values in runs.values()))
     return 0
 
