@@ -114,13 +114,19 @@ def run_to_folder(scenario: Scenario, run_dir: Path, command: list[str], *, log=
         if log is not None:
             log(unit, level, text)
 
-    recorder = Recorder.for_run(run_dir, scenario, realtime, record_format)
-    observers = [recorder]
-    if realtime:
-        observers.append(RealtimePacer.for_scenario(scenario))
-    if progress is not None:
-        observers.append(Progress(progress, scenario.duration_ticks))
-    summary = master.run(in_run_folder(scenario, run_dir), observers, keep_log)
+    try:                # master.run handles a signal in the simulation itself; this one came before it
+        recorder = Recorder.for_run(run_dir, scenario, realtime, record_format)
+        observers = [recorder]
+        if realtime:
+            observers.append(RealtimePacer.for_scenario(scenario))
+        if progress is not None:
+            observers.append(Progress(progress, scenario.duration_ticks))
+        summary = master.run(in_run_folder(scenario, run_dir), observers, keep_log)
+    except KeyboardInterrupt as e:
+        with interrupts.shielded():
+            mark_interrupted(meta, e, ["simulation", *_stages(plots, video)])
+            write_json_atomic(meta_path, meta)
+        return meta
     summary["log"] = log_lines[-LOG_LINES_KEPT:]
     recorded = bool(recorder.rows_written and recorder.path.is_file())   # a failed write may have left no file
     return write_results(scenario, run_dir, meta, summary, recorded, plots=plots, video=video,
@@ -134,7 +140,7 @@ def write_results(scenario: Scenario, run_dir: Path, meta: dict, summary: dict, 
     SIGTERM, SIGHUP) lands in any of them: then ``completed`` is false, the error names the stage and
     ``not_done`` the stages left (the command exits 1). Returns ``meta``."""
     meta_path = Path(run_dir) / METADATA_FILE
-    stages = [s for s, wanted in (("summary", True), ("plots", plots), ("video", video)) if wanted]
+    stages = _stages(plots, video)
     try:
         meta.update(summary)
         if recorded:
@@ -160,7 +166,12 @@ def write_results(scenario: Scenario, run_dir: Path, meta: dict, summary: dict, 
     return meta
 
 
-STAGE_TEXT = {"summary": "computing the summary", "plots": "writing the plots", "video": "writing the video"}
+STAGE_TEXT = {"simulation": "starting the simulation", "summary": "computing the summary",
+              "plots": "writing the plots", "video": "writing the video"}
+
+
+def _stages(plots: bool, video: bool) -> list[str]:
+    return [s for s, wanted in (("summary", True), ("plots", plots), ("video", video)) if wanted]
 
 
 def mark_interrupted(meta: dict, error: KeyboardInterrupt, not_done: list[str]) -> None:

@@ -117,6 +117,32 @@ def _cmdline(proc_dir: Path) -> bytes:
         return b""
 
 
+@pytest.mark.parametrize("stage, target, not_done", [
+    ("starting the simulation", "orchestrator.runner.Recorder.for_run", ["simulation", "summary", "plots", "video"]),
+    ("computing the summary", "orchestrator.analysis.summarize", ["summary", "plots", "video"]),
+    ("writing the plots", "orchestrator.plots.scenario_plots", ["plots", "video"]),
+    ("writing the video", "orchestrator.animation.video_for_run", ["video"]),
+])
+def test_whatever_the_moment_of_the_signal_the_metadata_is_complete(tmp_path, project_fmus, monkeypatch, stage,
+                                                                     target, not_done):
+    """In process, the signal raised (as the handler does) from inside each stage of run_to_folder."""
+    from orchestrator import interrupts
+    from orchestrator.runner import load_scenario, run_to_folder
+
+    def signalled(*args, **kwargs):
+        raise interrupts.Interrupted(interrupts.HANDLED["SIGTERM"])
+    monkeypatch.setattr(target, signalled)
+    scenario = load_scenario({"extends": str(ROOT / "scenarios" / "haptic_loop.yaml"), "duration": 0.05},
+                             origin=tmp_path / "short.yaml")
+    meta = run_to_folder(scenario, tmp_path, ["test"], plots=True, video=True)
+    written = json.loads((tmp_path / "metadata.json").read_text(encoding="utf-8"))
+    assert written["error"] == meta["error"] and written["completed"] is False and written["not_done"] == not_done
+    assert written["error"].startswith(f"terminated (SIGTERM) while {stage}")
+    if stage != "starting the simulation":
+        assert written["simulated_time_s"] == pytest.approx(0.05) and "channels" in written
+        assert "(the simulation had completed)" in written["error"]
+
+
 # -- a stalled Vision worker process: a bounded wait, then a clean failure naming the unit
 
 STALL_TIMEOUT_S = 3.0
