@@ -478,6 +478,14 @@ def _port(text: str) -> int:
     return int(text)
 
 
+def _writable_file(path) -> bool:
+    import os
+    try:                          # a name too long for the OS, a NUL in it: not a file it can write
+        return not path.is_dir() and path.parent.is_dir() and os.access(path.parent, os.W_OK)
+    except (OSError, ValueError):
+        return False
+
+
 def main(argv=None) -> int:
     """Exit 0: the device ran its duration; 1: it failed or was interrupted; 2: bad options, or a port it
     cannot listen on (nothing written)."""
@@ -494,12 +502,13 @@ def main(argv=None) -> int:
     s.add_argument("--stats", help="write the device's statistics (JSON) here at the end")
     args = p.parse_args(argv)
     stats_path = Path(args.stats) if args.stats else None
-    if stats_path is not None and (stats_path.is_dir() or not stats_path.parent.is_dir()):
-        print(f"{PROG}: error: --stats {args.stats}: expected a file in an existing folder", file=sys.stderr)
+    if stats_path is not None and not _writable_file(stats_path):
+        print(f"{PROG}: error: --stats {args.stats!r}: expected a new or writable file in an existing folder",
+              file=sys.stderr)
         return 2
     try:
         with interrupts.handled():
-            stats = simulate(args.port, args.duration)
+            stats = simulate(args.port, args.duration, out=sys.stdout)   # the stdout of now, not of import
     except KeyboardInterrupt as e:
         print(f"{PROG}: {interrupts.reason(e)}: stopped", file=sys.stderr)
         return 1

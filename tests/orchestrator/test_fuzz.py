@@ -450,3 +450,123 @@ def test_sweep_mutated(request, capfd, fmus):
             valid_left[0] -= 1
         check_case(capfd, "sweep", {"base.yaml": base_text, "sweep.yaml": text}, "sweep.yaml", out="out")
     case()
+
+
+# ---------------------------------------------------------------- command-line options
+
+OPTION_VALUES = st.one_of(st.sampled_from([
+    "nan", "NaN", "inf", "-inf", "+inf", "0", "-0", "0.0", "-1", "-0.5", "1e-300", "5e-324", "1e300", "1e309",
+    "86401", "0x10", "1_000", " 5", "5 ", "", " ", "abc", "ünï", "\u2028", "x" * 5000, "1" * 400, "99", "100",
+    "-20", "-21", "19", "20", "1", "0.5", "3", "50", "--", "-", "--split", "None", "true", "[1]", "{}"]),
+    TEXT, NUMBERS.map(str))
+ADDRESSES = st.one_of(OPTION_VALUES, st.sampled_from([
+    "foo", ":", ":0", ":99999", "127.0.0.1", "127.0.0.1:", "127.0.0.1:0", "127.0.0.1:65536", "127.0.0.1:99999",
+    "127.0.0.1:-1", "127.0.0.1:x", "127.0.0.1:1:2", "[::1]:47000", "::1", "nosuchhost.invalid:47000",
+    "999.0.0.1:47000", "x" * 300 + ":47000", "\x00:47000", "127.0.0.1:47000"]))
+SIDES_VALUES = st.sampled_from(["operator", "=", "operator=", "=master", "operator=master,pspm,operator",
+                                "robot=", "a=master", "a=nobody", "operator=master,master", "x" * 300 + "=master"])
+SPLIT_OPTION_VALUES = {"--peer-timeout": OPTION_VALUES, "--device": ADDRESSES, "--device-timeout": OPTION_VALUES,
+                       "--rt-priority": OPTION_VALUES, "--nice": OPTION_VALUES, "--sides": SIDES_VALUES,
+                       "--no-pin": None, "--realtime": None}
+DEVICE_OPTION_VALUES = {"--port": OPTION_VALUES, "--duration": OPTION_VALUES,
+                        "--stats": st.sampled_from(["s.json", "no/such/s.json", "", ".", "/", "x" * 300, "a\x00b"])}
+OPTION_WATCHDOG_S = 1.0     # a valid simulated device waits for a bridge until interrupted (SIGINT: exit 1)
+
+
+def options_argv(pool: dict):
+    """1 to 4 options of ``pool`` (a flag's values: None) with drawn values, in a drawn order, some twice."""
+    @st.composite
+    def strategy(draw):
+        argv = []
+        for name in draw(st.lists(st.sampled_from(sorted(pool)), min_size=1, max_size=4)):
+            argv.append(name)
+            if pool[name] is not None:
+                argv.append(draw(pool[name]))
+        return argv
+    return strategy()
+
+
+def check_options(capfd, entry, argv, options, files=None, watchdog=RUN_WATCHDOG_S):
+    """``entry(argv)`` with a fresh folder as the current one: exit 0, 1 or 2 and never a traceback; on exit 2
+    nothing written there and the message names one of ``options``."""
+    folder = Path(tempfile.mkdtemp(prefix="fuzz-options-")).resolve()
+    try:
+        for name, text in (files or {}).items():
+            (folder / name).write_text(text, encoding="utf-8")
+        written = _files(folder)
+        capfd.readouterr()
+        cwd = os.getcwd()
+        os.chdir(folder)
+        try:
+            with _Watchdog(watchdog):
+                try:
+                    code = entry(argv)
+                except SystemExit as e:          # argparse: a bad option is exit 2
+                    code = e.code
+        finally:
+            os.chdir(cwd)
+        err = capfd.readouterr().err
+        case = f"\n--- argv: {argv!r:.3000}\n--- stderr:\n{err[-3000:]}"
+        assert code in (0, 1, 2), f"exit code {code!r}{case}"
+        assert "Traceback" not in err, f"traceback in stderr{case}"
+        if code == 2:
+            assert _files(folder) == written, f"exit 2 but files were written: {sorted(_files(folder) - written)}{case}"
+            assert any(o.lstrip("-") in err for o in options), f"exit 2 without naming an option{case}"
+        return code
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _starts_a_split_run(extra) -> bool:
+    """Would `telecosim run --split` with these options pass its checks (and start two processes)?"""
+    from fmus.errors import BadInput
+    from orchestrator.cli import build_parser
+    from orchestrator.split.options import run_options
+    try:
+        run_options(build_parser().parse_args(["run", "scenario.yaml", "--split", *extra]))
+        return True
+    except (SystemExit, BadInput):
+        return False
+
+
+def test_split_options(request, capfd, fmus):
+    """Random values of the split run's options through both front ends, `telecosim run --split` and
+    `python -m orchestrator.split run`, on the 20 ms haptic_loop: timeouts, priorities, the device address
+    and timeout, the sides. Of the combinations that pass the checks one runs (five with --full), none
+    with a device (nobody answers it: 10 s to give up)."""
+    from orchestrator.split.__main__ import main as split_main
+    valid_left = [5 if request.config.getoption("--full") else 1]
+    files = {"scenario.yaml": _dump(SHORT)}
+    fronts = {"telecosim": (main, ["run", "scenario.yaml", "--split", "--quiet"]),
+              "split": (split_main, ["run", "scenario.yaml"])}
+
+    @_settings(_budget(request, 30), shrink=False)
+    @example(front="split", extra=["--peer-timeout", "nan"])
+    @example(front="split", extra=["--device", "127.0.0.1:99999"])
+    @example(front="telecosim", extra=["--rt-priority", "50"])
+    @example(front="telecosim", extra=["--peer-timeout", "5", "--no-pin"])      # valid: the one run
+    @given(front=st.sampled_from(sorted(fronts)), extra=options_argv(SPLIT_OPTION_VALUES))
+    def case(front, extra):
+        if _starts_a_split_run(extra):
+            if valid_left[0] <= 0 or "--device" in extra:
+                return
+            valid_left[0] -= 1
+        entry, head = fronts[front]
+        check_options(capfd, entry, [*head, "--no-plots", "--out", "out", *extra],
+                      [o for o in extra if o.startswith("--")], files)
+    case()
+
+
+def test_simulated_device_options(request, capfd):
+    """Random values of `python -m orchestrator.split.device simulate`'s options; a valid set listens for a
+    bridge until the watchdog interrupts it (exit 1)."""
+    from orchestrator.split.device import main as device_main
+
+    @_settings(_budget(request, 12), shrink=False)
+    @example(extra=["--port", "99999"])
+    @example(extra=["--duration", "nan"])
+    @given(extra=options_argv(DEVICE_OPTION_VALUES))
+    def case(extra):
+        check_options(capfd, device_main, ["simulate", *extra], [o for o in extra if o.startswith("--")],
+                      watchdog=OPTION_WATCHDOG_S)
+    case()
