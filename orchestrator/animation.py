@@ -500,15 +500,21 @@ def animate_run(run_dir, settings: AnimationSettings | None = None, *, progress:
     pool, ahead, queued = ThreadPoolExecutor(1), deque(), iter(samples)
     try:
         with writer.saving(frames.fig, str(path), dpi=100):
-            for k in bar:
-                while len(ahead) < 3:
-                    nxt = next(queued, None)
-                    if nxt is None:
-                        break
-                    ahead.append(pool.submit(frames.camera_image, int(nxt)))
-                frames.update(int(k), ahead.popleft().result())
-                frames.render()
-                writer.grab_frame()
+            try:
+                for k in bar:
+                    while len(ahead) < 3:
+                        nxt = next(queued, None)
+                        if nxt is None:
+                            break
+                        ahead.append(pool.submit(frames.camera_image, int(nxt)))
+                    frames.update(int(k), ahead.popleft().result())
+                    frames.render()
+                    writer.grab_frame()
+            except KeyboardInterrupt:       # the video is dropped: the encoder is killed, not waited for
+                encoder = getattr(writer, "_proc", None)
+                if encoder is not None:
+                    encoder.kill()
+                raise
     finally:
         pool.shutdown(cancel_futures=True)
         bar.close()
