@@ -234,10 +234,12 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
     except RuntimeError as e:
         failure = str(e)
     finally:
-        for sp in procs.values():
-            sp.stop()
-        shutil.rmtree(tmp_root, ignore_errors=True)
-    summary = _summarize(scenario, plan, procs, out_dir, time.perf_counter() - wall0, failure, record_format)
+        with interrupts.shielded():         # a second Ctrl-C must not leave a side running or unreaped
+            for sp in procs.values():
+                sp.stop()
+            shutil.rmtree(tmp_root, ignore_errors=True)
+    with interrupts.shielded():
+        summary = _summarize(scenario, plan, procs, out_dir, time.perf_counter() - wall0, failure, record_format)
     for side in summary[0]["split"]["sides"].values():       # what a side saw at the end (a slow device)
         for text in side.get("warnings", []):
             warned(text)

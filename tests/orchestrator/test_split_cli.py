@@ -109,6 +109,7 @@ def test_the_sides_run_the_scenario_as_recorded_not_as_edited_since(tmp_path, pr
 # ------------------------------------------------------------------ interrupts and blame
 
 def test_sigterm_to_the_coordinator_is_an_interrupt_not_a_side_failure(tmp_path, project_fmus):
+    """Twice: the second while the sides are being stopped cuts nothing short (metadata, data, reaping)."""
     long_run = _short_haptic(tmp_path, duration=400.0, name="haptic_long")
     out = tmp_path / "run"
     proc = subprocess.Popen([PY, "-m", "orchestrator.split", "run", str(long_run), "--out", str(out), "--no-plots"],
@@ -121,6 +122,8 @@ def test_sigterm_to_the_coordinator_is_an_interrupt_not_a_side_failure(tmp_path,
         assert len(sides) == 2
         time.sleep(3.0)                                # both sides running
         proc.send_signal(signal.SIGTERM)
+        time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)               # a second one, while the sides are stopped
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
