@@ -389,6 +389,8 @@ def main(argv=None) -> int:
     except (KeyError, FileExistsError) as e:
         _err(e.args[0] if e.args else str(e))
         return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        raise                   # stdout's reader went away (| head): telecosim's main() ends the command
     except Exception as e:  # noqa: BLE001 — build or packaging failure: say what, exit 1
         _err(f"{type(e).__name__}: {e}")
         return EXIT_FAILED

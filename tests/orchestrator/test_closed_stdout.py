@@ -30,3 +30,9 @@ def test_an_open_stdout_is_unaffected(project_fmus):
     done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "validate", str(SCENARIOS / "haptic_loop.yaml")],
                           capture_output=True, text=True, timeout=300, encoding="utf-8")
     assert done.returncode == 0 and "valid" in done.stdout, done.stderr
+
+
+def test_a_delegated_command_with_its_own_error_handling_too(tmp_path, project_fmus):
+    done = run_into_a_closed_pipe("export", "MasterDevice", "--out", str(tmp_path / "export"))
+    assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr, done.stderr
+    assert done.returncode == 1, done.stderr
