@@ -46,7 +46,7 @@ def _children(pid: int) -> list[int]:
     out = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
+            fields = stat.read_text(encoding="utf-8").rsplit(")", 1)[1].split()
         except OSError:
             continue
         if int(fields[1]) == pid:
@@ -56,7 +56,7 @@ def _children(pid: int) -> list[int]:
 
 def _alive(pid: int) -> bool:
     try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        return Path(f"/proc/{pid}/stat").read_text(encoding="utf-8").rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
         return False
 
@@ -290,8 +290,8 @@ def test_a_side_started_by_hand_reports_bad_input_without_a_traceback(tmp_path, 
     busy, port = _busy_port()
     try:
         cases = {"not JSON": ("{side: operator", "not a JSON configuration"),
-                 "a port out of range": (_side_config(tmp_path, port=99999).read_text(), "port: expected a UDP port"),
-                 "a busy port": (_side_config(tmp_path, port=port).read_text(), "Address already in use"),
+                 "a port out of range": (_side_config(tmp_path, port=99999).read_text(encoding="utf-8"), "port: expected a UDP port"),
+                 "a busy port": (_side_config(tmp_path, port=port).read_text(encoding="utf-8"), "Address already in use"),
                  "a NaN peer timeout": (_side_config(tmp_path, peer_timeout=float("nan")).read_text(
                      encoding="utf-8"), "peer-timeout"),
                  "no side": (json.dumps({"side_dir": "x", "scenario": {}}), "side: expected")}
