@@ -8,7 +8,7 @@ recorded as it ships. Besides the wall time (loading included) it prints the CPU
 process over the run: the master, the links, the recorder and every unit stepped in that process (not
 a Vision worker process). On a machine shared with other work the wall time varies by tens of per cent
 from run to run; the CPU time of the one process much less, so it shows what a change in that
-process's work saves (docs/performance.md, *Robot units' steps*). With ``--units`` each unit's own
+process's work saves (docs/performance.md, *Where the time goes now*). With ``--units`` each unit's own
 time is measured too (the master's ``step_unit`` for it timed: set its inputs, ``fmi2DoStep``, read its
 outputs), and its median printed per tree; such runs step every tick in Python (``native_loop=False``):
 in the C loop, which now steps the Python units too, no ``step_unit`` is called.
