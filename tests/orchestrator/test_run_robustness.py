@@ -170,7 +170,7 @@ def test_a_stopped_vision_worker_fails_the_run_within_its_timeout(tmp_path, proj
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(run_dir),
                              "--quiet", "--no-plots", "--no-video"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=ROOT, start_new_session=True)
+                            text=True, encoding="utf-8", cwd=ROOT, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
         while not ((run_dir / "signals.arrows").is_file() and (run_dir / "signals.arrows").stat().st_size > 50_000):
