@@ -112,11 +112,14 @@ def check_scheduling(realtime: bool, rt_priority, nice) -> None:
         raise BadInput(f"--nice: expected a niceness from {NICE_RANGE[0]} to {NICE_RANGE[1]}, got {nice!r}")
 
 
-def check_run(realtime=False, rt_priority=None, nice=None, peer_timeout=None, device=None) -> None:
+def check_run(realtime=False, rt_priority=None, nice=None, peer_timeout=None, device=None,
+              init_timeout=None) -> None:
     """Every option of a split run that the library takes (the command line's and the Python API's)."""
     check_scheduling(realtime, rt_priority, nice)
     if peer_timeout is not None:
         check_seconds("--peer-timeout", peer_timeout)
+    if init_timeout is not None:
+        check_seconds("init_timeout", init_timeout)
     if device and "timeout" in device:
         check_seconds("--device-timeout", device["timeout"])
     if device and "force_limit" in device:

@@ -181,7 +181,7 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
     (SCHED_FIFO) and ``nice`` apply to the haptic side only, in real time only; what the OS refused is said
     by ``warn(text)`` (default: on stderr) as soon as the side has started, and kept in the summary's
     ``warnings``. Bad options are ``BadInput`` before anything is started."""
-    check_run(realtime, rt_priority, nice, peer_timeout, device)
+    check_run(realtime, rt_priority, nice, peer_timeout, device, init_timeout)
     warnings = []
 
     def warned(text):
@@ -478,7 +478,8 @@ def run_split_to_folder(scenario, run_dir: Path, command: list[str], *, sides: d
     """``runner.run_to_folder`` split in two processes: metadata first, the sides' folders, the merged
     recording (``record_format``), the analyses and plots, metadata.json completed last."""
     from orchestrator.runner import analyze_folder
-    check_run(realtime, kwargs.get("rt_priority"), kwargs.get("nice"), kwargs.get("peer_timeout"), kwargs.get("device"))
+    check_run(realtime, kwargs.get("rt_priority"), kwargs.get("nice"), kwargs.get("peer_timeout"), kwargs.get("device"),
+              kwargs.get("init_timeout"))          # before metadata.json is written
     scenario = device_scenario(scenario, kwargs.get("device"))
     plan = plan_split(scenario, sides, realtime)
     run_dir = Path(run_dir)

@@ -470,10 +470,7 @@ def read_config(path: Path) -> dict:
         raise BadInput(f"{path}: port: expected a UDP port from 0 (any free one) to 65535, got {port!r}")
     try:
         check_run(config.get("realtime", False), config.get("rt_priority"), config.get("nice"),
-                  config.get("peer_timeout"), config.get("device"))
-        if config.get("init_timeout") is not None:
-            from orchestrator.split.options import check_seconds
-            check_seconds("init_timeout", config["init_timeout"])
+                  config.get("peer_timeout"), config.get("device"), config.get("init_timeout"))
     except BadInput as e:
         raise BadInput(f"{path}: {e}") from None
     return config

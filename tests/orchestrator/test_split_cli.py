@@ -240,7 +240,7 @@ def test_the_python_api_refuses_the_same_options(tmp_path, project_fmus):
     scenario = load_scenario(_short_haptic(tmp_path))
     out = tmp_path / "run"
     out.mkdir()
-    for kwargs in ({"peer_timeout": float("nan")}, {"peer_timeout": 0}, {"rt_priority": 50},
+    for kwargs in ({"peer_timeout": float("nan")}, {"peer_timeout": 0}, {"init_timeout": -1}, {"rt_priority": 50},
                    {"realtime": True, "nice": 99}, {"device": {"host": "127.0.0.1", "port": 47000,
                                                                 "timeout": float("nan")}}):
         with pytest.raises(BadInput):
