@@ -436,6 +436,8 @@ def _note_signals() -> None:
         if hasattr(signal, name):
             sig = getattr(signal, name)
             handler = signal.getsignal(sig)
+            if not callable(handler):
+                continue
 
             def noting(signum, frame, handler=handler):
                 _SIGNALLED.append(interrupts.HANDLED[signal.Signals(signum).name])
