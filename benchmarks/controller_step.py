@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import ROOT, rotation, source_at
+from harness import ROOT, print_table, rotation, source_at
 
 GOLDEN = ROOT / "tests" / "fixtures" / "golden"
 UNITS = {"cell": "SlaveCell", "gripper": "GripperController", "camera": "CameraController", "cues": "ForceCues"}
@@ -241,15 +241,13 @@ def main(argv=None) -> int:
                     times[tag][u] += time_steps(units[tag][u], substeps(rows[u], args.substeps))
 
     steps = args.rounds * len(rows["gripper"]) * args.substeps
-    print(f"median µs per step() ({steps} steps per unit and version, rounds interleaved)")
     tags = list(versions)
-    print(f"  {'unit':<18}" + "".join(f"{t:>16}" for t in tags) + ("      ratio" if len(tags) == 2 else ""))
+    rows = []
     for u, cls_name in UNITS.items():
         med = [statistics.median(times[t][u]) / 1e3 for t in tags]
-        line = f"  {cls_name:<18}" + "".join(f"{m:16.1f}" for m in med)
-        if len(tags) == 2:
-            line += f"   {med[0] / med[1]:6.2f}x"
-        print(line)
+        rows.append([cls_name, *(f"{m:.1f}" for m in med)] + ([f"{med[0] / med[1]:.2f}x"] if len(tags) == 2 else []))
+    print_table(["unit", *tags] + (["ratio"] if len(tags) == 2 else []), rows,
+                f"median µs per step() ({steps} steps per unit and version, rounds interleaved)")
     return 0
 
 

@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from harness import SCENARIOS, alternate, median, medians
+from harness import SCENARIOS, alternate, median, medians, print_table
 from models.cell import CellConfig, initial_state
 from models.cost_terms import CellKinematics, build_cost, object_direction_and_distance
 from models.shared_control import force_cues, null_space_basis
@@ -66,10 +66,9 @@ def per_step(rounds: int) -> None:
         for c, q in CONFIGURATIONS.items():
             for v, cost in costs.items():
                 times[(v, c)].append(time_steps(cost, kinematics, q))
-    print(f"median µs per step (evaluate + eq. (10) when active; {rounds} rounds x 200 steps, interleaved)")
-    print(f"  {'terms':18s}" + "".join(f"{c:>14s}" for c in CONFIGURATIONS))
-    for v in VARIANTS:
-        print(f"  {v:18s}" + "".join(f"{median(times[(v, c)]):14.1f}" for c in CONFIGURATIONS))
+    print_table(["terms", *CONFIGURATIONS],
+                [[v, *(f"{median(times[(v, c)]):.1f}" for c in CONFIGURATIONS)] for v in VARIANTS],
+                f"median µs per step (evaluate + eq. (10) when active; {rounds} rounds x 200 steps, interleaved)")
 
 
 def whole_run(runs: int, duration: float) -> None:

@@ -24,7 +24,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from harness import SCENARIOS, alternate, median, with_duration
+from harness import SCENARIOS, alternate, median, print_table, with_duration
 
 
 def whole_run(path: Path, out: Path | None, native: bool) -> tuple[float, int]:
@@ -176,14 +176,15 @@ def main(argv=None):
         whole = python_parts.pop("(whole tick: mean, timers included)")
         native_parts = native_tick_profile(path)
     seconds = args.seconds
-    print(f"scenario: {Path(args.scenario).name}, {args.seconds} s simulated ({ticks} ticks), "
-          f"{args.repeats} alternating runs of each; wall time of the stepping (loading excluded)")
-    print(f"{'':28}{'Python loop':>26}{'native loop':>26}{'speed-up':>10}")
+    rows = []
     for recording in (True, False):
         py, c = (median(walls[(native, recording)]) for native in (False, True))
-        label = "with its recording" if recording else "no observer"
-        print(f"  {label:<26}{py:8.3f} s {seconds / py:6.1f}x {py / ticks * 1e6:6.1f} us"
-              f"{c:8.3f} s {seconds / c:6.1f}x {c / ticks * 1e6:6.1f} us{py / c:9.1f}x")
+        rows.append(["with its recording" if recording else "no observer",
+                     f"{py:.3f} s {seconds / py:.1f}x {py / ticks * 1e6:.1f} us",
+                     f"{c:.3f} s {seconds / c:.1f}x {c / ticks * 1e6:.1f} us", f"{py / c:.1f}x"])
+    print_table(["", "Python loop", "native loop", "speed-up"], rows,
+                f"scenario: {Path(args.scenario).name}, {args.seconds} s simulated ({ticks} ticks), {args.repeats} "
+                f"alternating runs of each; wall time of the stepping (loading excluded)")
     for native in (False, True):
         for recording in (True, False):
             runs = ", ".join(f"{w:.3f}" for w in walls[(native, recording)])

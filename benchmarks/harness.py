@@ -176,9 +176,10 @@ def load_average() -> str:
 # ------------------------------------------------------------------------------------- output
 
 def table(headers: Sequence[str], rows: Iterable[Sequence], title: str | None = None) -> str:
-    """A plain-text table: the first column left-aligned, the others right-aligned, floats as given."""
-    cells = [[str(h) for h in headers]] + [[c if isinstance(c, str) else f"{c:.3g}" if isinstance(c, float)
-                                            else str(c) for c in row] for row in rows]
+    """The table every benchmark prints: a title line, the headers, a rule, one line per row; the first
+    column left-aligned, the others right-aligned; a cell is shown as given (a float to 4 digits)."""
+    cells = [[str(h) for h in headers]] + [[f"{c:.4g}" if isinstance(c, float) else str(c) for c in row]
+                                           for row in rows]
     widths = [max(len(row[i]) for row in cells if i < len(row)) for i in range(len(headers))]
 
     def line(row):

@@ -36,7 +36,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from harness import alternate, load_average, medians, rotation, run_python, trees as checked_out, with_duration
+from harness import (alternate, load_average, median, medians, print_table, rotation, run_python, trees as checked_out,
+                     with_duration)
 
 BASELINE = "a525aee"   # issue 16 before the loading work
 
@@ -245,17 +246,17 @@ def main(argv=None):
             log=lambda label, k, phases: print(f"  run {k + 1}/{args.repeats} {label:<6} load_scenario "
                                                f"{phases['load_scenario']:5.2f} s  master.run "
                                                f"{phases['master.run']:5.2f} s", flush=True))
-    print(f"\n{args.scenario}, {args.seconds} s simulated, medians of {args.repeats} alternating fresh processes "
-          f"(before = {args.baseline}, after = {args.current or 'working tree'}), load average "
-          f"{load_average()}")
-    print(f"  {'phase (wall time unless CPU)':<40} {'before':>9} {'after':>9} {'after-before':>13}")
+    rows = []
     for phase in ORDER:
         med = medians(runs, lambda r, phase=phase: r.get(phase, 0.0))
-        print(f"  {phase:<40} {1000 * med['before']:7.0f} ms {1000 * med['after']:7.0f} ms "
-              f"{1000 * (med['after'] - med['before']):+10.0f} ms")
+        rows.append([phase, f"{1000 * med['before']:.0f} ms", f"{1000 * med['after']:.0f} ms",
+                     f"{1000 * (med['after'] - med['before']):+.0f} ms"])
+    print_table(["phase (wall time unless CPU)", "before", "after", "after-before"], rows,
+                f"\n{args.scenario}, {args.seconds} s simulated, medians of {args.repeats} alternating fresh processes "
+                f"(before = {args.baseline}, after = {args.current or 'working tree'}), load average {load_average()}")
     if args.seconds >= 1:
         for label, rs in runs.items():
-            wall = statistics.median(r["master.run"] for r in rs)
+            wall = median(rs, "master.run")
             print(f"  {label}: master.run {wall:.2f} s, real-time factor {args.seconds / wall:.2f}")
     return 0
 

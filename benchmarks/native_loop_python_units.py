@@ -32,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import SCENARIOS, rotation, with_duration
+from harness import SCENARIOS, print_table, rotation, with_duration
 
 VARIANTS = {"python": {"native_loop": False},
             "native C units": {"native_loop_python": False},
@@ -122,13 +122,13 @@ def main() -> None:
             print(f"run {r + 1} {name:15s} wall {wall:6.2f} s (stepping {step_wall:6.2f} s, CPU {cpu:6.2f} s), "
                   f"{args.seconds / wall:5.2f}x real time; C loop: {native.get('units', native.get('reason'))}",
                   flush=True)
-    print(f"\n{Path(args.scenario).name}, {args.seconds:g} s simulated, median of {args.repeats} alternating runs:")
-    print(f"{'variant':15s} {'wall with loading':>18s} {'real time':>10s} {'stepping':>9s} {'real time':>10s} "
-          f"{'CPU':>7s}")
+    rows = []
     for name in VARIANTS:
         wall, step, cpu = (statistics.median(v[name]) for v in (walls, stepping, cpus))
-        print(f"{name:15s} {wall:16.2f} s {args.seconds / wall:9.2f}x {step:7.2f} s {args.seconds / step:9.2f}x "
-              f"{cpu:5.2f} s")
+        rows.append([name, f"{wall:.2f} s", f"{args.seconds / wall:.2f}x", f"{step:.2f} s", f"{args.seconds / step:.2f}x",
+                     f"{cpu:.2f} s"])
+    print_table(["variant", "wall with loading", "real time", "stepping", "real time", "CPU"], rows,
+                f"\n{Path(args.scenario).name}, {args.seconds:g} s simulated, median of {args.repeats} alternating runs:")
     if STRETCH_WALLS:
         print(f"C-loop stretches: {len(STRETCH_WALLS)}, wall per stretch median "
               f"{1e3 * statistics.median(STRETCH_WALLS):.1f} ms, longest {1e3 * max(STRETCH_WALLS):.1f} ms")

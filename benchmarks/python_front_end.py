@@ -39,7 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import SCENARIOS, alternate, median, source_at, with_duration
+from harness import SCENARIOS, alternate, median, print_table, source_at, with_duration
 
 BASE = "e22240c"      # the tree before the get/set plans of issue 16
 
@@ -210,10 +210,10 @@ def whole_run(seconds: float, runs: int) -> None:
     got = alternate({path: (lambda _, path=path: run(path)) for path in PATHS}, runs,
                     log=lambda path, _, r: print(f"  {path:<10} wall {r[0]:6.2f} s ({seconds / r[0]:.2f}x real time), "
                                                  f"CPU {r[1]:6.2f} s", flush=True))
-    print(f"experiment 1 as shipped, {seconds:g} s simulated, median of {runs} fresh processes per path:")
-    for path in PATHS:
-        wall, cpu = median(got[path], 0), median(got[path], 1)
-        print(f"  {path:<10} wall {wall:6.2f} s ({seconds / wall:.2f}x real time, loading included), CPU {cpu:6.2f} s")
+    rows = [[path, f"{median(got[path], 0):.2f} s", f"{seconds / median(got[path], 0):.2f}x", f"{median(got[path], 1):.2f} s"]
+            for path in PATHS]
+    print_table(["path", "wall (loading included)", "real time", "CPU"], rows,
+                f"experiment 1 as shipped, {seconds:g} s simulated, median of {runs} fresh processes per path:")
 
 
 def main(argv=None):

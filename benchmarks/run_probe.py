@@ -81,7 +81,8 @@ def main(argv=None):
     step = wall - loading.get("s", 0.0)
     print(f"wall {wall:.2f} s ({args.seconds / wall:.2f}x real time), loading {loading.get('s', 0.0):.2f} s, "
           f"stepping {step:.2f} s ({args.seconds / step:.2f}x), CPU master {cpu:.2f} s, "
-          f"children {children.ru_utime + children.ru_stime:.2f} s, completed {summary['completed']}")
+          f"children {children.ru_utime + children.ru_stime:.2f} s, completed {summary['completed']} "
+          f"(the code and build of {args.tree})")
     if profiler:
         pstats.Stats(profiler).sort_stats("tottime").print_stats(35)
     return 0 if summary["completed"] else 1

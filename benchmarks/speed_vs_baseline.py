@@ -19,7 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from harness import ROOT, SCENARIOS, alternate, checkout, medians, run_python, with_duration
+from harness import ROOT, SCENARIOS, alternate, checkout, medians, print_table, run_python, with_duration
 
 BASELINE = "3f900f3"   # the golden recording's commit: the code before the performance pass
 
@@ -121,16 +121,16 @@ def main(argv=None):
     wall = medians(results, "wall")
     has_vision = "fmu: Vision" in Path(args.scenario).read_text(encoding="utf-8")
     vision = (" (projected corners)" if args.projected else " (rendered images)") if has_vision else ""
-    print(f"\n{Path(args.scenario).name}{vision}, {args.seconds} s simulated, median of {args.repeats} "
-          f"alternating runs (wall time includes loading the FMUs)")
-    for label in ("baseline", "current"):
-        print(f"  {label:<8} wall {wall[label]:6.2f} s   real-time factor {args.seconds / wall[label]:5.2f}")
+    print_table(["tree", "wall", "real-time factor"],
+                [[label, f"{wall[label]:.2f} s", f"{args.seconds / wall[label]:.2f}"] for label in ("baseline", "current")],
+                f"\n{Path(args.scenario).name}{vision}, {args.seconds} s simulated, median of {args.repeats} "
+                f"alternating runs (wall time includes loading the FMUs)")
     print(f"  speed-up (baseline wall / current wall): {wall['baseline'] / wall['current']:.2f}x")
-    print(f"\nwhere the time goes (this tree, one profiled run of {profiled['wall']:.2f} s):")
-    for name, seconds in sorted(profiled["costs"].items(), key=lambda kv: -kv[1]):
-        print(f"  {name:<10} {seconds:6.2f} s  {100 * seconds / profiled['wall']:5.1f} %")
     rest = profiled["wall"] - sum(profiled["costs"].values())
-    print(f"  {'the rest':<10} {rest:6.2f} s  {100 * rest / profiled['wall']:5.1f} %  (master loop, links, recording)")
+    shares = sorted(profiled["costs"].items(), key=lambda kv: -kv[1]) + [("the rest (master loop, links, recording)", rest)]
+    print_table(["unit", "time", "share"],
+                [[name, f"{seconds:.2f} s", f"{100 * seconds / profiled['wall']:.1f} %"] for name, seconds in shares],
+                f"\nwhere the time goes (this tree, one profiled run of {profiled['wall']:.2f} s):")
     return 0
 
 

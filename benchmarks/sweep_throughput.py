@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import SCENARIOS, alternate, medians
+from harness import SCENARIOS, alternate, medians, print_table
 
 
 def timed_sweep(sweep_file: Path, out: Path, workers: int) -> float:
@@ -41,10 +41,10 @@ def main(argv=None) -> int:
                           args.repeats, log=lambda w, k, t: print(f"  sweep {k + 1}/{args.repeats}, {w} worker(s): "
                                                                   f"{t:6.1f} s", flush=True))
         times = medians(walls)
-    print(f"{args.runs} runs of {args.seconds} s simulated (haptic loop), local Dask cluster, cluster start included, "
-          f"median of {args.repeats}")
-    for w, t in times.items():
-        print(f"  {w} worker(s): {t:6.1f} s wall, {60 * args.runs / t:6.1f} runs/min")
+    print_table(["workers", "wall", "runs/min"],
+                [[str(w), f"{t:.1f} s", f"{60 * args.runs / t:.1f}"] for w, t in times.items()],
+                f"{args.runs} runs of {args.seconds} s simulated (haptic loop), local Dask cluster, cluster start "
+                f"included, median of {args.repeats}")
     print(f"  speed-up 2 vs 1 workers: {times[1] / times[2]:.2f}x")
     return 0
 

@@ -16,7 +16,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from harness import ROOT, SCENARIOS, alternate, median, run_python, with_duration
+from harness import ROOT, SCENARIOS, alternate, median, print_table, run_python, with_duration
 from speed_vs_baseline import RUNNER
 
 VISION_PARAMETERS = r"(\n  vision:\n(?:    .*\n)*?    parameters: )\{[^}]*\}"
@@ -53,13 +53,14 @@ def main(argv=None) -> None:
         results = alternate(variants, a.repeats, log=lambda name, r, res: print(
             f"  run {r + 1}: {name}: {res['wall']:.2f} s, {res['rtf']:.2f}x real time, "
             f"vision steps {res['costs'].get('vision', 0.0):.2f} s", flush=True))
-    print(f"{a.scenario.name}, {a.seconds:g} s simulated, medians of {a.repeats} alternating runs:")
     base = median(results[list(VARIANTS)[0]], "wall")
+    rows = []
     for name, rs in results.items():
         wall, rtf = median(rs, "wall"), median(rs, "rtf")
         vision = median(rs, lambda r: r["costs"].get("vision", 0.0))
-        print(f"  {name:36s} wall {wall:6.2f} s  {rtf:.2f}x real time  vision steps {vision:.2f} s  "
-              f"speed-up {base / wall:.2f}x")
+        rows.append([name, f"{wall:.2f} s", f"{rtf:.2f}x", f"{vision:.2f} s", f"{base / wall:.2f}x"])
+    print_table(["variant", "wall", "real time", "vision steps", "speed-up"], rows,
+                f"{a.scenario.name}, {a.seconds:g} s simulated, medians of {a.repeats} alternating runs:")
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from harness import ROOT, SCENARIOS, alternate, median, with_duration
+from harness import ROOT, SCENARIOS, alternate, median, print_table, with_duration
 from models import vision as V
 from models.marker_detection import RenderedMarkerVision, random_facing_pose
 from vision_frame import _stats, cell_scene, perturbed
@@ -224,11 +224,13 @@ def whole_run(repeats: int, seconds: float = 10.0) -> None:
 
     figures = alternate({name: (lambda _, p=parameters: run(p)) for name, parameters in WHOLE_RUN_SETTINGS.items()},
                         repeats)
-    print(f"experiment 1, {seconds} s simulated, worker 2, {repeats} rounds alternating (medians; s)")
+    rows = []
     for name, runs in figures.items():
         wall, loading, cpu, child = (median(runs, k) for k in range(4))
-        print(f"  {name:44s}: wall {wall:.2f} ({seconds / wall:.2f}x real time), loading {loading:.2f}, "
-              f"master CPU {cpu:.2f}, worker CPU {child:.2f}   walls {[r[0] for r in runs]}")
+        rows.append([name, f"{wall:.2f}", f"{seconds / wall:.2f}x", f"{loading:.2f}", f"{cpu:.2f}", f"{child:.2f}",
+                     ", ".join(f"{r[0]:.2f}" for r in runs)])
+    print_table(["Vision setting", "wall", "real time", "loading", "master CPU", "worker CPU", "walls"], rows,
+                f"experiment 1, {seconds} s simulated, worker 2, {repeats} rounds alternating (medians; s)")
 
 
 def main(argv=None) -> None:

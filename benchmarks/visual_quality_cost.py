@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from harness import alternate, median
+from harness import alternate, median, print_table
 from models.camera import project_point
 from models.cell import CellConfig, initial_state
 from models.cost_terms import CellKinematics, build_cost
@@ -76,9 +76,9 @@ def main():
     for label, args in configurations().items():
         times = alternate({name: (lambda _, fn=fn: per_call_us(fn, args, a.calls)) for name, fn in variants.items()},
                           a.rounds)
-        print(f"{label}: median of {a.rounds} rounds x {a.calls} calls, us per call")
-        for name, ts in times.items():
-            print(f"  {name:44s} {median(ts):8.1f}   (min {min(ts):.1f}, max {max(ts):.1f})")
+        print_table(["variant", "median", "min", "max"],
+                    [[name, f"{median(ts):.1f}", f"{min(ts):.1f}", f"{max(ts):.1f}"] for name, ts in times.items()],
+                    f"{label}: median of {a.rounds} rounds x {a.calls} calls, us per call")
 
 
 if __name__ == "__main__":

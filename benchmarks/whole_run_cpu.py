@@ -20,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from harness import alternate, median, run_python, with_duration
+from harness import alternate, median, print_table, run_python, with_duration
 
 # One run in a fresh interpreter started in the tree to run (harness.run_python), of the tree's scenario
 # copied with the run's duration; prints [wall, cpu, {unit: seconds in its step_unit}] (with units = 1).
@@ -73,18 +73,18 @@ def main(argv=None) -> int:
                     for k, tree in enumerate(args.trees)}
         runs = alternate(variants, args.repeats, log=lambda tree, r, res: print(
             f"  run {r + 1}/{args.repeats} {tree}: wall {res[0]:6.2f} s, CPU {res[1]:6.2f} s", flush=True))
-    print(f"\nexperiment1.yaml, {args.seconds} s simulated, medians of {args.repeats} alternating runs")
+    rows = []
     for tree, values in runs.items():
         wall, cpu = median(values, 0), median(values, 1)
-        print(f"  {str(tree):<30} wall {wall:6.2f} s ({args.seconds / wall:.2f}x real time)   "
-              f"CPU of the master's process {cpu:6.2f} s")
+        rows.append([str(tree), f"{wall:.2f} s", f"{args.seconds / wall:.2f}x", f"{cpu:.2f} s"])
+    print_table(["tree", "wall", "real time", "CPU of the master's process"], rows,
+                f"\nexperiment1.yaml, {args.seconds} s simulated, medians of {args.repeats} alternating runs")
     if args.units:
         names = sorted({name for values in runs.values() for v in values for name in v[2]})
-        print("\neach unit's step_unit (set inputs, doStep, read outputs), median s per run")
-        print(f"  {'unit':<14}" + "".join(f"{str(tree)[-16:]:>18}" for tree in runs))
-        for name in names:
-            print(f"  {name:<14}" + "".join(f"{median(values, lambda v: v[2].get(name, 0.0)):18.3f}"
-                                         for values in runs.values()))
+        print_table(["unit", *(str(tree) for tree in runs)],
+                    [[name, *(f"{median(values, lambda v: v[2].get(name, 0.0)):.3f}" for values in runs.values())]
+                     for name in names],
+                    "\neach unit's step_unit (set inputs, doStep, read outputs), median s per run")
     return 0
 
 

@@ -130,3 +130,13 @@ def test_with_duration_changes_the_duration_only(tmp_path):
     copy = h.with_duration(source, 0.5, tmp_path / "out", [(r"name: x", "name: y")])
     assert copy == tmp_path / "out" / "s.yaml"
     assert copy.read_text(encoding="utf-8") == "name: y\nduration: 0.5\nunits: {a: {duration: 3}}\n"
+
+
+def test_the_printed_table_aligns_its_columns():
+    h = harness()
+    text = h.table(["unit", "before", "after"], [["cell", "94.2", 65.4], ["the four", "198", 124]], "µs per step")
+    assert text.splitlines() == ["µs per step",
+                                 "  unit      before  after",
+                                 "  --------  ------  -----",
+                                 "  cell        94.2   65.4",
+                                 "  the four     198    124"]
