@@ -579,8 +579,8 @@ def base_metadata(scenario, argv, record_format: str = DEFAULT_FORMAT) -> dict:
         "scenario": str(scenario.path),
         "scenario_name": scenario.name,
         "scenario_text": scenario.text,
-        "scenario_bases": {str(f): f.read_text(encoding="utf-8") for f in scenario.files
-                           if f.resolve() != scenario.path.resolve()},
+        "scenario_bases": {str(f): scenario.texts[Path(f).resolve()] for f in scenario.files   # as parsed
+                           if Path(f).resolve() != Path(scenario.path).resolve()},
         "seed": scenario.seed,
         "base_step_s": scenario.base_step,
         "duration_s": scenario.duration,

@@ -115,6 +115,7 @@ class Scenario:
     raw: Mapping
     files: list = field(default_factory=list)     # the files read: this one (unless built in memory), its bases
     text: str = ""                                # the scenario's own text (a file's, or an in-memory one's dump)
+    texts: dict = field(default_factory=dict)     # resolved path -> text of each file in files, as parsed
     exchange: str = "gauss-seidel"                # gauss-seidel (listed order) | jacobi (all from the last tick)
     native_loop: bool = True                      # native units stepped by orchestrator/native_loop (same results)
     base_step: float = 0.0
@@ -214,14 +215,16 @@ def parse_scenario(source, origin: Path | None = None) -> Scenario:
     if isinstance(source, dict):
         origin = Path(origin or f"{source.get('name', 'scenario')}.yaml").resolve()
         text = yaml.safe_dump(plain(source), sort_keys=False)
-        root, files = resolve_extends(tree_from_data(source, origin), origin)
-        return _parse_root(root, origin, files, text)
+        texts = {}
+        root, files = resolve_extends(tree_from_data(source, origin), origin, texts=texts)
+        return _parse_root(root, origin, files, text, texts)
     path = Path(source)
-    root, files = load_scenario_tree(path)
-    return _parse_root(root, path, files, path.read_text(encoding="utf-8"))
+    texts = {}
+    root, files = load_scenario_tree(path, texts=texts)
+    return _parse_root(root, path, files, texts[path.resolve()], texts)
 
 
-def _parse_root(root, path: Path, files: list, text: str) -> Scenario:
+def _parse_root(root, path: Path, files: list, text: str, texts: dict) -> Scenario:
     if not isinstance(root, Mapping):
         raise ScenarioError(path, 1, "(top level)", "a mapping of scenario fields", type(root).__name__)
     _check_fields(root, TOP_FIELDS, path, "")
@@ -244,7 +247,7 @@ def _parse_root(root, path: Path, files: list, text: str) -> Scenario:
     if not isinstance(native_loop, bool):
         raise _err(path, root, "native_loop", "native_loop", "true or false", native_loop)
     scenario = Scenario(path=path, name=name, description=description, duration=duration, seed=seed,
-                        units={}, channels={}, raw=root, files=files, text=text, exchange=exchange,
+                        units={}, channels={}, raw=root, files=files, text=text, texts=texts, exchange=exchange,
                         native_loop=native_loop)
     _parse_units(scenario, _mapping(root, "units", path, "units", required=True))
     _parse_channels(scenario, _mapping(root, "channels", path, "channels"))

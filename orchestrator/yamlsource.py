@@ -130,8 +130,11 @@ _LineLoader.add_constructor("!replace", _construct_replacing_mapping)
 _LineLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
 
 
-def load_yaml(path: Path):
-    """Parse a YAML file into Mapping/Sequence nodes; errors become ScenarioError."""
+def load_yaml(path: Path, texts: dict | None = None):
+    """Parse a YAML file into Mapping/Sequence nodes; errors become ScenarioError.
+
+    ``texts`` (resolved path -> text) gets the text parsed: what a run records is what it read,
+    not the file as it is when the record is written."""
     path = Path(path)
     if not is_file(path):
         raise ScenarioError(path, 0, "(file)", "an existing scenario file", str(path))
@@ -139,6 +142,8 @@ def load_yaml(path: Path):
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise ScenarioError(path, 0, "(file)", "a readable UTF-8 text file", str(e)) from None
+    if texts is not None:
+        texts[path.resolve()] = text
     loader = None
     try:
         loader = _LineLoader(text)        # the reader refuses control characters already here
@@ -160,25 +165,25 @@ def load_yaml(path: Path):
 MAX_EXTENDS = 5
 
 
-def load_scenario_tree(path: Path, _chain=()):
+def load_scenario_tree(path: Path, _chain=(), texts: dict | None = None):
     """Load a scenario, resolving ``extends: BASE.yaml`` (relative to the file).
 
     The file's fields are merged over the base's: mappings key by key, recursively
     (so one unit's parameter can be overridden alone), anything else replaced; a
     mapping tagged ``!replace`` replaces the base's mapping whole.
     Every node keeps the file it came from, so errors point at the right file.
-    Returns (merged root, list of files read).
+    Returns (merged root, list of files read); ``texts`` gets their texts (``load_yaml``).
     """
     path = Path(path).resolve()
     if path in _chain:
         raise ScenarioError(path, 0, "extends", "no cycle of extends", " -> ".join(str(p) for p in _chain + (path,)))
     if len(_chain) >= MAX_EXTENDS:
         raise ScenarioError(path, 0, "extends", f"at most {MAX_EXTENDS} levels of extends")
-    root, files = resolve_extends(load_yaml(path), path, _chain)
+    root, files = resolve_extends(load_yaml(path, texts), path, _chain, texts)
     return root, files + [path]
 
 
-def resolve_extends(root, path: Path, _chain=()):
+def resolve_extends(root, path: Path, _chain=(), texts: dict | None = None):
     """Merge ``root`` (read from ``path``, or built in memory with that origin) over its ``extends:`` base.
 
     Returns (merged root, list of base files read)."""
@@ -190,7 +195,7 @@ def resolve_extends(root, path: Path, _chain=()):
     base_path = path.parent / base_name
     if not is_file(base_path):
         raise ScenarioError(path, root.line_of("extends"), "extends", "an existing base scenario file", str(base_path))
-    base, files = load_scenario_tree(base_path, _chain + (path,))
+    base, files = load_scenario_tree(base_path, _chain + (path,), texts)
     if not isinstance(base, Mapping):
         raise ScenarioError(base_path, 1, "(top level)", "a mapping of scenario fields", type(base).__name__)
     root = Mapping(root)._adopt(root)

@@ -198,3 +198,23 @@ def test_a_stopped_vision_worker_fails_the_run_within_its_timeout(tmp_path, proj
     _, rows = load_signals(run_dir)
     assert len(rows) > 10 and rows[-1, 0] == pytest.approx(meta["simulated_time_s"], abs=0.011), "the data is kept"
     assert not Path(f"/proc/{worker}").exists(), "the stalled worker was killed and reaped"
+
+
+def test_the_metadata_records_the_base_texts_the_run_read_not_the_files_edited_since(tmp_path, project_fmus):
+    """issue 24: scenario_bases re-read the bases when metadata.json was written, so an edit during start-up
+    was recorded although the run (and the split sides, given the resolved scenario) ran the old text."""
+    from orchestrator.recorder import base_metadata
+    from orchestrator.runner import load_scenario
+    base = tmp_path / "base.yaml"
+    base.write_text(f"extends: {ROOT / 'scenarios' / 'experiment1.yaml'}\nduration: 2.0\n", encoding="utf-8")
+    own = tmp_path / "short.yaml"
+    own.write_text("extends: base.yaml\nseed: 3\n", encoding="utf-8")
+    scenario = load_scenario(own, build=False)
+    read = {f: Path(f).read_text(encoding="utf-8") for f in scenario.files}
+    base.write_text(base.read_text(encoding="utf-8").replace("2.0", "5.0"), encoding="utf-8")
+    own.write_text("extends: base.yaml\nseed: 4\n", encoding="utf-8")
+    meta = base_metadata(scenario, ["run"])
+    assert scenario.duration == 2.0 and scenario.seed == 3
+    assert meta["scenario_text"] == read[own.resolve()]
+    assert meta["scenario_bases"] == {str(f): t for f, t in read.items() if f != own.resolve()}
+    assert "duration: 2.0" in meta["scenario_bases"][str(base.resolve())]
