@@ -27,6 +27,7 @@ def test_the_design_is_in_the_repository():
 # --- docs/performance.md is a reference: its history is CHANGELOG.md, no doc cites a commit ---------------
 
 import json  # noqa: E402
+import pytest  # noqa: E402
 import re  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -123,3 +124,24 @@ def test_the_benchmark_options_performance_md_names_exist(tmp_path):
     options = json.loads(proc.stdout.strip().splitlines()[-1])
     unknown = {s: sorted(flags - set(options[s])) for s, flags in named.items() if flags - set(options[s])}
     assert not unknown, unknown
+
+
+def test_the_two_tree_recipe_of_performance_md_runs(tmp_path):
+    """The shell lines under 'For checkouts of your own' run as written (HEAD for REF, a temporary folder for
+    /tmp/base, 0.2 s runs): a worktree built by its own CLI, both benchmarks on it, the worktree removed."""
+    if subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True).returncode:
+        pytest.skip("not a git checkout")
+    text = (ROOT / "docs" / "performance.md").read_text(encoding="utf-8")
+    block = re.search(r"For checkouts of your own.*?\n\n((?:      [^\n]*\n)+)", text, re.S).group(1)
+    base = tmp_path / "base"
+    script = (block.replace("REF", "HEAD").replace("/tmp/base", str(base))
+              .replace("--seconds 10 --repeats 7", "--seconds 0.2 --repeats 1")
+              .replace("--tree " + str(base), f"--tree {base} --seconds 0.2"))
+    try:
+        proc = subprocess.run(["bash", "-euc", script], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], capture_output=True)
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "prune"], capture_output=True)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "CPU of the master's process" in proc.stdout and f"the code and build of {base}" in proc.stdout
+    assert not base.exists()
