@@ -78,7 +78,7 @@ def _repository(folder: Path) -> tuple[Path, str]:
 
     def git(*args):
         return subprocess.run(["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t", *args],
-                              check=True, capture_output=True, text=True).stdout.strip()
+                              check=True, capture_output=True, text=True, encoding="utf-8").stdout.strip()
 
     git("init", "-q")
     (repo / "orchestrator" / "__init__.py").write_text("VALUE = 1\n", encoding="utf-8")
@@ -108,7 +108,8 @@ def test_tree_comparison_runs_each_tree_s_own_code_alternating(tmp_path):
     assert all(Path(f).resolve().is_relative_to(repo.resolve()) for _, f in runs["after"])
     assert h.medians(runs, 0) == {"before": 1, "after": 3}
     assert not before.exists()
-    worktrees = subprocess.run(["git", "-C", str(repo), "worktree", "list"], capture_output=True, text=True).stdout
+    worktrees = subprocess.run(["git", "-C", str(repo), "worktree", "list"], capture_output=True, text=True,
+                               encoding="utf-8").stdout
     assert len(worktrees.strip().splitlines()) == 1, worktrees
 
 

@@ -46,6 +46,7 @@ def _commits(words):
     words = sorted(set(words))
     try:
         out = subprocess.run(["git", "-C", str(ROOT), "cat-file", "--batch-check"], capture_output=True, text=True,
+                             encoding="utf-8",
                              input="".join(f"{w}^{{commit}}\n" for w in words), timeout=60).stdout
     except (OSError, subprocess.SubprocessError):
         return set()
@@ -138,7 +139,8 @@ def test_the_two_tree_recipe_of_performance_md_runs(tmp_path):
               .replace("--seconds 10 --repeats 7", "--seconds 0.2 --repeats 1")
               .replace("--tree " + str(base), f"--tree {base} --seconds 0.2"))
     try:
-        proc = subprocess.run(["bash", "-euc", script], cwd=ROOT, capture_output=True, text=True, timeout=900)
+        proc = subprocess.run(["bash", "-euc", script], cwd=ROOT, capture_output=True, text=True, encoding="utf-8",
+                              timeout=900)
     finally:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], capture_output=True)
         subprocess.run(["git", "-C", str(ROOT), "worktree", "prune"], capture_output=True)
