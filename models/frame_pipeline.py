@@ -313,6 +313,9 @@ class ProcessFramePipeline:
             raise FrameError(f"the worker process (pid {self._process.pid}) ended (exit code "
                              f"{self._exit_code()}) before it delivered the {what}"
                              + ("" if t is None else f" at t={t!r}")) from None
+        except BaseException:     # the wait cut short (a signal): the child is mid-reply, out of step; if it is
+            self._kill()          # stopped, nothing else would end it (a failed instance is never freed)
+            raise
         if status == "error":
             at = "" if t is None else f" at t={t!r}"
             raise FrameError(f"the {what}{at} failed in the worker process: {value}")

@@ -5,6 +5,9 @@ KeyboardInterrupt) in the main thread, so the master stops at the current tick,
 keeps what was recorded, marks the run incomplete and the command exits 1.
 While a run shuts down (``shielded``), further signals are noted, not raised: a
 second Ctrl-C cannot cut the recording short or leave extracted FMUs behind.
+A signal raised inside a Python unit's step comes back as that unit's failure (pythonfmu turns the
+exception into an error status): ``signalled()`` says a signal was raised, so that the failure is told
+as the interrupt it was, with no unit blamed, in one process (master.run) as in a split side.
 A hand-over that must not be cut in half (``deferred``: rows from the native loop
 to the recorder, a block to the writer) raises the signal when it is complete.
 """
@@ -22,13 +25,14 @@ class Interrupted(KeyboardInterrupt):
     """A handled signal arrived; ``str()`` says which."""
 
 
-_state = {"shielded": 0, "deferred": 0, "pending": None}
+_state = {"shielded": 0, "deferred": 0, "pending": None, "handled": 0, "signalled": None}
 
 
 def _raise(signum, _frame):
     reason = HANDLED.get(signal.Signals(signum).name, f"signal {signum}")
     if _state["shielded"]:
         return                       # shutting down already: let the cleanup finish
+    _state["signalled"] = _state["signalled"] or reason
     if _state["deferred"]:
         _state["pending"] = _state["pending"] or reason    # raised when the hand-over is complete
         return
@@ -45,11 +49,20 @@ def handled():
         return
     names = [name for name in HANDLED if hasattr(signal, name)]
     previous = {name: signal.signal(getattr(signal, name), _raise) for name in names}
+    if not _state["handled"]:
+        _state["signalled"] = None
+    _state["handled"] += 1
     try:
         yield
     finally:
+        _state["handled"] -= 1
         for name, handler in previous.items():
             signal.signal(getattr(signal, name), handler)
+
+
+def signalled() -> str | None:
+    """The reason of the first signal raised (not shielded) inside the outermost ``handled()``, or None."""
+    return _state["signalled"]
 
 
 @contextmanager

@@ -475,7 +475,10 @@ def run(scenario: Scenario, observers=(), log=None, native_loop: bool = True,
                     step_complete(view, ticks_done)
         summary["completed"] = True
     except UnitFailure as e:
-        summary.update(error=str(e), failed_unit=e.unit, failed_time=e.time)
+        if interrupts.signalled():      # the signal cut into a Python unit's step: the interrupt, not the unit
+            summary.update(error=interrupts.signalled())
+        else:
+            summary.update(error=str(e), failed_unit=e.unit, failed_time=e.time)
     except KeyboardInterrupt as e:
         summary.update(error=interrupts.reason(e))
     except OSError as e:        # the recording's disk: full, gone, no permission

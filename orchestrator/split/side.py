@@ -425,24 +425,6 @@ _STOP_REASON: dict = {}
 
 
 PROG = "python -m orchestrator.split.side"
-_SIGNALLED: list = []        # the reasons of the handled signals that reached this side
-
-
-def _note_signals() -> None:
-    """Inside ``interrupts.handled()``: remember each signal as well. One that lands in a Python unit's step
-    comes back as that unit's failure (pythonfmu turns the exception into an error status), and must still
-    be told as the interrupt it was, not blamed on the unit."""
-    for name in interrupts.HANDLED:
-        if hasattr(signal, name):
-            sig = getattr(signal, name)
-            handler = signal.getsignal(sig)
-            if not callable(handler):
-                continue
-
-            def noting(signum, frame, handler=handler):
-                _SIGNALLED.append(interrupts.HANDLED[signal.Signals(signum).name])
-                handler(signum, frame)
-            signal.signal(sig, noting)
 
 
 def read_config(path: Path) -> dict:
@@ -508,7 +490,6 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         with interrupts.handled():
-            _note_signals()
             return _run_side(Path(args.config))
     except KeyboardInterrupt as e:               # before the side started (nothing to keep)
         print(f"{PROG}: {interrupts.reason(e)}: stopped", file=sys.stderr)
@@ -584,8 +565,8 @@ def _told_as_interrupted(summary: dict) -> None:
     stopped from outside (SIGTERM, or STOP from the coordinator), it is not the side at fault."""
     if summary.get("completed"):
         return
-    if _SIGNALLED and summary.get("failed_unit"):
-        summary.update(error=_SIGNALLED[0], failed_unit=None, blame=summary["side"])
+    if interrupts.signalled() and summary.get("failed_unit"):     # it cut into a Python unit's step
+        summary.update(error=interrupts.signalled(), failed_unit=None, blame=summary["side"])
     if summary.get("error") == interrupts.HANDLED["SIGTERM"]:
         summary["stopped_from_outside"] = True     # not this side's own failure
         if _STOPPED.is_set():

@@ -218,3 +218,50 @@ def test_the_metadata_records_the_base_texts_the_run_read_not_the_files_edited_s
     assert meta["scenario_text"] == read[own.resolve()]
     assert meta["scenario_bases"] == {str(f): t for f, t in read.items() if f != own.resolve()}
     assert "duration: 2.0" in meta["scenario_bases"][str(base.resolve())]
+
+
+# -- a signal that lands while a Python unit steps: the interrupt, not that unit's failure
+
+def test_a_sigterm_inside_a_python_units_step_is_the_interrupt_and_leaves_no_worker(tmp_path, project_fmus):
+    """The Vision worker is stopped (SIGSTOP), so the run hangs inside the Vision unit's step, waiting for its
+    frame; SIGTERM then lands in that step. issue 24: it was reported as "unit 'vision' failed ...
+    Interrupted('terminated (SIGTERM)')", and the stopped worker outlived the run. Stepped by the Python loop
+    (native_loop: false): in the native loop's stretch a signal is deferred to the stretch's end."""
+    scenario = tmp_path / "long.yaml"
+    scenario.write_text(f"extends: {ROOT / 'scenarios' / 'experiment1.yaml'}\nduration: 170.0\nnative_loop: false\n"
+                        f"units:\n  vision:\n    parameters: {{worker: 2}}\n", encoding="utf-8")
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(run_dir),
+                             "--quiet", "--no-plots", "--no-video"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, encoding="utf-8", cwd=ROOT, start_new_session=True)
+    workers = set()
+    try:
+        deadline = time.monotonic() + 240
+        while not ((run_dir / "signals.arrows").is_file() and (run_dir / "signals.arrows").stat().st_size > 50_000):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the run recorded nothing"
+            time.sleep(0.1)
+        workers = worker_processes_of(proc.pid)
+        (worker,) = workers
+        os.kill(worker, signal.SIGSTOP)
+        time.sleep(1.0)                                # the run now waits in the Vision step for its frame
+        os.kill(proc.pid, signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+        left = [pid for pid in workers if Path(f"/proc/{pid}").exists()]   # at once: not reaped later by init
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        for pid in workers:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    assert proc.returncode == 1, (out, err)
+    assert "Traceback" not in err and "unit 'vision'" not in out + err, err
+    meta = json.loads((run_dir / "metadata.json").read_text(encoding="utf-8"))
+    assert meta["completed"] is False and meta["error"] == "terminated (SIGTERM)", meta["error"]
+    assert meta["failed_unit"] is None and meta["failed_time"] is None
+    _, rows = load_signals(run_dir)
+    assert len(rows) > 10 and rows[-1, 0] == pytest.approx(meta["simulated_time_s"], abs=0.011), "the data is kept"
+    assert not left, f"the run's worker process {left} outlived it"
