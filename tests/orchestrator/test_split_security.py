@@ -32,7 +32,7 @@ CUE = "downlink.pspm.f"            # the haptic loop's one crossing link: robot 
 
 
 def _haptic(duration):
-    raw = yaml.safe_load((SCENARIOS / "haptic_loop.yaml").read_text())
+    raw = yaml.safe_load((SCENARIOS / "haptic_loop.yaml").read_text(encoding="utf-8"))
     raw["duration"] = duration
     return load_scenario(raw, origin=SCENARIOS / "haptic_loop.yaml")
 
@@ -149,9 +149,9 @@ def test_a_side_refuses_a_config_without_a_token(tmp_path):
     import sys
     config = tmp_path / "side.json"
     config.write_text('{"side": "operator", "side_dir": "%s", "scenario": {"path": "%s"}}'
-                      % (tmp_path / "out", SCENARIOS / "haptic_loop.yaml"))
+                      % (tmp_path / "out", SCENARIOS / "haptic_loop.yaml"), encoding="utf-8")
     done = subprocess.run([sys.executable, "-m", "orchestrator.split.side", str(config)], capture_output=True,
-                          text=True, cwd=ROOT, timeout=60, stdin=subprocess.DEVNULL)
+                          text=True, cwd=ROOT, timeout=60, stdin=subprocess.DEVNULL, encoding="utf-8")
     assert done.returncode == 2, done.stderr
     assert "token: expected 32 hex digits" in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "out").exists()
@@ -314,7 +314,7 @@ def test_the_simulated_device_obeys_only_the_bridge_that_did_the_handshake(attac
     """A second local process sends 30 N commands (without the session's token, and with a guessed one) and
     asks for a session: the device renders none of it and sends it no state."""
     ports, stats = [], {}
-    sim = threading.Thread(target=lambda: stats.update(D.simulate(0, 1.5, ready=ports.append, out=open(os.devnull, "w"))),
+    sim = threading.Thread(target=lambda: stats.update(D.simulate(0, 1.5, ready=ports.append, out=open(os.devnull, "w", encoding="utf-8"))),
                            daemon=True)
     sim.start()
     while not ports:
@@ -382,11 +382,11 @@ def test_the_c_reference_device_serves_only_its_bridge(tmp_path, attacker):
     import re
     import subprocess
     doc = (ROOT / "docs" / "split.md").read_text(encoding="utf-8")
-    (tmp_path / "tcs_device.c").write_text(re.search(r"```c\n(/\* tcs_device\.c.*?)```", doc, re.S).group(1))
-    (tmp_path / "dhdc.h").write_text(STUB_DHD)
+    (tmp_path / "tcs_device.c").write_text(re.search(r"```c\n(/\* tcs_device\.c.*?)```", doc, re.S).group(1), encoding="utf-8")
+    (tmp_path / "dhdc.h").write_text(STUB_DHD, encoding="utf-8")
     subprocess.run(["cc", "-O2", "-Wall", "-Wextra", "-Werror", "tcs_device.c", "-o", "tcs_device", "-lm"],
                    cwd=tmp_path, check=True)
-    proc = subprocess.Popen([str(tmp_path / "tcs_device"), "0"], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([str(tmp_path / "tcs_device"), "0"], stdout=subprocess.PIPE, text=True, encoding="utf-8")
     try:
         port = int(proc.stdout.readline().split()[2])
         unit = _bridge(port)
