@@ -166,6 +166,7 @@ def test_a_stalled_robot_side_is_blamed_not_the_unit_its_stop_lands_in(tmp_path,
     assert scenario.units["vision"].values["worker"] == 2
     try:
         meta = run_split_to_folder(scenario, tmp_path, ["test"], plots=False, peer_timeout=1.0, on_started=on_started)
+        left = [pid for pid in workers if _alive(pid)]     # issue 24: the stopped worker outlived the run
     finally:
         for pid in workers:                          # a stopped worker is this test's to end
             if _alive(pid):
@@ -177,6 +178,7 @@ def test_a_stalled_robot_side_is_blamed_not_the_unit_its_stop_lands_in(tmp_path,
     robot = meta["split"]["sides"]["robot"]
     assert robot["stopped_from_outside"] and robot["failed_unit"] is None, robot["error"]
     assert not any(_alive(p) for p in pids)
+    assert not left, f"the robot side's worker process {left} outlived the run"
 
 
 # ------------------------------------------------------------------ options: exit 2, nothing written
