@@ -251,6 +251,7 @@ DELEGATED = {
 
 
 def main(argv=None) -> int:
+    _escape_unencodable()
     try:
         try:
             return _run_command(argv)
@@ -261,6 +262,14 @@ def main(argv=None) -> int:
         if not _stdout_closed():
             raise
         return _silence_stdout()
+
+
+def _escape_unencodable() -> None:
+    """A character the locale's encoding lacks (a message's '—' in the C locale with PYTHONUTF8=0,
+    a Latin-1 terminal) is printed escaped instead of ending the command in a UnicodeEncodeError."""
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None and hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
 
 
 def _run_command(argv) -> int:

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import ast
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -137,3 +139,18 @@ def test_the_lint_finds(code):
 ])
 def test_the_lint_accepts(code):
     assert not findings(code), code
+
+
+#: a process whose text encoding is ASCII: the C locale with Python's UTF-8 mode off
+ASCII_ENV = {"PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
+
+
+@pytest.mark.parametrize("args", [["validate", "scenarios/experiment1.yaml"], ["list", "CameraController"]])
+def test_the_cli_prints_in_an_ascii_locale(args):
+    """What the commands print ('—', the '§' of a unit's description) is escaped where the
+    locale cannot encode it, not a UnicodeEncodeError traceback."""
+    code = "import sys; from orchestrator.cli import main; sys.exit(main())"
+    proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, cwd=ROOT, env=ASCII_ENV,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr.decode("ascii", "backslashreplace")
+    assert b"Traceback" not in proc.stderr and b"\\u2014" in proc.stdout, (proc.stdout[:300], proc.stderr[-600:])
