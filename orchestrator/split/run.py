@@ -476,8 +476,9 @@ def run_split_to_folder(scenario, run_dir: Path, command: list[str], *, sides: d
                         realtime: bool = False, plots: bool = True, metadata: dict | None = None,
                         record_format: str = DEFAULT_FORMAT, **kwargs) -> dict:
     """``runner.run_to_folder`` split in two processes: metadata first, the sides' folders, the merged
-    recording (``record_format``), the analyses and plots, metadata.json completed last."""
-    from orchestrator.runner import analyze_folder
+    recording (``record_format``), then the analyses and plots by ``runner.write_results`` (its rule for a
+    signal there: metadata.json complete, ``completed`` false, ``not_done``), metadata.json completed last."""
+    from orchestrator.runner import _stages, mark_interrupted, write_results
     check_run(realtime, kwargs.get("rt_priority"), kwargs.get("nice"), kwargs.get("peer_timeout"), kwargs.get("device"),
               kwargs.get("init_timeout"))          # before metadata.json is written
     scenario = device_scenario(scenario, kwargs.get("device"))
@@ -486,9 +487,12 @@ def run_split_to_folder(scenario, run_dir: Path, command: list[str], *, sides: d
     meta = {**base_metadata(scenario, command, record_format), **(metadata or {})}
     meta_path = run_dir / METADATA_FILE
     write_json_atomic(meta_path, meta)
-    summary, _, data = run_split(scenario, run_dir, plan=plan, realtime=realtime, run_dir=run_dir,
-                                 record_format=record_format, **kwargs)
-    meta.update(summary)
-    meta.update(analyze_folder(scenario, run_dir, plots) if len(data) else {"plots": []})
-    write_json_atomic(meta_path, meta)
-    return meta
+    try:                # run_split handles a signal once the sides are started; this one came before
+        summary, _, data = run_split(scenario, run_dir, plan=plan, realtime=realtime, run_dir=run_dir,
+                                     record_format=record_format, **kwargs)
+    except KeyboardInterrupt as e:
+        with interrupts.shielded():
+            mark_interrupted(meta, e, ["simulation", *_stages(plots, video=False)])
+            write_json_atomic(meta_path, meta)
+        return meta
+    return write_results(scenario, run_dir, meta, summary, bool(len(data)), plots=plots)

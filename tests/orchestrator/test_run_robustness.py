@@ -43,15 +43,17 @@ DRIVER = textwrap.dedent("""\
     """)
 
 
-def interrupted_run(tmp_path, stage, env=None):
-    """Run 2 s of experiment 1 to a folder; Ctrl-C (SIGINT to the process group, as a terminal sends it) once
-    ``stage`` is reached. Returns (process, stderr, run folder, metadata)."""
+def interrupted_run(tmp_path, stage, env=None, options=()):
+    """Run 2 s of experiment 1 to a folder (with ``options`` of ``telecosim run``); Ctrl-C (SIGINT to the
+    process group, as a terminal sends it) once ``stage`` is reached. Returns (process, stderr, run folder,
+    metadata)."""
     scenario = tmp_path / "short.yaml"
-    scenario.write_text(f"extends: {ROOT / 'scenarios' / 'experiment1.yaml'}\nduration: 2.0\n", encoding="utf-8")
+    split = "channels: {uplink: {delay: 0.002}, downlink: {delay: 0.003}}\n" if "--split" in options else ""
+    scenario.write_text(f"extends: {ROOT / 'scenarios' / 'experiment1.yaml'}\nduration: 2.0\n{split}", encoding="utf-8")
     driver, marker, run_dir = tmp_path / "driver.py", tmp_path / "reached", tmp_path / "run"
     driver.write_text(DRIVER, encoding="utf-8")
     proc = subprocess.Popen([sys.executable, str(driver), stage, str(marker), "run", str(scenario), "--out",
-                             str(run_dir), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             str(run_dir), "--quiet", *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, cwd=ROOT, env={**os.environ, **(env or {})}, encoding="utf-8")
     deadline = time.monotonic() + 240
     while not marker.exists():
@@ -81,6 +83,15 @@ def test_a_signal_while_the_plots_are_written_leaves_complete_metadata(tmp_path,
     assert_interrupted(proc, err, run_dir, meta, "writing the plots", ["plots", "video"])
     assert "plots" not in meta or meta["plots"] == []
     assert not list(run_dir.glob("animation.*"))
+
+
+def test_a_signal_while_a_split_run_writes_its_plots_leaves_complete_metadata(tmp_path, project_fmus):
+    """issue 24: the split coordinator wrote its plots outside runner.write_results: Ctrl-C there left the stub
+    metadata.json (completed false, no summary, no not_done) and a traceback."""
+    proc, err, run_dir, meta = interrupted_run(tmp_path, "plots", options=["--split"])
+    assert_interrupted(proc, err, run_dir, meta, "writing the plots", ["plots"])
+    assert meta["split"]["sides"] and meta["failed_side"] is None
+    assert "plots" not in meta or meta["plots"] == []
 
 
 def without_ffmpeg_on_the_path() -> dict:
