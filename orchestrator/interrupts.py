@@ -13,6 +13,7 @@ to the recorder, a block to the writer) raises the signal when it is complete.
 """
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from contextlib import contextmanager
@@ -91,3 +92,16 @@ def deferred():
 
 def reason(error: BaseException) -> str:
     return str(error) if isinstance(error, Interrupted) and str(error) else HANDLED["SIGINT"]
+
+
+def exit_quietly(prog: str) -> None:
+    """Until ``handled()`` takes over: a handled signal ends the process at once, exit 1, with one line
+    ``PROG: <reason>: stopped`` (not a traceback). For a command's start (its imports, its options), when
+    it has written nothing yet; ``handled()`` brings these handlers back when it ends."""
+    def stop(signum, _frame):
+        reason = HANDLED.get(signal.Signals(signum).name, f"signal {signum}")
+        os.write(2, f"{prog}: {reason}: stopped\n".encode("utf-8", "backslashreplace"))
+        os._exit(1)
+    for name in HANDLED:
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), stop)

@@ -7,10 +7,8 @@
 - ``python -m orchestrator.split run|validate SCENARIO``: the command line.
 
 The names are imported on first use, so that ``python -m orchestrator.split.side`` (a child process)
-does not import itself twice.
+does not import itself twice, and its Ctrl-C guard is set before anything heavy is imported.
 """
-from orchestrator.split.plan import SplitError, SplitPlan, lookahead_ticks, plan_split
-
 __all__ = ["SplitError", "SplitPlan", "lookahead_ticks", "plan_split", "run_split", "run_split_in_memory",
            "run_split_to_folder"]
 
@@ -19,4 +17,7 @@ def __getattr__(name):
     if name in ("run_split", "run_split_in_memory", "run_split_to_folder"):
         from orchestrator.split import run
         return getattr(run, name)
+    if name in ("SplitError", "SplitPlan", "lookahead_ticks", "plan_split"):
+        from orchestrator.split import plan
+        return getattr(plan, name)
     raise AttributeError(name)

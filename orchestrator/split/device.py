@@ -30,6 +30,10 @@ the energy terms (work_human estimated from the energy balance: there is no forc
 """
 from __future__ import annotations
 
+if __name__ == "__main__":            # started by hand: Ctrl-C during the imports below is one line, exit 1
+    from orchestrator.interrupts import exit_quietly
+    exit_quietly("python -m orchestrator.split.device")
+
 import argparse
 import dataclasses
 import hmac

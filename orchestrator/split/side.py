@@ -25,6 +25,10 @@ scheduled delivery tick) is counted per link.
 """
 from __future__ import annotations
 
+if __name__ == "__main__":            # started by hand: Ctrl-C during the imports below is one line, exit 1
+    from orchestrator.interrupts import exit_quietly
+    exit_quietly("python -m orchestrator.split.side")
+
 import argparse
 import json
 import math

@@ -354,3 +354,43 @@ def test_the_simulated_device_reports_bad_options_a_busy_port_and_ctrl_c(tmp_pat
             proc.wait()
     assert proc.returncode == 1 and "Traceback" not in err and "interrupted by the user (SIGINT)" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+# An import that waits (numpy's, the first heavy one), saying so: Ctrl-C then lands in the module imports.
+SLOW_IMPORT = '''\
+import os, sys, time
+class _Slow:
+    def find_spec(self, name, path=None, target=None):
+        if name == "numpy" and "SLOW_IMPORT_MARKER" in os.environ:
+            open(os.environ.pop("SLOW_IMPORT_MARKER"), "w").close()
+            time.sleep(60)
+        return None
+sys.meta_path.insert(0, _Slow())
+'''
+
+
+@pytest.mark.parametrize("command", [["orchestrator.split.side", "config.json"],
+                                     ["orchestrator.split.device", "simulate"]], ids=["side", "device"])
+def test_ctrl_c_during_the_imports_of_a_hand_started_side_or_device_is_one_line(tmp_path, command):
+    """issue 24: it showed Python's traceback (the KeyboardInterrupt in an import), before main() runs."""
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(SLOW_IMPORT, encoding="utf-8")
+    marker = tmp_path / "importing"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(hook), str(ROOT)]), "SLOW_IMPORT_MARKER": str(marker)}
+    proc = subprocess.Popen([PY, "-m", *command], cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, encoding="utf-8", env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while not marker.exists():
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, err
+    assert err == f"python -m {command[0]}: interrupted by the user (SIGINT): stopped\n", err
+    assert out == "" and sorted(p.name for p in tmp_path.iterdir()) == ["hook", "importing"]
