@@ -57,6 +57,21 @@ def device_address(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
+def force_limit(text: str):
+    """argparse type: ``N`` or ``N,N,N,N`` (N, Nm on the roll), checked by the bridge's own rule
+    (``device.force_limits``: finite, > 0); a number or a list of 4."""
+    from orchestrator.split.device import AXES, force_limits
+    try:
+        values = [float(v) for v in text.split(",")]
+        if len(values) not in (1, AXES):
+            raise ValueError
+        force_limits(values)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N or N,N,N,N: a force limit in N (Nm on the roll) per axis, "
+                                         f"each finite and > 0, got {text!r}") from None
+    return values[0] if len(values) == 1 else values
+
+
 def add_run_options(p: argparse.ArgumentParser) -> None:
     """The split run's options (``--realtime`` and ``--out`` are the caller's). Defaults are None, so that
     ``telecosim run`` can refuse one given without ``--split``."""
@@ -68,6 +83,9 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                    help="drive the MasterDevice unit by a device on UDP (docs/split.md) and drop the Operator")
     p.add_argument("--device-timeout", type=seconds, metavar="S",
                    help="with --device: stop the run when the device has been silent this long (default 0.1 s)")
+    p.add_argument("--device-force-limit", type=force_limit, metavar="N|N,N,N,N",
+                   help="with --device: the most force the bridge commands per axis, N (Nm on the roll; "
+                   "default 10): the device's continuous rating")
     p.add_argument("--no-pin", action="store_true", default=None,
                    help="real time: do not pin the haptic side to the last CPU and the other side to the rest")
     p.add_argument("--rt-priority", type=whole, metavar="N",
@@ -76,7 +94,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                    "higher priority; needs CAP_SYS_NICE)")
 
 
-SPLIT_ONLY = ("sides", "peer_timeout", "device", "device_timeout", "no_pin", "rt_priority", "nice")
+SPLIT_ONLY = ("sides", "peer_timeout", "device", "device_timeout", "device_force_limit", "no_pin", "rt_priority",
+              "nice")
 
 
 def given(args) -> list[str]:
@@ -134,8 +153,9 @@ def run_options(args) -> dict:
     """The keyword arguments of ``run_split_to_folder`` from parsed options; ``BadInput`` if they conflict."""
     realtime = bool(getattr(args, "realtime", False))
     check_scheduling(realtime, args.rt_priority, args.nice)
-    if args.device_timeout is not None and args.device is None:
-        raise BadInput("--device-timeout is the timeout of a device: give --device HOST:PORT too")
+    for option, value in (("--device-timeout", args.device_timeout), ("--device-force-limit", args.device_force_limit)):
+        if value is not None and args.device is None:
+            raise BadInput(f"{option} is an option of a device: give --device HOST:PORT too")
     options = {"sides": sides(args.sides), "realtime": realtime, "rt_priority": args.rt_priority,
                "nice": args.nice, "pin": False if args.no_pin else None}
     if args.peer_timeout is not None:
@@ -145,6 +165,8 @@ def run_options(args) -> dict:
         host, port = args.device
         options["device"] = {"host": host, "port": port,
                              "timeout": DEFAULT_TIMEOUT_S if args.device_timeout is None else args.device_timeout}
+        if args.device_force_limit is not None:
+            options["device"]["force_limit"] = args.device_force_limit
     return options
 
 

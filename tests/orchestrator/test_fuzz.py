@@ -465,7 +465,10 @@ ADDRESSES = st.one_of(OPTION_VALUES, st.sampled_from([
     "999.0.0.1:47000", "x" * 300 + ":47000", "\x00:47000", "127.0.0.1:47000"]))
 SIDES_VALUES = st.sampled_from(["operator", "=", "operator=", "=master", "operator=master,pspm,operator",
                                 "robot=", "a=master", "a=nobody", "operator=master,master", "x" * 300 + "=master"])
+FORCE_LIMITS = st.one_of(OPTION_VALUES, st.sampled_from(["2", "1,2,3,0.5", "1,2", "1,2,3,4,5", "1,,2,3", ",",
+                                                          "0,1,1,1", "nan,1,1,1", "1,1,1,inf", "1e400"]))
 SPLIT_OPTION_VALUES = {"--peer-timeout": OPTION_VALUES, "--device": ADDRESSES, "--device-timeout": OPTION_VALUES,
+                       "--device-force-limit": FORCE_LIMITS,
                        "--rt-priority": OPTION_VALUES, "--nice": OPTION_VALUES, "--sides": SIDES_VALUES,
                        "--no-pin": None, "--realtime": None}
 DEVICE_OPTION_VALUES = {"--port": OPTION_VALUES, "--duration": OPTION_VALUES,

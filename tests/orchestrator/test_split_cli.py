@@ -191,6 +191,14 @@ BAD_OPTIONS = [
     (["--realtime", "--device", "127.0.0.1:47000", "--device-timeout", "0"], "--device-timeout"),
     (["--realtime", "--device", "127.0.0.1:47000", "--device-timeout", "-0.1"], "--device-timeout"),
     (["--device-timeout", "0.5"], "--device"),                           # a device timeout without a device
+    (["--device-force-limit", "5"], "--device"),                         # a force limit without a device
+    (["--realtime", "--device", "127.0.0.1:47000", "--device-force-limit", "nan"], "--device-force-limit"),
+    (["--realtime", "--device", "127.0.0.1:47000", "--device-force-limit", "inf"], "--device-force-limit"),
+    (["--realtime", "--device", "127.0.0.1:47000", "--device-force-limit", "0"], "--device-force-limit"),
+    (["--realtime", "--device", "127.0.0.1:47000", "--device-force-limit", "-2"], "--device-force-limit"),
+    (["--realtime", "--device", "127.0.0.1:47000", "--device-force-limit", "1,2"], "--device-force-limit"),
+    (["--realtime", "--device", "127.0.0.1:47000", "--device-force-limit", "1,2,3,0"], "--device-force-limit"),
+    (["--realtime", "--device", "127.0.0.1:47000", "--device-force-limit", "x"], "--device-force-limit"),
     (["--peer-timeout", "nan"], "--peer-timeout"),
     (["--peer-timeout", "inf"], "--peer-timeout"),
     (["--peer-timeout", "0"], "--peer-timeout"),

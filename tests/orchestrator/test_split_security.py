@@ -438,3 +438,29 @@ def test_a_bad_force_limit_is_refused_before_anything_starts(tmp_path, limit):
                     device={"host": "127.0.0.1", "port": 9, "force_limit": limit})
     assert not (tmp_path / "run").exists()
     assert D.force_limits([1.0, 2.0, 3.0, 4.0]).tolist() == [1.0, 2.0, 3.0, 4.0]
+
+
+@pytest.mark.parametrize("front", ["telecosim run --split", "python -m orchestrator.split run"])
+def test_the_device_force_limit_option_reaches_the_bridge(tmp_path, front, monkeypatch):
+    """--device-force-limit N,N,N,N on both front ends: the bridge clamps to it (x_M = 0.5 m from ybar asks
+    for 25 N on axis 0; declared 1.5 N there)."""
+    import json
+
+    from orchestrator.cli import main as telecosim
+    from orchestrator.split.__main__ import main as split_main
+    scenario = tmp_path / "haptic.yaml"
+    scenario.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nduration: 0.5\nplots: []\n", encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    with FakeDevice(lambda k, n: np.array([0.5, 0, 0, 0, 0, 0, 0, 0.0])) as device:
+        options = ["--realtime", "--no-plots", "--out", "run", "--device", f"127.0.0.1:{device.port}",
+                   "--device-force-limit", "1.5,3,3,0.25"]
+        if front.startswith("telecosim"):
+            code = telecosim(["run", str(scenario), "--split", "--quiet", *options])
+        else:
+            code = split_main(["run", str(scenario), *options])
+    assert code == 0
+    meta = json.loads((tmp_path / "run" / "metadata.json").read_text(encoding="utf-8"))
+    bridge = meta["split"]["sides"]["operator"]["device"]
+    assert bridge["force_limit_N"] == [1.5, 3.0, 3.0, 0.25] and bridge["clamped"] > 0
+    forces = np.abs(np.array(device.forces))
+    assert forces[:, 0].max() == 1.5 and np.all(forces <= [1.5, 3.0, 3.0, 0.25])
