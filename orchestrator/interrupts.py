@@ -33,7 +33,8 @@ def _raise(signum, _frame):
     reason = HANDLED.get(signal.Signals(signum).name, f"signal {signum}")
     if _state["shielded"]:
         return                       # shutting down already: let the cleanup finish
-    _state["signalled"] = _state["signalled"] or reason
+    if _state["handled"]:
+        _state["signalled"] = _state["signalled"] or reason
     if _state["deferred"]:
         _state["pending"] = _state["pending"] or reason    # raised when the hand-over is complete
         return
@@ -57,12 +58,14 @@ def handled():
         yield
     finally:
         _state["handled"] -= 1
+        if not _state["handled"]:       # outside, nothing is ours: a later run in this process starts clean
+            _state["signalled"] = None
         for name, handler in previous.items():
             signal.signal(getattr(signal, name), handler)
 
 
 def signalled() -> str | None:
-    """The reason of the first signal raised (not shielded) inside the outermost ``handled()``, or None."""
+    """The reason of the first signal raised (not shielded) in the outermost ``handled()`` (None outside it)."""
     return _state["signalled"]
 
 

@@ -276,3 +276,16 @@ def test_a_sigterm_inside_a_python_units_step_is_the_interrupt_and_leaves_no_wor
     _, rows = load_signals(run_dir)
     assert len(rows) > 10 and rows[-1, 0] == pytest.approx(meta["simulated_time_s"], abs=0.011), "the data is kept"
     assert not left, f"the run's worker process {left} outlived it"
+
+
+def test_the_signal_noted_for_a_unit_failure_is_the_current_commands_only():
+    """interrupts.signalled(): a signal raised inside handled() (what turns a unit's failure into the interrupt)
+    is forgotten when the outermost handled() ends, so a later run in the same process blames its unit again."""
+    from orchestrator import interrupts
+    with interrupts.handled():
+        assert interrupts.signalled() is None
+        with pytest.raises(interrupts.Interrupted):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        assert interrupts.signalled() == "terminated (SIGTERM)"
+    assert interrupts.signalled() is None
