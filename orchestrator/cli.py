@@ -59,8 +59,8 @@ def cmd_run(args) -> int:
     from orchestrator.recorder import new_run_dir
     from orchestrator.runner import load_scenario, run_to_folder, scenario_warnings
 
-    def log(unit, level, text):
-        if level in ("ERROR", "FATAL", "WARNING"):
+    def log(unit, level, text):     # after a signal, a unit cut short by it says so: kept in the metadata only
+        if level in ("ERROR", "FATAL", "WARNING") and not interrupts.signalled():
             tqdm.write(f"[{unit}] {level}: {text}", file=sys.stderr)
 
     split = _split_options(args)           # bad options: exit 2 before anything is read

@@ -269,7 +269,7 @@ def test_a_sigterm_inside_a_python_units_step_is_the_interrupt_and_leaves_no_wor
             except ProcessLookupError:
                 pass
     assert proc.returncode == 1, (out, err)
-    assert "Traceback" not in err and "unit 'vision'" not in out + err, err
+    assert "Traceback" not in err and "unit 'vision'" not in out + err and "Interrupted(" not in err, err
     meta = json.loads((run_dir / "metadata.json").read_text(encoding="utf-8"))
     assert meta["completed"] is False and meta["error"] == "terminated (SIGTERM)", meta["error"]
     assert meta["failed_unit"] is None and meta["failed_time"] is None
