@@ -22,10 +22,11 @@ WARNINGS = ["-Wall", "-Wextra", "-Werror"]
 
 @pytest.fixture(scope="module")
 def header_sets(tmp_path_factory) -> dict[str, Path]:
-    """fmpy's headers (FMI 2.0.1+) and the same with the 2.0 release's const callback fields (#216)."""
+    """fmpy's headers (FMI 2.0.1+) and the same with the 2.0 release's const callback fields (#216); the FMI 3.0
+    headers (the C host drives FMI 3.0 FMUs too) in both."""
     new = fmi_include_dir()
     old = tmp_path_factory.mktemp("fmi2.0")
-    for header in new.glob("fmi2*.h"):
+    for header in [*new.glob("fmi2*.h"), *new.glob("fmi3*.h")]:
         shutil.copy(header, old / header.name)
     types = (old / "fmi2FunctionTypes.h").read_text(encoding="utf-8")
     struct = re.search(r"typedef struct \{(.*?)\} fmi2CallbackFunctions;", types, re.S)
