@@ -49,7 +49,7 @@ INPUTS = {
 
 def recorded_inputs() -> dict[str, list[dict]]:
     """Per unit, one dict of input values per recorded row of the golden run."""
-    from orchestrator.recorder import read_csv
+    from telecosim.orchestrator.core.recorder import read_csv
     with gzip.open(GOLDEN / "experiment1_short.csv.gz", "rt", encoding="utf-8", newline="") as f:
         columns, data = read_csv(f)
     rows = {}
@@ -65,7 +65,7 @@ def recorded_inputs() -> dict[str, list[dict]]:
 
 
 def scenario_parameters() -> dict[str, dict]:
-    from orchestrator.runner import load_scenario
+    from telecosim.orchestrator.front.runner import load_scenario
     units = load_scenario(GOLDEN / "experiment1_short.yaml").units
     return {unit: dict(units[unit].parameters) for unit in UNITS}
 
@@ -110,7 +110,7 @@ def revision_classes(rev: str, folder: Path) -> dict[str, type]:
 
     saved = {k: sys.modules.pop(k) for k in list(sys.modules) if k == "models" or k.startswith("models.")}
     try:
-        import models
+        import telecosim.models as models
         models.__path__.insert(0, str(folder / "models"))
         classes = _load_unit_classes(rev.replace("/", "_"), unit_dirs)
     finally:

@@ -21,10 +21,10 @@ import time
 import numpy as np
 
 from harness import SCENARIOS, alternate, median, medians, print_table
-from models.cell import CellConfig, initial_state
-from models.cost_terms import CellKinematics, build_cost, object_direction_and_distance
-from models.shared_control import force_cues, null_space_basis
-from models.viper850 import JOINT_LIMITS_DEG
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.cost_terms import CellKinematics, build_cost, object_direction_and_distance
+from telecosim.models.shared_control import force_cues, null_space_basis
+from telecosim.models.viper850 import JOINT_LIMITS_DEG
 
 PARAMETERS = {"q_min": np.deg2rad(JOINT_LIMITS_DEG[0]), "q_max": np.deg2rad(JOINT_LIMITS_DEG[1]),
               "q_th": np.deg2rad(20.0), "k_H": 10.0, "sigma_th": 0.12, "k_sigma": 300.0,
@@ -72,7 +72,7 @@ def per_step(rounds: int) -> None:
 
 
 def whole_run(runs: int, duration: float) -> None:
-    from orchestrator.runner import load_scenario, run_in_memory
+    from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
 
     def timed(w: float) -> float:
         doc = {"extends": "beyond/table_push.yaml", "name": "bench", "duration": duration,

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/haptic_loop.py [SCENARIO] [--seconds 20] [--repeats 5] [--profile-ticks 5000]
 
 1. Whole runs of the scenario, alternating Python loop / native loop (``native_loop=False``
-   / ``True``), each with the scenario's recording (orchestrator.recorder.Recorder into a
+   / ``True``), each with the scenario's recording (telecosim.orchestrator.core.recorder.Recorder into a
    temporary folder) and with no observer at all: median wall time (loading excluded), real-time
    factor, µs per tick, and the speed-up.
 2. The Python loop's tick taken apart with timers (same calls as Simulation.step_tick): the
@@ -29,9 +29,9 @@ from harness import SCENARIOS, alternate, median, print_table, with_duration
 
 def whole_run(path: Path, out: Path | None, native: bool) -> tuple[float, int]:
     """(wall seconds of the stepping, ticks) of one run; the recorder writes into ``out``."""
-    from orchestrator.master import run
-    from orchestrator.recorder import Recorder
-    from orchestrator.runner import load_scenario
+    from telecosim.orchestrator.core.execution import run
+    from telecosim.orchestrator.core.recorder import Recorder
+    from telecosim.orchestrator.front.runner import load_scenario
     scenario = load_scenario(path)
     observers = []
     if out is not None:
@@ -59,10 +59,10 @@ def whole_run(path: Path, out: Path | None, native: bool) -> tuple[float, int]:
 
 def python_tick_profile(path: Path, ticks: int) -> dict[str, float]:
     """Median µs per tick of each part of the Python loop's tick (Gauss–Seidel order)."""
-    from orchestrator.master import Simulation
-    from orchestrator.recorder import MemoryRecorder
-    from orchestrator.runner import load_scenario
-    from orchestrator.master import SimulationView
+    from telecosim.orchestrator.core.execution import Simulation
+    from telecosim.orchestrator.core.recorder import MemoryRecorder
+    from telecosim.orchestrator.front.runner import load_scenario
+    from telecosim.orchestrator.core.execution import SimulationView
     scenario = load_scenario(path)
     sim = Simulation(scenario)
     sim.load()
@@ -114,8 +114,8 @@ def native_tick_profile(path: Path, runs: int = 3) -> dict[str, float]:
 
 def native_run_profile(path: Path) -> dict[str, float]:
     """Total µs per tick of each part of one native-loop run with the scenario's recording."""
-    from orchestrator import native_loop
-    from orchestrator.recorder import Recorder
+    from telecosim.orchestrator.core import native_loop
+    from telecosim.orchestrator.core.recorder import Recorder
     totals = defaultdict(float)
     originals = {}
 

@@ -58,7 +58,7 @@ def source_at(rev: str, path: str, repo: Path = ROOT) -> str:
 
 def build(tree: Path) -> None:
     """Build the FMUs of `tree` with that tree's own code (into its build/)."""
-    run_python(tree, "from fmus.build import DEFAULT_OUT, build_all; build_all(DEFAULT_OUT, log=None)",
+    run_python(tree, "from telecosim.orchestrator.front.build import build_project; build_project(log=None)",
                json_result=False)
 
 
@@ -110,9 +110,9 @@ def run_python(tree: Path, code: str, *args, env: Mapping[str, str] | None = Non
 
 
 def runs_code_of(tree: Path) -> bool:
-    """Whether this interpreter imports the project from `tree` (its orchestrator package is there)."""
+    """Whether this interpreter imports the project from `tree` (its orchestrator folder is there)."""
     import importlib.util
-    spec = importlib.util.find_spec("orchestrator")
+    spec = importlib.util.find_spec("telecosim.orchestrator")
     return bool(spec and spec.origin) and Path(spec.origin).resolve().is_relative_to(Path(tree).resolve())
 
 
@@ -120,7 +120,7 @@ def rerun_in(tree: Path, script: str | Path, argv: Sequence[str]) -> int:
     """`script argv` again in a child interpreter that imports `tree`'s code (its exit code): how a
     script that runs in-process measures another checkout without touching its own search path."""
     if os.environ.get(RERUN_ENV) == str(tree):          # the child did not find the tree's code either
-        raise SystemExit(f"{tree}: no project there to run (expected its orchestrator/ package)")
+        raise SystemExit(f"{tree}: no project there to run (expected its telecosim/ and orchestrator/ folders)")
     return subprocess.run([sys.executable, str(script), *argv], cwd=tree,
                           env=tree_env(tree, **{RERUN_ENV: str(tree)})).returncode
 

@@ -47,9 +47,9 @@ import json, sys, time
 t_start = time.perf_counter()
 from pathlib import Path
 scenario, out = Path(sys.argv[1]), Path(sys.argv[2])
-from orchestrator import master
-from orchestrator.recorder import Recorder
-from orchestrator.runner import in_run_folder, load_scenario
+from telecosim.orchestrator.core import execution as master
+from telecosim.orchestrator.core.recorder import Recorder
+from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
 phases = {"import orchestrator": time.perf_counter() - t_start}
 
 def timed(owner, name, label):
@@ -124,7 +124,7 @@ spec.loader.exec_module(module)
 times = []
 for k in range(3):           # the first start in a process, then two more
     t0 = time.perf_counter()
-    pipe = module.ProcessFramePipeline(root, "fmus.python.Vision.unit", "VisionFrames", settings, 1)
+    pipe = module.ProcessFramePipeline(root, "telecosim.fmus.robot_side.Vision.unit", "VisionFrames", settings, 1)
     t1 = time.perf_counter()
     pipe.discard()
     times.append((t1 - t0, time.perf_counter() - t1))
@@ -145,12 +145,12 @@ module = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(module)
 waits = {}
 for delay in delays:
-    worker = module.WorkerProcess(root, "fmus.python.Vision.unit", label="probe")
+    worker = module.WorkerProcess(root, "telecosim.fmus.robot_side.Vision.unit", label="probe")
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < delay:
         sum(range(1000))
     t1 = time.perf_counter()
-    pipe = module.ProcessFramePipeline(root, "fmus.python.Vision.unit", "VisionFrames", settings, 1, worker=worker)
+    pipe = module.ProcessFramePipeline(root, "telecosim.fmus.robot_side.Vision.unit", "VisionFrames", settings, 1, worker=worker)
     waits[delay] = time.perf_counter() - t1
     pipe.discard()
 print(json.dumps(waits))
@@ -199,7 +199,7 @@ def parts(trees: dict, tmp: Path, repeats: int) -> None:
         times = {"shipped": [], "compiled": []}
         for k in range(repeats):
             for label in rotation(["shipped", "compiled"], k):
-                times[label].append(import_time(folders[label] / "resources", f"fmus.python.{unit}.unit"))
+                times[label].append(import_time(folders[label] / "resources", f"telecosim.fmus.fmi_python.{unit}.unit"))
         med = {label: statistics.median(v) for label, v in times.items()}
         total += med["compiled"] - med["shipped"]
         print(f"  {unit:<18} {1000 * med['shipped']:15.0f} ms {1000 * med['compiled']:15.0f} ms "

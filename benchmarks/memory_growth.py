@@ -32,10 +32,10 @@ def main(argv=None):
     p.add_argument("--seconds", type=float, default=3600.0, help="simulated seconds")
     p.add_argument("--samples", type=int, default=60, help="RSS samples over the run")
     args = p.parse_args(argv)
-    from orchestrator.master import run
-    from orchestrator.observers import Progress
-    from orchestrator.recorder import Recorder, recording_path
-    from orchestrator.runner import in_run_folder, load_scenario
+    from telecosim.orchestrator.core.execution import run
+    from telecosim.orchestrator.core.observers import Progress
+    from telecosim.orchestrator.core.recorder import Recorder, recording_path
+    from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
 
     with tempfile.TemporaryDirectory(prefix="telecosim-memory-") as tmp:
         tmp = Path(tmp)

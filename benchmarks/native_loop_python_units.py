@@ -19,8 +19,8 @@ Also the wall time of one C-loop stretch of the ``all units`` runs (median and l
 a signal during a stretch ends the run when the stretch ends, so that bounds the latency of Ctrl-C.
 
 With ``--profile``: instead, one run of each variant under cProfile, and the own time of the
-master's Python (orchestrator/master.py, fmu_loader.py, network.py) and of the C loop's call
-(orchestrator/native_loop) against the total profiled.
+master's Python (orchestrator/core/execution.py, fmu_loader.py, network.py) and of the C loop's call
+(orchestrator/core/native_loop) against the total profiled.
 
 Machines here are shared and noisy: compare the figures of one invocation only.
 """
@@ -44,7 +44,7 @@ STRETCH_WALLS: list[float] = []
 
 def timed_stretches() -> None:
     """Wrap NativeLoop.run to note each stretch's wall time in STRETCH_WALLS."""
-    from orchestrator import native_loop
+    from telecosim.orchestrator.core import native_loop
 
     def timed(self, n0, n1, run=native_loop.NativeLoop.run):
         t0 = time.perf_counter()
@@ -57,9 +57,9 @@ def timed_stretches() -> None:
 
 def one_run(path: Path, folder: Path, options: dict) -> tuple[float, float, float, bytes, dict]:
     """(wall with loading, the master's stepping wall, CPU seconds, the recording's bytes, the native-loop summary)."""
-    from orchestrator import master
-    from orchestrator.recorder import Recorder
-    from orchestrator.runner import in_run_folder, load_scenario
+    from telecosim.orchestrator.core import execution as master
+    from telecosim.orchestrator.core.recorder import Recorder
+    from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
     folder.mkdir()
     t0, cpu0 = time.perf_counter(), time.process_time()
     scenario = load_scenario(path)
@@ -75,9 +75,9 @@ def profiled(path: Path, tmp: Path) -> None:
     """One run of each variant under cProfile: own seconds by file group."""
     import cProfile
     import pstats
-    groups = {"master.py + fmu_loader.py + network.py": ("orchestrator/master.py", "orchestrator/fmu_loader.py",
-                                                         "orchestrator/network.py"),
-              "orchestrator/native_loop": ("orchestrator/native_loop/",)}
+    groups = {"master.py + fmu_loader.py + network.py": ("orchestrator/core/execution.py", "orchestrator/fmi/fmu_loader.py",
+                                                         "orchestrator/core/network.py"),
+              "orchestrator/core/native_loop": ("orchestrator/core/native_loop/",)}
     for name, options in VARIANTS.items():
         profile = cProfile.Profile()
         profile.enable()

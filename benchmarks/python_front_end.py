@@ -5,7 +5,7 @@
     .venv/bin/python benchmarks/python_front_end.py --whole-run 10 [--runs 3]
 
 Loads experiment 1 (projected corners: no camera frames needed) twice in the Python loop, once
-with TELECOSIM_PYTHON_FAST_PATH=0 (every FMI call: fmus/python/export_shim.c -> pythonfmu's C++ ->
+with TELECOSIM_PYTHON_FAST_PATH=0 (every FMI call: fmus/fmi_python/export_shim.c -> pythonfmu's C++ ->
 PyUnit.get_real / set_real / do_step) and once with the fast path (export_shim.c -> PyUnit's
 _pyunit_fast_get / _pyunit_fast_set / do_step directly, memoryviews over the master's arrays),
 steps both 0.2 s so that every unit holds real values, then for each Python-backed unit times,
@@ -46,7 +46,7 @@ BASE = "e22240c"      # the tree before the get/set plans of issue 16
 
 def old_methods(ref: str) -> dict:
     """PyUnit.get_real / set_real as they were at ``ref``."""
-    source = source_at(ref, "fmus/pyunit.py")
+    source = source_at(ref, "fmus/fmi_python/pyunit.py")
     path = Path(tempfile.mkdtemp()) / "old_pyunit.py"
     path.write_text(source, encoding="utf-8")
     spec = importlib.util.spec_from_file_location("old_pyunit", path)
@@ -90,8 +90,8 @@ PATHS = ("pythonfmu", "fast")
 def loaded(path: Path, fast: bool):
     """The scenario loaded with the fast path on or off (read at each fmi2Instantiate), stepped
     0.2 s; with its PyUnit instances (name -> instance: those this load created)."""
-    from orchestrator.master import Simulation
-    from orchestrator.runner import load_scenario
+    from telecosim.orchestrator.core.execution import Simulation
+    from telecosim.orchestrator.front.runner import load_scenario
     before = {id(o) for o in gc.get_objects() if is_pyunit(o)}
     saved = os.environ.get(FAST_PATH_ENV)
     os.environ[FAST_PATH_ENV] = "1" if fast else "0"
@@ -183,9 +183,9 @@ def check_paths(units: dict) -> None:
 def one_run(seconds: float) -> None:
     """The child of --whole-run: experiment 1 as shipped for ``seconds``; prints wall and CPU seconds."""
     import resource
-    from orchestrator import master
-    from orchestrator.recorder import Recorder
-    from orchestrator.runner import in_run_folder, load_scenario
+    from telecosim.orchestrator.core import execution as master
+    from telecosim.orchestrator.core.recorder import Recorder
+    from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
     folder = Path(tempfile.mkdtemp())
     scenario = load_scenario(with_duration(SCENARIOS / "experiment1.yaml", seconds, folder))
     out = folder / "run"

@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     p.add_argument("--seconds", type=float, default=60.0)
     p.add_argument("--compare-sleep", action="store_true", help="also run with a sleeping pacer")
     args = p.parse_args(argv)
-    from orchestrator.observers import RealtimePacer
+    from telecosim.orchestrator.core.observers import RealtimePacer
     modes = [("busy-wait", RealtimePacer.SPIN_S)] + ([("sleep + 0.5 ms spin", 0.0005)] if args.compare_sleep else [])
     for label, spin in modes:
         RealtimePacer.SPIN_S = spin
@@ -32,10 +32,10 @@ def main(argv=None) -> int:
 
 
 def paced_run(seconds: float, label: str) -> None:
-    from orchestrator.master import run
-    from orchestrator.observers import RealtimePacer
-    from orchestrator.recorder import Recorder
-    from orchestrator.runner import load_scenario
+    from telecosim.orchestrator.core.execution import run
+    from telecosim.orchestrator.core.observers import RealtimePacer
+    from telecosim.orchestrator.core.recorder import Recorder
+    from telecosim.orchestrator.front.runner import load_scenario
     with tempfile.TemporaryDirectory() as tmp:
         scenario = load_scenario(with_duration(SCENARIOS / "haptic_loop.yaml", seconds, Path(tmp)))
         out = Path(tmp) / "run"

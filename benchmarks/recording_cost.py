@@ -43,10 +43,10 @@ scenario_path, out, mode = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]
 t0 = time.perf_counter()
 import pyarrow, pyarrow.ipc       # in every mode: its import (and its memory) is not the recording's cost
 import_s = time.perf_counter() - t0
-from orchestrator import master
-from orchestrator.observers import Observer
-from orchestrator.recorder import Recorder, load_signals, recording_path
-from orchestrator.runner import load_scenario
+from telecosim.orchestrator.core import execution as master
+from telecosim.orchestrator.core.observers import Observer
+from telecosim.orchestrator.core.recorder import Recorder, load_signals, recording_path
+from telecosim.orchestrator.front.runner import load_scenario
 class Started(Observer):          # looks once at the start and once at the end: the native loop's stretches stay
     def simulation_initialized(self, view):
         self.t0 = time.perf_counter()
@@ -127,7 +127,7 @@ def encodings(run_dir: Path, seconds: float, repeats: int = 3) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from orchestrator.recorder import Recorder, arrow_schema, load_signals
+    from telecosim.orchestrator.core.recorder import Recorder, arrow_schema, load_signals
     columns, data = load_signals(run_dir)
     schema = arrow_schema(columns, {}, {})
     blocks = [data[i:i + Recorder.CHUNK] for i in range(0, len(data), Recorder.CHUNK)]
@@ -177,7 +177,7 @@ def replay(run_dir: Path, seconds: float, repeats: int = 5) -> None:
     the process's CPU time (the writer thread's included). Only the recording's work: no simulation."""
     from types import SimpleNamespace
 
-    from orchestrator.recorder import FORMATS, Recorder, load_signals
+    from telecosim.orchestrator.core.recorder import FORMATS, Recorder, load_signals
     columns, data = load_signals(run_dir)
     scenario = SimpleNamespace(record=[], record_ticks=1)          # units: none but time and the links'
     rows = list(data)
@@ -208,10 +208,10 @@ def replay(run_dir: Path, seconds: float, repeats: int = 5) -> None:
 def paced(seconds: float, repeats: int) -> None:
     """The haptic loop paced to the wall clock (run --realtime's recorder for each format), alternating:
     deadline misses and lateness of the 1 kHz periods."""
-    from orchestrator.master import run
-    from orchestrator.observers import RealtimePacer
-    from orchestrator.recorder import FORMATS, Recorder
-    from orchestrator.runner import load_scenario
+    from telecosim.orchestrator.core.execution import run
+    from telecosim.orchestrator.core.observers import RealtimePacer
+    from telecosim.orchestrator.core.recorder import FORMATS, Recorder
+    from telecosim.orchestrator.front.runner import load_scenario
     stats = {fmt: [] for fmt in FORMATS}
     with tempfile.TemporaryDirectory(prefix="telecosim-paced-") as tmp:
         scenario = load_scenario(with_duration(SCENARIOS / "haptic_loop.yaml", seconds, Path(tmp)))
@@ -245,7 +245,7 @@ def main(argv=None):
         paced(args.paced, args.repeats)
         return 0
     modes = args.modes.split(",")
-    from orchestrator.runner import load_scenario
+    from telecosim.orchestrator.front.runner import load_scenario
     with tempfile.TemporaryDirectory(prefix="telecosim-recording-") as tmp:
         tmp = Path(tmp)
         vision = "save_every: 0" if args.images else "save_every: 0, mode: 0"

@@ -48,9 +48,9 @@ def main(argv=None):
     args.tree = args.tree.resolve()
     if not runs_code_of(args.tree):           # another checkout: this script again, on that tree's code
         return rerun_in(args.tree, __file__, [*(sys.argv[1:] if argv is None else argv), "--tree", str(args.tree)])
-    from orchestrator import master
-    from orchestrator.recorder import Recorder
-    from orchestrator.runner import in_run_folder, load_scenario
+    from telecosim.orchestrator.core import execution as master
+    from telecosim.orchestrator.core.recorder import Recorder
+    from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
 
     folder = Path(tempfile.mkdtemp(prefix="run_probe-"))
     text_path = with_duration(args.tree / "scenarios" / "experiment1.yaml", args.seconds, folder,

@@ -28,13 +28,13 @@ RUNNER = r"""
 import json, sys, time
 from pathlib import Path
 scenario, out, profile = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == "1"
-from orchestrator import master
-from orchestrator.recorder import Recorder
+from telecosim.orchestrator.core import execution as master
+from telecosim.orchestrator.core.recorder import Recorder
 try:                                   # this tree: one run path, observers
-    from orchestrator.runner import in_run_folder, load_scenario
+    from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
     go = lambda sc, out: master.run(in_run_folder(sc, out), [Recorder(out, sc)])   # saved frames go into out
 except ImportError:                    # an older tree: the CLI's loader, one recorder
-    from orchestrator.cli import load_scenario
+    from telecosim.orchestrator.front.cli import load_scenario
     go = lambda sc, out: master.run(sc, Recorder(out, sc), log=lambda *a: None)
 costs = {}
 if profile:
@@ -51,7 +51,7 @@ if profile:
         costs["(loading)"] = time.perf_counter() - t0
     master.Simulation.load = timed_load
     try:                               # a tree with the native loop: its stretches as one entry
-        from orchestrator import native_loop
+        from telecosim.orchestrator.core import native_loop
         stretch = native_loop.NativeLoop.run
         def timed_stretch(self, n0, n1):
             t0 = time.perf_counter()

@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from harness import SCENARIOS, load_average
-from orchestrator.recorder import load_signals
-from orchestrator.runner import load_scenario, run_to_folder
-from orchestrator.split.run import run_split_to_folder
+from telecosim.orchestrator.core.recorder import load_signals
+from telecosim.orchestrator.front.runner import load_scenario, run_to_folder
+from telecosim.orchestrator.split.run import run_split_to_folder
 
 AGE = "net.downlink.pspm.f.age"
 

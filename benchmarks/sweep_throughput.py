@@ -17,7 +17,7 @@ from harness import SCENARIOS, alternate, medians, print_table
 
 
 def timed_sweep(sweep_file: Path, out: Path, workers: int) -> float:
-    from orchestrator.sweep import parse_sweep, run_sweep
+    from telecosim.orchestrator.front.sweep import parse_sweep, run_sweep
     sweep = parse_sweep(sweep_file)
     t0 = time.perf_counter()
     rows = run_sweep(sweep, out, workers=workers, log=lambda *a: None)

@@ -11,7 +11,7 @@
     .venv/bin/python benchmarks/vision_frame.py --sweep 100      # object accuracy vs marker size
     .venv/bin/python benchmarks/vision_frame.py --bias 60        # ArUco corner bias vs the edge fit
 
-Speed scene: the start poses of ``models.cell.initial_state(CellConfig())`` (gripper housing ~1.16 m,
+Speed scene: the start poses of ``telecosim.models.cell.initial_state(CellConfig())`` (gripper housing ~1.16 m,
 cube ~1.26 m from the camera), both bodies moving smoothly (+-1 cm, +-3 deg) plus small random jitter,
 estimators primed with the start poses as a scenario does. Machines here are shared and noisy: compare
 figures from one invocation.
@@ -33,13 +33,9 @@ import cv2
 import numpy as np
 
 from harness import rotation, source_at
-from models import vision as V
-from models.marker_detection import (
-    MarkerDetector,
-    RenderedMarkerVision,
-    random_facing_pose,
-)
-from models.render import MarkerSceneRenderer
+from telecosim.models import vision as V
+from telecosim.models.marker_detection import MarkerDetector, RenderedMarkerVision, random_facing_pose
+from telecosim.models.render import MarkerSceneRenderer
 
 
 def _rot(rvec) -> np.ndarray:
@@ -47,8 +43,8 @@ def _rot(rvec) -> np.ndarray:
 
 
 def cell_scene():
-    from models import poses
-    from models.cell import CellConfig, initial_state
+    from telecosim.models import poses
+    from telecosim.models.cell import CellConfig, initial_state
 
     cfg = CellConfig()
     s = initial_state(cfg)
@@ -112,7 +108,7 @@ _VISION_MODULES = ("vision", "render", "marker_detection")
 
 
 def load_base(rev: str):
-    """``models.marker_detection`` (and the render / vision modules it uses) as of git revision ``rev``,
+    """``telecosim.models.marker_detection`` (and the render / vision modules it uses) as of git revision ``rev``,
     imported from a temporary package ``vision_base_<rev>`` (the rest of ``models`` is today's), registered
     in ``sys.modules`` by its own spec: no search path changes."""
     pkg = "vision_base_" + re.sub(r"\W", "_", rev)
@@ -240,7 +236,7 @@ def refine_side_by_side(frames: int, rev: str, repeats: int = 5) -> int:
     """The edge fit alone: ``refine_corners`` of ``rev`` and of the working tree on the (frame, ArUco corners)
     of ``frames`` tracked frames of the speed scene, alternately first, ``repeats`` rounds; the corners and
     ok flags compared bit for bit. Returns the number of differing calls."""
-    import models.marker_detection as current
+    import telecosim.models.marker_detection as current
 
     base = load_base(rev)
     calls = []
@@ -384,7 +380,7 @@ def bias(n: int) -> None:
 
 
 def marker_cell_ok(true_corners) -> bool:
-    from models.marker_detection import marker_cell_px
+    from telecosim.models.marker_detection import marker_cell_px
 
     return marker_cell_px(true_corners) >= 3.0
 

@@ -28,8 +28,8 @@ import cv2
 import numpy as np
 
 from harness import ROOT, SCENARIOS, alternate, median, print_table, with_duration
-from models import vision as V
-from models.marker_detection import RenderedMarkerVision, random_facing_pose
+from telecosim.models import vision as V
+from telecosim.models.marker_detection import RenderedMarkerVision, random_facing_pose
 from vision_frame import _stats, cell_scene, perturbed
 
 DT = 1 / 30
@@ -149,9 +149,9 @@ def step_cost(frames: int) -> None:
     """Vision.step() (the unit's code, in process, rendered mode) as its caller sees it, latency 0 and 1 (in
     the worker thread) alternating, with 20 ms of the caller's own work between the calls (sleep: it holds no GIL, so this is
     the best case for the overlap; the scenario timing of performance.md is the real one)."""
-    from fmus.python.Vision.unit import Vision
-    from models.cell import CellConfig, initial_state
-    from models.poses import pose_vector
+    from telecosim.fmus.robot_side.Vision.unit import Vision
+    from telecosim.models.cell import CellConfig, initial_state
+    from telecosim.models.poses import pose_vector
     cfg = CellConfig()
     st = initial_state(cfg)
     units = {}
@@ -187,9 +187,9 @@ def one_run(seconds: float, vision_parameters: str) -> None:
     import resource
     import tempfile
 
-    from orchestrator import master
-    from orchestrator.recorder import Recorder
-    from orchestrator.runner import in_run_folder, load_scenario
+    from telecosim.orchestrator.core import execution as master
+    from telecosim.orchestrator.core.recorder import Recorder
+    from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
 
     folder = Path(tempfile.mkdtemp())
     extra = [(r"worker: 2}", f"worker: 2, {vision_parameters}}}")] if vision_parameters else []

@@ -14,14 +14,14 @@ import time
 import numpy as np
 
 from harness import alternate, median, print_table
-from models.camera import project_point
-from models.cell import CellConfig, initial_state
-from models.cost_terms import CellKinematics, build_cost
-from models.kinematics import ArmKinematics
-from models.poses import homogeneous
-from models.shared_control import (camera_interaction_matrix, camera_quality_twist, camera_rest_twist,
-                                   pseudo_inverse)
-from models.visual_quality import VisualQualityParams, VisualQualityTerm, visual_quality
+from telecosim.models.camera import project_point
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.cost_terms import CellKinematics, build_cost
+from telecosim.models.kinematics import ArmKinematics
+from telecosim.models.poses import homogeneous
+from telecosim.models.shared_control import (camera_interaction_matrix, camera_quality_twist, camera_rest_twist,
+                                             pseudo_inverse)
+from telecosim.models.visual_quality import VisualQualityParams, VisualQualityTerm, visual_quality
 
 LIMITS = dict(q_min=np.deg2rad([-170, -190, -29, -190, -120, -360]), q_max=np.deg2rad([170, 45, 256, 190, 120, 360]),
               q_th=0.5236, k_H=10.0)

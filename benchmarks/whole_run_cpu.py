@@ -28,9 +28,9 @@ RUNNER = r"""
 import json, sys, time
 from pathlib import Path
 path, out, units = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3] == "1"
-from orchestrator import master
-from orchestrator.recorder import Recorder
-from orchestrator.runner import in_run_folder, load_scenario
+from telecosim.orchestrator.core import execution as master
+from telecosim.orchestrator.core.recorder import Recorder
+from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
 costs = {}
 if units:
     step_unit = master.Simulation.step_unit

@@ -1,4 +1,4 @@
-"""One declaration per unit: ``fmus/<kind>/<Name>/unit.yaml``.
+"""One declaration per unit: ``fmus/<role>/<Name>/unit.yaml``.
 
 The declaration is the single source of a unit's interface. The build chain
 derives from it the ``modelDescription.xml`` (both kinds), the C header with
@@ -38,10 +38,12 @@ from typing import Any
 
 import yaml
 
-from fmus.errors import SpecError
+from telecosim.errors import SpecError
 
 FMUS_DIR = Path(__file__).resolve().parent
 UNITS_FILE = FMUS_DIR / "units.yaml"
+# the units are grouped by the part of the block diagram they are, whatever their language (KINDS)
+ROLES = ("operator_side", "network", "robot_side")
 
 TYPES = ("Real", "Integer", "Boolean", "String")   # String: parameters of Python units only
 CAUSALITIES = ("parameter", "input", "output", "local")
@@ -296,16 +298,20 @@ def expand(variables) -> tuple[Scalar, ...]:
     return tuple(scalars)
 
 
+def unit_declarations() -> list[Path]:
+    """The unit.yaml of every project unit (fmus/<role>/<Name>/unit.yaml), sorted by path."""
+    return sorted(p for role in ROLES for p in (FMUS_DIR / role).glob("*/unit.yaml"))
+
+
 def project_spec(name: str) -> UnitSpec:
-    """The declaration of the project unit ``name`` (fmus/<kind>/<name>/unit.yaml)."""
-    paths = sorted(FMUS_DIR.glob(f"*/{name}/unit.yaml"))
+    """The declaration of the project unit ``name`` (fmus/<role>/<name>/unit.yaml)."""
+    paths = [p for p in unit_declarations() if p.parent.name == name]
     if not paths:
         raise KeyError(f"no project unit named {name!r}")
     return load_spec(paths[0])
 
 
-def all_specs() -> list[UnitSpec]:
-    """Every unit declared under fmus/native and fmus/python, sorted by name."""
-    paths = sorted(FMUS_DIR.glob("native/*/unit.yaml")) + sorted(FMUS_DIR.glob("python/*/unit.yaml"))
-    specs = [load_spec(p) for p in paths]
-    return sorted(specs, key=lambda s: s.name)
+def all_specs(kind: str | None = None) -> list[UnitSpec]:
+    """Every unit declared under fmus/<role>/ (of one ``kind``, or all), sorted by name."""
+    specs = [load_spec(p) for p in unit_declarations()]
+    return sorted((s for s in specs if kind in (None, s.kind)), key=lambda s: s.name)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.poses import transform_points
+from telecosim.models.poses import transform_points
 
 
 @dataclass(frozen=True)

@@ -52,11 +52,11 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from models import poses
-from models import viper850 as vp
-from models.camera import CameraIntrinsics
-from models.kinematics import ArmKinematics
-from models.markers import OBJECT_CUBE_SIZE
+from telecosim.models import poses
+from telecosim.models import viper850 as vp
+from telecosim.models.camera import CameraIntrinsics
+from telecosim.models.kinematics import ArmKinematics
+from telecosim.models.markers import OBJECT_CUBE_SIZE
 
 E_Z = np.array([0.0, 0.0, 1.0])
 
@@ -90,7 +90,7 @@ class CellConfig:
     table_xy: tuple = (0.9, 0.0)
     """Table centre (x, y), under the object."""
     object_size: float = OBJECT_CUBE_SIZE
-    """Edge of the cubic target object (the marker cube of ``models.markers``)."""
+    """Edge of the cubic target object (the marker cube of ``telecosim.models.markers``)."""
     object_position: tuple = (0.9, 0.0, 0.28)
     """Object centre (F_O origin): resting on the table top (0.25 + 0.06 / 2), 0.9 m in front of the
     gripper arm (far enough that the arm is not folded at the start: the TCP is 0.30 m beyond the wrist)."""
@@ -124,7 +124,7 @@ class CellConfig:
     camera_elevation: float = 20.0
     """... and elevation above the horizontal. Z_C points at M and X_C is horizontal (image upright)."""
 
-    # --- camera intrinsics (docs/design.md §4, the original setup; one definition, in models.camera)
+    # --- camera intrinsics (docs/design.md §4, the original setup; one definition, in telecosim.models.camera)
     camera: CameraIntrinsics = CameraIntrinsics()
 
     # --- start checks
@@ -577,7 +577,7 @@ class SlaveCellWorld:
         return g.getPositions(), g.getVelocities(), c.getPositions(), c.getVelocities()
 
     def pose_vectors(self) -> tuple[np.ndarray, np.ndarray]:
-        """:func:`models.poses.pose_vector` (position, quaternion w x y z) of F_G and of F_C: what the cell
+        """:func:`telecosim.models.poses.pose_vector` (position, quaternion w x y z) of F_G and of F_C: what the cell
         publishes after every step (DART computes each pose once per step, when it is asked for)."""
         return (poses.pose_vector(self._gripper.tool.getWorldTransform().matrix()),
                 poses.pose_vector(self._camera.tool.getWorldTransform().matrix()))

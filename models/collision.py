@@ -4,13 +4,13 @@ Geometry (all convex primitives, distances by Coal, the collision library shippe
 
 - each arm's links are the URDF's own visual shapes (``models/viper850.urdf``: cylinders and boxes, read by
   ``pinocchio.buildGeomFromUrdf``; the URDF has no collision elements), the fixed base column left out;
-- the gripper arm also carries the gripper: the 8 x 8 x 6 cm marker housing of ``models.markers`` and the
+- the gripper arm also carries the gripper: the 8 x 8 x 6 cm marker housing of ``telecosim.models.markers`` and the
   fingers (a 2 x 8 x 6 cm box filling the last 6 cm up to the TCP, our envelope of a parallel gripper), each
   as the cylinder about Z_G that holds the box under any roll. Round about the approach axis, so a roll
   about it (lambda_2 when s = Z_G) does not change a distance: the box's corners would trade places as the
   lowest point and the collision cue would chatter on the roll axis;
 - the camera arm carries the camera body, a 6 x 8 x 8 cm box behind the optical centre (our envelope);
-- the table is its box and the object the 6 cm cube at their poses in ``models.cell``.
+- the table is its box and the object the 6 cm cube at their poses in ``telecosim.models.cell``.
 
 Pairs: every gripper-arm body against the table and against every camera-arm body; against the object
 every gripper-arm body except the fingers. The object is the target the fingers must reach (at the closest
@@ -36,8 +36,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from models.markers import GRIPPER_BODY_CENTER_IN_TCP, GRIPPER_BODY_SIZE
-from models.viper850 import GRIPPER_TCP_OFFSET
+from telecosim.models.markers import GRIPPER_BODY_CENTER_IN_TCP, GRIPPER_BODY_SIZE
+from telecosim.models.viper850 import GRIPPER_TCP_OFFSET
 
 FINGERS_SIZE = (0.02, 0.08, 0.06)   # [m] along X_G, Y_G, Z_G (the box; the body is its roll envelope)
 FINGERS_CENTER_IN_TCP = (0.0, 0.0, -0.03)
@@ -123,7 +123,7 @@ assert FINGERS_CENTER_IN_TCP[2] - FINGERS_SIZE[2] / 2 > -GRIPPER_TCP_OFFSET   # 
 
 
 class CellGeometry:
-    """The bodies of :mod:`models.collision` for one :class:`~models.cost_terms.CellKinematics`: the gripper
+    """The bodies of :mod:`telecosim.models.collision` for one :class:`~telecosim.models.cost_terms.CellKinematics`: the gripper
     arm's, and the others (table, object, then the camera arm's) with which pairs they form."""
 
     def __init__(self, kinematics):

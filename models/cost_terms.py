@@ -11,7 +11,7 @@ quality of the visual reconstruction. Here H is ``sum_i w_i H_i(cfg)``, each ter
 
 A :class:`CellConfiguration` is one instant of the cell: the joints of both arms and the shared
 :class:`CellKinematics` (both arms from the same Pinocchio model, their bases, the table and the object, all
-in the world frame of ``models.cell``). The forward kinematics of each arm is computed at most once per
+in the world frame of ``telecosim.models.cell``). The forward kinematics of each arm is computed at most once per
 configuration, whichever term asks first, and kept with it (``cfg.gripper_jacobian()`` and the frame
 placements are shared by the terms and by the cue itself).
 
@@ -30,11 +30,11 @@ from typing import NamedTuple, Protocol
 import numpy as np
 import pinocchio as pin
 
-from models import poses
-from models.cell import CellConfig
-from models.kinematics import ArmKinematics
-from models.shared_control import joint_limit_cost_and_gradient
-from models.viper850 import URDF_PATH
+from telecosim.models import poses
+from telecosim.models.cell import CellConfig
+from telecosim.models.kinematics import ArmKinematics
+from telecosim.models.shared_control import joint_limit_cost_and_gradient
+from telecosim.models.viper850 import URDF_PATH
 
 GRIPPER_FRAME = "gripper_tcp"
 CAMERA_FRAME = "camera_optical"
@@ -73,7 +73,7 @@ class _Arm:
 
 class CellKinematics:
     """What the terms need of the cell, built once: both Viper S850 arms (one Pinocchio model each, from the
-    same URDF), their base poses, the object and the table, in the world frame of :class:`~models.cell.CellConfig`
+    same URDF), their base poses, the object and the table, in the world frame of :class:`~telecosim.models.cell.CellConfig`
     (the SlaveCell unit's layout: the defaults)."""
 
     def __init__(self, cell_config: CellConfig = CellConfig(), urdf_path=URDF_PATH):
@@ -156,7 +156,7 @@ def object_direction_and_distance(cfg: CellConfiguration) -> tuple[np.ndarray, f
 
 class JointLimitTerm:
     """The paper's cost (Sect. IV): ``k_H sum_i h_i``, quadratic outside [q_min + q_th, q_max - q_th]
-    (:func:`models.shared_control.joint_limit_cost_and_gradient`, the one implementation)."""
+    (:func:`telecosim.models.shared_control.joint_limit_cost_and_gradient`, the one implementation)."""
 
     name = "joint_limits"
     parameters = ("q_min", "q_max", "q_th", "k_H")
@@ -217,10 +217,10 @@ class CompositeCost:
 
 
 def _registry() -> dict:
-    from models.collision import CollisionTerm
-    from models.manipulability import ManipulabilityTerm
+    from telecosim.models.collision import CollisionTerm
+    from telecosim.models.manipulability import ManipulabilityTerm
 
-    from models.visual_quality import VisualQualityTerm
+    from telecosim.models.visual_quality import VisualQualityTerm
 
     return {"joint_limits": JointLimitTerm, "manipulability": ManipulabilityTerm, "collision": CollisionTerm,
             "visual_quality": VisualQualityTerm}

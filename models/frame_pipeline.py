@@ -216,14 +216,15 @@ def _start_child(label: str):
 
 
 class WorkerProcess:
-    """A started child process that imports ``module`` (from ``root``, first on the parent's sys.path) at once and
+    """A started child process that imports ``module`` (from ``root``, first on the parent's sys.path; None: from
+    the parent's sys.path alone) at once and
     then waits to be told which object to build (:class:`ProcessFramePipeline`). Starting it costs the parent a
     fork and exec only; the child's start-up (the interpreter, the module's imports) runs while the parent goes on,
     and the pipeline built on it waits for what is left. :meth:`stop` (or dropping it) kills a child nobody built
     an object in: it holds nothing but its imports."""
 
     def __init__(self, root, module: str, label: str = "frame"):
-        self.root, self.module, self.label = str(root), module, label
+        self.root, self.module, self.label = None if root is None else str(root), module, label
         self.process, self.channel = _start_child(f"{label} worker")
         try:
             self.channel.send({"sys_path": list(sys.path), "root": self.root, "module": module})
@@ -270,7 +271,7 @@ class ProcessFramePipeline:
         if not (isinstance(timeout, (int, float)) and 0 < timeout < float("inf")):
             raise ValueError(f"timeout must be a positive, finite number of seconds, got {timeout!r}")
         self.timeout = float(timeout)
-        if worker is not None and (worker.root, worker.module) != (str(root), module):
+        if worker is not None and (worker.root, worker.module) != (None if root is None else str(root), module):
             raise ValueError(f"the worker was started on {worker.module!r} from {worker.root}, not on "
                              f"{module!r} from {root}")
         self.latency_frames = int(latency_frames)
@@ -442,7 +443,7 @@ def _failure(exc: BaseException) -> str:
 def _import_module(where: dict):
     """(module, None) or (None, the failure's report): the parent hears of it when it asks for the object."""
     import importlib
-    sys.path[:] = [where["root"], *where["sys_path"]]
+    sys.path[:] = [where["root"], *where["sys_path"]] if where["root"] else where["sys_path"]
     try:
         return importlib.import_module(where["module"]), None
     except BaseException as exc:  # noqa: BLE001 - reported to the parent

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from models.viper850 import TOOL_FRAMES, URDF_PATH
+from telecosim.models.viper850 import TOOL_FRAMES, URDF_PATH
 
 
 class ArmKinematics:

@@ -1,7 +1,7 @@
 """Manipulability cue term (issue 18): a barrier on the smallest singular value of J_G.
 
 Measure: sigma_min of J_G, the LOCAL 6x6 Jacobian of ``gripper_tcp`` (rows [v; omega]), the very matrix the
-gripper controller inverts (``models.shared_control.damped_inverse`` starts damping below sigma_min = 0.02).
+gripper controller inverts (``telecosim.models.shared_control.damped_inverse`` starts damping below sigma_min = 0.02).
 sigma_min -> 0 at the arm's singular configurations: the stretched elbow (the lambda_3- and lambda_4 pushes of
 experiment 1 reach it) and the wrist (q5 = 0, the end of the lambda_3+ push). Yoshikawa's sqrt(det(J J^T)) is
 the product of all six singular values and mixes the metre and radian rows multiplicatively; sigma_min says
@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from models.shared_control import svd
+from telecosim.models.shared_control import svd
 
 FRAME = "gripper_tcp"
 

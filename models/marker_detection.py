@@ -1,9 +1,9 @@
 """Image-based marker vision: render -> ``cv2.aruco`` detection -> edge-fit corner refinement -> the same
-:class:`models.vision.MarkerPoseEstimator` as the projected-corner mode (interface ``corners_by_id``).
+:class:`telecosim.models.vision.MarkerPoseEstimator` as the projected-corner mode (interface ``corners_by_id``).
 
-:class:`RenderedMarkerVision` is a drop-in alternative to :class:`models.vision.ProjectedCornerVision`:
+:class:`RenderedMarkerVision` is a drop-in alternative to :class:`telecosim.models.vision.ProjectedCornerVision`:
 ``measure(T_cam_gripper_true, T_cam_object_true, t) -> (gripper PoseMeasurement, object PoseMeasurement)``;
-it renders the frame with :class:`models.render.MarkerSceneRenderer` (``last_frame``), detects the markers
+it renders the frame with :class:`telecosim.models.render.MarkerSceneRenderer` (``last_frame``), detects the markers
 (``last_detections``: a :class:`Detections`), gives each body the corners of its layout's ids and estimates
 its pose (multi-marker SQPnP + LM, single-marker IPPE with the previous estimate, gating, hold).
 
@@ -53,13 +53,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models import markers
-from models.camera import CameraIntrinsics, project
-from models.lazy import lazy_module
-from models.markers import MarkerLayout
-from models.poses import matrix_from_quat
-from models.render import MarkerSceneRenderer, RenderConfig, aruco_dictionary
-from models.vision import EstimatorConfig, MarkerPoseEstimator, PoseMeasurement
+from telecosim.models import markers
+from telecosim.models.camera import CameraIntrinsics, project
+from telecosim.models.lazy import lazy_module
+from telecosim.models.markers import MarkerLayout
+from telecosim.models.poses import matrix_from_quat
+from telecosim.models.render import MarkerSceneRenderer, RenderConfig, aruco_dictionary
+from telecosim.models.vision import EstimatorConfig, MarkerPoseEstimator, PoseMeasurement
 
 cv2 = lazy_module("cv2")   # imported on first use (models/lazy.py)
 
@@ -381,7 +381,7 @@ class RenderedMarkerVision:
     (:class:`Detections`), ``last_timing`` {"render", "detect", "estimate", "total"} [s].
     Deterministic for a given seed and call sequence (the noise is the renderer's seeded Generator).
 
-    Parameters beyond the brief's: ``render_config`` (:class:`~models.render.RenderConfig`; its blur/noise
+    Parameters beyond the brief's: ``render_config`` (:class:`~telecosim.models.render.RenderConfig`; its blur/noise
     are replaced by ``blur_px`` / ``noise_std``), ``detector_parameters`` (default
     :func:`default_detector_parameters`), ``refine_corners`` (the edge fit, on), ``roi_tracking``,
     ``roi_margin_px``, ``roi_max_age`` and ``full_search_every`` (tracking, see the module doc), ``render_regions`` and
@@ -532,9 +532,9 @@ def random_facing_pose(rng: np.random.Generator, layout: MarkerLayout, intrinsic
                        max_view_angle_deg: float = 80.0) -> np.ndarray:
     """A random test pose of a body: uniformly random orientation, hull centre at a uniformly random pixel
     of ``pixel_box`` (u0, u1, v0, v1) and depth, resampled until at least ``min_visible`` of its markers
-    are visible (:func:`models.vision.marker_visibility`: in front, facing the camera within
+    are visible (:func:`telecosim.models.vision.marker_visibility`: in front, facing the camera within
     ``max_view_angle_deg``, inside the image by 4 px)."""
-    from models.vision import ProjectedCornerVision
+    from telecosim.models.vision import ProjectedCornerVision
 
     intr = intrinsics or CameraIntrinsics()
     vis = ProjectedCornerVision(intr, noise_px=0.0, occlusion=False, max_view_angle_deg=max_view_angle_deg)

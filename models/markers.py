@@ -1,8 +1,8 @@
 """The fiducial markers, once: which ArUco dictionary, their ids and sizes, and where they sit on the gripper
 and the object (the marker layouts), with each body's hull box (numpy only).
 
-Used by the pose measurement (:mod:`models.vision`), the renderer (:mod:`models.render`), the image-based
-detection (:mod:`models.marker_detection`) and the cell (:mod:`models.cell`, the object's size).
+Used by the pose measurement (:mod:`telecosim.models.vision`), the renderer (:mod:`telecosim.models.render`), the image-based
+detection (:mod:`telecosim.models.marker_detection`) and the cell (:mod:`telecosim.models.cell`, the object's size).
 
 Conventions
 -----------
@@ -16,7 +16,7 @@ Conventions
 
 Layouts (:func:`gripper_layout`, :func:`object_layout`):
 
-- gripper: body frame = the TCP frame ``gripper_tcp`` of ``models.viper850`` (the point the paper calls the
+- gripper: body frame = the TCP frame ``gripper_tcp`` of ``telecosim.models.viper850`` (the point the paper calls the
   gripper position, Z_G = approach axis). The gripper housing is an 8 x 8 x 6 cm box (x, y, z) whose
   centre is 9 cm back along -Z_G (the box spans z in [-0.12, -0.06], i.e. it sits on the tool changer,
   which is ``GRIPPER_TCP_OFFSET`` = 0.12 m behind the TCP; the fingers fill the last 6 cm). One 4.5 cm
@@ -31,14 +31,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models.poses import homogeneous, inverse, transform_points
+from telecosim.models.poses import homogeneous, inverse, transform_points
 
 ARUCO_DICTIONARY = "DICT_4X4_50"  # cv2.aruco.DICT_4X4_50; ids must be < 50
 MARKER_BITS = 4  # DICT_4X4_50: 4 x 4 data cells ...
 MARKER_CELLS = MARKER_BITS + 2  # ... inside a one-cell black border: a marker is 6 x 6 cells
 MARKER_SIZE = 0.045  # [m] black-square side of every marker (a white border of >= 7.5 mm remains on a face)
 
-# When the vision counts a marker as seen (models.vision.marker_visibility; the visual-quality cue scales its
+# When the vision counts a marker as seen (telecosim.models.vision.marker_visibility; the visual-quality cue scales its
 # deficits to these): every corner in front of the camera by NEAR, inside the image by VISIBLE_MARGIN_PX,
 # and the marker's normal within MAX_VIEW_ANGLE_DEG of the ray to it.
 NEAR = 0.05  # [m]

@@ -2,17 +2,17 @@
 
 :class:`MarkerSceneRenderer` draws a grayscale ``uint8`` frame at the camera intrinsics from the camera-frame
 poses of the bodies (``T_cam_gripper``, ``T_cam_object``, 4x4): a fixed textured background, the shaded faces
-of each body's hull box (``MarkerLayout.hull`` of :mod:`models.markers`) and the printed ArUco markers
+of each body's hull box (``MarkerLayout.hull`` of :mod:`telecosim.models.markers`) and the printed ArUco markers
 (``DICT_4X4_50``) on them, then optical blur and sensor noise.
 
-Conventions (those of :mod:`models.camera` and :mod:`models.markers`)
+Conventions (those of :mod:`telecosim.models.camera` and :mod:`telecosim.models.markers`)
 ---------------------------------------------------------------------
 - Pinhole ``u = px X/Z + u0``, ``v = py Y/Z + v0``, no distortion; camera Z forward, X right, Y down.
 - Pixel centres at integer coordinates: frame pixel ``img[v, u]`` is the value *at* the point (u, v) (it
   covers [u - 0.5, u + 0.5] x [v - 0.5, v + 0.5]); the frame spans [-0.5, W - 0.5] x [-0.5, H - 0.5]. This is
   also the convention of ``cv2.warpPerspective`` (``dst(x, y) = src(H^-1 (x, y))`` with integer x, y at pixel
   centres, for both images), of ``cv2.projectPoints`` and of the ``cv2.aruco`` corners, so a point projected
-  by :func:`models.camera.project` lands exactly where it is drawn (tests: a face edge through a pixel centre
+  by :func:`telecosim.models.camera.project` lands exactly where it is drawn (tests: a face edge through a pixel centre
   covers half of that pixel; re-detected marker corners are within 0.05 px of the projected ones).
 - A face texture of ``n x m`` texels covers the face exactly: texel (a, b) (column, row; integer = texel
   centre) is the face point at ``(a + 0.5, b + 0.5)`` texel sizes from the texture's first corner, so the
@@ -74,17 +74,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models.camera import CameraIntrinsics, normalized
-from models.lazy import lazy_module
-from models.markers import MARKER_BITS, MARKER_CELLS  # noqa: F401  (MARKER_BITS: re-exported, defined there)
-from models.markers import ARUCO_DICTIONARY, MarkerLayout, gripper_layout, object_layout
-from models.poses import transform_points
+from telecosim.models.camera import CameraIntrinsics, normalized
+from telecosim.models.lazy import lazy_module
+from telecosim.models.markers import MARKER_BITS, MARKER_CELLS  # noqa: F401  (MARKER_BITS: re-exported, defined there)
+from telecosim.models.markers import ARUCO_DICTIONARY, MarkerLayout, gripper_layout, object_layout
+from telecosim.models.poses import transform_points
 
 cv2 = lazy_module("cv2")   # imported on first use (models/lazy.py)
 
 
 def aruco_dictionary():
-    """The ``cv2.aruco`` dictionary of the markers (``models.markers.ARUCO_DICTIONARY``)."""
+    """The ``cv2.aruco`` dictionary of the markers (``telecosim.models.markers.ARUCO_DICTIONARY``)."""
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, ARUCO_DICTIONARY))
 
 
@@ -373,7 +373,7 @@ class RenderBody:
 
 
 class MarkerSceneRenderer:
-    """Draws the gripper and the object (any :class:`~models.markers.MarkerLayout` s) seen by the camera.
+    """Draws the gripper and the object (any :class:`~telecosim.models.markers.MarkerLayout` s) seen by the camera.
 
     ``render(T_cam_gripper, T_cam_object)`` -> (H, W) uint8 frame (a pose of None leaves that body out);
     :meth:`render_bodies` takes one pose per body in ``bodies`` order. ``blur_px`` / ``noise_std`` override

@@ -4,7 +4,7 @@ Plain functions, numpy arrays in and out; equation numbers are the paper's.
 
 Conventions (docs/design.md §2). F_G gripper (Z_G approach axis), F_C camera (Z_C optical axis), F_O object.
 Twists are [v; omega] (linear first), each expressed in its own frame. Image points are normalized
-coordinates p = (X/Z, Y/Z) (``models.camera.project_point``). P = ^G P_O, d = |P|, s = P / d,
+coordinates p = (X/Z, Y/Z) (``telecosim.models.camera.project_point``). P = ^G P_O, d = |P|, s = P / d,
 P_s = I - s s^T. The object is static and the gripper moves, so ``P_dot = -v_G - omega_G x P``.
 
 Sign of lambda_1: with this kinematics moving along n1 = [s; 0] (kept exactly as the paper) gives
@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from models.poses import norm
+from telecosim.models.poses import norm
 
 # Speed (results unchanged bit for bit): these functions run every 2 ms in three units, on 3- to 6-element
 # arrays, where numpy's per-call overhead dominates. So small matrices are assembled from Python floats,
@@ -276,7 +276,7 @@ def image_null_projector(L, L_pinv=None) -> np.ndarray:
 
 def camera_quality_twist(L, J_C, grad_h_q_C, k_quality) -> np.ndarray:
     """The camera objective of the paper's footnote 4 (our implementation): the camera arm's secondary task
-    descends a visual-quality index h(q_C) (``models.visual_quality``, dimensionless: H / k_V) in the null space
+    descends a visual-quality index h(q_C) (``telecosim.models.visual_quality``, dimensionless: H / k_V) in the null space
     of the image task, by Liegeois' projected gradient in joint space,
 
         q_dot = -k_quality (I - A^+ A) dh/dq_C,     A = L J_C (image features per joint rate),

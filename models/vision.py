@@ -8,18 +8,18 @@ Two halves, joined by one interface, ``corners_by_id: dict[int, (4, 2) array]`` 
 in the ArUco order below):
 
 - *corner sources*: :class:`ProjectedCornerVision` projects the visible markers' corners of the true poses
-  and adds Gaussian pixel noise (this module); :class:`models.marker_detection.RenderedMarkerVision`
+  and adds Gaussian pixel noise (this module); :class:`telecosim.models.marker_detection.RenderedMarkerVision`
   renders an image and detects the same dict in it with ``cv2.aruco``;
 - *estimation*: :class:`MarkerPoseEstimator` (one per body) turns the dict into a :class:`PoseMeasurement`.
 
 Conventions
 -----------
-- Camera (:mod:`models.camera`): Z_C optical axis, X_C image-right, Y_C image-down; pinhole
+- Camera (:mod:`telecosim.models.camera`): Z_C optical axis, X_C image-right, Y_C image-down; pinhole
   ``u = px X/Z + u0``, ``v = py Y/Z + v0``, no distortion; integer pixel coordinates are pixel centres.
-- Markers and layouts (:mod:`models.markers`): marker frame x right, y up, z outward normal; corners in
+- Markers and layouts (:mod:`telecosim.models.markers`): marker frame x right, y up, z outward normal; corners in
   the ArUco order TL, TR, BR, BL; gripper ids 0-3 on the four sides of its housing, object ids 10-14 on
   the five upper faces of its cube, all 4.5 cm.
-- Poses (:mod:`models.poses`) are 4x4 homogeneous ``T_a_b`` (frame b in frame a: ``p_a = T_a_b p_b``).
+- Poses (:mod:`telecosim.models.poses`) are 4x4 homogeneous ``T_a_b`` (frame b in frame a: ``p_a = T_a_b p_b``).
 
 Visibility of a marker (all must hold, :func:`marker_visibility`): every corner at depth Z > ``near``;
 the marker faces the camera, ``n . r < -cos(max_view_angle)`` with n the outward normal and r the unit ray
@@ -36,30 +36,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models import markers
-from models.camera import CameraIntrinsics, project
-from models.lazy import lazy_module
-from models.markers import (
-    ARUCO_DICTIONARY,
-    GRIPPER_BODY_CENTER_IN_TCP,
-    GRIPPER_BODY_SIZE,
-    GRIPPER_MARKER_IDS,
-    MARKER_SIZE,
-    OBJECT_CUBE_SIZE,
-    OBJECT_MARKER_IDS,
-    Box,
-    Marker,
-    MarkerLayout,
-    face_marker_pose,
-    gripper_layout,
-    marker_corners,
-    object_layout,
-)
-from models.poses import homogeneous, inverse, pose_error, rotation_angle, transform_points
+from telecosim.models import markers
+from telecosim.models.camera import CameraIntrinsics, project
+from telecosim.models.lazy import lazy_module
+from telecosim.models.markers import (ARUCO_DICTIONARY, GRIPPER_BODY_CENTER_IN_TCP, GRIPPER_BODY_SIZE,
+                                      GRIPPER_MARKER_IDS, MARKER_SIZE, OBJECT_CUBE_SIZE, OBJECT_MARKER_IDS, Box,
+                                      Marker, MarkerLayout, face_marker_pose, gripper_layout, marker_corners,
+                                      object_layout)
+from telecosim.models.poses import homogeneous, inverse, pose_error, rotation_angle, transform_points
 
 cv2 = lazy_module("cv2")   # imported on first use (models/lazy.py)
 
-# Re-exported from models.camera, models.markers and models.poses, where they are defined (``V.project``,
+# Re-exported from telecosim.models.camera, telecosim.models.markers and telecosim.models.poses, where they are defined (``V.project``,
 # ``V.gripper_layout``, ... keep working).
 __all__ = [
     "ARUCO_DICTIONARY", "MARKER_SIZE", "GRIPPER_BODY_SIZE", "GRIPPER_BODY_CENTER_IN_TCP", "GRIPPER_MARKER_IDS",

@@ -4,8 +4,8 @@ gradients with respect to the camera's and the gripper's motion (numpy only, plu
 The paper's conclusion names "indicators reflecting the quality of the gripper/object visual reconstruction
 given the current pose of the camera" as a next cue, and its footnote 4 the camera arm's null space as the
 place to optimise such a criterion. This module is that indicator, built from the camera model the Vision
-unit uses (:mod:`models.camera` intrinsics, :mod:`models.markers` layouts; the same rules as
-:func:`models.vision.marker_visibility`).
+unit uses (:mod:`telecosim.models.camera` intrinsics, :mod:`telecosim.models.markers` layouts; the same rules as
+:func:`telecosim.models.vision.marker_visibility`).
 
 Per marker m (camera frame: centre P_m, outward normal n_m, corners P_mk), three features and their
 deficits beyond a threshold, each scaled so that 1 is where the Vision unit loses the marker:
@@ -44,7 +44,7 @@ models the first, the rendered mode both).
 the camera's ``xi_C`` in F_C moves every camera-frame point as ``P_dot = -v_C - omega_C x P`` and every normal
 as ``n_dot = -omega_C x n``; the gripper's ``xi_G`` in F_G moves its markers as
 ``P_dot = cR_G (v_G + omega_G x p)`` and ``n_dot = cR_G (omega_G x n)`` (p, n in F_G). Chain rule through the
-LOCAL Jacobians ``xi = J q_dot`` (:mod:`models.kinematics`): ``dH/dq_G = J_G^T dH/dxi_G``,
+LOCAL Jacobians ``xi = J q_dot`` (:mod:`telecosim.models.kinematics`): ``dH/dq_G = J_G^T dH/dxi_G``,
 ``dH/dq_C = J_C^T dH/dxi_C``. The object is static and carries no q: it contributes to H and to dH/dxi_C only.
 """
 
@@ -55,10 +55,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.camera import CameraIntrinsics
-from models.markers import (MAX_VIEW_ANGLE_DEG, NEAR, VISIBLE_MARGIN_PX, MarkerLayout, gripper_layout,
-                            object_layout)
-from models.poses import inverse
+from telecosim.models.camera import CameraIntrinsics
+from telecosim.models.markers import (MAX_VIEW_ANGLE_DEG, NEAR, VISIBLE_MARGIN_PX, MarkerLayout, gripper_layout,
+                                      object_layout)
+from telecosim.models.poses import inverse
 
 __all__ = ["VisualQualityParams", "MarkerArrays", "BodyQuality", "VisualQuality", "marker_arrays",
            "body_quality", "visual_quality", "joint_gradients", "VisualQualityTerm", "camera_jacobian",
@@ -78,10 +78,10 @@ class VisualQualityParams:
     """6 x 6 cells of about 1.3 px: the ArUco bits are no longer resolved."""
     view_th_deg: float = 60.0
     view_lost_deg: float = MAX_VIEW_ANGLE_DEG
-    """``models.vision.marker_visibility``'s max_view_angle."""
+    """``telecosim.models.vision.marker_visibility``'s max_view_angle."""
     border_th_px: float = 30.0
     border_lost_px: float = VISIBLE_MARGIN_PX
-    """``models.vision.marker_visibility``'s margin_px."""
+    """``telecosim.models.vision.marker_visibility``'s margin_px."""
     near: float = NEAR
     """A marker with a corner at depth <= near [m] is lost (the Vision unit's ``behind``)."""
 
@@ -255,7 +255,7 @@ def joint_gradients(vq: VisualQuality, J_G, J_C) -> tuple[np.ndarray, np.ndarray
 
 def gripper_gradient_with_camera_following(vq: VisualQuality, T_cam_G, T_cam_O) -> np.ndarray:
     """dH/dxi_G when the camera arm follows the gripper as the camera law (6) does: a gripper twist xi_G moves
-    the camera by the law's feed-forward ``xi_C = L^+ [0; L_v(p_G) cR_G v_G]`` (``models.shared_control``:
+    the camera by the law's feed-forward ``xi_C = L^+ [0; L_v(p_G) cR_G v_G]`` (``telecosim.models.shared_control``:
     the twist that keeps p = [p_O; p_G] still), so the total derivative is
 
         dH/dxi_G + [cR_G^T L_v^T (L^+T dH/dxi_C)_G ; 0]
@@ -263,7 +263,7 @@ def gripper_gradient_with_camera_following(vq: VisualQuality, T_cam_G, T_cam_O) 
     (the index ``_G``: the two rows of the gripper point). Without it the cue would describe a gripper moving
     under a still camera, which is not what the cell does: along the visual orbit the camera's response undoes
     most of the change the gripper alone would make (docs/experiments.md)."""
-    from models.shared_control import camera_interaction_matrix, pseudo_inverse
+    from telecosim.models.shared_control import camera_interaction_matrix, pseudo_inverse
     T_cam_G, T_cam_O = np.asarray(T_cam_G, dtype=float), np.asarray(T_cam_O, dtype=float)
     P_O, P_G = T_cam_O[:3, 3], T_cam_G[:3, 3]
     L = camera_interaction_matrix(np.concatenate([P_O[:2] / P_O[2], P_G[:2] / P_G[2]]), P_O[2], P_G[2])
@@ -273,8 +273,8 @@ def gripper_gradient_with_camera_following(vq: VisualQuality, T_cam_G, T_cam_O) 
 
 
 class VisualQualityTerm:
-    """The index as a cue term (the protocol of :mod:`models.cost_terms`): ``value_and_gradient(cfg)`` is H and
-    dH/dq_G at a :class:`models.cost_terms.CellConfiguration`, from the true poses of the configuration (the
+    """The index as a cue term (the protocol of :mod:`telecosim.models.cost_terms`): ``value_and_gradient(cfg)`` is H and
+    dH/dq_G at a :class:`telecosim.models.cost_terms.CellConfiguration`, from the true poses of the configuration (the
     arms' forward kinematics shared with the other terms, the object of the cell layout). Its thresholds are
     those of :class:`VisualQualityParams` (``parameters`` = (): none of them is a ForceCues parameter; the
     term's weight ``w_visual_quality`` scales H, i.e. k_V)."""
@@ -311,6 +311,6 @@ class VisualQualityTerm:
 def camera_jacobian(cfg) -> np.ndarray:
     """J_C: the LOCAL 6x6 Jacobian of the camera arm's ``camera_optical`` (rows [v; omega] in F_C)."""
     import pinocchio as pin
-    from models.cost_terms import CAMERA_FRAME
+    from telecosim.models.cost_terms import CAMERA_FRAME
     arm = cfg.camera_arm()
     return pin.getFrameJacobian(arm.model, arm.data, arm.frame_ids[CAMERA_FRAME], pin.LOCAL)

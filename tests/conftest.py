@@ -28,6 +28,6 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session")
 def project_fmus():
-    """Every project unit built into build/fmus (incremental: a no-op when current)."""
-    from fmus.build import DEFAULT_OUT, build_all
-    return {r.name: r.path for r in build_all(DEFAULT_OUT, log=None)}
+    """Every project unit and the native loop built (incremental: a no-op when current)."""
+    from telecosim.orchestrator.front.build import build_project
+    return {r.name: r.path for r in build_project(log=None)}

@@ -1,9 +1,9 @@
 """Generated documentation is current."""
-from fmus.docs import DOC_PATH, units_markdown
+from telecosim.fmus.builder.docs import DOC_PATH, units_markdown
 
 
 def test_units_doc_is_generated_from_the_declarations():
-    assert DOC_PATH.read_text(encoding="utf-8") == units_markdown(), "run: python -m fmus.docs"
+    assert DOC_PATH.read_text(encoding="utf-8") == units_markdown(), "run: python -m telecosim.fmus.builder.docs"
 
 
 FORBIDDEN = ("../" + "shared", "DESIGN" + ".md")   # spelled apart, so that this file does not name them
@@ -83,7 +83,7 @@ def test_every_link_to_a_section_of_performance_md_exists():
     link = re.compile(r"performance\.md`?\)?,?\s+\*([^*]+)\*")
     missing = []
     for path in [ROOT / "README.md", *_doc_files(), *(ROOT / "benchmarks").glob("*.py"),
-                 *(ROOT / d for d in ("orchestrator", "fmus", "models", "scenarios", "tests"))]:
+                 *(ROOT / d for d in ("telecosim", "orchestrator", "fmus", "models", "scenarios", "tests"))]:
         for file in ([path] if path.is_file() else [p for p in path.rglob("*") if p.suffix in {".py", ".md", ".yaml"}]):
             for section in link.findall(file.read_text(encoding="utf-8", errors="replace")):
                 if " ".join(section.split()) not in headings:

@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-FOLDERS = ("fmus", "models", "orchestrator", "benchmarks", "tests", "docs")   # every .py of the repository
+FOLDERS = ("telecosim", "fmus", "models", "orchestrator", "benchmarks", "tests", "docs")   # every .py of the repository
 MODE = re.compile(r"^[rwxabt+U]+$")
 COMPRESSED = {"gzip", "bz2", "lzma"}
 TEMPFILES = {"NamedTemporaryFile", "TemporaryFile", "SpooledTemporaryFile"}
@@ -149,7 +149,7 @@ ASCII_ENV = {"PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
 def test_the_cli_prints_in_an_ascii_locale(args):
     """What the commands print ('—', the '§' of a unit's description) is escaped where the
     locale cannot encode it, not a UnicodeEncodeError traceback."""
-    code = "import sys; from orchestrator.cli import main; sys.exit(main())"
+    code = "import sys; from telecosim.orchestrator.front.cli import main; sys.exit(main())"
     proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, cwd=ROOT, env=ASCII_ENV,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr.decode("ascii", "backslashreplace")

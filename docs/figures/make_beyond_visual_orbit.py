@@ -16,9 +16,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from models.cost_terms import CellKinematics  # noqa: E402
-from models.visual_quality import VisualQualityTerm  # noqa: E402
-from orchestrator.recorder import load_signals  # noqa: E402
+from telecosim.models.cost_terms import CellKinematics  # noqa: E402
+from telecosim.models.visual_quality import VisualQualityTerm  # noqa: E402
+from telecosim.orchestrator.core.recorder import load_signals  # noqa: E402
 
 
 def load(run):

@@ -1,6 +1,6 @@
 """The stability and passivity campaign (docs/stability.md): every property as numbers and figures.
 
-``telecosim campaign [--full] [--out DIR] [--seed N]`` (or ``python -m orchestrator.campaign``)
+``telecosim campaign [--full] [--out DIR] [--seed N]`` (or ``python -m telecosim.orchestrator.campaign``)
 runs, through the orchestrator like any scenario:
 
 1. PSPM passivity at the operator port, ∫τ_h·ẋ_M dt ≥ −E₀ at every recorded instant, over seeded
@@ -8,7 +8,7 @@ runs, through the orchestrator like any scenario:
    with the discretization residuals (energy closure, harvest gap, observer error) and their
    scaling with the step;
 2. the counter-example: the same loops with PSPM off generate energy;
-3. Colgate–Schenkel's sampled-data condition b > K T / 2 (orchestrator.checks) on every shipped
+3. Colgate–Schenkel's sampled-data condition b > K T / 2 (telecosim.orchestrator.post.stability_checks) on every shipped
    scenario, and a sampled wall in the time domain on both sides of it;
 4. the Hannaford–Ryu passivity observer from the recorded τ_h, v_M and the energy flows per port;
 5. LTI passivity (python-control, Padé delay) of the device and of the delayed-set-point loop,
@@ -27,25 +27,26 @@ console, the summary and the report); ``cases`` the random networks, cues and ca
 ``robot_checks`` property 6's criteria; ``results`` the results and results.json; ``report`` the
 CSVs, markdown and report.md; ``cli`` the command line (``main``).
 """
-from orchestrator.campaign.cases import (Case, grid_case, haptic_case, in_claim, parse_case_spec, random_cue,
-                                         random_network, robot_case)
-from orchestrator.campaign.cli import build_parser, main
-from orchestrator.campaign.common import (FULL, GRID_DELAYS, GRID_DELAYS_BEYOND, GRID_LOSSES, HAPTIC_BASE,
-                                          HAPTIC_SIGNALS, PARAM_SETS, PROJECT, QUICK, QUICK_GRID, ROBOT_BASE,
-                                          ROBOT_BOUNDS, ROBOT_CLAIM_RT_S, SCENARIOS, SETTLE_S, SINC_MIN, STABILITY,
-                                          TOL_J, U_STAR)
-from orchestrator.campaign.energy import energy_terms, growth_rate, observer, passivity_row
-from orchestrator.campaign.properties import PROPERTIES, Context, Property
-from orchestrator.campaign.properties.counterexample import delayed_position_growth_lti, prop2_counterexample
-from orchestrator.campaign.properties.lti import (lti_admittance, lti_instability, lti_ispassive, lti_threshold,
-                                                  prop5_lti, re_admittance)
-from orchestrator.campaign.properties.passivity import prop1_passivity
-from orchestrator.campaign.properties.sampled_data import prop3_sampled_data
-from orchestrator.campaign.properties.step_scaling import step_scaling
-from orchestrator.campaign.report import figures, summary_rows, write_report
-from orchestrator.campaign.results import Results
-from orchestrator.campaign.robot_checks import robot_row
-from orchestrator.campaign.running import Run, compose, extend, run_case, run_document
+from telecosim.orchestrator.campaign.cases import (Case, grid_case, haptic_case, in_claim, parse_case_spec,
+                                                   random_cue, random_network, robot_case)
+from telecosim.orchestrator.campaign.cli import build_parser, main
+from telecosim.orchestrator.campaign.common import (FULL, GRID_DELAYS, GRID_DELAYS_BEYOND, GRID_LOSSES, HAPTIC_BASE,
+                                                    HAPTIC_SIGNALS, PARAM_SETS, PROJECT, QUICK, QUICK_GRID,
+                                                    ROBOT_BASE, ROBOT_BOUNDS, ROBOT_CLAIM_RT_S, SCENARIOS, SETTLE_S,
+                                                    SINC_MIN, STABILITY, TOL_J, U_STAR)
+from telecosim.orchestrator.campaign.energy import energy_terms, growth_rate, observer, passivity_row
+from telecosim.orchestrator.campaign.properties import PROPERTIES, Context, Property
+from telecosim.orchestrator.campaign.properties.counterexample import (delayed_position_growth_lti,
+                                                                       prop2_counterexample)
+from telecosim.orchestrator.campaign.properties.lti import (lti_admittance, lti_instability, lti_ispassive,
+                                                            lti_threshold, prop5_lti, re_admittance)
+from telecosim.orchestrator.campaign.properties.passivity import prop1_passivity
+from telecosim.orchestrator.campaign.properties.sampled_data import prop3_sampled_data
+from telecosim.orchestrator.campaign.properties.step_scaling import step_scaling
+from telecosim.orchestrator.campaign.report import figures, summary_rows, write_report
+from telecosim.orchestrator.campaign.results import Results
+from telecosim.orchestrator.campaign.robot_properties import robot_row
+from telecosim.orchestrator.campaign.case_runs import Run, compose, extend, run_case, run_document
 
 __all__ = [
     # constants and paths

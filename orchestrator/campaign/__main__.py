@@ -1,6 +1,6 @@
-"""``python -m orchestrator.campaign``: the same as ``telecosim campaign``."""
+"""``python -m telecosim.orchestrator.campaign``: the same as ``telecosim campaign``."""
 import sys
 
-from orchestrator.campaign.cli import main
+from telecosim.orchestrator.campaign.cli import main
 
 sys.exit(main())

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.campaign.common import (HAPTIC_BASE, HAPTIC_SIGNALS, PARAM_SETS, PROJECT, ROBOT_BASE,
-                                          ROBOT_CLAIM_RT_S, dump_yaml, rnd)
-from orchestrator.campaign.running import compose
-from orchestrator.network import LOSS_KINDS, LossModel
+from telecosim.orchestrator.campaign.common import (HAPTIC_BASE, HAPTIC_SIGNALS, PARAM_SETS, PROJECT, ROBOT_BASE,
+                                                    ROBOT_CLAIM_RT_S, dump_yaml, rnd)
+from telecosim.orchestrator.campaign.case_runs import compose
+from telecosim.orchestrator.core.network import LOSS_KINDS, LossModel
 
 
 @dataclass
@@ -45,18 +45,18 @@ class Case:
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"{self.name}.yaml"
         text = (f"# {self.kind} case, seed {self.seed}: {self.label}\n"
-                f"# reproduce: python -m orchestrator.campaign --case {self.spec}\n")
+                f"# reproduce: python -m telecosim.orchestrator.campaign --case {self.spec}\n")
         path.write_text(text + dump_yaml(self.document(folder)), encoding="utf-8")
         return path
 
     def describe(self) -> str:
         return (f"{self.kind} case seed {self.seed}: {self.label}\n"
-                f"reproduce: python -m orchestrator.campaign --case {self.spec}\n"
+                f"reproduce: python -m telecosim.orchestrator.campaign --case {self.spec}\n"
                 + "overrides of " + str(self.base.relative_to(PROJECT)) + ":\n"
                 + dump_yaml(self.over))
 
 
-# How often each loss model of the catalogue (orchestrator/network.py) is drawn; a new model
+# How often each loss model of the catalogue (orchestrator/core/network.py) is drawn; a new model
 # joins the random cases when it gets a weight here (and a draw of its parameters below).
 LOSS_DRAW_WEIGHTS = {"none": 0.2, "bernoulli": 0.4, "gilbert_elliott": 0.4}
 assert set(LOSS_DRAW_WEIGHTS) == set(LOSS_KINDS), "every loss model of the catalogue has a draw weight"

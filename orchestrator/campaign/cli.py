@@ -1,4 +1,4 @@
-"""``telecosim campaign`` (or ``python -m orchestrator.campaign``): run the campaign into a report
+"""``telecosim campaign`` (or ``python -m telecosim.orchestrator.campaign``): run the campaign into a report
 folder, rerun one case (--case), or redraw a finished folder from its results.json (--rerender)."""
 from __future__ import annotations
 
@@ -9,15 +9,15 @@ import time
 import traceback
 from pathlib import Path
 
-from orchestrator.campaign import results as stored
-from orchestrator.campaign.cases import parse_case_spec
-from orchestrator.campaign.common import FULL, GRID_DELAYS, GRID_DELAYS_BEYOND, GRID_LOSSES, say
-from orchestrator.campaign.energy import passivity_row
-from orchestrator.campaign.properties import PROPERTIES, Context
-from orchestrator.campaign.report import fmt, write_report
-from orchestrator.campaign.results import Results, ResultsFileError
-from orchestrator.campaign.robot_checks import robot_row
-from orchestrator.campaign.running import run_case
+from telecosim.orchestrator.campaign import results as stored
+from telecosim.orchestrator.campaign.cases import parse_case_spec
+from telecosim.orchestrator.campaign.common import FULL, GRID_DELAYS, GRID_DELAYS_BEYOND, GRID_LOSSES, say
+from telecosim.orchestrator.campaign.energy import passivity_row
+from telecosim.orchestrator.campaign.properties import PROPERTIES, Context
+from telecosim.orchestrator.campaign.report import fmt, write_report
+from telecosim.orchestrator.campaign.results import Results, ResultsFileError
+from telecosim.orchestrator.campaign.robot_properties import robot_row
+from telecosim.orchestrator.campaign.case_runs import run_case
 
 PROG = "telecosim campaign"
 DESCRIPTION = "The stability and passivity campaign (docs/stability.md): every property as numbers and figures."
@@ -30,7 +30,7 @@ def _error(message: str) -> int:
 
 def _fmu_hashes() -> dict:
     import hashlib
-    from fmus.build import DEFAULT_OUT
+    from telecosim.fmus.builder import DEFAULT_OUT
     return {p.stem: hashlib.sha256(p.read_bytes()).hexdigest()[:16] for p in sorted(Path(DEFAULT_OUT).glob("*.fmu"))}
 
 
@@ -128,13 +128,13 @@ def _verdict(summary: list[dict], failures: list[str]) -> bool:
 
 
 def _campaign(args, out: Path) -> int:
-    from fmus.build import DEFAULT_OUT, build_all
+    from telecosim.orchestrator.front.build import build_project
     keys = frozenset(p.strip() for p in args.properties.split(",") if p.strip())
     res = Results()
     t_all = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="telecosim-stability-") as tmp:
         ctx = Context(results=res, work=Path(tmp), full=args.full, seed=args.seed, keys=keys, cases_dir=out / "cases")
-        build_all(DEFAULT_OUT, log=None)
+        build_project(log=None)
         res.extra["fmus"] = _fmu_hashes()
         failures = _run_properties(ctx)
         wall = time.perf_counter() - t_all

@@ -2,12 +2,12 @@
 of the haptic cases, printing and plain YAML."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import yaml
 
-PROJECT = Path(__file__).resolve().parents[2]
-SCENARIOS = PROJECT / "scenarios"
+from telecosim import paths
+
+SCENARIOS = paths.scenarios_dir()
+PROJECT = SCENARIOS.parent        # what the report's scenario paths are relative to
 STABILITY = SCENARIOS / "stability"
 HAPTIC_BASE = SCENARIOS / "haptic_loop.yaml"
 ROBOT_BASE = STABILITY / "robot_short.yaml"

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.passivity_observer import observed_energy
+from telecosim.models.passivity_observer import observed_energy
 
-from orchestrator.campaign.cases import Case
-from orchestrator.campaign.common import TOL_J, rnd
-from orchestrator.campaign.running import Run
-from orchestrator.checks import _vector
+from telecosim.orchestrator.campaign.cases import Case
+from telecosim.orchestrator.campaign.common import TOL_J, rnd
+from telecosim.orchestrator.campaign.case_runs import Run
+from telecosim.orchestrator.post.stability_checks import _vector
 
 
 def energy_terms(run: Run, master="master", pspm="pspm") -> dict:

@@ -4,9 +4,9 @@
   would need a zero-delay exchange (``SplitError``);
 - ``run_split_in_memory(scenario)`` / ``run_split_to_folder(scenario, run_dir, argv)``: the split
   counterparts of ``runner.run_in_memory`` / ``runner.run_to_folder``;
-- ``python -m orchestrator.split run|validate SCENARIO``: the command line.
+- ``python -m telecosim.orchestrator.split run|validate SCENARIO``: the command line.
 
-The names are imported on first use, so that ``python -m orchestrator.split.side`` (a child process)
+The names are imported on first use, so that ``python -m telecosim.orchestrator.split.side`` (a child process)
 does not import itself twice, and its Ctrl-C guard is set before anything heavy is imported.
 """
 __all__ = ["SplitError", "SplitPlan", "lookahead_ticks", "plan_split", "run_split", "run_split_in_memory",
@@ -15,9 +15,9 @@ __all__ = ["SplitError", "SplitPlan", "lookahead_ticks", "plan_split", "run_spli
 
 def __getattr__(name):
     if name in ("run_split", "run_split_in_memory", "run_split_to_folder"):
-        from orchestrator.split import run
+        from telecosim.orchestrator.split import run
         return getattr(run, name)
     if name in ("SplitError", "SplitPlan", "lookahead_ticks", "plan_split"):
-        from orchestrator.split import plan
+        from telecosim.orchestrator.split import plan
         return getattr(plan, name)
     raise AttributeError(name)

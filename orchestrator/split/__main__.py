@@ -1,7 +1,7 @@
-"""``python -m orchestrator.split run|validate SCENARIO``: a split run from the command line.
+"""``python -m telecosim.orchestrator.split run|validate SCENARIO``: a split run from the command line.
 
-    python -m orchestrator.split validate SCENARIO [--sides operator=a,b robot=c,d]
-    python -m orchestrator.split run SCENARIO [--out DIR] [--realtime] [--sides ...] [--peer-timeout S] [--no-plots]
+    python -m telecosim.orchestrator.split validate SCENARIO [--sides operator=a,b robot=c,d]
+    python -m telecosim.orchestrator.split run SCENARIO [--out DIR] [--realtime] [--sides ...] [--peer-timeout S] [--no-plots]
         [--device HOST:PORT [--device-timeout S]] [--rt-priority N | --nice N (with --realtime)] [--no-pin]
 
 Exit codes as ``telecosim``: 0 success, 1 the run failed (the message names the side and why), 2 bad input
@@ -13,9 +13,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from fmus.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, TelecosimError
-from orchestrator import interrupts
-from orchestrator.split import options
+from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, TelecosimError
+from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.split import options
 
 
 def print_summary(scenario, run_dir, meta) -> None:
@@ -48,12 +48,12 @@ def print_summary(scenario, run_dir, meta) -> None:
 
 
 def main(argv=None) -> int:
-    from orchestrator.recorder import new_run_dir
-    from orchestrator.runner import load_scenario
-    from orchestrator.split.plan import plan_split
-    from orchestrator.split.run import device_scenario, run_split_to_folder
+    from telecosim.orchestrator.core.recorder import new_run_dir
+    from telecosim.orchestrator.front.runner import load_scenario
+    from telecosim.orchestrator.split.plan import plan_split
+    from telecosim.orchestrator.split.run import device_scenario, run_split_to_folder
 
-    p = argparse.ArgumentParser(prog="python -m orchestrator.split", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m telecosim.orchestrator.split", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     v = sub.add_parser("validate")
     v.add_argument("scenario")

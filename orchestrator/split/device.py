@@ -26,13 +26,13 @@ dropped (the hand is real): each step it takes the newest device state, commands
 and damper toward PSPM's ȳ, tau = -B_M v - K_M (x - ȳ), and outputs x_M, v_M, lambda = K_lambda x_M and
 the energy terms (work_human estimated from the energy balance: there is no force sensor).
 
-    python -m orchestrator.split.device simulate [--port P] [--duration S]    # the simulated device
+    python -m telecosim.orchestrator.split.device simulate [--port P] [--duration S]    # the simulated device
 """
 from __future__ import annotations
 
 if __name__ == "__main__":            # started by hand: Ctrl-C during the imports below is one line, exit 1
-    from orchestrator.interrupts import exit_quietly
-    exit_quietly("python -m orchestrator.split.device")
+    from telecosim.orchestrator.core.interrupts import exit_quietly
+    exit_quietly("python -m telecosim.orchestrator.split.device")
 
 import argparse
 import dataclasses
@@ -47,7 +47,7 @@ import time
 
 import numpy as np
 
-from orchestrator.split import protocol as P
+from telecosim.orchestrator.split import protocol as P
 
 STATE_LINK, FORCE_LINK = 0, 1
 AXES = 4
@@ -473,7 +473,7 @@ def simulate(port: int = 0, duration: float = 60.0, M: float = 0.3, B: float = 0
     return stats
 
 
-PROG = "python -m orchestrator.split.device"
+PROG = "python -m telecosim.orchestrator.split.device"
 
 
 def _port(text: str) -> int:
@@ -496,8 +496,8 @@ def main(argv=None) -> int:
     import errno
     from pathlib import Path
 
-    from orchestrator import interrupts
-    from orchestrator.split.options import seconds
+    from telecosim.orchestrator.core import interrupts
+    from telecosim.orchestrator.split.options import seconds
     p = argparse.ArgumentParser(prog=PROG)
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("simulate", help="a simulated 4-axis device on UDP (prints 'DEVICE PORT n')")

@@ -1,4 +1,4 @@
-"""The options of a split run, shared by ``telecosim run --split`` and ``python -m orchestrator.split run``.
+"""The options of a split run, shared by ``telecosim run --split`` and ``python -m telecosim.orchestrator.split run``.
 
 Each option is checked here, once, before anything is written: a bad value is ``BadInput`` (exit 2)
 naming the option and what it expects. A timeout must be a finite number of seconds > 0 (NaN would
@@ -13,7 +13,7 @@ import math
 import os
 import socket
 
-from fmus.errors import BadInput
+from telecosim.errors import BadInput
 
 MAX_TIMEOUT_S = 86400.0        # a day: longer is a watchdog that never fires
 NICE_RANGE = (-20, 19)
@@ -60,7 +60,7 @@ def device_address(text: str) -> tuple[str, int]:
 def force_limit(text: str):
     """argparse type: ``N`` or ``N,N,N,N`` (N, Nm on the roll), checked by the bridge's own rule
     (``device.force_limits``: finite, > 0); a number or a list of 4."""
-    from orchestrator.split.device import AXES, force_limits
+    from telecosim.orchestrator.split.device import AXES, force_limits
     try:
         values = [float(v) for v in text.split(",")]
         if len(values) not in (1, AXES):
@@ -142,7 +142,7 @@ def check_run(realtime=False, rt_priority=None, nice=None, peer_timeout=None, de
     if device and "timeout" in device:
         check_seconds("--device-timeout", device["timeout"])
     if device and "force_limit" in device:
-        from orchestrator.split.device import force_limits
+        from telecosim.orchestrator.split.device import force_limits
         try:
             force_limits(device["force_limit"])
         except ValueError as e:
@@ -161,7 +161,7 @@ def run_options(args) -> dict:
     if args.peer_timeout is not None:
         options["peer_timeout"] = args.peer_timeout
     if args.device is not None:
-        from orchestrator.split.device import DEFAULT_TIMEOUT_S
+        from telecosim.orchestrator.split.device import DEFAULT_TIMEOUT_S
         host, port = args.device
         options["device"] = {"host": host, "port": port,
                              "timeout": DEFAULT_TIMEOUT_S if args.device_timeout is None else args.device_timeout}

@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from orchestrator.network import Link
-from orchestrator.split import protocol as P
-from orchestrator.split.plan import SplitPlan
+from telecosim.orchestrator.core.network import Link
+from telecosim.orchestrator.split import protocol as P
+from telecosim.orchestrator.split.plan import SplitPlan
 
 HEARTBEAT_S = 0.1           # a side sends something at least this often
 FLOW_WINDOW = 200           # ticks a side may run ahead of its peer when nothing else bounds it

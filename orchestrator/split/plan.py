@@ -22,8 +22,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from fmus.errors import BadInput
-from orchestrator.yamlsource import Mapping
+from telecosim.errors import BadInput
+from telecosim.orchestrator.core.yamlsource import Mapping
 
 DEFAULT_SIDES = ("operator", "robot")
 

@@ -2,7 +2,7 @@
 
 ``run_split_to_folder`` is ``runner.run_to_folder`` for two processes; ``run_split_in_memory`` is
 ``runner.run_in_memory`` (a temporary folder, removed afterwards). The coordinator itself steps nothing:
-each side is ``python -m orchestrator.split.side`` (orchestrator/split/side.py) with its own UDP socket
+each side is ``python -m telecosim.orchestrator.split.side`` (orchestrator/split/side.py) with its own UDP socket
 on 127.0.0.1 (an OS-chosen port); the coordinator only tells each side the other's port.
 
 Failure: a side that fails (a unit error, a stalled or vanished peer, a signal) writes why in its
@@ -33,14 +33,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from orchestrator import interrupts
-from orchestrator.recorder import (DEFAULT_FORMAT, METADATA_FILE, base_metadata, column_units, has_recording,
-                                   load_signals, recording_metadata, write_json_atomic, write_recording)
-from orchestrator.runner import load_scenario
-from orchestrator.scenario import PROJECT_ROOT
-from orchestrator.split.options import check_run
-from orchestrator.split.plan import SplitPlan, plan_split
-from orchestrator.split.side import DEFAULT_INIT_TIMEOUT_S, DEFAULT_PEER_TIMEOUT_S
+from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.core.recorder import (DEFAULT_FORMAT, METADATA_FILE, base_metadata, column_units,
+                                                  has_recording, load_signals, recording_metadata, write_json_atomic,
+                                                  write_recording)
+from telecosim.orchestrator.front.runner import load_scenario
+from telecosim.orchestrator.split.options import check_run
+from telecosim.orchestrator.split.plan import SplitPlan, plan_split
+from telecosim.orchestrator.split.side import DEFAULT_INIT_TIMEOUT_S, DEFAULT_PEER_TIMEOUT_S
 
 SIDES_DIR = "sides"
 START_TIMEOUT_S = 60.0        # a child must report its port within this
@@ -172,7 +172,7 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
               nice: int | None = None, device: dict | None = None, record_format: str = DEFAULT_FORMAT,
               warn=None) -> dict:
     """Run both sides into ``out_dir/sides/<side>/``, merge their recordings into ``out_dir`` (in ``record_format``,
-    orchestrator/recorder.py): (summary, columns, data).
+    orchestrator/core/recorder.py): (summary, columns, data).
 
     ``run_dir``: where the units' folder parameters point (None: no unit files). ``on_started(processes)``
     is called once both run (the tests use it to kill or stop one). ``pin`` (default: in real time, on a
@@ -209,12 +209,11 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
                       "token": token, "device": device, **scheduling[side]}
             cfg = Path(tmp_root) / f"{side}.json"
             cfg.write_text(json.dumps(config), encoding="utf-8")
-            env = {**os.environ, "TMPDIR": tmp_root,
-                   "PYTHONPATH": os.pathsep.join([str(PROJECT_ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
+            env = {**os.environ, "TMPDIR": tmp_root}
             log = open(side_dir / "side.log", "w", encoding="utf-8")
-            proc = subprocess.Popen([sys.executable, "-m", "orchestrator.split.side", str(cfg)],
+            proc = subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.split.side", str(cfg)],
                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, text=True,
-                                    cwd=str(PROJECT_ROOT), env=env, preexec_fn=_die_with_parent, encoding="utf-8")
+                                    env=env, preexec_fn=_die_with_parent, encoding="utf-8")
             procs[side] = SideProcess(side, side_dir, proc, log)
         deadline = time.monotonic() + START_TIMEOUT_S
         for sp in procs.values():
@@ -253,14 +252,14 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
 
 def device_scenario(scenario, device: dict | None):
     """The scenario with its MasterDevice driven by ``device`` (None: as it is)."""
-    from orchestrator.split.device import with_device
+    from telecosim.orchestrator.split.device import with_device
     if not device or getattr(scenario, "device_unit", None):
         return scenario
     return with_device(scenario, device.get("unit", "master"), device.get("drop", ["operator"]))
 
 
 def _scheduling(scenario, plan, realtime, pin, rt_priority, nice) -> dict:
-    from orchestrator.split.side import haptic_side
+    from telecosim.orchestrator.split.side import haptic_side
     out = {side: {} for side in plan.names}
     haptic = haptic_side(scenario, plan)
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
@@ -457,7 +456,7 @@ class SplitMemoryRun:
     data: np.ndarray
 
     def get(self, label: str) -> np.ndarray:
-        from orchestrator.analysis import column_block
+        from telecosim.orchestrator.post.analysis import column_block
         return column_block(self.columns, self.data, label)
 
 
@@ -478,7 +477,7 @@ def run_split_to_folder(scenario, run_dir: Path, command: list[str], *, sides: d
     """``runner.run_to_folder`` split in two processes: metadata first, the sides' folders, the merged
     recording (``record_format``), then the analyses and plots by ``runner.write_results`` (its rule for a
     signal there: metadata.json complete, ``completed`` false, ``not_done``), metadata.json completed last."""
-    from orchestrator.runner import _stages, mark_interrupted, write_results
+    from telecosim.orchestrator.front.runner import _stages, mark_interrupted, write_results
     check_run(realtime, kwargs.get("rt_priority"), kwargs.get("nice"), kwargs.get("peer_timeout"), kwargs.get("device"),
               kwargs.get("init_timeout"))          # before metadata.json is written
     scenario = device_scenario(scenario, kwargs.get("device"))

@@ -1,6 +1,6 @@
 """One side of a split run: its own master loop over its own units, joined to the peer by UDP.
 
-``python -m orchestrator.split.side CONFIG.json`` is what the coordinator (orchestrator/split/run.py)
+``python -m telecosim.orchestrator.split.side CONFIG.json`` is what the coordinator (orchestrator/split/run.py)
 starts, once per side. The child binds a UDP socket on an OS-chosen port, prints ``PORT <n>``, reads
 ``PEER <host> <port>`` on stdin, runs, writes ``result.json`` in its side folder and exits 0 (completed)
 or 1. A line ``STOP`` on stdin, or stdin closing (the coordinator is gone), stops it like SIGTERM: at the
@@ -26,8 +26,8 @@ scheduled delivery tick) is counted per link.
 from __future__ import annotations
 
 if __name__ == "__main__":            # started by hand: Ctrl-C during the imports below is one line, exit 1
-    from orchestrator.interrupts import exit_quietly
-    exit_quietly("python -m orchestrator.split.side")
+    from telecosim.orchestrator.core.interrupts import exit_quietly
+    exit_quietly("python -m telecosim.orchestrator.split.side")
 
 import argparse
 import json
@@ -41,16 +41,16 @@ from pathlib import Path
 
 import numpy as np
 
-from fmus.errors import BadInput, UnitFailure
-from orchestrator import interrupts
-from orchestrator.fmu3_loader import load_unit
-from orchestrator.fmu_loader import safe_extract
-from orchestrator.master import Simulation, SimulationView, UnitRuntime
-from orchestrator.observers import RealtimePacer
-from orchestrator.split import protocol as P
-from orchestrator.split.plan import SplitPlan
+from telecosim.errors import BadInput, UnitFailure
+from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.fmi.fmu3_loader import load_unit
+from telecosim.orchestrator.fmi.fmu_loader import safe_extract
+from telecosim.orchestrator.core.execution import Simulation, SimulationView, UnitRuntime
+from telecosim.orchestrator.core.observers import RealtimePacer
+from telecosim.orchestrator.split import protocol as P
+from telecosim.orchestrator.split.plan import SplitPlan
 
-from orchestrator.split.peer import FLOW_WINDOW, HEARTBEAT_S, Outgoing, Peer, PeerFailure, SplitLink, window  # noqa: F401
+from telecosim.orchestrator.split.peer import FLOW_WINDOW, HEARTBEAT_S, Outgoing, Peer, PeerFailure, SplitLink, window  # noqa: F401
 
 DEFAULT_PEER_TIMEOUT_S = 3.0
 DEFAULT_INIT_TIMEOUT_S = 300.0
@@ -79,7 +79,7 @@ class SideSimulation(Simulation):
         sc = self.scenario
         for name, cfg in sc.units.items():
             if self.device is not None and name == self.device.get("unit", "master"):
-                from orchestrator.split.device import DeviceUnit
+                from telecosim.orchestrator.split.device import DeviceUnit
                 loaded = DeviceUnit(name, cfg.interface.md, self.device, self.log)
             else:
                 extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
@@ -428,12 +428,12 @@ _STOPPED = threading.Event()
 _STOP_REASON: dict = {}
 
 
-PROG = "python -m orchestrator.split.side"
+PROG = "python -m telecosim.orchestrator.split.side"
 
 
 def read_config(path: Path) -> dict:
     """The side's CONFIG.json, checked: ``BadInput`` naming the file and the field."""
-    from orchestrator.split.options import check_run
+    from telecosim.orchestrator.split.options import check_run
     try:
         config = json.loads(path.read_text(encoding="utf-8"))
     except OSError as e:
@@ -504,10 +504,10 @@ def main(argv=None) -> int:
 
 
 def _run_side(config_path: Path) -> int:
-    from orchestrator.recorder import Recorder, write_json_atomic
-    from orchestrator.runner import in_run_folder
-    from orchestrator.split.plan import plan_split
-    from orchestrator.split.run import device_scenario, scenario_from_config
+    from telecosim.orchestrator.core.recorder import Recorder, write_json_atomic
+    from telecosim.orchestrator.front.runner import in_run_folder
+    from telecosim.orchestrator.split.plan import plan_split
+    from telecosim.orchestrator.split.run import device_scenario, scenario_from_config
 
     config = read_config(config_path)
     side = config["side"]

@@ -3,7 +3,7 @@
 # held (an Operator unit with x_d = 0, B_h = 0, stepped every 2 ms, drives the device's tau_h),
 # on a device of 0.3 kg with damping b. The wall is passive only for b > K T / 2 = 2 N.s/m.
 # Here b = 2.5: the oscillation started by v0 decays. The campaign also runs b = 1.6 < K T / 2
-# (orchestrator.checks warns about it), where it grows.
+# (telecosim.orchestrator.post.stability_checks warns about it), where it grows.
 name: colgate_wall
 description: "A 2000 N/m wall sampled every 2 ms on a 0.3 kg device with b = 2.5 N.s/m (> KT/2 = 2)"
 duration: 3.0

@@ -24,9 +24,9 @@ import pytest
 
 from fmu_driver import FmuDriver
 
-from models.cell import CellConfig, initial_state
-from orchestrator.analysis import summarize
-from orchestrator.runner import load_scenario, run_in_memory
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.orchestrator.post.analysis import summarize
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 SIGMA_BOUND = 0.08          # 2/3 of sigma_th = 0.12

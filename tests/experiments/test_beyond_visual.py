@@ -25,15 +25,15 @@ import pytest
 
 from fmu_driver import FmuDriver
 
-from models.cell import CellConfig, initial_state
-from models.cost_terms import CellKinematics
-from models.visual_quality import VisualQualityTerm
-from orchestrator.analysis import summarize
-from orchestrator.runner import load_scenario, run_in_memory
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.cost_terms import CellKinematics
+from telecosim.models.visual_quality import VisualQualityTerm
+from telecosim.orchestrator.post.analysis import summarize
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 OPPOSES_FRACTION = 0.95
-VISUAL_TERM = 3                 # index of visual_quality in ForceCues.H_terms (models.cost_terms.TERMS order)
+VISUAL_TERM = 3                 # index of visual_quality in ForceCues.H_terms (telecosim.models.cost_terms.TERMS order)
 LOST_S = 1.0                    # the gripper counts as lost when valid_G is false this long
 
 
@@ -180,7 +180,7 @@ def camera_twist_at(project_fmus, tmp_path, q_G, **parameters):
     """One step of the CameraController FMU at the true poses of (q_G, START.q_C); returns its commanded
     camera twist [v_C; w_C], its image point p, the depths and its quality_H."""
     T_cam_G, T_cam_O = VisualQualityTerm().poses(CellKinematics().configuration(q_G, START.q_C))
-    from models.poses import quat_from_matrix
+    from telecosim.models.poses import quat_from_matrix
     unit = FmuDriver(project_fmus["CameraController"], tmp_path / "camera", instance_name="camera")
     try:
         unit.fmu.setupExperiment(startTime=0.0)
@@ -199,7 +199,7 @@ def camera_twist_at(project_fmus, tmp_path, q_G, **parameters):
 def test_the_camera_objective_adds_a_motion_that_leaves_the_image_features_still(project_fmus, tmp_path):
     """null_objective 1 against 0 (k_rest 0: the paper's law alone) at a view where the index is active: the
     commands differ, and by a twist that the image task's interaction matrix maps to zero."""
-    from models.shared_control import camera_interaction_matrix
+    from telecosim.models.shared_control import camera_interaction_matrix
     quality, p, (Z_O, Z_G), H = camera_twist_at(project_fmus, tmp_path / "on", Q_MARKERS_AWAY, null_objective=1)
     plain, _, _, H0 = camera_twist_at(project_fmus, tmp_path / "off", Q_MARKERS_AWAY, null_objective=0)
     assert H > 0.0 and H0 == 0.0          # quality_H is computed with the objective only

@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.analysis import column_block, summarize
-from orchestrator.runner import load_scenario, run_in_memory
+from telecosim.orchestrator.post.analysis import column_block, summarize
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 K_G = K_C = 2.0

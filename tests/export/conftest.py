@@ -19,7 +19,7 @@ if str(HERE) not in sys.path:   # export_helpers, for the test modules
 from export_helpers import HOST_SOURCE  # noqa: E402
 
 # The FMI 2.0 headers of the FMUs' own front ends: the host is compiled against the same set.
-from fmus.native_build import fmi_include_dir  # noqa: E402
+from telecosim.fmus.builder.native import fmi_include_dir  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -39,7 +39,7 @@ def host_exe(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def exported(tmp_path_factory) -> dict:
     """Every unit exported once: name -> .fmu in the export folder (plus 'dir' and 'result')."""
-    from orchestrator.export import export
+    from telecosim.orchestrator.fmi.export import export
     out = tmp_path_factory.mktemp("export") / "fmus"
     result = export([], out, log=None)
     fmus = {f.name: f.path for f in result.fmus}

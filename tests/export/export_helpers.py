@@ -13,7 +13,7 @@ BARE_ENV = {"PATH": "/usr/bin:/bin", "LANG": "C"}
 
 
 def extract(fmu: Path, directory: Path) -> Path:
-    from orchestrator.fmu_loader import safe_extract
+    from telecosim.orchestrator.fmi.fmu_loader import safe_extract
     return safe_extract(fmu, directory)
 
 

@@ -22,7 +22,7 @@ import sys
 import pytest
 
 from export_helpers import HERE, extract, model_description, run_host
-from fmus.spec import all_specs
+from telecosim.fmus.spec import all_specs
 
 #: what `env -i` leaves a program: nothing (so the C locale)
 EMPTY_ENV: dict = {}

@@ -8,8 +8,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from fmus.spec import all_specs
-from orchestrator import export as export_mod
+from telecosim.fmus.spec import all_specs
+from telecosim.orchestrator.fmi import export as export_mod
 
 ROOT = Path(__file__).resolve().parents[2]
 UNITS = [s.name for s in all_specs()]

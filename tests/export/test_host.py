@@ -1,7 +1,7 @@
 """Exported FMUs in a plain C host (tests/export/host.c): no Python in the host process.
 
 Native FMUs must load and run anywhere. Python-backed FMUs load libpython
-themselves when their host has none (fmus/python/python_runtime.c), find the exporting
+themselves when their host has none (fmus/fmi_python/python_runtime.c), find the exporting
 environment through resources/python_env.txt, and fail cleanly (fmi2Instantiate
 returns NULL after a logged error) when the runtime cannot be loaded.
 """

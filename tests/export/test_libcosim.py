@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import yaml
 
-from orchestrator.export import export
-from orchestrator.runner import load_scenario, run_in_memory
-from orchestrator.ssp_read import scenario_yaml_from_ssp
+from telecosim.orchestrator.fmi.export import export
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
+from telecosim.orchestrator.fmi.ssp_read import scenario_yaml_from_ssp
 
 pytest.importorskip("libcosimpy")
 HERE = Path(__file__).resolve().parent

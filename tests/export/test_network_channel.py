@@ -1,4 +1,4 @@
-"""The NetworkChannel FMU against the orchestrator's links (orchestrator/network.py).
+"""The NetworkChannel FMU against the orchestrator's links (orchestrator/core/network.py).
 
 Deterministic channels (no jitter, no loss) must deliver exactly what a Link delivers,
 step for step; random ones agree in their statistics (the random streams differ:
@@ -12,7 +12,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
 from export_helpers import extract, model_description
-from orchestrator.network import ChannelConfig, Link, LossModel, link_rng
+from telecosim.orchestrator.core.network import ChannelConfig, Link, LossModel, link_rng
 
 H = 0.001
 

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 
-from fmus.spec import all_specs
+from telecosim.fmus.spec import all_specs
 
 HERE = Path(__file__).resolve().parent
 PYTHON_UNITS = [s.name for s in all_specs() if s.kind == "python"]

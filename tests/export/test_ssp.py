@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from orchestrator.runner import load_scenario, run_in_memory
-from orchestrator.ssp import write_ssp
-from orchestrator.ssp_read import read_annotation, scenario_from_ssp, scenario_yaml_from_ssp
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
+from telecosim.orchestrator.fmi.ssp import write_ssp
+from telecosim.orchestrator.fmi.ssp_read import read_annotation, scenario_from_ssp, scenario_yaml_from_ssp
 
 ROOT = Path(__file__).resolve().parents[2]
 HAPTIC = ROOT / "scenarios" / "haptic_loop.yaml"

@@ -12,7 +12,7 @@ for _p in (ROOT, HERE):  # the repository (fmus package) and native_harness
     if str(_p) not in sys.path:
         sys.path.insert(0, str(_p))
 
-from fmus.native_build import build_native, native_specs  # noqa: E402
+from telecosim.fmus.builder.native import build_native, native_specs  # noqa: E402
 
 from native_harness import NATIVE_UNITS, Unit  # noqa: E402
 

@@ -18,12 +18,12 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from fmus.modeldescription import guid
-from fmus.modeldescription3 import instantiation_token
-from fmus.native_build import native_specs
-from fmus.native_build3 import build_all3, build_native3
+from telecosim.fmus.builder.modeldescription import guid
+from telecosim.fmus.builder.modeldescription3 import instantiation_token
+from telecosim.fmus.builder.native import native_specs
+from telecosim.fmus.builder.native3 import build_all3, build_native3
 
-from fmus.native_build import build_native
+from telecosim.fmus.builder.native import build_native
 from native_harness import unpack
 
 SPECS = {s.name: s for s in native_specs()}
@@ -284,9 +284,9 @@ def fmi3_orchestrator(monkeypatch):
     """The orchestrator with the patch that lets it load FMI 3.0 units (docs/export.md, "FMI 3.0"),
     applied by monkeypatching the same three places: fmu_loader's version checks, resolve's
     normalization of the types, the master's choice of loader."""
-    import orchestrator.fmu_loader as fmu_loader
-    import orchestrator.master as master
-    from orchestrator import fmu3_loader
+    import telecosim.orchestrator.fmi.fmu_loader as fmu_loader
+    import telecosim.orchestrator.core.execution as master
+    from telecosim.orchestrator.fmi import fmu3_loader
     check2 = fmu_loader.check_model_description
 
     def check_version(fmu_path, version):
@@ -316,7 +316,7 @@ def fmi3_orchestrator(monkeypatch):
 def test_mixed_fmi2_fmi3_scenario_matches_all_fmi2(tmp_path, fmus2, fmus3, fmi3_orchestrator):
     """haptic_loop.yaml (3 s, 1 kHz, bursty-lossy cue link) with MasterDevice and PSPM as FMI 3.0
     and Operator as FMI 2.0: every recorded signal equals the all-FMI 2.0 run's, bit for bit."""
-    from orchestrator.runner import load_scenario, run_in_memory
+    from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
     ref = run_in_memory(load_scenario(_mixed_scenario(tmp_path, fmus2, fmus3, set()), build=False))
     scenario = load_scenario(_mixed_scenario(tmp_path, fmus2, fmus3, {"master", "pspm"}), build=False)
     assert scenario.units["master"].interface.md.fmiVersion == "3.0"
@@ -331,8 +331,8 @@ def test_mixed_fmi2_fmi3_scenario_matches_all_fmi2(tmp_path, fmus2, fmus3, fmi3_
 
 
 def test_loader_refuses_what_the_master_cannot_carry(tmp_path, fmus3):
-    from orchestrator.fmu_loader import BadFmu
-    from orchestrator.fmu3_loader import check_model_description3, normalize_types
+    from telecosim.orchestrator.fmi.fmu_loader import BadFmu
+    from telecosim.orchestrator.fmi.fmu3_loader import check_model_description3, normalize_types
     md = read_model_description(str(fmus3["PSPM"]))
     md.modelVariables[1].type = "Float32"
     with pytest.raises(BadFmu, match="Float32"):

@@ -8,7 +8,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from fmus.spec import all_specs
+from telecosim.fmus.spec import all_specs
 
 UNITS = [s.name for s in all_specs() if s.kind == "native"] + ["PassivityObserver"]
 

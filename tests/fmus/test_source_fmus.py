@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from fmus.native_build import CFLAGS, NATIVE_DIR, fmi_include_dir
-from fmus.python_build import SHIM_C_SOURCES
+from telecosim.fmus.builder.native import CFLAGS, fmi_include_dir, native_specs
+from telecosim.fmus.builder.python import SHIM_C_SOURCES
 
 ROOT = Path(__file__).resolve().parents[2]
-NATIVE = sorted(p.parent.name for p in NATIVE_DIR.glob("*/unit.yaml"))
+NATIVE = [spec.name for spec in native_specs()]
 WARNINGS = ["-Wall", "-Wextra", "-Werror"]
 
 

@@ -2,7 +2,7 @@
 import yaml
 import pytest
 
-from fmus import spec
+from telecosim.fmus import spec
 
 
 def test_every_shipped_spec_parses_the_same_with_both_loaders():

@@ -1,4 +1,4 @@
-"""The edge-fit corner refinement (``models.marker_detection.refine_corners``) after its rewrite with fewer numpy
+"""The edge-fit corner refinement (``telecosim.models.marker_detection.refine_corners``) after its rewrite with fewer numpy
 calls: the same floating-point operations on the same values, so the same corners to the bit.
 
 Checked here: the one-gather bilinear sampling against the four-neighbour formula per point, the corner
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from models.marker_detection import _bilinear_xy, _longest_move, refine_corners
+from telecosim.models.marker_detection import _bilinear_xy, _longest_move, refine_corners
 
 # (centre x, centre y, half side, angle [rad]) of the black squares of the synthetic frame
 SQUARES = [(60.0, 50.0, 22.0, 0.12), (150.0, 62.0, 15.5, -0.4), (108.0, 125.0, 28.0, 0.75)]

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import models.frame_pipeline as frame_pipeline
-from models.frame_pipeline import FrameError, ProcessFramePipeline, WorkerSetupError
+import telecosim.models.frame_pipeline as frame_pipeline
+from telecosim.models.frame_pipeline import FrameError, ProcessFramePipeline, WorkerSetupError
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -65,7 +65,7 @@ CHILDREN_SCRIPT = """
 import json, os, sys
 from pathlib import Path
 sys.path[:0] = [sys.argv[1], sys.argv[2]]
-from models.frame_pipeline import ProcessFramePipeline
+from telecosim.models.frame_pipeline import ProcessFramePipeline
 pipe = ProcessFramePipeline(sys.argv[1], "echo_frames", "Echo", {}, 1)
 me = str(os.getpid())
 children = [p.parent.name for p in Path("/proc").glob("[0-9]*/stat")
@@ -138,7 +138,7 @@ def wait_for(path: Path, timeout: float = 30.0) -> bool:
 
 
 def test_a_started_worker_imports_its_module_before_it_is_told_what_to_build(slow_root, tmp_path):
-    from models.frame_pipeline import WorkerProcess
+    from telecosim.models.frame_pipeline import WorkerProcess
     worker = WorkerProcess(slow_root, "slow_frames", label="test")
     pid = worker.pid
     try:
@@ -159,7 +159,7 @@ def test_a_started_worker_imports_its_module_before_it_is_told_what_to_build(slo
 
 
 def test_stopping_a_worker_nobody_built_in_kills_it_in_its_imports(slow_root, tmp_path, monkeypatch):
-    from models.frame_pipeline import WorkerProcess
+    from telecosim.models.frame_pipeline import WorkerProcess
     monkeypatch.setenv("FRAME_PIPELINE_IMPORT_SLEEP", "60")
     worker = WorkerProcess(slow_root, "slow_frames", label="test")
     process = worker.process
@@ -170,7 +170,7 @@ def test_stopping_a_worker_nobody_built_in_kills_it_in_its_imports(slow_root, tm
 
 
 def test_a_started_worker_reports_a_failed_import_when_asked_for_the_object(echo_root):
-    from models.frame_pipeline import WorkerProcess
+    from telecosim.models.frame_pipeline import WorkerProcess
     worker = WorkerProcess(echo_root, "no_such_frames", label="test")
     process = worker.process
     with pytest.raises(FrameError, match=r"the start-up failed in the worker process: ModuleNotFoundError: "
@@ -180,7 +180,7 @@ def test_a_started_worker_reports_a_failed_import_when_asked_for_the_object(echo
 
 
 def test_a_worker_started_on_another_module_is_refused(echo_root):
-    from models.frame_pipeline import WorkerProcess
+    from telecosim.models.frame_pipeline import WorkerProcess
     worker = WorkerProcess(echo_root, "echo_frames", label="test")
     try:
         with pytest.raises(ValueError, match=r"the worker was started on 'echo_frames' from .*, not on "

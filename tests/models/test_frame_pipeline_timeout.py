@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from models.frame_pipeline import REPLY_TIMEOUT_S, FrameError, ProcessFramePipeline
+from telecosim.models.frame_pipeline import REPLY_TIMEOUT_S, FrameError, ProcessFramePipeline
 
 CHILD_MODULE = '''
 class Frames:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from models.lazy import lazy_module
+from telecosim.models.lazy import lazy_module
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,8 +37,8 @@ def test_the_master_process_imports_opencv_only_when_it_renders(tmp_path, worker
     script = textwrap.dedent(f"""
         import re, sys
         from pathlib import Path
-        from orchestrator.master import Simulation
-        from orchestrator.runner import in_run_folder, load_scenario
+        from telecosim.orchestrator.core.execution import Simulation
+        from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
         text = Path({str(ROOT / 'scenarios' / 'experiment1.yaml')!r}).read_text()
         text = re.sub(r"worker: 2", "worker: {worker}", text)
         path = Path({str(tmp_path)!r}) / "experiment1.yaml"

@@ -1,12 +1,12 @@
-"""models.camera: the one pinhole model (known points, projection <-> back-projection, the forms agree) and
-models.markers: the one marker layout, as every user sees it."""
+"""telecosim.models.camera: the one pinhole model (known points, projection <-> back-projection, the forms agree) and
+telecosim.models.markers: the one marker layout, as every user sees it."""
 
 import numpy as np
 import pytest
 
-from models import camera, markers, render, vision
-from models.cell import CellConfig
-from models.poses import homogeneous, matrix_from_quat
+from telecosim.models import camera, markers, render, vision
+from telecosim.models.cell import CellConfig
+from telecosim.models.poses import homogeneous, matrix_from_quat
 
 INTR = camera.CameraIntrinsics()
 

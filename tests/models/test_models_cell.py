@@ -1,4 +1,4 @@
-"""models.poses helpers and the DART robot cell (models.cell): start poses, stepping, clamping, consistency."""
+"""telecosim.models.poses helpers and the DART robot cell (telecosim.models.cell): start poses, stepping, clamping, consistency."""
 
 import dataclasses
 
@@ -6,19 +6,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models import poses
-from models import viper850 as vp
-from models.cell import (
-    CellConfig,
-    CellSetupError,
-    SlaveCellWorld,
-    camera_start_pose,
-    gripper_start_pose,
-    initial_state,
-    limit_rows,
-    project,
-)
-from models.kinematics import ArmKinematics
+from telecosim.models import poses
+from telecosim.models import viper850 as vp
+from telecosim.models.cell import (CellConfig, CellSetupError, SlaveCellWorld, camera_start_pose, gripper_start_pose,
+                                   initial_state, limit_rows, project)
+from telecosim.models.kinematics import ArmKinematics
 
 SIM_LIMITS = limit_rows(vp.SIMULATOR_LIMITS_DEG)
 
@@ -156,7 +148,7 @@ def test_start_configurations_are_inside_limits_and_reach_the_poses(start):
     assert narrow.margin_G >= 15.0 and narrow.margin_C >= 15.0
     np.testing.assert_allclose(narrow.q_G, start.q_G, atol=0)
     # H = 0 at the start with the Fig. 6 threshold: nothing within q_th = 10 deg of a limit
-    from models.shared_control import joint_limit_cost
+    from telecosim.models.shared_control import joint_limit_cost
 
     q_min, q_max = cfg.joint_limits("gripper")
     assert joint_limit_cost(start.q_G, q_min, q_max, np.deg2rad(10.0), 1.0) == 0.0

@@ -5,12 +5,13 @@ the cue, through the real null-space map (q_dot = J_G^-1 N lambda), lowers H; ag
 import numpy as np
 import pytest
 
-from models import collision, manipulability
-from models.cell import CellConfig, initial_state
-from models.cost_terms import (TERMS, CellKinematics, CompositeCost, JointLimitTerm, build_cost,
-                               object_direction_and_distance)
-from models.shared_control import damped_inverse, force_cues, joint_limit_cost_and_gradient, null_space_basis
-from models.viper850 import JOINT_LIMITS_DEG
+from telecosim.models import collision, manipulability
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.cost_terms import (TERMS, CellKinematics, CompositeCost, JointLimitTerm, build_cost,
+                                         object_direction_and_distance)
+from telecosim.models.shared_control import (damped_inverse, force_cues, joint_limit_cost_and_gradient,
+                                             null_space_basis)
+from telecosim.models.viper850 import JOINT_LIMITS_DEG
 
 Q_MIN, Q_MAX = np.deg2rad(JOINT_LIMITS_DEG)
 START = initial_state(CellConfig())

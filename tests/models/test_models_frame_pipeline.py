@@ -3,7 +3,7 @@ import threading
 
 import pytest
 
-from models.frame_pipeline import FrameError, FramePipeline
+from telecosim.models.frame_pipeline import FrameError, FramePipeline
 
 
 @pytest.mark.parametrize("threaded", [True, False])
@@ -69,7 +69,7 @@ import sys
 import time
 from pathlib import Path
 
-from models.frame_pipeline import ProcessFramePipeline, WorkerSetupError, python_interpreter
+from telecosim.models.frame_pipeline import ProcessFramePipeline, WorkerSetupError, python_interpreter
 
 CHILD_MODULE = '''
 import os
@@ -181,7 +181,7 @@ def test_discard_stops_the_child(tmp_path):
 KILLED_PARENT = """
 import sys
 sys.path.insert(0, sys.argv[1])
-from models.frame_pipeline import ProcessFramePipeline
+from telecosim.models.frame_pipeline import ProcessFramePipeline
 pipe = ProcessFramePipeline(sys.argv[2], "child_frames", "Frames", {"scale": 1}, 1)
 pipe.step(0.0, (0,))
 if sys.argv[3] == "idle":

@@ -4,8 +4,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models import viper850 as vp
-from models.kinematics import ArmKinematics
+from telecosim.models import viper850 as vp
+from telecosim.models.kinematics import ArmKinematics
 
 
 @pytest.fixture(scope="module")

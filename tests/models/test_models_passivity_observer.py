@@ -1,10 +1,10 @@
-"""models.passivity_observer: the Hannaford-Ryu observer sees a passive port as passive and an active one as
+"""telecosim.models.passivity_observer: the Hannaford-Ryu observer sees a passive port as passive and an active one as
 active, sums dT f.v, and its vectorized form equals its recursion."""
 
 import numpy as np
 import pytest
 
-from models.passivity_observer import observed_energy, passivity_observer, port_power
+from telecosim.models.passivity_observer import observed_energy, passivity_observer, port_power
 
 DT = 1e-3
 

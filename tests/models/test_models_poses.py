@@ -1,8 +1,8 @@
-"""models.poses: the quaternion -> matrix conversion, against its textbook numpy form bit for bit."""
+"""telecosim.models.poses: the quaternion -> matrix conversion, against its textbook numpy form bit for bit."""
 import numpy as np
 import pytest
 
-from models import poses
+from telecosim.models import poses
 
 
 def test_matrix_from_quat_is_a_rotation_and_equals_the_textbook_form_bit_for_bit():

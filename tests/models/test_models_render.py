@@ -1,4 +1,4 @@
-"""models.render + models.marker_detection: pixel convention, corner bias and its correction, clipping,
+"""telecosim.models.render + telecosim.models.marker_detection: pixel convention, corner bias and its correction, clipping,
 occlusion, determinism, accuracy on a seeded set, and the estimator's hold/valid behaviour."""
 
 import math
@@ -7,23 +7,17 @@ import cv2
 import numpy as np
 import pytest
 
-from models import vision as V
-from models.marker_detection import (
-    MarkerDetector,
-    RenderedMarkerVision,
-    draw_detections,
-    marker_cell_px,
-    random_facing_pose,
-    refine_corners,
-)
-from models.render import MarkerSceneRenderer, RenderConfig, clip_polygon_near, occlusion_order
+from telecosim.models import vision as V
+from telecosim.models.marker_detection import (MarkerDetector, RenderedMarkerVision, draw_detections, marker_cell_px,
+                                               random_facing_pose, refine_corners)
+from telecosim.models.render import MarkerSceneRenderer, RenderConfig, clip_polygon_near, occlusion_order
 
 INTR = V.CameraIntrinsics()
 GRIPPER, OBJECT = V.gripper_layout(), V.object_layout()
 PROJ = V.ProjectedCornerVision(INTR, noise_px=0.0, occlusion=False)
 
 
-from models.poses import homogeneous as pose  # noqa: E402  (a pose from R and p)
+from telecosim.models.poses import homogeneous as pose  # noqa: E402  (a pose from R and p)
 
 
 def rot(rvec) -> np.ndarray:

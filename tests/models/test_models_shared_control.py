@@ -6,11 +6,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models import camera
-from models import shared_control as sc
-from models import viper850 as vp
-from models.kinematics import ArmKinematics
-from models.poses import norm as poses_norm
+from telecosim.models import camera
+from telecosim.models import shared_control as sc
+from telecosim.models import viper850 as vp
+from telecosim.models.kinematics import ArmKinematics
+from telecosim.models.poses import norm as poses_norm
 
 E_X, E_Y, E_Z = np.eye(3)
 
@@ -342,7 +342,7 @@ def test_damping_switches_on_continuously():
 
 
 # ------------------------------------------------------------------ additions: speed scaling, camera rest task
-from models.shared_control import camera_interaction_matrix, camera_rest_twist, uniform_speed_scale  # noqa: E402
+from telecosim.models.shared_control import camera_interaction_matrix, camera_rest_twist, uniform_speed_scale  # noqa: E402
 
 
 def test_uniform_speed_scale_keeps_direction_and_respects_limits():
@@ -535,9 +535,9 @@ def test_joint_limit_cost_inside_the_thresholds_is_the_general_form_bit_for_bit(
 def _null_space_sweep(axis, rate, stop, dt=0.01, T=40.0):
     """Integrate law (4) with lambda_axis = rate from the cell's start on the true kinematics; returns the
     per-joint smallest margin to the Viper S850's limits [deg] and the last (q, d)."""
-    from models.cell import CellConfig, initial_state
-    from models.kinematics import ArmKinematics
-    from models import viper850 as vp
+    from telecosim.models.cell import CellConfig, initial_state
+    from telecosim.models.kinematics import ArmKinematics
+    from telecosim.models import viper850 as vp
     kin, cfg = ArmKinematics(), CellConfig()
     q, O = initial_state(cfg).q_G.copy(), np.asarray(cfg.object_position)
     q_min, q_max = np.deg2rad(vp.JOINT_LIMITS_DEG)
@@ -561,7 +561,7 @@ def test_which_null_space_directions_reach_the_viper_limits():
     the sphere enter the cue zone (joint 3 upper going down, joint 5 upper going up or sideways)."""
     margin, _, d = _null_space_sweep(1, 0.02, lambda q, d: d < 0.05)
     assert d < 0.05 and margin.min() > 60.0, margin
-    from models.cell import CellConfig, initial_state
+    from telecosim.models.cell import CellConfig, initial_state
     q0 = initial_state(CellConfig()).q_G
     margin, q, _ = _null_space_sweep(2, 0.2, lambda q, d: False, T=5.0)
     np.testing.assert_allclose(q[:5], q0[:5], atol=1e-6)     # the roll is joint 6 alone

@@ -7,9 +7,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from models.marker_detection import RenderedMarkerVision
-from models.poses import pose_error
-from models.vision import EstimatorConfig
+from telecosim.models.marker_detection import RenderedMarkerVision
+from telecosim.models.poses import pose_error
+from telecosim.models.vision import EstimatorConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from vision_frame import cell_scene  # noqa: E402
@@ -70,7 +70,7 @@ def test_tracking_searches_the_predicted_regions_and_finds_what_the_whole_image_
     """Same frames to a full-frame and a tracking vision: the tracker searches only regions (of the image's
     pixels, far fewer) except every 5th frame, finds the same markers, and their corners, found in crops and
     offset back, agree within 0.01 px where the marker is resolved (cells >= 3 px)."""
-    from models.marker_detection import marker_cell_px
+    from telecosim.models.marker_detection import marker_cell_px
     full = RenderedMarkerVision(seed=0)
     tracked = RenderedMarkerVision(seed=0, roi_tracking=True, full_search_every=5)
     Tg0, To0 = cell_scene()

@@ -1,4 +1,4 @@
-"""models.vision: projection, visibility, marker layouts, multi/single-marker PnP, hold, gating, noise."""
+"""telecosim.models.vision: projection, visibility, marker layouts, multi/single-marker PnP, hold, gating, noise."""
 
 import math
 import time
@@ -7,9 +7,9 @@ import cv2
 import numpy as np
 import pytest
 
-from models import vision as V
-from models.poses import homogeneous as pose  # (a pose from R and p)
-from models.poses import matrix_from_quat
+from telecosim.models import vision as V
+from telecosim.models.poses import homogeneous as pose  # (a pose from R and p)
+from telecosim.models.poses import matrix_from_quat
 
 INTR = V.CameraIntrinsics()
 LAYOUTS = {"gripper": V.gripper_layout(), "object": V.object_layout()}

@@ -8,14 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from models import shared_control as sc
-from models import visual_quality as vqm
-from models.camera import CameraIntrinsics
-from models.cell import CellConfig, initial_state
-from models.cost_terms import CellKinematics
-from models.markers import gripper_layout
-from models.poses import homogeneous, inverse
-from models.vision import VISIBLE, marker_visibility
+from telecosim.models import shared_control as sc
+from telecosim.models import visual_quality as vqm
+from telecosim.models.camera import CameraIntrinsics
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.cost_terms import CellKinematics
+from telecosim.models.markers import gripper_layout
+from telecosim.models.poses import homogeneous, inverse
+from telecosim.models.vision import VISIBLE, marker_visibility
 
 PRM = vqm.VisualQualityParams()
 K = CameraIntrinsics()

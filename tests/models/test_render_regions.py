@@ -1,4 +1,4 @@
-"""models.render: the whole frame's noise and rounding in one pass, and rendering only the searched regions
+"""telecosim.models.render: the whole frame's noise and rounding in one pass, and rendering only the searched regions
 (``render_regions`` of RenderedMarkerVision): the pixels, the detections, the noise stream, re-acquisition."""
 
 import math
@@ -7,11 +7,11 @@ import cv2
 import numpy as np
 import pytest
 
-from models import vision as V
-from models.cell import CellConfig, initial_state
-from models.marker_detection import RenderedMarkerVision, marker_roi, random_facing_pose
-from models.poses import inverse
-from models.render import MarkerSceneRenderer, aligned_regions
+from telecosim.models import vision as V
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.marker_detection import RenderedMarkerVision, marker_roi, random_facing_pose
+from telecosim.models.poses import inverse
+from telecosim.models.render import MarkerSceneRenderer, aligned_regions
 
 INTR = V.CameraIntrinsics()
 GRIPPER, OBJECT = V.gripper_layout(), V.object_layout()

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import animation
-from orchestrator.animation import AnimationSettings, AnimationSkipped, animate_run, video_for_run
-from orchestrator.cli import build_parser
-from orchestrator.recorder import load_signals, write_recording
-from orchestrator.runner import load_scenario, run_to_folder
+from telecosim.orchestrator.post import animation
+from telecosim.orchestrator.post.animation import AnimationSettings, AnimationSkipped, animate_run, video_for_run
+from telecosim.orchestrator.front.cli import build_parser
+from telecosim.orchestrator.core.recorder import load_signals, write_recording
+from telecosim.orchestrator.front.runner import load_scenario, run_to_folder
 
 ROOT = Path(__file__).resolve().parents[2]
 DURATION = 2.0     # the gripper starts 15 deg off its goal: it turns visibly in the first seconds

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from fmus.native_build import build_native
-from fmus.spec import load_spec
-from orchestrator import fmu_loader
-from orchestrator.cli import main
+from telecosim.fmus.builder.native import build_native
+from telecosim.fmus.spec import load_spec
+from telecosim.orchestrator.fmi import fmu_loader
+from telecosim.orchestrator.front.cli import main
 
 HERE = Path(__file__).resolve().parent
 

@@ -13,7 +13,7 @@ def run_into_a_closed_pipe(*args):
     read_end, write_end = os.pipe()
     os.close(read_end)                       # the reader is gone before the first line is written
     try:
-        return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], stdout=write_end,
+        return subprocess.run([sys.executable, "-m", "telecosim.orchestrator.front.cli", *args], stdout=write_end,
                               stderr=subprocess.PIPE, text=True, timeout=300, encoding="utf-8")
     finally:
         os.close(write_end)
@@ -27,7 +27,7 @@ def test_a_closed_stdout_ends_the_command_without_a_traceback(project_fmus, args
 
 
 def test_an_open_stdout_is_unaffected(project_fmus):
-    done = subprocess.run([sys.executable, "-m", "orchestrator.cli", "validate", str(SCENARIOS / "haptic_loop.yaml")],
+    done = subprocess.run([sys.executable, "-m", "telecosim.orchestrator.front.cli", "validate", str(SCENARIOS / "haptic_loop.yaml")],
                           capture_output=True, text=True, timeout=300, encoding="utf-8")
     assert done.returncode == 0 and "valid" in done.stdout, done.stderr
 

@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from orchestrator import recorder as R
+from telecosim.orchestrator.core import recorder as R
 
 NAMES = ["time", "m[1,2]", 'say "hi"', "plain.x[3]"]
 
@@ -51,7 +51,7 @@ def write_stream(path, tbl):
 
 
 def telecosim_csv(run_dir):
-    return subprocess.run([sys.executable, "-m", "orchestrator.cli", "csv", str(run_dir)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "telecosim.orchestrator.front.cli", "csv", str(run_dir)], capture_output=True,
                           text=True, timeout=120, encoding="utf-8")
 
 

@@ -1,13 +1,13 @@
-"""The cue_terms analysis (orchestrator/cue_terms_analysis.py) on a recording made by hand: its numbers are
+"""The cue_terms analysis (orchestrator/post/cue_terms_analysis.py) on a recording made by hand: its numbers are
 those of the models at the recorded joints."""
 import numpy as np
 import pytest
 
-from models.cell import CellConfig, initial_state
-from models.collision import CellGeometry, minimum_distance
-from models.cost_terms import TERMS, CellKinematics
-from models.manipulability import smallest_singular_value
-from orchestrator.analysis import ANALYSES, SIGNATURES
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.collision import CellGeometry, minimum_distance
+from telecosim.models.cost_terms import TERMS, CellKinematics
+from telecosim.models.manipulability import smallest_singular_value
+from telecosim.orchestrator.post.analysis import ANALYSES, SIGNATURES
 
 START = initial_state(CellConfig())
 PATH = [START.q_G, np.deg2rad([0.0, -75.0, 200.0, 0.0, 20.0, 0.0]), np.deg2rad([0.0, -55.0, 115.0, 5.0, 95.0, 3.0])]

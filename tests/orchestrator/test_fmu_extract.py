@@ -6,7 +6,7 @@ import zipfile
 
 import pytest
 
-from orchestrator.fmu_loader import UnsafeArchive, safe_extract
+from telecosim.orchestrator.fmi.fmu_loader import UnsafeArchive, safe_extract
 
 
 def archive(path, entries: dict[str, str]):

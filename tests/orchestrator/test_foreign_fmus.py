@@ -16,11 +16,11 @@ import fmpy.validation
 import numpy as np
 import pytest
 
-from fmus.native_build import fmi_include_dir
-from orchestrator import master
-from orchestrator.cli import main
-from orchestrator.recorder import load_signals
-from orchestrator.runner import load_scenario
+from telecosim.fmus.builder.native import fmi_include_dir
+from telecosim.orchestrator.core import execution as master
+from telecosim.orchestrator.front.cli import main
+from telecosim.orchestrator.core.recorder import load_signals
+from telecosim.orchestrator.front.runner import load_scenario
 
 SOURCE = Path(__file__).resolve().parents[1] / "fixtures" / "units" / "Foreign"
 
@@ -245,8 +245,8 @@ def test_units_ignore_also_covers_two_different_declared_units(tmp_path, foreign
 
 @pytest.fixture(scope="module")
 def probe_fmu(tmp_path_factory):
-    from fmus.native_build import build_native
-    from fmus.spec import load_spec
+    from telecosim.fmus.builder.native import build_native
+    from telecosim.fmus.spec import load_spec
     spec = load_spec(SOURCE.parent / "Probe" / "unit.yaml")
     return build_native(spec, tmp_path_factory.mktemp("probe") / "Probe.fmu", "0.0.0-test")
 

@@ -32,7 +32,7 @@ import yaml
 from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
-from orchestrator.cli import main
+from telecosim.orchestrator.front.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -46,7 +46,7 @@ SHORT["name"], SHORT["duration"] = "haptic_short", SHORT_DURATION
 SHORT["plots"] = SHORT["plots"][:1]
 SWEEP = {"scenario": "base.yaml", "mode": "grid", "duration": SHORT_DURATION, "seed": 0,
          "axes": {"channels.downlink.delay": [0.0], "units.pspm.parameters.enabled": [True]},
-         "metrics": ["passivity.min_margin_J",          # the report's options (orchestrator/sweep_report.py) too
+         "metrics": ["passivity.min_margin_J",          # the report's options (orchestrator/post/sweep_report.py) too
                      {"name": "passivity.final_reservoir_J", "bound": "<= 2.5", "worse": "higher",
                       "aggregate": {"over": ["channels.downlink.delay"], "how": "worst"}}]}
 
@@ -425,7 +425,7 @@ def test_run_mutated_short_scenario(request, capfd, fmus):
 def test_sweep_mutated(request, capfd, fmus):
     """Mutations of a sweep file over the short haptic_loop through `telecosim sweep --out DIR`;
     those that pass parse time (a Dask cluster, ~3 s) are capped at a handful."""
-    from orchestrator.sweep import check_metric_names, parse_sweep
+    from telecosim.orchestrator.front.sweep import check_metric_names, parse_sweep
     valid_left = [VALID_SWEEPS["full" if request.config.getoption("--full") else "ci"]]
     base_text = _dump(SHORT)
 
@@ -522,9 +522,9 @@ def check_options(capfd, entry, argv, options, files=None, watchdog=RUN_WATCHDOG
 
 def _starts_a_split_run(extra) -> bool:
     """Would `telecosim run --split` with these options pass its checks (and start two processes)?"""
-    from fmus.errors import BadInput
-    from orchestrator.cli import build_parser
-    from orchestrator.split.options import run_options
+    from telecosim.errors import BadInput
+    from telecosim.orchestrator.front.cli import build_parser
+    from telecosim.orchestrator.split.options import run_options
     try:
         run_options(build_parser().parse_args(["run", "scenario.yaml", "--split", *extra]))
         return True
@@ -534,10 +534,10 @@ def _starts_a_split_run(extra) -> bool:
 
 def test_split_options(request, capfd, fmus):
     """Random values of the split run's options through both front ends, `telecosim run --split` and
-    `python -m orchestrator.split run`, on the 20 ms haptic_loop: timeouts, priorities, the device address
+    `python -m telecosim.orchestrator.split run`, on the 20 ms haptic_loop: timeouts, priorities, the device address
     and timeout, the sides. Of the combinations that pass the checks one runs (five with --full), none
     with a device (nobody answers it: 10 s to give up)."""
-    from orchestrator.split.__main__ import main as split_main
+    from telecosim.orchestrator.split.__main__ import main as split_main
     valid_left = [5 if request.config.getoption("--full") else 1]
     files = {"scenario.yaml": _dump(SHORT)}
     fronts = {"telecosim": (main, ["run", "scenario.yaml", "--split", "--quiet"]),
@@ -561,9 +561,9 @@ def test_split_options(request, capfd, fmus):
 
 
 def test_simulated_device_options(request, capfd):
-    """Random values of `python -m orchestrator.split.device simulate`'s options; a valid set listens for a
+    """Random values of `python -m telecosim.orchestrator.split.device simulate`'s options; a valid set listens for a
     bridge until the watchdog interrupts it (exit 1)."""
-    from orchestrator.split.device import main as device_main
+    from telecosim.orchestrator.split.device import main as device_main
 
     @_settings(_budget(request, 12), shrink=False)
     @example(extra=["--port", "99999"])

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from orchestrator.analysis import passivity
-from orchestrator.runner import load_scenario, run_in_memory
+from telecosim.orchestrator.post.analysis import passivity
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 PASSIVITY = ["master.work_human", "master.kinetic_energy", "master.spring_energy", "pspm.reservoir_energy"]

@@ -18,7 +18,7 @@ def start_run(tmp_path, duration=3600.0):      # long: the native loop runs the 
     temp = tmp_path / "tmp"
     temp.mkdir()
     env = {**os.environ, "TMPDIR": str(temp)}
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.front.cli", "run", str(scenario), "--out",
                              str(tmp_path / "run"), "--quiet", "--no-plots"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, encoding="utf-8")
     return proc, tmp_path / "run", temp
@@ -46,7 +46,7 @@ def test_a_signal_mid_run_keeps_the_data_and_exits_1(tmp_path, project_fmus, sig
     assert "Traceback" not in err
     meta = json.loads((run_dir / "metadata.json").read_text(encoding="utf-8"))
     assert meta["completed"] is False and word in meta["error"]
-    from orchestrator.recorder import load_signals
+    from telecosim.orchestrator.core.recorder import load_signals
     _, rows = load_signals(run_dir)
     assert len(rows) > 100
     last_time = rows[-1, 0]
@@ -64,7 +64,7 @@ def test_a_signal_during_start_up_exits_1_without_a_traceback(tmp_path, project_
 
 
 def test_a_signal_inside_a_deferred_hand_over_is_raised_when_it_completes():
-    from orchestrator import interrupts
+    from telecosim.orchestrator.core import interrupts
     steps = []
     with pytest.raises(interrupts.Interrupted, match="SIGINT"):
         with interrupts.handled():

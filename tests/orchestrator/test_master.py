@@ -6,11 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmus.native_build import build_native
-from fmus.spec import load_spec
-from orchestrator.cli import main
-from orchestrator.fmu_loader import UnsafeArchive, safe_extract
-from orchestrator.recorder import load_signals, recording_path
+from telecosim.fmus.builder.native import build_native
+from telecosim.fmus.spec import load_spec
+from telecosim.orchestrator.front.cli import main
+from telecosim.orchestrator.fmi.fmu_loader import UnsafeArchive, safe_extract
+from telecosim.orchestrator.core.recorder import load_signals, recording_path
 
 HERE = Path(__file__).resolve().parent
 SCENARIOS = HERE.parents[1] / "scenarios"

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from fmus.native_build import native_specs
-from fmus.native_build3 import build_native3
-from orchestrator.cli import main
+from telecosim.fmus.builder.native import native_specs
+from telecosim.fmus.builder.native3 import build_native3
+from telecosim.orchestrator.front.cli import main
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The native inner loop (orchestrator/native_loop): the same recordings as the Python loop, byte for byte.
+"""The native inner loop (orchestrator/core/native_loop): the same recordings as the Python loop, byte for byte.
 
 Each case runs one scenario twice in this process, once with every tick in Python
 (``native_loop=False``) and once with the C loop, and compares the recorded files byte for
@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import native_loop
-from orchestrator.master import run
-from orchestrator.recorder import METADATA_FILE, MemoryRecorder, Recorder
-from orchestrator.runner import in_run_folder, load_scenario
-from orchestrator.scenario import ScenarioError
+from telecosim.orchestrator.core import native_loop
+from telecosim.orchestrator.core.execution import run
+from telecosim.orchestrator.core.recorder import METADATA_FILE, MemoryRecorder, Recorder
+from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
+from telecosim.orchestrator.core.scenario import ScenarioError
 
 HERE = Path(__file__).resolve().parent
 SCENARIOS = HERE.parents[1] / "scenarios"
@@ -170,8 +170,8 @@ def test_a_stretch_with_python_units_is_bounded_by_their_steps():
 
 @pytest.fixture(scope="module")
 def pyprobe_fmu(tmp_path_factory):
-    from fmus.python_build import build_python
-    from fmus.spec import load_spec
+    from telecosim.fmus.builder.python import build_python
+    from telecosim.fmus.spec import load_spec
     spec = load_spec(HERE.parent / "fixtures" / "units" / "PyProbe" / "unit.yaml")
     return build_python(spec, tmp_path_factory.mktemp("pyprobe") / "PyProbe.fmu", "0.0.0-test")
 
@@ -212,7 +212,7 @@ def test_with_every_unit_in_the_group_the_links_stay_in_c(tmp_path, probe_fmu, p
     """A progress bar looks every 2 ticks (3 unit steps: fewer than MIN_UNIT_STEPS). With every unit
     in the group each of those stretches still runs in C and the link state goes back to Python
     only at the end; the rows are the Python loop's."""
-    from orchestrator.observers import Progress
+    from telecosim.orchestrator.core.observers import Progress
     releases = []
     release = native_loop.NativeLoop.release_links
     monkeypatch.setattr(native_loop.NativeLoop, "release_links",
@@ -254,8 +254,8 @@ def test_a_python_unit_nan_output_stops_the_run_naming_the_variable(tmp_path, pr
 
 @pytest.fixture(scope="module")
 def probe_fmu(tmp_path_factory):
-    from fmus.native_build import build_native
-    from fmus.spec import load_spec
+    from telecosim.fmus.builder.native import build_native
+    from telecosim.fmus.spec import load_spec
     spec = load_spec(HERE.parent / "fixtures" / "units" / "Probe" / "unit.yaml")
     return build_native(spec, tmp_path_factory.mktemp("probe") / "Probe.fmu", "0.0.0-test")
 
@@ -342,7 +342,7 @@ def test_a_stale_library_is_not_loaded(tmp_path):
 @pytest.mark.parametrize("unit, python", [("MasterDevice", False), ("NetworkChannel", False),
                                           ("GripperController", True)])
 def test_python_inside_tells_the_units_that_run_python(tmp_path, project_fmus, unit, python):
-    from orchestrator.fmu_loader import safe_extract
+    from telecosim.orchestrator.fmi.fmu_loader import safe_extract
     rt = type("Runtime", (), {})()
     rt.loaded = type("Loaded", (), {})()
     rt.loaded.slave = type("Slave", (), {"unzipDirectory": str(safe_extract(project_fmus[unit], tmp_path))})()
@@ -364,8 +364,8 @@ SIGNALS = {
 
 @pytest.mark.parametrize("kind", sorted(SIGNALS))
 def test_a_batch_of_samples_equals_the_samples_one_by_one(kind):
-    from orchestrator.signals import parse_signal
-    from orchestrator.yamlsource import Mapping
+    from telecosim.orchestrator.core.waveforms import parse_signal
+    from telecosim.orchestrator.core.yamlsource import Mapping
 
     def mapping(raw):
         if isinstance(raw, dict):
@@ -383,7 +383,7 @@ def test_a_batch_of_samples_equals_the_samples_one_by_one(kind):
 
 
 def test_a_sampler_may_take_the_rows_as_one_block(tmp_path):
-    from orchestrator.recorder import MemoryRecorder
+    from telecosim.orchestrator.core.recorder import MemoryRecorder
 
     class BlockRecorder(MemoryRecorder):
         blocks = 0

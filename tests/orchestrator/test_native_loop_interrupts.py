@@ -1,4 +1,4 @@
-"""A signal while the C loop steps Python units (orchestrator/native_loop): the run ends as interrupted.
+"""A signal while the C loop steps Python units (orchestrator/core/native_loop): the run ends as interrupted.
 
 The handler runs inside a Python unit's code, called from the C loop; the stretch runs under
 ``interrupts.deferred``, so the handler only notes the signal, the stretch and its rows' hand-over
@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import interrupts, native_loop
-from orchestrator.master import run
-from orchestrator.recorder import MemoryRecorder
-from orchestrator.runner import in_run_folder, load_scenario
+from telecosim.orchestrator.core import interrupts, native_loop
+from telecosim.orchestrator.core.execution import run
+from telecosim.orchestrator.core.recorder import MemoryRecorder
+from telecosim.orchestrator.front.runner import in_run_folder, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

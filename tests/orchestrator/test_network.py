@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.network import ChannelConfig, Link, LossModel, link_rng
+from telecosim.orchestrator.core.network import ChannelConfig, Link, LossModel, link_rng
 
 BASE = 0.001
 

@@ -1,4 +1,4 @@
-"""The recording (orchestrator/recorder.py): Arrow IPC by default, written off the stepping thread; CSV on
+"""The recording (orchestrator/core/recorder.py): Arrow IPC by default, written off the stepping thread; CSV on
 request and as an export. Same values bit for bit, same CSV bytes either way; failures and interrupts keep
 a readable file; every reader takes both formats."""
 import json
@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmus.native_build import build_native
-from fmus.spec import load_spec
-from orchestrator import recorder as R
-from orchestrator.cli import main
-from orchestrator.master import run
-from orchestrator.observers import Observer
-from orchestrator.runner import load_scenario, run_in_memory, run_to_folder
+from telecosim.fmus.builder.native import build_native
+from telecosim.fmus.spec import load_spec
+from telecosim.orchestrator.core import recorder as R
+from telecosim.orchestrator.front.cli import main
+from telecosim.orchestrator.core.execution import run
+from telecosim.orchestrator.core.observers import Observer
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory, run_to_folder
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -203,7 +203,7 @@ def test_a_full_disk_is_exit_1_with_the_file_named(tmp_path, probe_fmu, monkeypa
 
 
 class InterruptAt(Observer):
-    """Raises what Ctrl-C raises (orchestrator/interrupts.py) after ``tick`` ticks."""
+    """Raises what Ctrl-C raises (orchestrator/core/interrupts.py) after ``tick`` ticks."""
 
     def __init__(self, tick):
         self.every, self.tick = 1, tick
@@ -235,7 +235,7 @@ def test_a_killed_run_leaves_the_whole_batches_readable(tmp_path, project_fmus):
     scenario = tmp_path / "long.yaml"
     scenario.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nduration: 600.0\n", encoding="utf-8")
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(run_dir),
+    proc = subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.front.cli", "run", str(scenario), "--out", str(run_dir),
                              "--quiet", "--no-plots"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT)
     deadline = time.monotonic() + 60
     arrows = run_dir / R.ARROW_FILE

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.animation import ffmpeg_binary
-from orchestrator.recorder import load_signals
+from telecosim.orchestrator.post.animation import ffmpeg_binary
+from telecosim.orchestrator.core.recorder import load_signals
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -23,7 +23,7 @@ DRIVER = textwrap.dedent("""\
     from pathlib import Path
     stage, marker, *command = sys.argv[1:]
     if stage == "plots":
-        from orchestrator import plots
+        from telecosim.orchestrator.post import plots
         original = plots.unit_overviews
         def slowed(*args, **kwargs):
             Path(marker).touch()
@@ -31,14 +31,14 @@ DRIVER = textwrap.dedent("""\
             return original(*args, **kwargs)
         plots.unit_overviews = slowed
     else:
-        from orchestrator import animation
+        from telecosim.orchestrator.post import animation
         original = animation._Frames.render
         def slowed(self):
             original(self)
             Path(marker).touch()
             time.sleep(1.0)
         animation._Frames.render = slowed
-    from orchestrator.cli import main
+    from telecosim.orchestrator.front.cli import main
     sys.exit(main(command))
     """)
 
@@ -129,16 +129,16 @@ def _cmdline(proc_dir: Path) -> bytes:
 
 
 @pytest.mark.parametrize("stage, target, not_done", [
-    ("starting the simulation", "orchestrator.runner.Recorder.for_run", ["simulation", "summary", "plots", "video"]),
-    ("computing the summary", "orchestrator.analysis.summarize", ["summary", "plots", "video"]),
-    ("writing the plots", "orchestrator.plots.scenario_plots", ["plots", "video"]),
-    ("writing the video", "orchestrator.animation.video_for_run", ["video"]),
+    ("starting the simulation", "telecosim.orchestrator.front.runner.Recorder.for_run", ["simulation", "summary", "plots", "video"]),
+    ("computing the summary", "telecosim.orchestrator.post.analysis.summarize", ["summary", "plots", "video"]),
+    ("writing the plots", "telecosim.orchestrator.post.plots.scenario_plots", ["plots", "video"]),
+    ("writing the video", "telecosim.orchestrator.post.animation.video_for_run", ["video"]),
 ])
 def test_whatever_the_moment_of_the_signal_the_metadata_is_complete(tmp_path, project_fmus, monkeypatch, stage,
                                                                      target, not_done):
     """In process, the signal raised (as the handler does) from inside each stage of run_to_folder."""
-    from orchestrator import interrupts
-    from orchestrator.runner import load_scenario, run_to_folder
+    from telecosim.orchestrator.core import interrupts
+    from telecosim.orchestrator.front.runner import load_scenario, run_to_folder
 
     def signalled(*args, **kwargs):
         raise interrupts.Interrupted(interrupts.HANDLED["SIGTERM"])
@@ -179,7 +179,7 @@ def test_a_stopped_vision_worker_fails_the_run_within_its_timeout(tmp_path, proj
                         f"units:\n  vision:\n    parameters: {{worker: 2, worker_timeout: {STALL_TIMEOUT_S}}}\n",
                         encoding="utf-8")
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(run_dir),
+    proc = subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.front.cli", "run", str(scenario), "--out", str(run_dir),
                              "--quiet", "--no-plots", "--no-video"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, encoding="utf-8", cwd=ROOT, start_new_session=True)
     try:
@@ -214,8 +214,8 @@ def test_a_stopped_vision_worker_fails_the_run_within_its_timeout(tmp_path, proj
 def test_the_metadata_records_the_base_texts_the_run_read_not_the_files_edited_since(tmp_path, project_fmus):
     """issue 24: scenario_bases re-read the bases when metadata.json was written, so an edit during start-up
     was recorded although the run (and the split sides, given the resolved scenario) ran the old text."""
-    from orchestrator.recorder import base_metadata
-    from orchestrator.runner import load_scenario
+    from telecosim.orchestrator.core.recorder import base_metadata
+    from telecosim.orchestrator.front.runner import load_scenario
     base = tmp_path / "base.yaml"
     base.write_text(f"extends: {ROOT / 'scenarios' / 'experiment1.yaml'}\nduration: 2.0\n", encoding="utf-8")
     own = tmp_path / "short.yaml"
@@ -242,7 +242,7 @@ def test_a_sigterm_inside_a_python_units_step_is_the_interrupt_and_leaves_no_wor
     scenario.write_text(f"extends: {ROOT / 'scenarios' / 'experiment1.yaml'}\nduration: 170.0\nnative_loop: false\n"
                         f"units:\n  vision:\n    parameters: {{worker: 2}}\n", encoding="utf-8")
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out", str(run_dir),
+    proc = subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.front.cli", "run", str(scenario), "--out", str(run_dir),
                              "--quiet", "--no-plots", "--no-video"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, encoding="utf-8", cwd=ROOT, start_new_session=True)
     workers = set()
@@ -281,7 +281,7 @@ def test_a_sigterm_inside_a_python_units_step_is_the_interrupt_and_leaves_no_wor
 def test_the_signal_noted_for_a_unit_failure_is_the_current_commands_only():
     """interrupts.signalled(): a signal raised inside handled() (what turns a unit's failure into the interrupt)
     is forgotten when the outermost handled() ends, so a later run in the same process blames its unit again."""
-    from orchestrator import interrupts
+    from telecosim.orchestrator.core import interrupts
     with interrupts.handled():
         assert interrupts.signalled() is None
         with pytest.raises(interrupts.Interrupted):

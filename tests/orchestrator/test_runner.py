@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import yaml
 
-from fmus.native_build import build_native
-from fmus.spec import load_spec
-from orchestrator.master import run
-from orchestrator.observers import Observer
-from orchestrator.recorder import Recorder, load_signals
-from orchestrator.runner import load_scenario, run_in_memory, run_to_folder
-from orchestrator.yamlsource import Replace, ScenarioError
+from telecosim.fmus.builder.native import build_native
+from telecosim.fmus.spec import load_spec
+from telecosim.orchestrator.core.execution import run
+from telecosim.orchestrator.core.observers import Observer
+from telecosim.orchestrator.core.recorder import Recorder, load_signals
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory, run_to_folder
+from telecosim.orchestrator.core.yamlsource import Replace, ScenarioError
 
 HERE = Path(__file__).resolve().parent
 GOLDEN = HERE.parent / "fixtures" / "golden"
@@ -129,7 +129,7 @@ def test_a_unit_folder_outside_the_run_folder_is_refused(tmp_path, project_fmus,
 
 
 def test_the_pacer_percentile_is_numpys_without_storing_every_period():
-    from orchestrator.observers import percentile_with_zeros
+    from telecosim.orchestrator.core.observers import percentile_with_zeros
     rng = np.random.default_rng(3)
     for n, misses in ((1000, 0), (1000, 5), (1000, 30), (7, 7), (1, 1), (250, 3)):
         late = np.zeros(n)

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cli import main
-from orchestrator.yamlsource import ScenarioError
+from telecosim.orchestrator.front.cli import main
+from telecosim.orchestrator.core.yamlsource import ScenarioError
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 HAPTIC = (SCENARIOS / "haptic_loop.yaml").read_text(encoding="utf-8")
@@ -121,7 +121,7 @@ def test_run_refuses_nonempty_out_and_writes_nothing(tmp_path, capsys, project_f
 
 
 def test_error_is_scenario_error_with_fields(tmp_path):
-    from orchestrator.scenario import parse_scenario
+    from telecosim.orchestrator.core.scenario import parse_scenario
     path = write(tmp_path, mutate("delay: 0.150", "delay: -1"))
     with pytest.raises(ScenarioError) as e:
         parse_scenario(path)

@@ -3,9 +3,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.resolve import resolve_scenario
-from orchestrator.scenario import parse_scenario
-from orchestrator.yamlsource import ScenarioError
+from telecosim.orchestrator.core.resolve import resolve_scenario
+from telecosim.orchestrator.core.scenario import parse_scenario
+from telecosim.orchestrator.core.yamlsource import ScenarioError
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 import yaml
 
-from orchestrator.runner import load_scenario, run_in_memory
-from orchestrator.split import SplitError, plan_split, run_split_in_memory
-from orchestrator.split import protocol as P
-from orchestrator.split.run import run_split_to_folder
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
+from telecosim.orchestrator.split import SplitError, plan_split, run_split_in_memory
+from telecosim.orchestrator.split import protocol as P
+from telecosim.orchestrator.split.run import run_split_to_folder
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -99,7 +99,7 @@ def test_zero_delay_crossing_is_refused():
     jitter_eats_delay = _experiment1(1.0, uplink={"delay": 0.002, "jitter": 0.002}, downlink={"delay": 0.01})
     with pytest.raises(SplitError, match="uplink"):
         plan_split(jitter_eats_delay)
-    cli = subprocess.run([sys.executable, "-m", "orchestrator.split", "validate", str(SCENARIOS / "experiment1.yaml")],
+    cli = subprocess.run([sys.executable, "-m", "telecosim.orchestrator.split", "validate", str(SCENARIOS / "experiment1.yaml")],
                          capture_output=True, text=True, cwd=ROOT, encoding="utf-8")
     assert cli.returncode == 2 and "zero-delay exchange" in cli.stderr
 
@@ -181,13 +181,13 @@ def test_cli_exit_status_names_the_failed_side(tmp_path):
     long_run = tmp_path / "haptic_long.yaml"
     long_run.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nname: haptic_long\nduration: 400.0\n", encoding="utf-8")
     code = ("import os, signal, sys, threading, time\n"
-            "from orchestrator.split import run as R\n"
+            "from telecosim.orchestrator.split import run as R\n"
             "orig = R.run_split\n"
             "def run_split(*a, **k):\n"
             "    k['on_started'] = lambda procs: threading.Timer(2.5, os.kill, (procs['robot'].proc.pid, signal.SIGKILL)).start()\n"
             "    return orig(*a, **k)\n"
             "R.run_split = run_split\n"
-            "from orchestrator.split.__main__ import main\n"
+            "from telecosim.orchestrator.split.__main__ import main\n"
             f"sys.argv = ['x', 'run', {str(long_run)!r}, '--out', {str(tmp_path / 'run')!r}, '--no-plots', '--peer-timeout', '1']\n"
             "sys.exit(main(sys.argv[1:]))\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60, encoding="utf-8")
@@ -198,7 +198,7 @@ def test_cli_exit_status_names_the_failed_side(tmp_path):
 # ------------------------------------------------------------------ real time and the device bridge
 
 def _simulated_device(duration):
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.split.device", "simulate", "--duration",
+    proc = subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.split.device", "simulate", "--duration",
                              str(duration)], stdout=subprocess.PIPE, text=True, cwd=ROOT, encoding="utf-8")
     line = proc.stdout.readline()
     assert line.startswith("DEVICE PORT "), line
@@ -226,7 +226,7 @@ def test_simulated_device_drives_experiment1_in_real_time(tmp_path, private_tmp)
     sides = meta["split"]["sides"]
     assert sides["operator"]["units"] == ["master", "pspm"]
     assert sides["operator"]["realtime"]["periods"] == 2000 and sides["robot"]["realtime"]["periods"] == 1000
-    from orchestrator.recorder import load_signals
+    from telecosim.orchestrator.core.recorder import load_signals
     columns, data = load_signals(tmp_path)
     assert not any(c.startswith("operator.") for c in columns)
     x = data[:, columns.index("master.x_M[1]")]
@@ -253,8 +253,8 @@ def test_a_lost_device_stops_the_run_and_the_robot_holds(tmp_path, private_tmp):
 
 
 def test_the_cli_runs_split_and_refuses_a_zero_delay_cut(tmp_path, project_fmus, capsys):
-    """`telecosim run --split` (orchestrator/cli.py) and `validate` showing the cut."""
-    from orchestrator.cli import main
+    """`telecosim run --split` (orchestrator/front/cli.py) and `validate` showing the cut."""
+    from telecosim.orchestrator.front.cli import main
     assert main(["validate", str(SCENARIOS / "haptic_loop.yaml")]) == 0
     assert "split (inferred from the channels)" in capsys.readouterr().out
     short = tmp_path / "short.yaml"

@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 import yaml
 
-from orchestrator.recorder import load_signals
-from orchestrator.runner import load_scenario, run_in_memory
-from orchestrator.split.run import run_split_in_memory, run_split_to_folder
+from telecosim.orchestrator.core.recorder import load_signals
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
+from telecosim.orchestrator.split.run import run_split_in_memory, run_split_to_folder
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -64,15 +64,15 @@ def _alive(pid: int) -> bool:
 # ------------------------------------------------------------------ from any folder
 
 def test_split_run_with_a_relative_out_from_another_folder(tmp_path, project_fmus, monkeypatch):
-    """`telecosim run --split --out rel` and `python -m orchestrator.split run` (default runs/) run from a
+    """`telecosim run --split --out rel` and `python -m telecosim.orchestrator.split run` (default runs/) run from a
     folder that is not the repository: the sides (which run in the repository) write where the user said."""
-    from orchestrator.cli import main
+    from telecosim.orchestrator.front.cli import main
     scenario = _short_haptic(tmp_path)
     monkeypatch.chdir(tmp_path)
     assert main(["run", str(scenario), "--split", "--out", "rel", "--quiet", "--no-plots"]) == 0
     assert (tmp_path / "rel" / "signals.arrows").is_file()
     assert (tmp_path / "rel" / "sides" / "operator" / "result.json").is_file()
-    done = _cli(["-m", "orchestrator.split", "run", scenario.name, "--no-plots"], cwd=tmp_path)
+    done = _cli(["-m", "telecosim.orchestrator.split", "run", scenario.name, "--no-plots"], cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     runs = list((tmp_path / "runs").iterdir())
     assert len(runs) == 1 and (runs[0] / "signals.arrows").is_file()
@@ -112,7 +112,7 @@ def test_sigterm_to_the_coordinator_is_an_interrupt_not_a_side_failure(tmp_path,
     """Twice: the second while the sides are being stopped cuts nothing short (metadata, data, reaping)."""
     long_run = _short_haptic(tmp_path, duration=400.0, name="haptic_long")
     out = tmp_path / "run"
-    proc = subprocess.Popen([PY, "-m", "orchestrator.split", "run", str(long_run), "--out", str(out), "--no-plots"],
+    proc = subprocess.Popen([PY, "-m", "telecosim.orchestrator.split", "run", str(long_run), "--out", str(out), "--no-plots"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, encoding="utf-8", cwd=ROOT)
     try:
         deadline = time.monotonic() + 60
@@ -220,11 +220,11 @@ def _call(main, argv):
         return e.code
 
 
-@pytest.mark.parametrize("front", ["telecosim run --split", "python -m orchestrator.split run"])
+@pytest.mark.parametrize("front", ["telecosim run --split", "python -m telecosim.orchestrator.split run"])
 @pytest.mark.parametrize("extra,named", BAD_OPTIONS, ids=[" ".join(o) for o, _ in BAD_OPTIONS])
 def test_bad_split_options_exit_2_and_write_nothing(front, extra, named, tmp_path, monkeypatch, capsys, project_fmus):
-    from orchestrator.cli import main as telecosim
-    from orchestrator.split.__main__ import main as split_main
+    from telecosim.orchestrator.front.cli import main as telecosim
+    from telecosim.orchestrator.split.__main__ import main as split_main
     scenario = _short_haptic(tmp_path)
     monkeypatch.chdir(tmp_path)
     before = set(tmp_path.iterdir())
@@ -239,14 +239,14 @@ def test_bad_split_options_exit_2_and_write_nothing(front, extra, named, tmp_pat
 
 
 def test_split_options_without_split_are_refused(tmp_path, monkeypatch, capsys, project_fmus):
-    from orchestrator.cli import main
+    from telecosim.orchestrator.front.cli import main
     monkeypatch.chdir(tmp_path)
     assert main(["run", str(_short_haptic(tmp_path)), "--peer-timeout", "5", "--quiet"]) == 2
     assert "--peer-timeout" in capsys.readouterr().err and not (tmp_path / "runs").exists()
 
 
 def test_the_python_api_refuses_the_same_options(tmp_path, project_fmus):
-    from fmus.errors import BadInput
+    from telecosim.errors import BadInput
     scenario = load_scenario(_short_haptic(tmp_path))
     out = tmp_path / "run"
     out.mkdir()
@@ -266,10 +266,10 @@ def test_an_rt_priority_that_cannot_be_applied_is_reported(tmp_path, project_fmu
     the run says so on stderr as soon as the side has started, and in metadata.json."""
     scenario = _short_haptic(tmp_path, duration=0.3)
     out = tmp_path / "run"
-    done = _cli(["-m", "orchestrator.cli", "run", str(scenario), "--split", "--realtime", "--rt-priority", "50",
+    done = _cli(["-m", "telecosim.orchestrator.front.cli", "run", str(scenario), "--split", "--realtime", "--rt-priority", "50",
                  "--out", str(out), "--quiet", "--no-plots"], cwd=tmp_path, timeout=120) \
         if os.geteuid() != 0 else \
-        subprocess.run(["setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice", PY, "-m", "orchestrator.cli",
+        subprocess.run(["setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice", PY, "-m", "telecosim.orchestrator.front.cli",
                         "run", str(scenario), "--split", "--realtime", "--rt-priority", "50", "--out", str(out),
                         "--quiet", "--no-plots"], capture_output=True, text=True, encoding="utf-8", cwd=tmp_path,
                        timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -308,18 +308,18 @@ def test_a_side_started_by_hand_reports_bad_input_without_a_traceback(tmp_path, 
         for what, (text, message) in cases.items():
             config = tmp_path / "config.json"
             config.write_text(text, encoding="utf-8")
-            done = _cli(["-m", "orchestrator.split.side", str(config)], cwd=tmp_path, timeout=60)
+            done = _cli(["-m", "telecosim.orchestrator.split.side", str(config)], cwd=tmp_path, timeout=60)
             assert done.returncode == 2, (what, done.stderr)
             assert message in done.stderr and "Traceback" not in done.stderr, (what, done.stderr)
             assert not (tmp_path / "op").exists(), what
-        done = _cli(["-m", "orchestrator.split.side", str(tmp_path / "missing.json")], cwd=tmp_path, timeout=60)
+        done = _cli(["-m", "telecosim.orchestrator.split.side", str(tmp_path / "missing.json")], cwd=tmp_path, timeout=60)
         assert done.returncode == 2 and "missing.json" in done.stderr and "Traceback" not in done.stderr
     finally:
         busy.close()
 
 
 def test_ctrl_c_stops_a_side_started_by_hand_cleanly(tmp_path, project_fmus):
-    proc = subprocess.Popen([PY, "-m", "orchestrator.split.side", str(_side_config(tmp_path))], cwd=tmp_path,
+    proc = subprocess.Popen([PY, "-m", "telecosim.orchestrator.split.side", str(_side_config(tmp_path))], cwd=tmp_path,
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             encoding="utf-8", env={**os.environ, "PYTHONPATH": str(ROOT)})
     try:
@@ -345,12 +345,12 @@ def test_the_simulated_device_reports_bad_options_a_busy_port_and_ctrl_c(tmp_pat
                                     (["--port", str(port)], "Address already in use", 2),
                                     (["--duration", "nan"], "--duration", 2), (["--duration", "-1"], "--duration", 2),
                                     (["--stats", str(tmp_path / "no" / "s.json")], "--stats", 2)]:
-            done = _cli(["-m", "orchestrator.split.device", "simulate", *args], cwd=tmp_path, timeout=60)
+            done = _cli(["-m", "telecosim.orchestrator.split.device", "simulate", *args], cwd=tmp_path, timeout=60)
             assert done.returncode == code and message in done.stderr, (args, done.stderr)
             assert "Traceback" not in done.stderr, (args, done.stderr)
     finally:
         busy.close()
-    proc = subprocess.Popen([PY, "-m", "orchestrator.split.device", "simulate"], cwd=tmp_path, stdout=subprocess.PIPE,
+    proc = subprocess.Popen([PY, "-m", "telecosim.orchestrator.split.device", "simulate"], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, encoding="utf-8", env={**os.environ, "PYTHONPATH": str(ROOT)})
     try:
         assert proc.stdout.readline().startswith("DEVICE PORT ")
@@ -377,8 +377,8 @@ sys.meta_path.insert(0, _Slow())
 '''
 
 
-@pytest.mark.parametrize("command", [["orchestrator.split.side", "config.json"],
-                                     ["orchestrator.split.device", "simulate"]], ids=["side", "device"])
+@pytest.mark.parametrize("command", [["telecosim.orchestrator.split.side", "config.json"],
+                                     ["telecosim.orchestrator.split.device", "simulate"]], ids=["side", "device"])
 def test_ctrl_c_during_the_imports_of_a_hand_started_side_or_device_is_one_line(tmp_path, command):
     """issue 24: it showed Python's traceback (the KeyboardInterrupt in an import), before main() runs."""
     hook = tmp_path / "hook"

@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 import yaml
 
-from orchestrator.runner import load_scenario, run_in_memory
-from orchestrator.split import plan_split, run_split_in_memory
-from orchestrator.split import protocol as P
-from orchestrator.split import run as R
-from orchestrator.split.peer import Peer, PeerFailure, SplitLink
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
+from telecosim.orchestrator.split import plan_split, run_split_in_memory
+from telecosim.orchestrator.split import protocol as P
+from telecosim.orchestrator.split import run as R
+from telecosim.orchestrator.split.peer import Peer, PeerFailure, SplitLink
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -150,7 +150,7 @@ def test_a_side_refuses_a_config_without_a_token(tmp_path):
     config = tmp_path / "side.json"
     config.write_text('{"side": "operator", "side_dir": "%s", "scenario": {"path": "%s"}}'
                       % (tmp_path / "out", SCENARIOS / "haptic_loop.yaml"), encoding="utf-8")
-    done = subprocess.run([sys.executable, "-m", "orchestrator.split.side", str(config)], capture_output=True,
+    done = subprocess.run([sys.executable, "-m", "telecosim.orchestrator.split.side", str(config)], capture_output=True,
                           text=True, cwd=ROOT, timeout=60, stdin=subprocess.DEVNULL, encoding="utf-8")
     assert done.returncode == 2, done.stderr
     assert "token: expected 32 hex digits" in done.stderr and "Traceback" not in done.stderr
@@ -217,7 +217,7 @@ def test_a_sample_of_the_wrong_width_is_the_peers_protocol_error():
 
 # ------------------------------------------------------------------ the device
 
-from orchestrator.split import device as D  # noqa: E402
+from telecosim.orchestrator.split import device as D  # noqa: E402
 
 
 class FakeDevice(threading.Thread):
@@ -344,7 +344,7 @@ def test_the_simulated_device_obeys_only_the_bridge_that_did_the_handshake(attac
 
 def test_a_device_reporting_nan_stops_the_split_run_keeping_its_data(tmp_path):
     """Through the whole chain: the operator side fails naming the device, the robot side stops, data kept."""
-    from orchestrator.split.run import run_split_to_folder
+    from telecosim.orchestrator.split.run import run_split_to_folder
     good = np.zeros(8)
     with FakeDevice(lambda k, n: good if n < 1500 else np.full(8, math.nan)) as device:   # about 1 s into the run
         meta = run_split_to_folder(_haptic(20.0), tmp_path, ["test"], realtime=True, plots=False,
@@ -419,7 +419,7 @@ def test_the_c_reference_device_serves_only_its_bridge(tmp_path, attacker):
 
 
 def test_a_slow_device_is_a_warning_of_the_split_run(tmp_path):
-    from orchestrator.split.run import run_split_to_folder
+    from telecosim.orchestrator.split.run import run_split_to_folder
     said = []
     with FakeDevice(lambda k, n: np.zeros(8), period=0.05) as device:      # 20 Hz
         meta = run_split_to_folder(_haptic(1.0), tmp_path, ["test"], realtime=True, plots=False, warn=said.append,
@@ -432,7 +432,7 @@ def test_a_slow_device_is_a_warning_of_the_split_run(tmp_path):
 
 @pytest.mark.parametrize("limit", [0.0, -5.0, math.nan, math.inf, [1.0, 2.0], "ten", True])
 def test_a_bad_force_limit_is_refused_before_anything_starts(tmp_path, limit):
-    from fmus.errors import BadInput
+    from telecosim.errors import BadInput
     with pytest.raises(BadInput, match=r"device force_limit: expected a finite number of N > 0 \(or 4 of them\)"):
         R.run_split(_haptic(1.0), tmp_path / "run", realtime=True,
                     device={"host": "127.0.0.1", "port": 9, "force_limit": limit})
@@ -440,14 +440,14 @@ def test_a_bad_force_limit_is_refused_before_anything_starts(tmp_path, limit):
     assert D.force_limits([1.0, 2.0, 3.0, 4.0]).tolist() == [1.0, 2.0, 3.0, 4.0]
 
 
-@pytest.mark.parametrize("front", ["telecosim run --split", "python -m orchestrator.split run"])
+@pytest.mark.parametrize("front", ["telecosim run --split", "python -m telecosim.orchestrator.split run"])
 def test_the_device_force_limit_option_reaches_the_bridge(tmp_path, front, monkeypatch):
     """--device-force-limit N,N,N,N on both front ends: the bridge clamps to it (x_M = 0.5 m from ybar asks
     for 25 N on axis 0; declared 1.5 N there)."""
     import json
 
-    from orchestrator.cli import main as telecosim
-    from orchestrator.split.__main__ import main as split_main
+    from telecosim.orchestrator.front.cli import main as telecosim
+    from telecosim.orchestrator.split.__main__ import main as split_main
     scenario = tmp_path / "haptic.yaml"
     scenario.write_text(f"extends: {SCENARIOS / 'haptic_loop.yaml'}\nduration: 0.5\nplots: []\n", encoding="utf-8")
     monkeypatch.chdir(tmp_path)

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.sweep import main, nested_override, parse_sweep, run_points
+from telecosim.orchestrator.front.sweep import main, nested_override, parse_sweep, run_points
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.analysis import ANALYSES
-from orchestrator.sweep import main
-from orchestrator.sweep_report import analysis_metrics
+from telecosim.orchestrator.post.analysis import ANALYSES
+from telecosim.orchestrator.front.sweep import main
+from telecosim.orchestrator.post.sweep_report import analysis_metrics
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.sweep_report import (Metric, draw_heatmap, draw_scatter, label, parse_bound, parse_metrics,
-                                       plot_plan, scatter_plan, write_summary)
-from orchestrator.yamlsource import ScenarioError, load_yaml
+from telecosim.orchestrator.post.sweep_report import (Metric, draw_heatmap, draw_scatter, label, parse_bound,
+                                                      parse_metrics, plot_plan, scatter_plan, write_summary)
+from telecosim.orchestrator.core.yamlsource import ScenarioError, load_yaml
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 MARGIN = "passivity.min_margin_J"
@@ -266,7 +266,7 @@ def test_bad_metric_fields_name_file_line_and_field(tmp_path, metrics, line, fie
 # ---------------------------------------------------------------- end to end
 
 def test_a_tiny_real_sweep_writes_summary_figures_and_report(tmp_path, project_fmus):
-    from orchestrator.sweep import main
+    from telecosim.orchestrator.front.sweep import main
     path = tmp_path / "tiny.yaml"
     path.write_text(f"scenario: {SCENARIOS / 'haptic_loop.yaml'}\nduration: 0.3\naxes:\n"
                     "  channels.downlink.loss: [{model: bernoulli, p: 0.0}, {model: bernoulli, p: 0.3}]\n"

@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import cli, view
-from orchestrator.recorder import load_signals
-from orchestrator.runner import load_scenario, run_to_folder
+from telecosim.orchestrator.front import cli
+from telecosim.orchestrator.post import view
+from telecosim.orchestrator.core.recorder import load_signals
+from telecosim.orchestrator.front.runner import load_scenario, run_to_folder
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -73,7 +74,7 @@ def test_the_recording_reads_back_with_entities_and_timestamps(rr, robot_run, tm
 
 
 def test_the_link_poses_are_the_forward_kinematics(rr, robot_run, tmp_path):
-    from orchestrator.animation import CellGeometry
+    from telecosim.orchestrator.post.animation import CellGeometry
     path = view.export_run(robot_run, tmp_path / "run.rrd")
     columns, data = load_signals(robot_run)
     q_G = data[:, [columns.index(f"cell.q_G[{i}]") for i in range(1, 7)]]

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.runner import load_scenario
-from orchestrator.master import run
-from orchestrator.recorder import Recorder, load_signals, read_csv
+from telecosim.orchestrator.front.runner import load_scenario
+from telecosim.orchestrator.core.execution import run
+from telecosim.orchestrator.core.recorder import Recorder, load_signals, read_csv
 
 GOLDEN = Path(__file__).resolve().parents[1] / "fixtures" / "golden"
 TOLERANCE = 1e-9

@@ -2,7 +2,7 @@
 between the passivity (property 1) and robot-side (property 6) tests."""
 import pytest
 
-from orchestrator import campaign
+from telecosim.orchestrator import campaign
 
 
 @pytest.fixture(scope="session")

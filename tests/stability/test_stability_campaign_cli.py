@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator import campaign
-from orchestrator.campaign import results as stored
-from orchestrator.cli import main as telecosim
+from telecosim.orchestrator import campaign
+from telecosim.orchestrator.campaign import results as stored
+from telecosim.orchestrator.front.cli import main as telecosim
 
 
 class _Payload:

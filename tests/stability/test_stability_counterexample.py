@@ -2,7 +2,7 @@
 state grows); with PSPM on they do not."""
 import pytest
 
-from orchestrator import campaign
+from telecosim.orchestrator import campaign
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from orchestrator import campaign
+from telecosim.orchestrator import campaign
 
 SETS = campaign.PARAM_SETS    # haptic_loop: M 0.3, B 2, K 50; experiment1: M 0.3, B 5, K 200
 

@@ -8,12 +8,12 @@ energy books of MasterDevice and PSPM close to rounding, PSPM never harvests mor
 damping loss, the work rebuilt from the recorded samples is the device's, and the
 Hannaford–Ryu observer agrees with the exact check up to its own discretization error.
 Quick subset by default (30 haptic + 2 robot); --full runs 200 haptic + 25 robot.
-Each failure prints the case, its overrides and `python -m orchestrator.campaign --case KIND:SEED`.
+Each failure prints the case, its overrides and `python -m telecosim.orchestrator.campaign --case KIND:SEED`.
 """
 import pytest
 
-from orchestrator import campaign
-from orchestrator.campaign import TOL_J
+from telecosim.orchestrator import campaign
+from telecosim.orchestrator.campaign import TOL_J
 
 QUICK_HAPTIC = range(0, campaign.QUICK["haptic"])
 FULL_HAPTIC = range(campaign.QUICK["haptic"], campaign.FULL["haptic"])

@@ -11,7 +11,7 @@ and 25 random cases. docs/stability.md gives the map.
 """
 import pytest
 
-from orchestrator import campaign
+from telecosim.orchestrator import campaign
 
 GRID = [(d, l) for l in campaign.GRID_LOSSES for d in campaign.GRID_DELAYS + campaign.GRID_DELAYS_BEYOND]
 

@@ -1,6 +1,6 @@
 """Property 3: Colgate–Schenkel's sampled-data condition b > K T / 2.
 
-orchestrator.checks.sampled_data_warnings(scenario) warns about every MasterDevice whose spring
+telecosim.orchestrator.post.stability_checks.sampled_data_warnings(scenario) warns about every MasterDevice whose spring
 K_M at its step, or whose directly coupled Operator spring K_h at the operator's step, violates
 it. Every shipped scenario passes; violating variants are warned about; and in the time domain a
 2000 N/m wall sampled every 2 ms (KT/2 = 2 N·s/m) grows below the threshold and decays above it.
@@ -8,9 +8,9 @@ it. Every shipped scenario passes; violating variants are warned about; and in t
 import pytest
 import yaml
 
-from orchestrator import campaign
-from orchestrator.checks import pspm_warnings, sampled_data_margins, sampled_data_warnings
-from orchestrator.runner import load_scenario
+from telecosim.orchestrator import campaign
+from telecosim.orchestrator.post.stability_checks import pspm_warnings, sampled_data_margins, sampled_data_warnings
+from telecosim.orchestrator.front.runner import load_scenario
 
 SHIPPED = sorted(campaign.SCENARIOS.glob("*.yaml")) + sorted(campaign.STABILITY.glob("*.yaml"))
 

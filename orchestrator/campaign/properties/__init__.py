@@ -2,9 +2,9 @@
 table and report.md. A property is one module here with a module-level ``PROPERTY`` (a
 ``base.Property``: key, title, run(ctx), rows(results), figures(results, out),
 report(results, files)); adding one is adding its module and its line below."""
-from orchestrator.campaign.properties import (counterexample, lti, observer, passivity, robot, sampled_data,
-                                              step_scaling)
-from orchestrator.campaign.properties.base import Context, Property
+from telecosim.orchestrator.campaign.properties import (counterexample, lti, observer, passivity, robot,
+                                                        sampled_data, step_scaling)
+from telecosim.orchestrator.campaign.properties.base import Context, Property
 
 PROPERTIES: list[Property] = [
     passivity.PROPERTY,        # 1   PSPM passivity: random haptic and robot cases, the robot runs of the grid

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from orchestrator.campaign.common import FULL, QUICK
-from orchestrator.campaign.results import Results
+from telecosim.orchestrator.campaign.common import FULL, QUICK
+from telecosim.orchestrator.campaign.results import Results
 
 
 @dataclass

@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.campaign.common import HAPTIC_SIGNALS, PROJECT, SCENARIOS, STABILITY, TOL_J, say
-from orchestrator.campaign.energy import energy_terms, growth_rate
-from orchestrator.campaign.properties.base import Property
-from orchestrator.campaign.report import md_table, pyplot
-from orchestrator.campaign.results import Results
-from orchestrator.campaign.running import extend
-from orchestrator.checks import _vector
+from telecosim.orchestrator.campaign.common import HAPTIC_SIGNALS, PROJECT, SCENARIOS, STABILITY, TOL_J, say
+from telecosim.orchestrator.campaign.energy import energy_terms, growth_rate
+from telecosim.orchestrator.campaign.properties.base import Property
+from telecosim.orchestrator.campaign.report import md_table, pyplot
+from telecosim.orchestrator.campaign.results import Results
+from telecosim.orchestrator.campaign.case_runs import extend
+from telecosim.orchestrator.post.stability_checks import _vector
 
 
 def prop2_counterexample(res: Results, work: Path):

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.campaign.common import PARAM_SETS, SINC_MIN, STABILITY, U_STAR, say
-from orchestrator.campaign.properties.base import Property
-from orchestrator.campaign.report import md_table, pyplot
-from orchestrator.campaign.results import Results
-from orchestrator.campaign.running import extend
+from telecosim.orchestrator.campaign.common import PARAM_SETS, SINC_MIN, STABILITY, U_STAR, say
+from telecosim.orchestrator.campaign.properties.base import Property
+from telecosim.orchestrator.campaign.report import md_table, pyplot
+from telecosim.orchestrator.campaign.results import Results
+from telecosim.orchestrator.campaign.case_runs import extend
 
 
 def lti_admittance(M, B, K, T, order=6, gain=1.0):

@@ -2,9 +2,9 @@
 the exact check, and the energy flows per port — on property 1's haptic cases (no run of its own)."""
 from __future__ import annotations
 
-from orchestrator.campaign.properties.base import Property
-from orchestrator.campaign.report import md_table
-from orchestrator.campaign.results import Results
+from telecosim.orchestrator.campaign.properties.base import Property
+from telecosim.orchestrator.campaign.report import md_table
+from telecosim.orchestrator.campaign.results import Results
 
 
 def _summary(res: Results) -> list[dict]:

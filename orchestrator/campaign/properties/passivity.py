@@ -9,14 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.campaign.cases import grid_case, haptic_case, in_claim, robot_case
-from orchestrator.campaign.common import GRID_DELAYS, GRID_DELAYS_BEYOND, GRID_LOSSES, QUICK_GRID, TOL_J, say
-from orchestrator.campaign.energy import passivity_row
-from orchestrator.campaign.properties.base import Context, Property
-from orchestrator.campaign.report import md_table, pyplot
-from orchestrator.campaign.results import Results
-from orchestrator.campaign.robot_checks import robot_row
-from orchestrator.campaign.running import run_case
+from telecosim.orchestrator.campaign.cases import grid_case, haptic_case, in_claim, robot_case
+from telecosim.orchestrator.campaign.common import (GRID_DELAYS, GRID_DELAYS_BEYOND, GRID_LOSSES, QUICK_GRID, TOL_J,
+                                                    say)
+from telecosim.orchestrator.campaign.energy import passivity_row
+from telecosim.orchestrator.campaign.properties.base import Context, Property
+from telecosim.orchestrator.campaign.report import md_table, pyplot
+from telecosim.orchestrator.campaign.results import Results
+from telecosim.orchestrator.campaign.robot_properties import robot_row
+from telecosim.orchestrator.campaign.case_runs import run_case
 
 ROBOT_KEY = "6"    # selecting property 6 runs the grid here, with the random cases
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.campaign.common import ROBOT_CLAIM_RT_S
-from orchestrator.campaign.properties.base import Property
-from orchestrator.campaign.report import md_table, pyplot
-from orchestrator.campaign.results import Results
+from telecosim.orchestrator.campaign.common import ROBOT_CLAIM_RT_S
+from telecosim.orchestrator.campaign.properties.base import Property
+from telecosim.orchestrator.campaign.report import md_table, pyplot
+from telecosim.orchestrator.campaign.results import Results
 
 
 def _summary(res: Results) -> list[dict]:

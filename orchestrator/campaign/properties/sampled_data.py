@@ -1,22 +1,22 @@
-"""Property 3: Colgate–Schenkel's sampled-data condition b > K T / 2 (orchestrator.checks) on every
+"""Property 3: Colgate–Schenkel's sampled-data condition b > K T / 2 (telecosim.orchestrator.post.stability_checks) on every
 shipped scenario, and a sampled wall (colgate_wall.yaml) in the time domain on both sides of it:
 its energy grows exactly when the check warns."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from orchestrator.campaign.common import PROJECT, SCENARIOS, STABILITY, say
-from orchestrator.campaign.energy import growth_rate
-from orchestrator.campaign.properties.base import Property
-from orchestrator.campaign.report import md_table, pyplot
-from orchestrator.campaign.results import Results
-from orchestrator.campaign.running import extend
-from orchestrator.checks import sampled_data_margins, sampled_data_warnings
+from telecosim.orchestrator.campaign.common import PROJECT, SCENARIOS, STABILITY, say
+from telecosim.orchestrator.campaign.energy import growth_rate
+from telecosim.orchestrator.campaign.properties.base import Property
+from telecosim.orchestrator.campaign.report import md_table, pyplot
+from telecosim.orchestrator.campaign.results import Results
+from telecosim.orchestrator.campaign.case_runs import extend
+from telecosim.orchestrator.post.stability_checks import sampled_data_margins, sampled_data_warnings
 
 
 def prop3_sampled_data(res: Results, work: Path, full: bool):
     """Colgate–Schenkel on every shipped scenario, and the sampled wall around b = K T / 2."""
-    from orchestrator.runner import load_scenario
+    from telecosim.orchestrator.front.runner import load_scenario
     for path in sorted(SCENARIOS.glob("*.yaml")) + sorted(STABILITY.glob("*.yaml")):
         sc = load_scenario(path)
         rows = sampled_data_margins(sc)

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.campaign.common import HAPTIC_BASE, HAPTIC_SIGNALS, say
-from orchestrator.campaign.energy import energy_terms, observer
-from orchestrator.campaign.properties.base import Property
-from orchestrator.campaign.report import md_table, pyplot
-from orchestrator.campaign.results import Results
-from orchestrator.campaign.running import extend
+from telecosim.orchestrator.campaign.common import HAPTIC_BASE, HAPTIC_SIGNALS, say
+from telecosim.orchestrator.campaign.energy import energy_terms, observer
+from telecosim.orchestrator.campaign.properties.base import Property
+from telecosim.orchestrator.campaign.report import md_table, pyplot
+from telecosim.orchestrator.campaign.results import Results
+from telecosim.orchestrator.campaign.case_runs import extend
 
 
 def step_scaling(res: Results, work: Path, steps=(0.002, 0.001, 0.0005)):

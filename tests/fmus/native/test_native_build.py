@@ -1,4 +1,4 @@
-"""fmus/native_build.py: packaging, validation, determinism, generated header and sources."""
+"""fmus/builder/native.py: packaging, validation, determinism, generated header and sources."""
 from __future__ import annotations
 
 import re
@@ -10,10 +10,10 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from fmus.modeldescription import guid
-from fmus.native_build import (CFLAGS, DEFAULT_VERSION, build_native, fmi_include_dir,
-                               generate_header, native_inputs, native_specs)
-from fmus.spec import FMUS_DIR
+from telecosim.fmus.builder.modeldescription import guid
+from telecosim.fmus.builder.native import (CFLAGS, DEFAULT_VERSION, build_native, fmi_include_dir, generate_header,
+                                           native_inputs, native_specs)
+from telecosim.fmus.spec import FMUS_DIR
 
 from native_harness import NATIVE_UNITS
 
@@ -108,16 +108,16 @@ def test_native_inputs():
     spec = SPECS["MasterDevice"]
     inputs = native_inputs(spec)
     assert inputs == sorted(set(inputs))
-    for p in (FMUS_DIR / "native" / "common" / "fmu.c", FMUS_DIR / "native" / "common" / "fmu.h",
-              FMUS_DIR / "native" / "common" / "fmu_core.c", FMUS_DIR / "native" / "common" / "fmu_core.h",
+    for p in (FMUS_DIR / "fmi_c" / "fmu.c", FMUS_DIR / "fmi_c" / "fmu.h",
+              FMUS_DIR / "fmi_c" / "fmu_core.c", FMUS_DIR / "fmi_c" / "fmu_core.h",
               spec.source_dir / "model.c", spec.source_dir / "unit.yaml",
-              FMUS_DIR / "native_build.py", FMUS_DIR / "modeldescription.py"):
+              FMUS_DIR / "builder" / "native.py", FMUS_DIR / "builder" / "modeldescription.py"):
         assert p.resolve() in inputs
     assert all(p.is_file() for p in inputs)
 
 
 def test_compile_error_is_reported(tmp_path, monkeypatch):
-    from fmus.native_build import BuildError
+    from telecosim.fmus.builder.native import BuildError
     monkeypatch.setenv("CC", "cc -DFORCE_ERROR=1 -include /nonexistent/header.h")
     with pytest.raises(BuildError, match="compilation failed"):
         build_native(SPECS["Operator"], tmp_path)

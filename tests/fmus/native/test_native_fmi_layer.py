@@ -1,4 +1,4 @@
-"""The shared C layer (fmus/native/common/fmu.c): state machine, argument checks, reset, FMU states."""
+"""The shared C layer (fmus/fmi_c/fmu.c): state machine, argument checks, reset, FMU states."""
 from __future__ import annotations
 
 import ctypes

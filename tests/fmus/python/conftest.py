@@ -7,11 +7,11 @@ from pathlib import Path
 import pytest
 
 from fmu_driver import FmuDriver
-from fmus.python_build import build_python
-from fmus.spec import FMUS_DIR, load_spec
+from telecosim.fmus.builder.python import build_python
+from telecosim.fmus.spec import FMUS_DIR, load_spec
 
 VERSION = "0.1.0-test"
-PO_YAML = FMUS_DIR / "python" / "PassivityObserver" / "unit.yaml"
+PO_YAML = FMUS_DIR / "operator_side" / "PassivityObserver" / "unit.yaml"
 
 
 Running = FmuDriver   # an extracted, instantiated FMU recording its log (tests/helpers/fmu_driver.py)

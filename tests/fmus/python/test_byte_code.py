@@ -1,4 +1,4 @@
-"""fmus/python_build.py ships byte-code: every bundled source's __pycache__ file, hash-based (PEP 552), used by
+"""fmus/builder/python.py ships byte-code: every bundled source's __pycache__ file, hash-based (PEP 552), used by
 the interpreter that loads the FMU (nothing compiled at load), ignored by another one, checked by the manifest."""
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from fmus.python_build import PYC_INVALIDATION
+from telecosim.fmus.builder.python import PYC_INVALIDATION
 
 HELPERS = Path(__file__).resolve().parents[2] / "helpers"
 
@@ -118,16 +118,16 @@ def test_another_python_version_imports_the_sources(po_fmu, tmp_path):
     with zipfile.ZipFile(po_fmu) as zf:
         zf.extractall(tmp_path)
     run = subprocess.run([another_python(), "-S", "-B", "-c",
-                          "import sys; sys.path.insert(0, sys.argv[1]); import fmus.errors as e; "
+                          "import sys; sys.path.insert(0, sys.argv[1]); import telecosim.errors as e; "
                           "print(sys.implementation.cache_tag, e.EXIT_BAD_INPUT, e.__file__)",
                           str(tmp_path / "resources")], capture_output=True, text=True, timeout=60, encoding="utf-8")
     assert run.returncode == 0, run.stderr
     tag, code, path = run.stdout.split()
-    assert tag != sys.implementation.cache_tag and code == "2" and path.endswith("fmus/errors.py")
+    assert tag != sys.implementation.cache_tag and code == "2" and path.endswith("telecosim/errors.py")
 
 
 def test_modified_byte_code_is_refused_by_the_manifest(po_fmu, running):
-    pyc = expected_pyc("resources/fmus/python/PassivityObserver/unit.py")
+    pyc = expected_pyc("resources/telecosim/fmus/operator_side/PassivityObserver/unit.py")
 
     def tamper(directory):
         path = directory / pyc

@@ -1,4 +1,4 @@
-"""The Python units' front end's fast path (fmus/python/export_shim.c, PyUnit._pyunit_fast_*):
+"""The Python units' front end's fast path (fmus/fmi_python/export_shim.c, PyUnit._pyunit_fast_*):
 the same values, statuses and messages as pythonfmu's path (TELECOSIM_PYTHON_FAST_PATH=0).
 
 Two instances of one test unit, one per path, extracted from the same folder (so that the
@@ -19,10 +19,10 @@ from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYP
                        fmi2CallbackLoggerTYPE, fmi2Real)
 from fmu_driver import FmuDriver
 
-from fmus.python.PassivityObserver.unit import PassivityObserver
-from fmus.pyunit import FRONT_END_REGISTRY
-from fmus.python_build import build_python
-from fmus.spec import load_spec
+from telecosim.fmus.operator_side.PassivityObserver.unit import PassivityObserver
+from telecosim.fmus.fmi_python.pyunit import FRONT_END_REGISTRY
+from telecosim.fmus.builder.python import build_python
+from telecosim.fmus.spec import load_spec
 
 from .conftest import VERSION, write_unit
 
@@ -56,7 +56,7 @@ MIXED_YAML = """\
 MIXED_PY = """\
     import numpy as np
 
-    from fmus.pyunit import PyUnit
+    from telecosim.fmus.fmi_python.pyunit import PyUnit
 
     class Mixed(PyUnit):
         def step(self, t, h):
@@ -268,7 +268,7 @@ PROBE_YAML = """\
       - {name: big, type: Boolean, causality: output, description: y > 3}
 """
 PROBE_PY = """\
-    from fmus.pyunit import PyUnit
+    from telecosim.fmus.fmi_python.pyunit import PyUnit
 
     class Probe(PyUnit):
         def _pyunit_get_planned(self, plan):        # PyUnit.get_real's, on pythonfmu's path only
@@ -326,8 +326,8 @@ def test_a_host_without_python_gets_the_same_values_on_both_paths(tmp_path):
     import subprocess
     from pathlib import Path
 
-    from fmus.native_build import fmi_include_dir
-    from orchestrator.export import export
+    from telecosim.fmus.builder.native import fmi_include_dir
+    from telecosim.orchestrator.fmi.export import export
     export_tests = Path(__file__).resolve().parents[2] / "export"
     sys.path.insert(0, str(export_tests))
     try:

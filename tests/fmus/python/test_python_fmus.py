@@ -1,4 +1,4 @@
-"""The Python-backed FMU chain (fmus/pyunit.py, fmus/python_build.py) and PassivityObserver."""
+"""The Python-backed FMU chain (fmus/fmi_python/pyunit.py, fmus/builder/python.py) and PassivityObserver."""
 from __future__ import annotations
 
 import importlib.util
@@ -15,10 +15,10 @@ from fmpy import simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-import fmus.pyunit
-from fmus.modeldescription import guid
-from fmus.python_build import BuildError, build_python, python_external_inputs, python_inputs
-from fmus.spec import FMUS_DIR, load_spec
+import telecosim.fmus.fmi_python.pyunit
+from telecosim.fmus.builder.modeldescription import guid
+from telecosim.fmus.builder.python import BuildError, build_python, python_external_inputs, python_inputs
+from telecosim.fmus.spec import FMUS_DIR, load_spec
 
 from .conftest import VERSION, write_unit
 
@@ -37,9 +37,10 @@ def test_layout(po_fmu):
     for required in ("modelDescription.xml", "documentation/index.html",
                      "binaries/linux64/PassivityObserver.so", "binaries/linux64/pythonfmu-export.so",
                      "resources/slavemodule.txt", "resources/telecosim_bundle.json",
-                     "resources/fmus/pyunit.py", "resources/fmus/spec.py", "resources/fmus/units.yaml",
-                     "resources/fmus/python/PassivityObserver/unit.py",
-                     "resources/fmus/python/PassivityObserver/unit.yaml",
+                     "resources/telecosim/fmus/fmi_python/pyunit.py", "resources/telecosim/fmus/spec.py",
+                     "resources/telecosim/fmus/units.yaml", "resources/telecosim/errors.py",
+                     "resources/telecosim/fmus/operator_side/PassivityObserver/unit.py",
+                     "resources/telecosim/fmus/operator_side/PassivityObserver/unit.yaml",
                      "resources/pythonfmu/fmi2slave.py"):
         assert required in names
     entry = zipfile.ZipFile(po_fmu).read("resources/slavemodule.txt").decode()
@@ -103,7 +104,7 @@ def test_deterministic(po_spec, tmp_path):
     # in a fresh process too (no in-process cache of the compiled front end)
     c = tmp_path / "c" / "PassivityObserver.fmu"
     subprocess.run([sys.executable, "-c",
-                    "import sys; from fmus.spec import load_spec; from fmus.python_build import build_python;"
+                    "import sys; from telecosim.fmus.spec import load_spec; from telecosim.fmus.builder.python import build_python;"
                     "build_python(load_spec(sys.argv[1]), sys.argv[2], sys.argv[3])",
                     str(po_spec.source_dir / "unit.yaml"), str(c), VERSION], check=True)
     assert c.read_bytes() == a.read_bytes()
@@ -119,13 +120,13 @@ def test_python_inputs(po_spec, tmp_path):
     (pkg / "__pycache__" / "x.cpython-311.pyc").write_bytes(b"")
     files = python_inputs(po_spec, [pkg])
     assert files == sorted(files)
-    for f in (po_spec.source_dir / "unit.py", po_spec.source_dir / "unit.yaml", FMUS_DIR / "pyunit.py",
-              FMUS_DIR / "spec.py", FMUS_DIR / "units.yaml", FMUS_DIR / "modeldescription.py",
-              FMUS_DIR / "python_build.py", FMUS_DIR / "python" / "export_shim.c",
+    for f in (po_spec.source_dir / "unit.py", po_spec.source_dir / "unit.yaml", FMUS_DIR / "fmi_python" / "pyunit.py",
+              FMUS_DIR / "spec.py", FMUS_DIR / "units.yaml", FMUS_DIR / "builder" / "modeldescription.py",
+              FMUS_DIR / "builder" / "python.py", FMUS_DIR / "fmi_python" / "export_shim.c",
               pkg / "__init__.py", pkg / "robot.urdf"):
         assert f.resolve() in files
     assert not [f for f in files if "__pycache__" in f.parts]
-    root = FMUS_DIR.parent.resolve()   # fmus/build.py hashes them relative to the repository
+    root = FMUS_DIR.parent.resolve()   # fmus/builder/__init__.py hashes them relative to the repository
     assert all(f.is_relative_to(root) for f in python_inputs(po_spec, [FMUS_DIR.parent / "models"]))
     external = python_external_inputs()
     assert any(f.name == "libpythonfmu-export.so" for f in external)
@@ -232,7 +233,7 @@ def test_two_instances_are_independent(po_fmu, running):
 
 def test_passivity_observer_in_process():
     """The same unit class, imported from the repository (no FMU)."""
-    from fmus.python.PassivityObserver.unit import PassivityObserver, passivity_observer
+    from telecosim.fmus.operator_side.PassivityObserver.unit import PassivityObserver, passivity_observer
 
     assert passivity_observer(np.ones(4), np.full(4, 2.0), 0.5, 1.0, 0.0, 1e-9) == (8.0, 5.0, 0.0, True)
     u = PassivityObserver()
@@ -272,7 +273,7 @@ EXPLODER_YAML = """\
         description: steps done
 """
 EXPLODER_PY = """\
-    from fmus.pyunit import PyUnit
+    from telecosim.fmus.fmi_python.pyunit import PyUnit
 
     def explode(t):
         raise RuntimeError(f"boom at t={t:.3f}: 100% broken")
@@ -369,13 +370,13 @@ def test_wrong_guid_fails_cleanly(po_fmu, running):
 
 def test_modified_resources_are_detected(po_fmu, running):
     def tamper(directory):
-        unit_py = directory / "resources" / "fmus" / "python" / "PassivityObserver" / "unit.py"
+        unit_py = directory / "resources" / "telecosim" / "fmus" / "operator_side" / "PassivityObserver" / "unit.py"
         unit_py.write_text(unit_py.read_text(encoding="utf-8") + "\n# edited after extraction\n", encoding="utf-8")
 
     messages = []
     with pytest.raises(Exception, match="Failed to instantiate"):
         running(po_fmu, messages=messages, prepare=tamper)
-    assert any("resources/fmus/python/PassivityObserver/unit.py differs from the FMU's manifest" in m
+    assert any("resources/telecosim/fmus/operator_side/PassivityObserver/unit.py differs from the FMU's manifest" in m
                for _, _, m in messages), messages
 
 
@@ -394,20 +395,20 @@ ISOLATED_YAML = """\
       - name: bundled
         type: Boolean
         causality: output
-        description: fmus.pyunit and projpkg were imported from the FMU's resources
+        description: telecosim.fmus.fmi_python.pyunit and projpkg were imported from the FMU's resources
 """
 ISOLATED_PY = """\
     from pathlib import Path
 
-    import fmus.pyunit
+    import telecosim.fmus.fmi_python.pyunit
     import projpkg.consts
-    from fmus.pyunit import PyUnit
+    from telecosim.fmus.fmi_python.pyunit import PyUnit
 
     class Isolated(PyUnit):
         def setup(self):
             res = Path(self.resources).resolve()
             self.bundled = all(Path(m.__file__).resolve().is_relative_to(res)
-                               for m in (fmus.pyunit, projpkg.consts))
+                               for m in (telecosim.fmus.fmi_python.pyunit, projpkg.consts))
             self.value = projpkg.consts.VALUE
 
         def step(self, t, h):
@@ -427,14 +428,14 @@ def test_fmu_runs_its_bundled_code_not_the_hosts(tmp_path, running, monkeypatch)
     monkeypatch.syspath_prepend(str(tmp_path / "src"))
     import projpkg.consts
     assert projpkg.consts.VALUE == 2.0
-    host_pyunit, path_before = sys.modules["fmus.pyunit"], list(sys.path)
+    host_pyunit, path_before = sys.modules["telecosim.fmus.fmi_python.pyunit"], list(sys.path)
 
     r = running(fmu)
     r.initialize()
     assert r.fmu.getReal([r.vr["value"]]) == [1.0]          # the built code
     assert r.fmu.getBoolean([r.vr["bundled"]]) == [True]
     # and the host is untouched
-    assert sys.modules["fmus.pyunit"] is host_pyunit is fmus.pyunit
+    assert sys.modules["telecosim.fmus.fmi_python.pyunit"] is host_pyunit is telecosim.fmus.fmi_python.pyunit
     assert sys.modules["projpkg.consts"] is projpkg.consts
     assert sys.path == path_before
     del sys.modules["projpkg"], sys.modules["projpkg.consts"]

@@ -1,7 +1,7 @@
-"""PyUnit's planned get/set (fmus/pyunit.py): whole slices per call, the same values as scalar by scalar."""
+"""PyUnit's planned get/set (fmus/fmi_python/pyunit.py): whole slices per call, the same values as scalar by scalar."""
 import numpy as np
 
-from fmus.python.PassivityObserver.unit import PassivityObserver
+from telecosim.fmus.operator_side.PassivityObserver.unit import PassivityObserver
 
 # force[0..3] = vr 0..3, velocity[0..3] = vr 4..7, tolerance (a scalar parameter) = vr 8, outputs after
 ORDERS = {

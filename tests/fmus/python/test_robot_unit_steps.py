@@ -12,9 +12,9 @@ import sys
 import numpy as np
 import pytest
 
-from fmus.spec import FMUS_DIR
-from models.cell import CellConfig, initial_state
-from models.poses import inverse, pose_vector
+from telecosim.fmus.spec import FMUS_DIR
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.poses import inverse, pose_vector
 
 OUTPUTS = {"GripperController": ("qd_G", "s", "d", "v_G", "w_G", "task_error", "speed_scale", "holding"),
            "CameraController": ("qd_C", "p", "image_error", "v_C", "w_C", "holding", "quality_H")}
@@ -26,7 +26,7 @@ PER_STEP = {"GripperController": ("q_G", "lambda", "age_G", "age_O"),
 def unit_class(name):
     module_name = f"_robot_unit_steps_{name}"
     if module_name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(module_name, FMUS_DIR / "python" / name / "unit.py")
+        spec = importlib.util.spec_from_file_location(module_name, FMUS_DIR / "robot_side" / name / "unit.py")
         module = importlib.util.module_from_spec(spec)
         sys.modules[module_name] = module        # PyUnit finds unit.yaml next to the module's file
         spec.loader.exec_module(module)

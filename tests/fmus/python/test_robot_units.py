@@ -8,7 +8,7 @@ from fmpy.validation import validate_fmu
 
 from fmu_driver import FmuDriver
 
-from models.cell import CellConfig, initial_state
+from telecosim.models.cell import CellConfig, initial_state
 
 ROBOT_UNITS = ("SlaveCell", "Vision", "GripperController", "CameraController", "ForceCues")
 
@@ -112,7 +112,7 @@ def test_cues_zero_inside_thresholds_and_saturated(project_fmus, tmp_path):
 
 @pytest.mark.parametrize("mode", [0, 1])
 def test_vision_measures_the_start_scene_in_both_modes(project_fmus, tmp_path, mode):
-    from models.poses import pose_vector
+    from telecosim.models.poses import pose_vector
     cfg = CellConfig()
     st = initial_state(cfg)
     vision = Unit(project_fmus["Vision"], tmp_path, {})

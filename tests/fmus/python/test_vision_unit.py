@@ -13,8 +13,8 @@ import pytest
 
 from fmu_driver import FmuDriver
 
-from models.cell import CellConfig, initial_state
-from models.poses import pose_vector
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.poses import pose_vector
 
 H = 1 / 30
 OUTPUTS = ("cam_p_G", "cam_q_G", "cam_p_O", "cam_q_O", "valid_G", "valid_O", "markers_G", "markers_O",
@@ -24,9 +24,9 @@ OUTPUTS = ("cam_p_G", "cam_q_G", "cam_p_O", "cam_q_O", "valid_G", "valid_O", "ma
 @pytest.fixture(scope="module")
 def vision_fmu():
     """The Vision unit built into build/fmus (incremental), alone."""
-    from fmus.build import DEFAULT_OUT, build_unit
-    from fmus.spec import FMUS_DIR, load_spec
-    return build_unit(load_spec(FMUS_DIR / "python" / "Vision" / "unit.yaml"), DEFAULT_OUT).path
+    from telecosim.fmus.builder import DEFAULT_OUT, build_unit
+    from telecosim.fmus.spec import FMUS_DIR, load_spec
+    return build_unit(load_spec(FMUS_DIR / "robot_side" / "Vision" / "unit.yaml"), DEFAULT_OUT).path
 
 
 def scene_inputs(k: int) -> dict:
@@ -216,7 +216,7 @@ def noise_in_corner(png: Path) -> float:
     """Fraction of the top-left 48 x 48 pixels (far from both bodies) that differ from the noise-free
     background: ~0.8 in a whole frame (noise of 2 grey levels), 0 where only the regions were rendered."""
     import cv2
-    from models.render import MarkerSceneRenderer
+    from telecosim.models.render import MarkerSceneRenderer
     background = MarkerSceneRenderer(seed=0).render(None, None, noise_std=0.0)[:48, :48]
     return float((cv2.imread(str(png))[:48, :48, 0] != background).mean())
 
@@ -245,8 +245,8 @@ def test_cv_threads_sets_opencvs_threads_in_the_process_computing_the_frames(vis
     """Worker 0: the frames are computed in this process, so cv_threads is OpenCV's count here after setup;
     a negative count is a parameter error naming it."""
     import cv2
-    from fmus.python.Vision.unit import Vision
-    from fmus.pyunit import ParameterError
+    from telecosim.fmus.robot_side.Vision.unit import Vision
+    from telecosim.fmus.fmi_python.pyunit import ParameterError
     before = cv2.getNumThreads()
     try:
         for n in (1, 2):
@@ -264,8 +264,8 @@ def test_cv_threads_sets_opencvs_threads_in_the_process_computing_the_frames(vis
 
 
 def test_worker_must_be_0_1_or_2():
-    from fmus.python.Vision.unit import Vision
-    from fmus.pyunit import ParameterError
+    from telecosim.fmus.robot_side.Vision.unit import Vision
+    from telecosim.fmus.fmi_python.pyunit import ParameterError
     unit = Vision(instance_name="v")
     unit.worker = 3
     with pytest.raises(ParameterError, match=r"parameter 'worker': must be 0 \(within the step\), 1 \(a worker "
@@ -278,8 +278,8 @@ def test_worker_must_be_0_1_or_2():
 
 def test_a_worker_process_without_a_python_to_start_is_a_parameter_error(monkeypatch, tmp_path):
     """In a host whose program is not a python and whose prefix has none: a clear error naming worker."""
-    from fmus.python.Vision.unit import Vision
-    from fmus.pyunit import ParameterError
+    from telecosim.fmus.robot_side.Vision.unit import Vision
+    from telecosim.fmus.fmi_python.pyunit import ParameterError
     monkeypatch.setattr(sys, "executable", str(tmp_path / "host"))
     monkeypatch.setattr(sys, "_base_executable", str(tmp_path / "host"), raising=False)
     for name in ("prefix", "exec_prefix", "base_prefix"):
@@ -293,8 +293,8 @@ def test_a_worker_process_without_a_python_to_start_is_a_parameter_error(monkeyp
 
 @pytest.mark.parametrize("name, value", [("latency_frames", -1), ("full_search_every", -2)])
 def test_a_negative_frame_count_is_a_parameter_error(name, value):
-    from fmus.python.Vision.unit import Vision
-    from fmus.pyunit import ParameterError
+    from telecosim.fmus.robot_side.Vision.unit import Vision
+    from telecosim.fmus.fmi_python.pyunit import ParameterError
     unit = Vision(instance_name="v")
     setattr(unit, name, value)
     with pytest.raises(ParameterError, match=rf"parameter '{name}': must be >= 0 .*got {value}"):
@@ -362,7 +362,7 @@ print(json.dumps(results))
 
 @pytest.fixture(scope="module")
 def exported_vision(tmp_path_factory) -> Path:
-    from orchestrator.export import export
+    from telecosim.orchestrator.fmi.export import export
     out = tmp_path_factory.mktemp("export") / "fmus"
     return {f.name: f.path for f in export(["Vision"], out, log=None).fmus}["Vision"]
 
@@ -396,7 +396,7 @@ def test_the_exported_fmu_runs_worker_2_in_the_c_host(exported_vision, tmp_path)
     """tests/export/host.c (no Python in the process: the FMU loads libpython, sys.executable is the exporting
     environment's python): worker 2 prints the outputs of worker 0, and the host exits cleanly."""
     import shutil
-    from fmus.native_build import fmi_include_dir
+    from telecosim.fmus.builder.native import fmi_include_dir
     sys.path.insert(0, str(EXPORT_DIR))
     from export_helpers import BARE_ENV, HOST_SOURCE, extract, run_host
     cc = os.environ.get("CC", "cc")
@@ -519,8 +519,8 @@ def test_free_before_the_end_of_initialization_leaves_no_worker(vision_fmu, tmp_
 def test_a_worker_that_cannot_be_started_early_is_still_the_setup_parameter_error(monkeypatch, tmp_path):
     """No python to start the worker with: nothing started when worker 2 is set, the same ParameterError at
     setup as without the early start."""
-    from fmus.python.Vision.unit import Vision
-    from fmus.pyunit import ParameterError
+    from telecosim.fmus.robot_side.Vision.unit import Vision
+    from telecosim.fmus.fmi_python.pyunit import ParameterError
     monkeypatch.setattr(sys, "executable", str(tmp_path / "host"))
     monkeypatch.setattr(sys, "_base_executable", str(tmp_path / "host"), raising=False)
     for name in ("prefix", "exec_prefix", "base_prefix"):
@@ -538,7 +538,7 @@ def test_a_worker_that_cannot_be_started_early_is_still_the_setup_parameter_erro
 # -- in the master ------------------------------------------------------------------------------------------------
 
 def experiment1(tmp_path, **changes):
-    from orchestrator.runner import load_scenario
+    from telecosim.orchestrator.front.runner import load_scenario
     document = {"extends": str(SCENARIOS / "experiment1.yaml"), "duration": 0.01, **changes}
     return load_scenario(document, origin=tmp_path / "short.yaml")
 
@@ -546,8 +546,8 @@ def experiment1(tmp_path, **changes):
 def test_a_unit_failing_after_vision_during_loading_leaves_no_worker(tmp_path, project_fmus, monkeypatch):
     """The camera fails to instantiate (after the Vision unit started its worker), then the gripper fails its
     initialization: each run fails naming the unit and the phase, and no worker process is left."""
-    from orchestrator import fmu_loader
-    from orchestrator.runner import run_in_memory
+    from telecosim.orchestrator.fmi import fmu_loader
+    from telecosim.orchestrator.front.runner import run_in_memory
     before = worker_processes()
     instantiate = fmu_loader.LoadedUnit.instantiate
     seen = {}
@@ -581,7 +581,7 @@ def test_ctrl_c_during_loading_leaves_no_worker(tmp_path, project_fmus):
     traceback, and the worker process ends too (it ignores SIGINT: its parent ends it)."""
     scenario = tmp_path / "long.yaml"
     scenario.write_text(f"extends: {SCENARIOS / 'experiment1.yaml'}\nduration: 3600\n", encoding="utf-8")
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scenario), "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.front.cli", "run", str(scenario), "--out",
                              str(tmp_path / "run"), "--quiet", "--no-plots", "--no-video"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, encoding="utf-8")
     try:

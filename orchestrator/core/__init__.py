@@ -1,0 +1,1 @@
+"""The master core: scenarios and their resolution, the tick loop (Python and C), channels, observers."""

@@ -1,0 +1,500 @@
+"""The co-simulation master: integer ticks, per-unit rates, Gauss–Seidel order.
+
+Time is an integer count of base ticks (t = n * base_step), so an hour at
+1 kHz has no float drift. At tick n, each unit whose period divides n is, in
+the order the scenario lists the units:
+  1. fed: its inputs are set from the values currently held by its sources
+     (outputs of other units, network receivers, scripted signals);
+  2. stepped from t_n to t_n + h;
+  3. read: its outputs (values at t_n + h) are stored and sent on its links.
+A unit listed after its source therefore sees the value the source produced in
+the same tick (no added latency); a unit listed before its source sees the
+value of the source's previous step (a latency of one source period). Inputs are held between a
+unit's steps (sample and hold). docs/orchestrator.md states this in full.
+
+With ``exchange: jacobi`` in the scenario, every unit due at tick n is fed first from
+the values held before the tick, then all are stepped and read (the parallel order of
+libcosim and other masters): no unit sees another's output of the same tick.
+
+Whatever watches a run (the recorders, the progress bar, the real-time pacer) is an
+``Observer`` (orchestrator/core/observers.py): the master hands each one a read-only
+``SimulationView`` after initialization, after every ``observer.every`` ticks and at the end.
+"""
+from __future__ import annotations
+
+import gc
+import math
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from telecosim.errors import UnitFailure
+from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.core import native_loop as native_loops
+from telecosim.orchestrator.fmi.fmu3_loader import load_unit
+from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit, fmi_type, safe_extract
+from telecosim.orchestrator.core.network import Link
+from telecosim.orchestrator.core.scenario import Port, Scenario
+
+
+@dataclass
+class Feed:
+    """One connected input port of a unit and where its value comes from."""
+
+    port: Port
+    source: callable              # () -> array of values
+    producer: str | None = None   # unit whose outputs feed it (None: scripted)
+    origin: tuple = ()            # what source() reads, for the native loop: ("output", (UnitRuntime, positions)),
+                                  # ("link", Link), ("count", Link), ("scripted", index), ("text", None)
+
+
+@dataclass
+class InputGroup:
+    """Every connected input of one type of a unit, set with one FMI call per step."""
+
+    block: object                                # Block over all of them
+    copies: list = field(default_factory=list)   # (slice of block.view, source)
+    feeds: list = field(default_factory=list)    # the Feed of each copy
+
+
+@dataclass
+class UnitRuntime:
+    config: object
+    loaded: LoadedUnit
+    feeds: list = field(default_factory=list)
+    inputs: list = field(default_factory=list)       # InputGroup per type
+    out_blocks: list = field(default_factory=list)   # (Block, slice into outputs) for non-Real outputs
+    outputs: np.ndarray | None = None                # current output values, float64; Reals first
+    out_names: list = field(default_factory=list)
+    out_index: dict = field(default_factory=dict)    # output name -> position in outputs
+    real_block: object | None = None                 # Block reading the Real outputs into outputs
+    texts: list = field(default_factory=list)        # current String output values (Python str)
+    text_index: dict = field(default_factory=dict)   # String output name -> position in texts
+    text_block: object | None = None                 # StringBlock reading them
+    sends: list = field(default_factory=list)        # (Link, positions)
+    step_size: float = 0.0
+
+
+class ScriptedSamples:
+    """The samples of one scripted signal, evaluated ``BLOCK`` at a time ahead of their ticks.
+
+    Sample k is taken at tick k * rate_ticks, t = that tick * base_step (as the loop computes
+    it); ``Signal.values`` gives, row by row, what one ``value`` call per sample gives, and a
+    signal's state (its noise generator) is its own, so evaluating ahead changes no value. One
+    signal evaluation per sample cost 13-35 µs; a block costs about 0.6 µs a sample.
+    """
+
+    BLOCK = 512
+
+    def __init__(self, signal, rate_ticks: int, base_step: float):
+        self.signal, self.rate_ticks, self.base_step = signal, rate_ticks, base_step
+        self._start = 0                        # the sample in self._values[0]
+        self._values = np.zeros((0, signal.size))
+
+    def take(self, first: int, count: int) -> np.ndarray:
+        """Rows for the samples first .. first + count - 1 (samples are taken in order)."""
+        end = first + count
+        stop = self._start + len(self._values)
+        if end > stop:
+            more = np.arange(stop, max(end, stop + self.BLOCK))
+            fresh = self.signal.values((more * self.rate_ticks) * self.base_step, more)
+            self._values = np.concatenate([self._values[first - self._start:], fresh])
+            self._start = first
+        return self._values[first - self._start:end - self._start]
+
+
+class Simulation:
+    """Builds the runtime from a resolved scenario and steps it tick by tick."""
+
+    #: Longest precomputed schedule (the rates' common period, in ticks); longer ones are computed per tick.
+    MAX_SCHEDULE = 100_000
+
+    def __init__(self, scenario: Scenario, log=None):
+        self.scenario = scenario
+        self.log = log or _ignore
+        self.units: dict[str, UnitRuntime] = {}
+        self.links: dict[str, Link] = {}
+        self.tick = 0
+        self._tmp = tempfile.TemporaryDirectory(prefix="telecosim-fmus-")
+        self._scripted = []
+
+    # ------------------------------------------------------------ set-up
+
+    def load(self):
+        """Instantiate every unit and put it in initialization mode with its values, wire them, then
+        initialize them in listed order.
+
+        Each unit is, in listed order, extracted, instantiated and given its parameters and start values in
+        initialization mode (``begin``); only then are they initialized, in listed order (``finish``): a
+        unit that starts work when it learns its parameters (the Vision unit's worker process) does it
+        while the units after it load. Initialization propagates values: each unit's connected inputs
+        are set, in initialization mode, from the outputs of units initialized before it (and from
+        scripted signals at t = 0); inputs whose source comes later keep their start values. A network
+        receiver starts out holding its producer's value at t = 0.
+        """
+        try:
+            for name, cfg in self.scenario.units.items():
+                self._begin_unit(name, cfg)
+            self._wire()
+            self._schedule = self._make_schedule()
+            ready = set()
+            for name, rt in self.units.items():
+                self._finish_unit(name, rt, ready)
+                ready.add(name)
+        except BaseException:
+            with interrupts.shielded():
+                self._free_units_not_initialized()
+            raise
+
+    def _free_units_not_initialized(self):
+        """A failed or interrupted load: free the units still in initialization mode now (without fmi2Terminate,
+        which FMI 2.0 does not allow there), and collect their Python instances, which pythonfmu leaves in
+        reference cycles: what they started (the Vision unit's worker process) ends before the FMUs' folders go."""
+        freed = False
+        for rt in self.units.values():
+            if rt.loaded.instantiated and not rt.loaded.initialized:
+                rt.loaded.close()
+                freed = True
+        if freed:
+            gc.collect()
+
+    def _begin_unit(self, name, cfg):
+        """Extract, instantiate, enter initialization mode and set the unit's parameters and start values."""
+        sc = self.scenario
+        extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
+        loaded = load_unit(name, cfg.interface, extract_dir, self.log)   # FMI 2.0 or 3.0
+        rt = self.units[name] = UnitRuntime(cfg, loaded, step_size=cfg.step_ticks * sc.base_step)
+        try:
+            loaded.instantiate()
+        except Exception as e:  # noqa: BLE001 — fmpy raises plain Exception here
+            raise UnitFailure(name, 0.0, f"instantiate: {e}; {self._last_message(name)}") from None
+        self._prepare_outputs(rt)
+        try:
+            loaded.begin_initialization(0.0, sc.duration, cfg.values)
+        except Exception as e:  # noqa: BLE001
+            raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
+
+    def _finish_unit(self, name, rt, ready):
+        """Set the inputs fed by units initialized before, exit initialization mode, read the outputs."""
+        try:
+            for feed in rt.feeds:
+                if feed.producer is None or feed.producer in ready:   # port by port
+                    self._block_for(name, feed.port).set(feed.source())
+            rt.loaded.end_initialization()
+        except Exception as e:  # noqa: BLE001
+            raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
+        self._read_outputs(rt, 0.0)
+        for link, positions in rt.sends:
+            link.held = rt.outputs[positions].copy()
+
+    def _prepare_outputs(self, rt):
+        """Order the numeric outputs by type (Reals first) and read each type with one call.
+
+        The Real block reads straight into ``rt.outputs``; Integer (with Enumeration, read
+        by fmi2GetInteger) and Boolean values are copied in (as float64) after their read.
+        String outputs are not numbers: one StringBlock reads them into ``rt.texts``.
+        """
+        variables = [v for v in rt.loaded.md.modelVariables if v.causality == "output"]
+        by_type = [[v for v in variables if fmi_type(v.type) == type_] for type_ in ("Real", "Integer", "Boolean")]
+        texts = [v for v in variables if v.type == "String"]
+        if texts:
+            rt.text_index = {v.name: i for i, v in enumerate(texts)}
+            rt.text_block = rt.loaded.block("String", [v.valueReference for v in texts])
+            rt.texts = rt.text_block.view
+        ordered = [v for members in by_type for v in members]
+        rt.out_names = [v.name for v in ordered]
+        rt.out_index = {v.name: i for i, v in enumerate(ordered)}
+        rt.outputs = np.zeros(len(ordered))
+        reals, start = by_type[0], len(by_type[0])
+        rt.real_block = rt.loaded.block("Real", [v.valueReference for v in reals], rt.outputs) if reals else None
+        for type_, members in zip(("Integer", "Boolean"), by_type[1:]):
+            if members:
+                block = rt.loaded.block(type_, [v.valueReference for v in members])
+                rt.out_blocks.append((block, slice(start, start + len(members))))
+                start += len(members)
+
+    def _positions(self, rt, port: Port):
+        """Where a port's scalars sit in ``rt.outputs`` (``rt.texts`` for Strings): a slice when contiguous."""
+        index = rt.text_index if port.scalars[0].type == "String" else rt.out_index
+        positions = np.array([index[s.name] for s in port.scalars])
+        if np.array_equal(positions, np.arange(positions[0], positions[0] + len(positions))):
+            return slice(int(positions[0]), int(positions[0]) + len(positions))
+        return positions
+
+    def _block_for(self, unit: str, port: Port):
+        return self.units[unit].loaded.block(port.scalars[0].type, port.vrs)
+
+    def _wire(self):
+        sc = self.scenario
+        for c in sc.connections:
+            src = self.units[c.source.unit]
+            positions = self._positions(src, c.source)
+            if c.source.scalars[0].type == "String":       # held in Python; never on a channel (pass 2)
+                self._feed(c.target, lambda o=src.texts, p=positions: o[p] if isinstance(p, slice)
+                           else [o[i] for i in p], c.source.unit, ("text", None))
+                continue
+            if c.channel is None:
+                self._feed(c.target, lambda o=src.outputs, p=positions: o[p], c.source.unit,
+                           ("output", (src, positions)))
+                continue
+            link = self._link(f"{c.channel}.{c.target.label}", c.channel, src.outputs[positions])
+            src.sends.append((link, positions))
+            self._feed_link(c.target, link, c.counter, c.source.unit)
+        for inp in sc.inputs:
+            held = {"value": inp.signal.value(0.0, 0), "samples": 0}
+            link = None
+            if inp.channel is not None:
+                link = self._link(f"{inp.channel}.{inp.target.label}", inp.channel, held["value"])
+                self._feed_link(inp.target, link, inp.counter)
+            else:
+                self._feed(inp.target, lambda h=held: h["value"], None, ("scripted", len(self._scripted)))
+            self._scripted.append((inp, held, link))
+        for rt in self.units.values():
+            self._group_inputs(rt)
+
+    def _feed(self, port: Port, source, producer=None, origin=()):
+        self.units[port.unit].feeds.append(Feed(port, source, producer, origin))
+
+    def _group_inputs(self, rt):
+        """One InputGroup per FMI call type over all of a unit's connected inputs (Enumerations with the Integers)."""
+        for type_ in ("Real", "Integer", "Boolean", "String"):
+            members = [feed for feed in rt.feeds if fmi_type(feed.port.scalars[0].type) == type_]
+            if not members:
+                continue
+            group = InputGroup(rt.loaded.block(type_, [vr for feed in members for vr in feed.port.vrs]))
+            start = 0
+            for feed in members:
+                group.copies.append((slice(start, start + len(feed.port.vrs)), feed.source))
+                group.feeds.append(feed)
+                start += len(feed.port.vrs)
+            rt.inputs.append(group)
+
+    def _link(self, name, channel, initial):
+        link = Link(name, self.scenario.channels[channel], self.scenario.base_step, self.scenario.rng(name), initial)
+        self.links[name] = link
+        return link
+
+    def _feed_link(self, port, link, counter, producer=None):
+        def receive(link=link):
+            link.deliver(self.tick)
+            return link.held
+        self._feed(port, receive, producer, ("link", link))
+        if counter is not None:
+            self._feed(counter, lambda link=link: (link.count,), producer, ("count", link))
+
+    def _make_schedule(self):
+        """The units due at each tick of the rates' common period (listed order kept)."""
+        period = 1
+        for rt in self.units.values():
+            period = math.lcm(period, rt.config.step_ticks)
+        if period > self.MAX_SCHEDULE:
+            return None
+        return [[rt for rt in self.units.values() if k % rt.config.step_ticks == 0] for k in range(period)]
+
+    def due(self, n: int) -> list:
+        """The units stepped at tick n, in listed order."""
+        if self._schedule is not None:
+            return self._schedule[n % len(self._schedule)]
+        return [rt for rt in self.units.values() if n % rt.config.step_ticks == 0]
+
+    # ------------------------------------------------------------ stepping
+
+    def _last_message(self, unit):
+        msgs = self.units[unit].loaded.messages if unit in self.units else []
+        return msgs[-1] if msgs else "no message from the unit"
+
+    def _read_outputs(self, rt, t):
+        outputs = rt.outputs
+        try:
+            if rt.real_block is not None:
+                rt.real_block.read()          # straight into outputs
+            for block, positions in rt.out_blocks:
+                outputs[positions] = block.read()
+            if rt.text_block is not None:
+                rt.text_block.read()          # into rt.texts
+        except Exception as e:  # noqa: BLE001 — FMICallException or ctypes errors
+            raise UnitFailure(rt.config.name, t, f"reading outputs: {e}; {self._last_message(rt.config.name)}") from None
+        if not math.isfinite(outputs.sum()) and not np.all(np.isfinite(outputs)):   # the sum: one cheap test
+            bad = rt.out_names[int(np.flatnonzero(~np.isfinite(outputs))[0])]
+            raise UnitFailure(rt.config.name, t, f"output '{bad}' is not finite ({outputs[rt.out_index[bad]]})")
+
+    def scripted_samples(self, k: int) -> "ScriptedSamples":
+        """The samples of scripted input k (evaluated a block ahead)."""
+        ahead = self.__dict__.setdefault("_ahead", {})
+        if k not in ahead:
+            inp = self._scripted[k][0]
+            ahead[k] = ScriptedSamples(inp.signal, inp.rate_ticks, self.scenario.base_step)
+        return ahead[k]
+
+    def _sample_scripted(self, n):
+        for k, (inp, held, link) in enumerate(self._scripted):
+            if n % inp.rate_ticks == 0:
+                held["value"] = self.scripted_samples(k).take(held["samples"], 1)[0]
+                held["samples"] += 1
+                if link is not None:
+                    link.send(n, held["value"])
+
+    def step_unit(self, rt, n: int) -> None:
+        """Feed, step and read one unit at tick n (it must be due)."""
+        self._feed_inputs(rt, n)
+        self._advance(rt, n)
+
+    def _feed_inputs(self, rt, n: int) -> None:
+        try:
+            for group in rt.inputs:
+                view = group.block.view
+                for dest, source in group.copies:
+                    view[dest] = source()
+                group.block.write()
+        except Exception as e:  # noqa: BLE001 — FMICallException: error/fatal status
+            t = n * self.scenario.base_step
+            raise UnitFailure(rt.config.name, t, f"setting inputs: {e}; {self._last_message(rt.config.name)}") \
+                from None
+
+    def _advance(self, rt, n: int) -> None:
+        """Step one unit from t_n and read its outputs (sending them on its links)."""
+        t = n * self.scenario.base_step
+        try:
+            rt.loaded.do_step(t, rt.step_size)
+        except Exception as e:  # noqa: BLE001 — FMICallException: error/fatal status
+            raise UnitFailure(rt.config.name, t, f"doStep: {e}; {self._last_message(rt.config.name)}") from None
+        self._read_outputs(rt, t + rt.step_size)
+        for link, positions in rt.sends:
+            link.send(n, rt.outputs[positions])
+
+    def step_tick(self, n):
+        self.tick = n
+        if self._scripted:
+            self._sample_scripted(n)
+        due = self.due(n)
+        if self.scenario.exchange == "jacobi":     # every due unit sees the values held before this tick
+            for rt in due:
+                self._feed_inputs(rt, n)
+            for rt in due:
+                self._advance(rt, n)
+            return
+        for rt in due:                             # Gauss–Seidel: fed, stepped, read, in listed order
+            self.step_unit(rt, n)
+
+    def channel_stats(self) -> dict:
+        return {name: link.stats.as_dict(link.in_flight) for name, link in self.links.items()}
+
+    def close(self):
+        for rt in self.units.values():
+            rt.loaded.close()
+        self._tmp.cleanup()
+
+
+class SimulationView:
+    """What an observer may see of a running simulation: read-only probes, resolved once.
+
+    Observers never touch the units' runtime: they ask for a probe of a port (a
+    callable returning the port's current values) or of a network link, then call it.
+    """
+
+    def __init__(self, sim: Simulation):
+        self._sim = sim
+        self.scenario = sim.scenario
+
+    @property
+    def tick(self) -> int:
+        return self._sim.tick
+
+    def port_probe(self, port: Port):
+        """() -> the port's current values: held outputs for outputs, an FMI get otherwise."""
+        rt = self._sim.units[port.unit]
+        if all(s.causality == "output" for s in port.scalars):
+            outputs, positions = rt.outputs, np.array([rt.out_index[s.name] for s in port.scalars])
+            return lambda: outputs[positions]
+        return rt.loaded.block(port.scalars[0].type, port.vrs).get
+
+    def link_names(self) -> list[str]:
+        return list(self._sim.links)
+
+    def link_probe(self, name: str):
+        """tick -> array [samples delivered so far, age of the held sample in s] of one link."""
+        link = self._sim.links[name]
+        return lambda tick: np.array([link.count, link.age(tick)])
+
+
+def _ignore(*_args):
+    pass
+
+
+def run(scenario: Scenario, observers=(), log=None, native_loop: bool = True,
+        native_loop_python: bool = True) -> dict:
+    """Run to the end or to the first failure; always closes the units and finishes every observer.
+
+    Observers are called in the order given (a recorder before the real-time pacer, so that
+    a write uses the period's slack). Returns the run summary: completed flag, error, timing,
+    channel statistics, and what each observer adds at the end (e.g. the pacer's deadlines).
+
+    With ``native_loop`` (the default) the stretches of ticks in which only the group's units
+    are due and only recorders look are stepped by the C loop of orchestrator/core/native_loop, with
+    the same results; ``summary["native_loop"]`` says whether it was used, and if not, why.
+    The group includes the units that run Python unless ``native_loop_python`` is False
+    (then only the plain-C units are, as before).
+    """
+    sim = Simulation(scenario, log)
+    view = SimulationView(sim)
+    summary = {"completed": False, "error": None, "failed_unit": None, "failed_time": None}
+    wall0 = time.perf_counter()
+    ticks_done = 0
+    started = []
+    native = None
+    try:
+        sim.load()
+        for obs in observers:
+            obs.simulation_initialized(view)
+            started.append(obs)
+        native, summary["native_loop"] = native_loops.attach(sim, observers, native_loop and scenario.native_loop,
+                                                              native_loop_python)
+        in_python = [obs for obs in observers if native is None or obs not in native.samplers]
+        schedules = {False: [(obs.every, obs.step_complete) for obs in observers],
+                     True: [(obs.every, obs.step_complete) for obs in in_python]}
+        n, total = 0, scenario.duration_ticks
+        while n < total:
+            end = native_loops.stretch_end(sim, native, n, total, in_python) if native else n
+            stretch = end > n
+            if stretch:
+                try:
+                    native.run(n, end)
+                finally:
+                    ticks_done = native.ticks_done
+            else:
+                if native is not None:
+                    native.release_links()
+                sim.step_tick(n)
+                ticks_done = n + 1
+            n = ticks_done
+            for every, step_complete in schedules[stretch]:
+                if ticks_done % every == 0:
+                    step_complete(view, ticks_done)
+        summary["completed"] = True
+    except UnitFailure as e:
+        if interrupts.signalled():      # the signal cut into a Python unit's step: the interrupt, not the unit
+            summary.update(error=interrupts.signalled())
+        else:
+            summary.update(error=str(e), failed_unit=e.unit, failed_time=e.time)
+    except KeyboardInterrupt as e:
+        summary.update(error=interrupts.reason(e))
+    except OSError as e:        # the recording's disk: full, gone, no permission
+        summary.update(error=f"writing the results failed: {e}")
+    finally:
+        with interrupts.shielded():
+            if native is not None:
+                native.release_links()
+            wall = time.perf_counter() - wall0
+            sim_time = ticks_done * scenario.base_step
+            summary.update(wall_time_s=wall, simulated_time_s=sim_time,
+                           real_time_factor=(sim_time / wall) if wall > 0 else math.inf,
+                           channels=sim.channel_stats())
+            try:
+                for obs in started:
+                    summary.update(obs.simulation_finished(view, ticks_done) or {})
+            finally:
+                sim.close()
+    return summary

@@ -1,0 +1,1 @@
+"""The front end: the command line, loading and running a scenario, sweeps."""

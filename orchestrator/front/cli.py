@@ -1,0 +1,317 @@
+"""``telecosim``: run, validate, build and list co-simulation units.
+
+Exit codes: 0 success, 1 a run failed (unit error, NaN, interrupted),
+2 bad input (scenario, unit names, output folder).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, BadInput, BuildError, TelecosimError
+from telecosim.orchestrator.core import interrupts
+
+# The run machinery (numpy, fmpy, the recorder) is imported inside the commands, once the signal
+# handlers are in place: a Ctrl-C during start-up then ends the command cleanly (exit 1).
+
+
+
+def _err(msg):
+    print(f"telecosim: error: {msg}", file=sys.stderr)
+
+
+def cmd_validate(args) -> int:
+    from telecosim.orchestrator.front.runner import load_scenario, scenario_warnings
+    scenario = load_scenario(args.scenario, log=print)
+    unconnected = _unconnected_inputs(scenario)
+    print(f"{args.scenario}: valid — {len(scenario.units)} units, {len(scenario.connections)} connections, "
+          f"{len(scenario.channels)} channels, {len(scenario.inputs)} scripted inputs, "
+          f"base tick {scenario.base_step} s, {scenario.duration_ticks} ticks")
+    for name, u in scenario.units.items():
+        print(f"  {name:<12} {u.fmu:<20} every {u.step} s ({u.step_ticks} ticks)")
+    if unconnected:
+        print("  inputs left at their start values: " + ", ".join(unconnected))
+    for warning in scenario_warnings(scenario):
+        print(f"  warning: {warning}")
+    from telecosim.orchestrator.split.plan import SplitError, plan_split
+    try:                                   # declared sides must split; inferred ones are shown if they do
+        print("\n".join("  " + line for line in plan_split(scenario).describe()))
+    except SplitError:
+        if "sides" in scenario.raw:
+            raise
+    return EXIT_OK
+
+
+def _unconnected_inputs(scenario):
+    driven = set(getattr(scenario, "_taken", {}))
+    out = []
+    for u in scenario.units.values():
+        for v in u.interface.md.modelVariables:
+            if v.causality == "input" and f"{u.name}.{v.name}" not in driven:
+                out.append(f"{u.name}.{v.name}")
+    return out
+
+
+def cmd_run(args) -> int:
+    from tqdm import tqdm
+
+    from telecosim.orchestrator.core.recorder import new_run_dir
+    from telecosim.orchestrator.front.runner import load_scenario, run_to_folder, scenario_warnings
+
+    def log(unit, level, text):     # after a signal, a unit cut short by it says so: kept in the metadata only
+        if level in ("ERROR", "FATAL", "WARNING") and not interrupts.signalled():
+            tqdm.write(f"[{unit}] {level}: {text}", file=sys.stderr)
+
+    split = _split_options(args)           # bad options: exit 2 before anything is read
+    scenario = load_scenario(args.scenario, log=print)
+    for warning in scenario_warnings(scenario):
+        print(f"warning: {warning}", file=sys.stderr)
+    if args.split:                         # refuses a bad cut (exit 2) before any folder
+        from telecosim.orchestrator.split.plan import plan_split
+        from telecosim.orchestrator.split.run import device_scenario
+        plan_split(device_scenario(scenario, split.get("device")), split["sides"], args.realtime)
+    try:
+        run_dir = new_run_dir(Path(args.runs_dir), scenario.name, Path(args.out) if args.out else None)
+    except (FileExistsError, OSError) as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    bar = tqdm(total=scenario.duration_ticks, unit="tick", unit_scale=True, disable=args.quiet,
+               desc=scenario.name, file=sys.stderr, mininterval=0.5)
+    last = [0]
+
+    def progress(ticks):
+        bar.update(ticks - last[0])
+        last[0] = ticks
+
+    def note(line):
+        bar.close()     # the run's bar is done once the video starts
+        print(line, file=sys.stderr)
+
+    if args.split:                         # two processes (docs/split.md); no video yet
+        from telecosim.orchestrator.split.run import run_split_to_folder
+        meta = run_split_to_folder(scenario, run_dir, sys.argv, plots=not args.no_plots, record_format=args.format,
+                                   **split)
+    else:
+        meta = run_to_folder(scenario, run_dir, sys.argv, log=log, progress=progress, realtime=args.realtime,
+                             plots=not args.no_plots, video=not args.no_video, video_note=note,
+                             video_progress=not args.quiet, record_format=args.format)
+    bar.close()
+    _print_summary(scenario, run_dir, meta)
+    return EXIT_OK if meta["completed"] else EXIT_RUN_FAILED
+
+
+def _split_options(args) -> dict:
+    """``run_split_to_folder``'s options (orchestrator/split/options.py); refused without ``--split``."""
+    from telecosim.orchestrator.split import options
+    if not args.split:
+        if options.given(args):
+            raise BadInput(f"{', '.join(options.given(args))}: an option of a split run only: add --split")
+        return {}
+    return options.run_options(args)
+
+
+def _print_summary(scenario, run_dir, meta):
+    state = "completed" if meta["completed"] else "INCOMPLETE"
+    print(f"{scenario.name}: {state} — {meta['simulated_time_s']:.3f} s simulated in {meta['wall_time_s']:.2f} s "
+          f"(real-time factor {meta['real_time_factor']:.2f})")
+    if meta.get("error"):
+        print(f"  error: {meta['error']}")
+    if "realtime" in meta:
+        rt = meta["realtime"]
+        print(f"  real time: {rt['deadline_misses']} of {rt['periods']} periods ({rt['period_ms']:.3g} ms) "
+              f"missed their deadline; lateness p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms")
+    for name, st in meta["channels"].items():
+        print(f"  link {name}: sent {st['sent']}, delivered {st['delivered']}, lost {st['lost']}, "
+              f"reordered {st['reordered']}, max age {st['max_age_s'] * 1e3:.1f} ms")
+    for name, result in meta.get("summary", {}).items():
+        print(f"  {name}: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
+                                       for k, v in result.items()))
+    print(f"  results: {run_dir}")
+
+
+def cmd_view(args) -> int:
+    from telecosim.orchestrator.post import view
+    from telecosim.orchestrator.core.recorder import recording_path
+    run_dir = Path(args.run)
+    try:
+        recording_path(run_dir)
+    except (OSError, ValueError) as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    try:
+        path = view.export_run(run_dir, Path(args.out) if args.out else None)
+    except view.RerunMissing as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    print(f"recording: {path}")
+    if not args.no_open and view.open_viewer(path):
+        print("opened in the Rerun viewer")
+    else:
+        import shutil
+        sibling = Path(sys.executable).parent / "rerun"
+        viewer = str(sibling) if sibling.exists() else (shutil.which("rerun") or f"{sys.executable} -m rerun")
+        print(f"open it with: {viewer} {path}   (the Rerun viewer, part of rerun-sdk)")
+    return EXIT_OK
+
+
+def cmd_csv(args) -> int:
+    """The CSV of a run's recording, byte for byte what ``run --format csv`` writes."""
+    from telecosim.orchestrator.core.recorder import export_csv
+    try:
+        path = export_csv(Path(args.run), Path(args.out) if args.out else None)
+    except (OSError, ValueError) as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    print(path)
+    return EXIT_OK
+
+
+def cmd_build(args) -> int:
+    from telecosim.orchestrator.front.build import build_project
+    try:
+        build_project(args.out, names=args.units or None, force=args.force)
+    except KeyError as e:
+        _err(e.args[0])
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def cmd_list(args) -> int:
+    from telecosim.fmus.builder import DEFAULT_OUT, build_all
+    from telecosim.orchestrator.core.resolve import read_interface
+    try:
+        results = build_all(DEFAULT_OUT, names=args.units or None, log=None)
+    except KeyError as e:
+        _err(e.args[0])
+        return EXIT_BAD_INPUT
+    for r in results:
+        md = read_interface(r.path).md
+        step = md.defaultExperiment.stepSize if md.defaultExperiment else "?"
+        print(f"{md.modelName} — {md.description} (default step {step} s)")
+        for v in md.modelVariables:
+            unit = v.unit or (v.declaredType.unit if v.declaredType else "") or ""
+            print(f"  {v.causality:<10} {v.type:<8} {v.name:<18} [{unit}] {v.description or ''}")
+    return EXIT_OK
+
+
+def build_parser():
+    from telecosim.orchestrator.core.recorder import DEFAULT_FORMAT, FORMATS
+    p = argparse.ArgumentParser(prog="telecosim", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scenario, writing signals, metadata and plots to a new run folder")
+    r.add_argument("scenario")
+    r.add_argument("--out", help="run folder (must not exist or be empty); default runs/<name>-<time>")
+    r.add_argument("--runs-dir", default="runs", help="parent of the default run folder (default: runs)")
+    r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--no-video", action="store_true",
+                   help="skip the animation of the run (animation.mp4, or .gif without ffmpeg)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--realtime", action="store_true",
+                   help="pace the run to wall-clock time tick by tick and report missed deadlines")
+    r.add_argument("--split", action="store_true",
+                   help="run the operator side and the robot side as two processes joined by UDP (docs/split.md)")
+    from telecosim.orchestrator.split.options import add_run_options
+    add_run_options(r.add_argument_group("split run (with --split)"))
+    r.add_argument("--format", choices=FORMATS, default=DEFAULT_FORMAT,
+                   help="the recording: arrow (signals.arrows, the default) or csv (signals.csv); "
+                        "'telecosim csv RUN' writes the CSV of any run")
+    r.set_defaults(func=cmd_run)
+    c = sub.add_parser("csv", help="write a run folder's recording as CSV (default RUN/signals.csv)")
+    c.add_argument("run", help="a run folder")
+    c.add_argument("--out", help="the CSV file (must not exist; default RUN/signals.csv)")
+    c.set_defaults(func=cmd_csv)
+    w = sub.add_parser("view", help="write a run folder's Rerun recording (recording.rrd) and open the viewer")
+    w.add_argument("run", help="a run folder")
+    w.add_argument("--out", help="recording file (default RUN/recording.rrd)")
+    w.add_argument("--no-open", action="store_true", help="write the recording only")
+    w.set_defaults(func=cmd_view)
+    v = sub.add_parser("validate", help="check a scenario against its units without running it")
+    v.add_argument("scenario")
+    v.set_defaults(func=cmd_validate)
+    b = sub.add_parser("build", help="build the project's FMUs into build/fmus (incremental)")
+    b.add_argument("units", nargs="*")
+    b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--out", help="output folder (default build/fmus)")
+    b.set_defaults(func=cmd_build)
+    ls = sub.add_parser("list", help="list the units and their variables")
+    ls.add_argument("units", nargs="*")
+    ls.set_defaults(func=cmd_list)
+    for name, (_, help_text) in DELEGATED.items():   # listed in --help; parsed by their own modules
+        sub.add_parser(name, help=help_text, add_help=False)
+    return p
+
+
+# verbs with their own argument parsers: name -> (module, help)
+DELEGATED = {
+    "sweep": ("telecosim.orchestrator.front.sweep", "run a parameter sweep over scenario fields on Dask (resumable)"),
+    "export": ("telecosim.orchestrator.fmi.export", "export FMUs and a scenario's system (SSP) for other FMI tools"),
+    "campaign": ("telecosim.orchestrator.campaign", "run the stability/passivity campaign and write its report folder"),
+}
+
+
+def main(argv=None) -> int:
+    _escape_unencodable()
+    try:
+        try:
+            return _run_command(argv)
+        finally:                           # --help's SystemExit too: a reader gone away shows here, not at exit
+            if sys.stdout is not None:
+                sys.stdout.flush()
+    except BrokenPipeError:
+        if not _stdout_closed():
+            raise
+        return _silence_stdout()
+
+
+def _escape_unencodable() -> None:
+    """A character the locale's encoding lacks (a message's '—' in the C locale with PYTHONUTF8=0,
+    a Latin-1 terminal) is printed escaped instead of ending the command in a UnicodeEncodeError."""
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None and hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
+
+
+def _run_command(argv) -> int:
+    import importlib
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        with interrupts.handled():
+            if argv and argv[0] in DELEGATED:
+                return importlib.import_module(DELEGATED[argv[0]][0]).main(argv[1:])
+            args = build_parser().parse_args(argv)
+            return args.func(args)
+    except KeyboardInterrupt as e:      # before or after a run (a run itself ends cleanly, exit 1)
+        _err(f"{interrupts.reason(e)}: stopped")
+        return EXIT_RUN_FAILED
+    except BuildError as e:
+        _err(f"building the FMUs failed: {e}")
+        return e.exit_code
+    except TelecosimError as e:
+        _err(str(e))
+        return e.exit_code
+
+
+def _stdout_closed() -> bool:
+    """stdout is a pipe whose reader has gone (``telecosim validate S | head -1``): POLLERR on its write end."""
+    import select
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):   # no real file behind sys.stdout
+        return False
+
+
+def _silence_stdout() -> int:
+    """What Python's docs recommend for SIGPIPE (the signal module's "Note on SIGPIPE"): point stdout at
+    devnull, so that the interpreter's last flush does not raise again, and exit 1 (the output was cut short)."""
+    import os
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return EXIT_RUN_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,265 @@
+"""Numbers computed from a run's recorded signals (the run summary).
+
+Scenario form::
+
+    summary:
+      passivity: [master.work_human, master.kinetic_energy, master.spring_energy, pspm.reservoir_energy]
+
+Each key names one analysis of ANALYSES; its value lists the recorded signals
+it reads. Nothing in the scenario is evaluated as code.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from telecosim.orchestrator.post.cue_terms_analysis import SIGNATURE as CUE_TERMS_SIGNATURE, cue_terms
+
+
+def column_block(columns: list[str], data: np.ndarray, label: str) -> np.ndarray:
+    """The columns of a (vector) signal `unit.var` or `unit.var[i]` as an (N, k) array."""
+    exact = [i for i, c in enumerate(columns) if c == label]
+    if not exact:
+        exact = [i for i, c in enumerate(columns) if c.startswith(label + "[")]
+    if not exact:
+        raise KeyError(f"signal '{label}' was not recorded")
+    return data[:, exact]
+
+
+def passivity(columns, data, labels) -> dict:
+    """Passivity at the operator port (docs/design.md §3).
+
+    ∫₀ᵗ τ_h·ẋ dt ≥ −(½ẋ(0)ᵀMẋ(0) + ½‖x(0) − ȳ(0)‖²_K + E(0)) for all t.
+    Returns the bound, the smallest margin (work − bound) and when it occurs.
+    """
+    work, kinetic, spring, reservoir = (column_block(columns, data, lab)[:, 0] for lab in labels)
+    bound = 0.0 - (kinetic[0] + spring[0] + reservoir[0])
+    margin = work - bound
+    k = int(np.argmin(margin))
+    return {"bound_J": float(bound), "min_margin_J": float(margin[k]), "min_margin_time_s": float(data[k, 0]),
+            "final_work_J": float(work[-1]), "final_reservoir_J": float(reservoir[-1]),
+            "holds": bool(margin[k] >= -1e-9)}
+
+
+def _quat_matrices(q):
+    """(N, 4) quaternions (w, x, y, z) -> (N, 3, 3) rotation matrices."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)], axis=1)
+
+
+def _fit_rate(t, err, start, stop_fraction=0.05, floor=0.0):
+    """Least-squares slope of -log(err) from the first sample at or after `start` while err stays above
+    max(stop_fraction * err(start), floor): the decay rate of a first-order transient [1/s] (nan if the
+    window has fewer than 5 samples)."""
+    i0 = int(np.searchsorted(t, start))
+    e0 = err[i0]
+    if not e0 > 0:
+        return float("nan"), 0.0
+    below = np.flatnonzero(err[i0:] <= max(stop_fraction * e0, floor))
+    i1 = i0 + (int(below[0]) if below.size else len(err) - i0)
+    if i1 - i0 < 5:
+        return float("nan"), 0.0
+    tt, ee = t[i0:i1], np.log(err[i0:i1])
+    slope = np.polyfit(tt, ee, 1)[0]
+    return float(-slope), float(t[i1 - 1] - t[i0])
+
+
+def _phases(t, stage, index):
+    """(k, i0, i1) per push k: the samples from its first recorded sample with push_stage > 0 to its last."""
+    out = []
+    for k in np.unique(index[stage > 0]).astype(int):
+        rows = np.flatnonzero((index == k) & (stage > 0))
+        out.append((k, int(rows[0]), int(rows[-1]) + 1))
+    return out
+
+
+def _push_cue_claims(f, x_d, a) -> dict:
+    """Over the samples of a push with a cue: how often the cue opposes the command, and how often the
+    largest cue is the commanded axis' (a >= 0). For a push of several axes at once (a < 0): the cue
+    vector opposes the command vector (f . x_d < 0), and the largest cue is on an axis whose cue
+    opposes that axis' command (the largest force felt resists the command)."""
+    largest = np.argmax(np.abs(f), axis=1)
+    if a >= 0:
+        opposes = np.sign(f[:, a]) == -np.sign(x_d[:, a])
+        on_commanded = largest == a
+    else:
+        opposes = np.einsum("ni,ni->n", f, x_d) < 0.0
+        rows = np.arange(len(f))
+        on_commanded = np.sign(f[rows, largest]) == -np.sign(x_d[rows, largest])
+    return {"cue_largest_on_commanded_axis_fraction": float(np.mean(on_commanded)),
+            "cue_opposes_command_fraction": float(np.mean(opposes)),
+            "cue_max_N": [float(v) for v in np.abs(f).max(axis=0)]}
+
+
+def _push_phases(get, spec, t, H, f, x_d, task, rows_after) -> list:
+    """Per push of the Operator (signals push_stage, push_index, push_axis): the claims of Sect. IV per phase."""
+    stage, index, axis_sig = (get(r)[:, 0] for r in ("push_stage", "push_index", "push_axis"))
+    lam = get("lambda") if "lambda" in spec else None
+    out = []
+    for k, i0, i1 in _phases(t, stage, index):
+        a = int(axis_sig[i0]) - 1                  # -1: a push of several axes at once
+        pushing = np.arange(i0, i1)[np.isin(stage[i0:i1], (1, 2))]
+        directions = np.sign(np.sign(x_d[pushing]).sum(axis=0)) if pushing.size else np.zeros(x_d.shape[1])
+        cueing = pushing[H[pushing] > 0.0]
+        row = {"push": int(k), "axis": int(a) + 1, "direction": int(directions[a]) if a >= 0 else 0,
+               "t_start_s": float(t[i0]),
+               "t_end_s": float(t[i1 - 1]), "H_start": float(H[i0]), "H_max": float(H[i0:i1].max()),
+               "t_hold_s": (float(t[i0 + int(np.flatnonzero(stage[i0:i1] == 2)[0])])
+                            if np.any(stage[i0:i1] == 2) else None),
+               "H_end": float(H[i1 - 1]),
+               "samples_with_cue": int(cueing.size)}
+        if a < 0:
+            row["directions"] = [int(v) for v in directions]
+        if cueing.size:
+            row.update(_push_cue_claims(f[cueing], x_d[cueing], a))
+        if np.any(rows_after[i0:i1]):
+            row["task_angle_max_deg"] = float(np.degrees(task[i0:i1][rows_after[i0:i1]].max()))
+        letgo = np.arange(i0, i1)[stage[i0:i1] == 3]
+        if letgo.size:
+            window = float(spec.get("letgo_window", 3.0))
+            j0 = int(letgo[0])
+            j1 = min(int(np.searchsorted(t, t[j0] + window)), len(t) - 1)
+            row["letgo_t_s"] = float(t[j0])
+            row["letgo_H_before"] = float(H[j0])
+            row["letgo_H_after"] = float(H[j1])
+            row["letgo_H_ratio"] = float(H[j1] / H[j0]) if H[j0] > 0 else float("nan")
+            mean_f = np.abs(f[letgo]).mean(axis=0)
+            row["letgo_mean_abs_cue_N"] = [float(v) for v in mean_f]
+            row["letgo_cues_by_size"] = [int(i) + 1 for i in np.argsort(-mean_f)]
+            if lam is not None:
+                mean_l = np.abs(lam[letgo]).mean(axis=0)
+                row["letgo_mean_abs_lambda"] = [float(v) for v in mean_l]
+                row["letgo_motions_by_size"] = [int(i) + 1 for i in np.argsort(-mean_l)]
+        out.append(row)
+    return out
+
+
+def shared_control(columns, data, spec) -> dict:
+    """The paper's claims as numbers (Sect. IV), from ground truth where it matters. (One function of
+    about 80 lines on purpose: one entry per claim, in the paper's order, over the same masks.)
+
+    - primary task: the angle between the true s = ^G P_O/|.| and s_d after `settle` s while the
+      operator commands something (any |x_d| > 1 mm): max and 95th percentile;
+    - camera task: the true image error |p - p_d| (normalized) after `settle`: max and 95th percentile;
+    - cues vanish where H = 0 (largest |f| there);
+    - near the limits (H > h_active) with one axis commanded, the cue on that axis opposes the command
+      (fraction of samples), and is the largest cue (fraction);
+    - after each let-go time: the fall of H over `letgo_window` s (ratio H(t+window)/H(t)).
+    """
+    get = lambda role: column_block(columns, data, spec[role])
+    t = data[:, 0]
+    settle = float(spec.get("settle", 2.0))
+    after = t >= settle
+    R_WG = _quat_matrices(get("q_WG"))
+    gP_O = np.einsum("nji,nj->ni", R_WG, get("p_WO") - get("p_WG"))       # R_WG^T (p_O - p_G)
+    s = gP_O / np.linalg.norm(gP_O, axis=1, keepdims=True)
+    s_d = np.asarray(spec.get("s_d", [0.0, 0.0, 1.0]), dtype=float)
+    angle = np.arccos(np.clip(s @ s_d, -1.0, 1.0))
+    x_d = get("x_d")
+    commanding = np.any(np.abs(x_d) > 1e-3, axis=1)
+    task = angle[after & commanding] if np.any(after & commanding) else angle[after]
+    cam_G, cam_O = get("true_cam_p_G"), get("true_cam_p_O")
+    p = np.column_stack([cam_O[:, :2] / cam_O[:, 2:3], cam_G[:, :2] / cam_G[:, 2:3]])
+    image_error = np.linalg.norm(p - np.asarray(spec["p_d"], dtype=float), axis=1)[after]
+    f, H = get("f"), get("H")[:, 0]
+    idle = H == 0.0
+    nan = float("nan")
+    out = {
+        "task_angle_max_deg": float(np.degrees(task.max())) if task.size else nan,
+        "task_angle_p95_deg": float(np.degrees(np.percentile(task, 95))) if task.size else nan,
+        "image_error_max": float(image_error.max()) if image_error.size else nan,
+        "image_error_p95": float(np.percentile(image_error, 95)) if image_error.size else nan,
+        "cue_max_where_H_zero_N": float(np.abs(f[idle]).max()) if np.any(idle) else 0.0,
+        "samples_H_zero": int(idle.sum()),
+    }
+    single = np.sum(np.abs(x_d) > 1e-3, axis=1) == 1
+    near = (H > float(spec.get("h_active", 0.05))) & single
+    if np.any(near):
+        axis = np.argmax(np.abs(x_d[near]), axis=1)
+        rows = np.flatnonzero(near)
+        cue = f[rows, axis]
+        command = x_d[rows, axis]
+        out["cue_opposes_command_fraction"] = float(np.mean(np.sign(cue) == -np.sign(command)))
+        out["cue_largest_on_commanded_axis_fraction"] = float(np.mean(np.argmax(np.abs(f[rows]), axis=1) == axis))
+        out["samples_near_limits"] = int(near.sum())
+    # convergence of both visual tasks from the start (Fig. 7(a)/(b) transients), ground truth
+    conv_end = float(spec.get("converge_until", settle))
+    first_command = t[np.flatnonzero(commanding)[0]] if np.any(commanding) else t[-1]
+    rest = (t >= conv_end) & (t < first_command)
+    theta = 2.0 * np.tan(angle / 2.0)                     # first order: tan(theta/2) ~ exp(-k_G t)
+    image_all = np.linalg.norm(p - np.asarray(spec["p_d"], dtype=float), axis=1)
+    out["task_angle_start_deg"] = float(np.degrees(angle[0]))
+    out["image_error_start"] = float(image_all[0])
+    out["task_decay_rate"], out["task_fit_window_s"] = _fit_rate(t, theta, float(spec.get("fit_from", 0.1)),
+                                                                  floor=float(spec.get("task_floor", 0.01)))
+    out["image_decay_rate"], out["image_fit_window_s"] = _fit_rate(t, image_all, float(spec.get("fit_from", 0.1)),
+                                                                    floor=float(spec.get("image_floor", 0.002)))
+    if np.any(rest):
+        out["task_residual_max_deg"] = float(np.degrees(angle[rest].max()))
+        out["image_residual_max"] = float(image_all[rest].max())
+    if "push_stage" in spec:
+        out["phases"] = _push_phases(get, spec, t, H, f, x_d, angle, after)
+        starts = [ph["H_start"] for ph in out["phases"]]
+        out["pushes"] = len(starts)
+        out["push_H_start_max"] = float(max(starts)) if starts else 0.0
+    if "f_max" in spec:
+        clipped = np.any(np.abs(f) >= float(spec["f_max"]) * (1.0 - 1e-12), axis=1)
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+        out["cue_clip_time_s"] = float(clipped.sum() * dt)
+        out["cue_clip_fraction"] = float(clipped.mean())
+    if "limit" in spec:
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+        out["joint_clamp_time_s"] = float((get("limit")[:, 0] > 0.5).sum() * dt)
+    window = float(spec.get("letgo_window", 3.0))
+    for k, t0 in enumerate(spec.get("letgo", [])):
+        i0, i1 = np.searchsorted(t, t0), np.searchsorted(t, t0 + window)
+        i1 = min(i1, len(t) - 1)
+        out[f"letgo{k + 1}_H_before"] = float(H[i0])
+        out[f"letgo{k + 1}_H_after"] = float(H[i1])
+        out[f"letgo{k + 1}_H_ratio"] = float(H[i1] / H[i0]) if H[i0] > 0 else float("nan")
+    return out
+
+
+def pspm(columns, data, labels) -> dict:
+    """PSPM at work (docs/design.md §3): from y (the target set-position f/K_M), y_bar (rendered), scale
+    (alpha of the last update) and the reservoir. The fraction of recorded samples in which PSPM
+    attenuated (alpha < 1), the smallest alpha, and how much of the cue reached the operator:
+    sum |y_bar| / sum |y| over the samples with a cue (1 = all of it)."""
+    y, y_bar = column_block(columns, data, labels[0]), column_block(columns, data, labels[1])
+    scale = column_block(columns, data, labels[2])[:, 0]
+    reservoir = column_block(columns, data, labels[3])[:, 0]
+    cue = np.linalg.norm(y, axis=1) > 0.0
+    sent = float(np.abs(y[cue]).sum())
+    return {"attenuated_fraction": float(np.mean(scale < 1.0 - 1e-12)),
+            "attenuated_fraction_with_cue": float(np.mean(scale[cue] < 1.0 - 1e-12)) if np.any(cue) else 0.0,
+            "min_scale": float(scale.min()),
+            "cue_delivered_fraction": float(np.abs(y_bar[cue]).sum() / sent) if sent > 0 else 1.0,
+            "max_abs_y_minus_y_bar": float(np.abs(y - y_bar).max()),
+            "reservoir_min_J": float(reservoir.min()), "reservoir_final_J": float(reservoir[-1])}
+
+
+ANALYSES = {"passivity": passivity, "shared_control": shared_control, "pspm": pspm}
+# What each analysis reads, checked before the run (orchestrator/core/resolve.py): a list of signals in this
+# order, or a mapping that has at least these keys (signals by role, and required options).
+SIGNATURES = {
+    "passivity": ("work_human", "kinetic_energy", "spring_energy", "reservoir_energy"),
+    "pspm": ("y", "y_bar", "scale", "reservoir_energy"),
+    "shared_control": frozenset({"q_WG", "p_WG", "p_WO", "true_cam_p_G", "true_cam_p_O", "x_d", "f", "H", "p_d"}),
+}
+ANALYSES["cue_terms"] = cue_terms                # issue 18: the cue cost's terms
+SIGNATURES["cue_terms"] = CUE_TERMS_SIGNATURE
+
+
+def summarize(scenario, columns, data) -> dict:
+    """Run every analysis the scenario asks for; a missing signal is reported, not fatal."""
+    out = {}
+    spec = scenario.summary or {}
+    for name, labels in spec.items():
+        try:
+            out[name] = ANALYSES[name](columns, data, labels)
+        except (KeyError, IndexError, ValueError) as e:
+            out[name] = {"error": str(e)}
+    return out
