@@ -51,3 +51,17 @@ def scenarios_dir() -> Path:
     """The shipped scenarios (``scenarios/`` of the checkout, ``telecosim/scenarios`` of an install)."""
     root = checkout_root()
     return root / "scenarios" if root is not None else part_dir("scenarios")
+
+
+def scenario_file(name_or_path) -> Path:
+    """A scenario given on the command line: the path as given when it exists, else a shipped scenario by its
+    name relative to :func:`scenarios_dir` (``experiment1``, ``experiment1.yaml``, ``beyond/table_push``).
+    A name that is neither is returned unchanged, for the loader to report as a missing file."""
+    path = Path(name_or_path)
+    if path.exists():
+        return path
+    for candidate in (path, path.with_name(path.name + ".yaml")):
+        shipped = scenarios_dir() / candidate
+        if not candidate.is_absolute() and shipped.is_file():
+            return shipped
+    return path

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from telecosim import paths
+from telecosim.errors import BuildError
 from telecosim.orchestrator.core import interrupts, execution as master
 from telecosim.orchestrator.core.observers import Progress, RealtimePacer
 from telecosim.orchestrator.core.recorder import (DEFAULT_FORMAT, METADATA_FILE, MemoryRecorder, Recorder,
@@ -30,7 +32,10 @@ LOG_LINES_KEPT = 200
 
 
 def load_scenario(source, build: bool = True, log=None, origin: Path | None = None) -> Scenario:
-    """Parse (a path, or a mapping with ``origin`` for its relative paths), build stale FMUs, resolve."""
+    """Parse (a path, a shipped scenario's name: :func:`telecosim.paths.scenario_file`, or a mapping with
+    ``origin`` for its relative paths), build stale FMUs, resolve."""
+    if isinstance(source, (str, Path)):
+        source = paths.scenario_file(source)
     scenario = parse_scenario(source, origin)
     if build:
         build_project_units(scenario, log)
@@ -46,6 +51,23 @@ def build_project_units(scenario: Scenario, log=None) -> None:
             result = build_unit(project_spec(unit.project_unit), unit.fmu_path.parent)
             if result.rebuilt and log:
                 log(f"built {result.path}")
+    if scenario.native_loop:
+        _build_native_loop(log)
+
+
+def _build_native_loop(log=None) -> None:
+    """The master's C loop where it is missing or stale (a fresh install): without it a run steps in Python."""
+    from telecosim.orchestrator.core import native_loop
+    if not isinstance(native_loop.load_library(), str):
+        return
+    try:
+        library, rebuilt = native_loop.build()
+    except BuildError as e:        # no C compiler: the run steps in Python and its summary says why
+        if log:
+            log(f"the native loop was not built: {e}")
+        return
+    if rebuilt and log:
+        log(f"built {library}")
 
 
 def scenario_warnings(scenario: Scenario) -> list[str]:
