@@ -101,6 +101,25 @@ class LinkStats:
                 "reordered": self.stale, "in_flight": in_flight, "max_age_s": self.max_age}
 
 
+#: Float noise allowed under an exact multiple of the tick: 0.003 s / 0.001 s is 3.0000000000000004.
+DELAY_EPS = 1e-9
+
+
+def delay_ticks(delay, base_step: float):
+    """A delay in seconds as whole ticks of ``base_step``, rounded up (never below 0): THE rule.
+
+    Every place that needs a delay in ticks takes it from here: ``Link`` (per packet, jitter
+    drawn), the native loop (given the ticks as data), the split plan (a link's lookahead).
+    ``delay`` may be an array (the native loop's per-stretch draws): numpy's ceil gives the
+    same value as math.ceil for every float (math's for one float: 20 times faster per packet).
+    The NetworkChannel FMU, C for foreign masters, writes the same rule in C;
+    tests/orchestrator/test_exchange_plan.py binds the two."""
+    ticks = delay / base_step - DELAY_EPS
+    if isinstance(ticks, float):
+        return max(0, math.ceil(ticks))
+    return np.maximum(np.ceil(ticks), 0).astype(np.int64)
+
+
 def link_rng(seed: int, name: str) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, zlib.crc32(name.encode())])))
 
@@ -143,8 +162,7 @@ class Link:
         delay = self.config.delay
         if self.config.jitter > 0:
             delay += self.rng.uniform(-self.config.jitter, self.config.jitter)
-        # rounding up to the tick grid; the 1e-9 guards exact multiples against float noise
-        return max(0, math.ceil(delay / self.base_step - 1e-9))
+        return delay_ticks(delay, self.base_step)
 
     def send(self, tick: int, value: np.ndarray) -> None:
         self.stats.sent += 1

@@ -19,10 +19,10 @@ of the merged recording.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from telecosim.errors import BadInput
+from telecosim.orchestrator.core.network import delay_ticks
 from telecosim.orchestrator.core.yamlsource import Mapping
 
 DEFAULT_SIDES = ("operator", "robot")
@@ -104,7 +104,7 @@ def lookahead_ticks(channel, base_step: float) -> int:
 
     Float addition and ceil are monotone, so fl(delay + u) >= fl(delay - jitter) for every draw u >= -jitter:
     this is exactly the minimum over the draws, computed the way the Link computes a delay."""
-    return max(0, math.ceil((channel.delay - channel.jitter) / base_step - 1e-9))
+    return delay_ticks(channel.delay - channel.jitter, base_step)
 
 
 def _declared_sides(scenario, sides):

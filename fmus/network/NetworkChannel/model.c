@@ -170,14 +170,23 @@ static int lost(const Variables *v, ModelState *st)
     return 0;
 }
 
+/* A delay of d seconds in whole steps of h, rounded up, never below 0: the master's rule
+ * (telecosim.orchestrator.core.network.delay_ticks), written again here because this FMU is C
+ * for foreign masters. tests/orchestrator/test_exchange_plan.py compiles this function and binds
+ * it to the master's over a grid of delays and steps (the 1e-9 edge included): change both. */
+static long long steps_of_delay(double d, double h)
+{
+    const long long steps = (long long)ceil(d / h - 1e-9);
+    return steps > 0 ? steps : 0;
+}
+/* end of steps_of_delay */
+
 static long long delay_steps(const Variables *v, ModelState *st, double h)
 {
     double d = v->delay;
-    long long steps;
     if (v->jitter > 0.0)
         d += -v->jitter + 2.0 * v->jitter * uniform(st);
-    steps = (long long)ceil(d / h - 1e-9);
-    return steps > 0 ? steps : 0;
+    return steps_of_delay(d, h);
 }
 
 fmi2Status model_do_step(ModelInstance *inst, double t, double h)
