@@ -24,7 +24,7 @@ PROJECT_PACKAGES = [paths.part_dir("models")]
 project_version = paths.version
 
 
-def _compiler_id() -> str:
+def compiler_id() -> str:
     cc = os.environ.get("CC", "cc")
     try:
         return subprocess.run([cc, "--version"], capture_output=True, text=True, check=True, encoding="utf-8").stdout.splitlines()[0]
@@ -53,7 +53,7 @@ def _external_inputs(spec: UnitSpec) -> list[Path]:
 def fingerprint(spec: UnitSpec) -> str:
     # both kinds compile C (native units; the front end of Python units)
     h = hashlib.sha256()
-    h.update(f"{spec.name}|{spec.kind}|{project_version()}|{_compiler_id()}".encode())
+    h.update(f"{spec.name}|{spec.kind}|{project_version()}|{compiler_id()}".encode())
     for path in sorted(set(_inputs(spec))):
         h.update(str(path.relative_to(PROJECT_ROOT)).encode())
         h.update(path.read_bytes())

@@ -116,8 +116,8 @@ def build_native3(spec: UnitSpec, fmu_path: Path, version: str) -> Path:
 
 
 def fingerprint3(spec: UnitSpec, version: str) -> str:
-    from telecosim.fmus.builder import _compiler_id
-    h = hashlib.sha256(f"{spec.name}|fmi3|{version}|{_compiler_id()}".encode())
+    from telecosim.fmus.builder import compiler_id
+    h = hashlib.sha256(f"{spec.name}|fmi3|{version}|{compiler_id()}".encode())
     for path in native_inputs3(spec):
         h.update(path.name.encode())
         h.update(path.read_bytes())

@@ -9,7 +9,7 @@ from telecosim.models.passivity_observer import observed_energy
 from telecosim.orchestrator.campaign.cases import Case
 from telecosim.orchestrator.campaign.common import TOL_J, rnd
 from telecosim.orchestrator.campaign.case_runs import Run
-from telecosim.orchestrator.post.stability_checks import _vector
+from telecosim.orchestrator.post.stability_checks import parameter_vector
 
 
 def energy_terms(run: Run, master="master", pspm="pspm") -> dict:
@@ -27,7 +27,7 @@ def energy_terms(run: Run, master="master", pspm="pspm") -> dict:
     W, KE = run.get1(f"{master}.work_human"), run.get1(f"{master}.kinetic_energy")
     D = run.get1(f"{master}.energy_dissipated")
     x, ybar = run.get(f"{master}.x_M"), run.get(f"{pspm}.y_bar")
-    K = np.array(_vector(run.scenario.units[master], "K_M"))
+    K = np.array(parameter_vector(run.scenario.units[master], "K_M"))
     S = 0.5 * ((x - ybar) ** 2) @ K
     E, Hv = run.get1(f"{pspm}.reservoir_energy"), run.get1(f"{pspm}.energy_harvested")
     H = KE + S + E

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from telecosim.orchestrator.post.analysis import _quat_matrices
+from telecosim.orchestrator.post.analysis import quat_matrices
 from telecosim.orchestrator.campaign.common import ROBOT_BOUNDS, SETTLE_S
 from telecosim.orchestrator.campaign.case_runs import Run
-from telecosim.orchestrator.post.stability_checks import _vector
+from telecosim.orchestrator.post.stability_checks import parameter_vector
 
 
 def robot_row(run: Run) -> dict:
@@ -20,18 +20,18 @@ def robot_row(run: Run) -> dict:
         return row
     t = run.data[:, 0]
     after = t >= SETTLE_S
-    R = _quat_matrices(run.get("cell.q_WG"))
+    R = quat_matrices(run.get("cell.q_WG"))
     gP = np.einsum("nji,nj->ni", R, run.get("cell.p_WO") - run.get("cell.p_WG"))
     s = gP / np.linalg.norm(gP, axis=1, keepdims=True)
-    s_d = np.array(_vector(sc.units["gripper"], "s_d", 3))
+    s_d = np.array(parameter_vector(sc.units["gripper"], "s_d", 3))
     angle = np.degrees(np.arccos(np.clip(s @ s_d, -1.0, 1.0)))[after]
     cam_G, cam_O = run.get("vision.true_cam_p_G"), run.get("vision.true_cam_p_O")
     p = np.column_stack([cam_O[:, :2] / cam_O[:, 2:3], cam_G[:, :2] / cam_G[:, 2:3]])
-    p_d = np.array(_vector(sc.units["camera"], "p_d", 4))
+    p_d = np.array(parameter_vector(sc.units["camera"], "p_d", 4))
     image = np.linalg.norm(p - p_d, axis=1)[after]
     q = run.get("cell.q_G")
     cell = sc.units["cell"]
-    q_min, q_max = np.array(_vector(cell, "q_min_G", 6)), np.array(_vector(cell, "q_max_G", 6))
+    q_min, q_max = np.array(parameter_vector(cell, "q_min_G", 6)), np.array(parameter_vector(cell, "q_max_G", 6))
     over = float(np.max(np.maximum(q - q_max, q_min - q)))
     valid = min(float(run.get1("vision.valid_G").min()), float(run.get1("vision.valid_O").min()))
     blind = max(float(np.max(run.get1(f"{u}.holding"))) for u in ("gripper", "camera"))

@@ -12,11 +12,11 @@ import re
 import zlib
 from pathlib import Path
 
-from telecosim.orchestrator.core.scenario import (_ELEMENT, Connection, Port, PlotPanel, Scenario, ScriptedInput,
-                                                  _check_fields, _err, _mapping, _number, _sequence, _ticks)
 from telecosim.errors import BadInput
+from telecosim.orchestrator.core.scenario import ELEMENT, Connection, Port, PlotPanel, Scenario, ScriptedInput, to_ticks
 from telecosim.orchestrator.core.waveforms import parse_signal
-from telecosim.orchestrator.core.yamlsource import Mapping, ScenarioError, finite_number, is_file
+from telecosim.orchestrator.core.yamlsource import (Mapping, ScenarioError, check_fields, field_error, finite_number,
+                                                    is_file, mapping_field, number_field, sequence_field)
 
 PLOT_KINDS = ("lines", "stack", "image_plane", "passivity")
 PLOT_FORMATS = (".png", ".svg", ".pdf")
@@ -33,7 +33,7 @@ class Interface:
         self.by_name = {v.name: v for v in model_description.modelVariables}
         groups: dict[str, list] = {}
         for v in model_description.modelVariables:
-            m = _ELEMENT.match(v.name)
+            m = ELEMENT.match(v.name)
             if m:
                 groups.setdefault(m["base"], []).append((int(m["index"]), v))
         self.vectors = {base: [v for _, v in sorted(items, key=lambda iv: iv[0])] for base, items in groups.items()}
@@ -47,7 +47,7 @@ class Interface:
         out = []
         for v in self.md.modelVariables:
             if v.causality == causality:
-                m = _ELEMENT.match(v.name)
+                m = ELEMENT.match(v.name)
                 base = m["base"] if m else v.name
                 if base not in out:
                     out.append(base)
@@ -65,8 +65,8 @@ def read_interface(fmu_path: Path) -> Interface:
     except Exception as e:  # noqa: BLE001 — fmpy raises plain exceptions for malformed XML
         raise BadFmu(f"{fmu_path}: malformed modelDescription.xml ({type(e).__name__}: {e})") from None
     check_model_description(fmu_path, md)
-    if md.fmiVersion == "3.0":   # Float64/Int32 under the master's FMI 2.0 names (orchestrator/fmi/fmu3_loader.py)
-        from telecosim.orchestrator.fmi.fmu3_loader import normalize_types
+    if md.fmiVersion == "3.0":   # Float64/Int32 under the master's FMI 2.0 names (orchestrator/fmi/fmu_loader.py)
+        from telecosim.orchestrator.fmi.fmu_loader import normalize_types
         normalize_types(md, fmu_path)
     return Interface(md, fmu_path)
 
@@ -83,11 +83,11 @@ def resolve_scenario(scenario: Scenario, interfaces: dict | None = None) -> Scen
             raise ScenarioError(path, u.line, f"units.{u.name}.fmu", "an FMU with a Co-Simulation interface", u.fmu)
         _resolve_values(scenario, u)
     root = scenario.raw
-    _resolve_connections(scenario, _sequence(root, "connections", path, "connections"))
-    _resolve_inputs(scenario, _sequence(root, "inputs", path, "inputs"))
-    _resolve_record(scenario, _mapping(root, "record", path, "record"))
-    _resolve_plots(scenario, _sequence(root, "plots", path, "plots"))
-    _resolve_summary(scenario, _mapping(root, "summary", path, "summary"))
+    _resolve_connections(scenario, sequence_field(root, "connections", path, "connections"))
+    _resolve_inputs(scenario, sequence_field(root, "inputs", path, "inputs"))
+    _resolve_record(scenario, mapping_field(root, "record", path, "record"))
+    _resolve_plots(scenario, sequence_field(root, "plots", path, "plots"))
+    _resolve_summary(scenario, mapping_field(root, "summary", path, "summary"))
     return scenario
 
 
@@ -118,14 +118,14 @@ def _resolve_summary(scenario, node):
     for name, labels in node.items():
         where = f"summary.{name}"
         if name not in ANALYSES:
-            raise _err(path, node, name, where, f"one of the analyses {sorted(ANALYSES)}", name)
+            raise field_error(path, node, name, where, f"one of the analyses {sorted(ANALYSES)}", name)
         _check_signature(path, node, name, labels, SIGNATURES.get(name))
         if isinstance(labels, Mapping):     # named roles: strings are signals, the rest are options
             items = [(key, labels.line_of(key), value) for key, value in labels.items() if isinstance(value, str)]
         elif isinstance(labels, list) and labels:
             items = [(k, labels.line_of(k), value) for k, value in enumerate(labels)]
         else:
-            raise _err(path, node, name, where, "a list of recorded signals or a mapping of them", labels)
+            raise field_error(path, node, name, where, "a list of recorded signals or a mapping of them", labels)
         for key, line, text in items:
             port = _port(scenario, text, labels, key, f"{where}.{key}", ("output", "input", "parameter", "local"))
             if not set(port.columns) <= recorded:
@@ -139,29 +139,29 @@ def _check_signature(path, node, name, labels, signature) -> None:
     where = f"summary.{name}"
     if isinstance(signature, tuple):
         if not isinstance(labels, list) or len(labels) != len(signature):
-            raise _err(path, node, name, where, f"a list of {len(signature)} recorded signals: {', '.join(signature)}",
+            raise field_error(path, node, name, where, f"a list of {len(signature)} recorded signals: {', '.join(signature)}",
                        labels)
     elif signature is not None:
         missing = sorted(signature - set(labels)) if isinstance(labels, Mapping) else sorted(signature)
         if missing:
-            raise _err(path, node, name, where, f"a mapping with {', '.join(sorted(signature))} "
+            raise field_error(path, node, name, where, f"a mapping with {', '.join(sorted(signature))} "
                        f"(missing: {', '.join(missing)})", labels if not isinstance(labels, Mapping) else None)
 
 
 def _port(scenario, text, node, key, field_name, causalities) -> Port:
     path = scenario.path
     if not isinstance(text, str) or "." not in text:
-        raise _err(path, node, key, field_name, "'unit.variable'", text)
+        raise field_error(path, node, key, field_name, "'unit.variable'", text)
     uname, vname = text.split(".", 1)
     unit = scenario.units.get(uname)
     if unit is None:
-        raise _err(path, node, key, field_name, f"a unit of this scenario ({', '.join(scenario.units)})", uname)
+        raise field_error(path, node, key, field_name, f"a unit of this scenario ({', '.join(scenario.units)})", uname)
     scalars = unit.interface.lookup(vname)
     if scalars is None:
-        raise _err(path, node, key, field_name, f"a variable of {unit.fmu}", vname)
+        raise field_error(path, node, key, field_name, f"a variable of {unit.fmu}", vname)
     bad = [s for s in scalars if s.causality not in causalities]
     if bad:
-        raise _err(path, node, key, field_name, f"a variable with causality {' or '.join(causalities)}",
+        raise field_error(path, node, key, field_name, f"a variable with causality {' or '.join(causalities)}",
                    f"{text} is {bad[0].causality}")
     return Port(uname, vname, scalars)
 
@@ -177,27 +177,27 @@ def _check_compatible(scenario, source: Port, target: Port, node, key, field_nam
     A String connection is held by the master, never sent on a network channel.
     """
     if len(source.scalars) != len(target.scalars):
-        raise _err(scenario.path, node, key, field_name,
+        raise field_error(scenario.path, node, key, field_name,
                    f"signals of equal length ({source.label} has {len(source.scalars)}, "
                    f"{target.label} has {len(target.scalars)})")
     units = node.get("units", "check") if isinstance(node, Mapping) else "check"
     if units not in UNIT_CHECKS:
-        raise _err(scenario.path, node, "units", f"{field_name}.units",
+        raise field_error(scenario.path, node, "units", f"{field_name}.units",
                    "'check' (the default: units must match) or 'ignore' (pass the value as it is, unconverted)", units)
     for s, t in zip(source.scalars, target.scalars):
         if s.type != t.type:
-            raise _err(scenario.path, node, key, field_name, f"matching types ({s.name} is {s.type}, {t.name} is {t.type})")
+            raise field_error(scenario.path, node, key, field_name, f"matching types ({s.name} is {s.type}, {t.name} is {t.type})")
         if s.type == "Enumeration" and _items(s) != _items(t):
-            raise _err(scenario.path, node, key, field_name,
+            raise field_error(scenario.path, node, key, field_name,
                        f"the same enumeration items ({source.unit}.{s.name} is {_items_text(s)}, "
                        f"{target.unit}.{t.name} is {_items_text(t)})")
         if s.type == "String" and node.get("channel") is not None:
-            raise _err(scenario.path, node, "channel", f"{field_name}.channel",
+            raise field_error(scenario.path, node, "channel", f"{field_name}.channel",
                        f"no channel on a String connection (the network carries numbers; {s.name} is a String)",
                        node.get("channel"))
         su, tu = _unit_of(s), _unit_of(t)
         if su != tu and units != "ignore":
-            raise _err(scenario.path, node, key, field_name,
+            raise field_error(scenario.path, node, key, field_name,
                        f"matching units ({source.unit}.{s.name} {_unit_text(su)}, {target.unit}.{t.name} "
                        f"{_unit_text(tu)}); if the numbers agree as they are, say so with 'units: ignore' "
                        f"on the connection (no conversion is made)")
@@ -230,7 +230,7 @@ def _counter(scenario, node, path, where, taken):
         return None
     port = _port(scenario, text, node, "counter", f"{where}.counter", ("input",))
     if len(port.scalars) != 1 or port.scalars[0].type != "Integer":
-        raise _err(path, node, "counter", f"{where}.counter", "a scalar Integer input", text)
+        raise field_error(path, node, "counter", f"{where}.counter", "a scalar Integer input", text)
     _claim(scenario, port, taken, node, "counter", f"{where}.counter")
     return port
 
@@ -239,7 +239,7 @@ def _claim(scenario, port, taken, node, key, field_name):
     for s in port.scalars:
         full = f"{port.unit}.{s.name}"
         if full in taken:
-            raise _err(scenario.path, node, key, field_name,
+            raise field_error(scenario.path, node, key, field_name,
                        f"an input driven once (already driven at line {taken[full]})", full)
         taken[full] = node.line_of(key) if isinstance(node, Mapping) else 0
 
@@ -247,7 +247,7 @@ def _claim(scenario, port, taken, node, key, field_name):
 def _channel_name(scenario, node, where):
     name = node.get("channel")
     if name is not None and name not in scenario.channels:
-        raise _err(scenario.path, node, "channel", f"{where}.channel",
+        raise field_error(scenario.path, node, "channel", f"{where}.channel",
                    f"a channel declared under 'channels' ({', '.join(scenario.channels) or 'none'})", name)
     return name
 
@@ -260,16 +260,16 @@ def _resolve_connections(scenario, items):
         if isinstance(item, str):
             parts = [p.strip() for p in item.split("->")]
             if len(parts) != 2:
-                raise _err(path, items, i, where, "'unit.output -> unit.input'", item)
+                raise field_error(path, items, i, where, "'unit.output -> unit.input'", item)
             node = Mapping(source=parts[0], target=parts[1])
             node.line, node.key_lines, node.file = items.line_of(i), {}, items.file_of(i)   # the file it came from
         elif isinstance(item, Mapping):
-            _check_fields(item, {"from", "to", "channel", "counter", "units"}, path, f"{where}.")
+            check_fields(item, {"from", "to", "channel", "counter", "units"}, path, f"{where}.")
             node = item
             node["source"], node["target"] = item.get("from"), item.get("to")
             node.key_lines.update(source=item.line_of("from"), target=item.line_of("to"))
         else:
-            raise _err(path, items, i, where, "'a.out -> b.in' or a mapping with from/to", item)
+            raise field_error(path, items, i, where, "'a.out -> b.in' or a mapping with from/to", item)
         source = _port(scenario, node["source"], node, "source", f"{where}.from", ("output",))
         target = _port(scenario, node["target"], node, "target", f"{where}.to", ("input",))
         _check_compatible(scenario, source, target, node, "target", where)
@@ -277,7 +277,7 @@ def _resolve_connections(scenario, items):
         channel = _channel_name(scenario, node, where)
         counter = _counter(scenario, node, path, where, taken)
         if counter is not None and channel is None:
-            raise _err(path, node, "counter", f"{where}.counter", "a channel on this connection (a counter counts packets)")
+            raise field_error(path, node, "counter", f"{where}.counter", "a channel on this connection (a counter counts packets)")
         scenario.connections.append(Connection(source, target, channel, counter, node.line))
 
 
@@ -287,22 +287,22 @@ def _resolve_inputs(scenario, items):
     for i, item in enumerate(items):
         where = f"inputs[{i}]"
         if not isinstance(item, Mapping):
-            raise _err(path, items, i, where, "a mapping with 'to' and 'signal'", item)
-        _check_fields(item, {"to", "signal", "rate", "channel", "counter"}, path, f"{where}.")
+            raise field_error(path, items, i, where, "a mapping with 'to' and 'signal'", item)
+        check_fields(item, {"to", "signal", "rate", "channel", "counter"}, path, f"{where}.")
         target = _port(scenario, item.get("to"), item, "to", f"{where}.to", ("input",))
         if any(s.type != "Real" for s in target.scalars):
-            raise _err(path, item, "to", f"{where}.to", "a Real input for a scripted signal", item.get("to"))
+            raise field_error(path, item, "to", f"{where}.to", "a Real input for a scripted signal", item.get("to"))
         _claim(scenario, target, scenario._taken, item, "to", f"{where}.to")
         rng_name = f"input:{i}:{target.label}"
         signal = parse_signal(item.get("signal"), len(target.scalars), path, f"{where}.signal",
                               lambda: scenario.rng(rng_name))
-        rate = _number(item, "rate", path, f"{where}.rate", positive=True,
+        rate = number_field(item, "rate", path, f"{where}.rate", positive=True,
                        default=scenario.units[target.unit].step)
         scripted = ScriptedInput(target, signal, rate, _channel_name(scenario, item, where),
                                  _counter(scenario, item, path, where, scenario._taken), item.line)
         if scripted.counter is not None and scripted.channel is None:
-            raise _err(path, item, "counter", f"{where}.counter", "a channel on this input (a counter counts packets)")
-        scripted.rate_ticks = _ticks(rate, base, path, item, "rate", f"{where}.rate")
+            raise field_error(path, item, "counter", f"{where}.counter", "a channel on this input (a counter counts packets)")
+        scripted.rate_ticks = to_ticks(rate, base, path, item, "rate", f"{where}.rate")
         scenario.inputs.append(scripted)
 
 
@@ -317,13 +317,13 @@ def _resolve_record(scenario, record):
     ``scenario.record_skipped`` (the run's metadata.json says so); naming one is an error.
     """
     path = scenario.path
-    _check_fields(record, {"every", "signals", "instant"}, path, "record.")
-    every = _number(record, "every", path, "record.every", positive=True, default=scenario.base_step)
-    scenario.record_ticks = _ticks(every, scenario._base_fraction, path, record, "every", "record.every")
+    check_fields(record, {"every", "signals", "instant"}, path, "record.")
+    every = number_field(record, "every", path, "record.every", positive=True, default=scenario.base_step)
+    scenario.record_ticks = to_ticks(every, scenario._base_fraction, path, record, "every", "record.every")
     scenario.record_every = scenario.record_ticks * scenario.base_step
     instant = record.get("instant", "end_of_step")
     if instant not in RECORD_INSTANTS:
-        raise _err(path, record, "instant", "record.instant",
+        raise field_error(path, record, "instant", "record.instant",
                    "'end_of_step' (the default: a unit's outputs from the tick it is stepped) or 'as_of' "
                    "(each row shows the outputs whose time is at most the row's time)", instant)
     scenario.record_instant = instant
@@ -341,17 +341,17 @@ def _resolve_record(scenario, record):
                     scenario.record.append(Port(u.name, n, numeric))
         return
     if not isinstance(signals, list) or not signals:
-        raise _err(path, record, "signals", "record.signals", "a non-empty list of 'unit.variable'", signals)
+        raise field_error(path, record, "signals", "record.signals", "a non-empty list of 'unit.variable'", signals)
     ports, seen = [], {}
     for i, text in enumerate(signals):
         port = _port(scenario, text, signals, i, f"record.signals[{i}]", ("output", "input", "parameter", "local"))
         if any(s.type == "String" for s in port.scalars):
-            raise _err(path, signals, i, f"record.signals[{i}]",
+            raise field_error(path, signals, i, f"record.signals[{i}]",
                        "a numeric signal (Real, Integer, Boolean or Enumeration): the recording holds numbers only",
                        f"{text} is a String")
         twice = [c for c in port.columns if c in seen]
         if twice:
-            raise _err(path, signals, i, f"record.signals[{i}]",
+            raise field_error(path, signals, i, f"record.signals[{i}]",
                        f"each signal once ({twice[0]} is already recorded by record.signals[{seen[twice[0]]}])", text)
         seen.update((c, i) for c in port.columns)
         ports.append(port)
@@ -364,26 +364,26 @@ def _resolve_plots(scenario, items):
     for i, item in enumerate(items):
         where = f"plots[{i}]"
         if not isinstance(item, Mapping):
-            raise _err(path, items, i, where, "a mapping with 'title' and 'signals'", item)
-        _check_fields(item, {"title", "signals", "kind", "file"}, path, f"{where}.")
+            raise field_error(path, items, i, where, "a mapping with 'title' and 'signals'", item)
+        check_fields(item, {"title", "signals", "kind", "file"}, path, f"{where}.")
         kind = item.get("kind", "lines")
         if kind not in PLOT_KINDS:
-            raise _err(path, item, "kind", f"{where}.kind", f"one of {', '.join(PLOT_KINDS)}", kind)
+            raise field_error(path, item, "kind", f"{where}.kind", f"one of {', '.join(PLOT_KINDS)}", kind)
         title = item.get("title", f"plot {i}")
         signals = item.get("signals")
         if not isinstance(signals, list) or not signals:
-            raise _err(path, item, "signals", f"{where}.signals", "a non-empty list of recorded signals", signals)
+            raise field_error(path, item, "signals", f"{where}.signals", "a non-empty list of recorded signals", signals)
         ports = [_port(scenario, s, signals, k, f"{where}.signals[{k}]", ("output", "input", "parameter", "local"))
                  for k, s in enumerate(signals)]
         for k, port in enumerate(ports):
             if not set(port.columns) <= recorded:
-                raise _err(path, signals, k, f"{where}.signals[{k}]", "a signal listed under record.signals", port.label)
+                raise field_error(path, signals, k, f"{where}.signals[{k}]", "a signal listed under record.signals", port.label)
         if kind == "passivity" and len(ports) != 4:
-            raise _err(path, item, "signals", f"{where}.signals",
+            raise field_error(path, item, "signals", f"{where}.signals",
                        "4 signals: work_human, kinetic_energy, spring_energy, reservoir_energy")
         file = item.get("file", re.sub(r"[^A-Za-z0-9_-]+", "_", str(title)).strip("_").lower()[:100] + ".png")
         if not isinstance(file, str) or not PLOT_FILE.fullmatch(file):
-            raise _err(path, item, "file", f"{where}.file", "a plain file name (letters, digits, '_', '-', '.'; "
+            raise field_error(path, item, "file", f"{where}.file", "a plain file name (letters, digits, '_', '-', '.'; "
                        f"at most 100 characters) ending in {' or '.join(PLOT_FORMATS)}, written into the run folder",
                        file)
         scenario.plots.append(PlotPanel(str(title), ports, kind, file))
@@ -399,13 +399,13 @@ def _resolve_values(scenario, unit):
             where = f"units.{unit.name}.{section}.{key}"
             scalars = unit.interface.lookup(str(key))
             if scalars is None:
-                raise _err(path, node, key, where, f"a {causalities[0]} of {unit.fmu}", key)
+                raise field_error(path, node, key, where, f"a {causalities[0]} of {unit.fmu}", key)
             if scalars[0].causality not in causalities:
-                raise _err(path, node, key, where, f"a variable with causality {causalities[0]}",
+                raise field_error(path, node, key, where, f"a variable with causality {causalities[0]}",
                            f"{key} is {scalars[0].causality}")
             values = value if isinstance(value, list) else [value] * len(scalars)
             if len(values) != len(scalars):
-                raise _err(path, node, key, where, f"a scalar or a list of {len(scalars)} values", value)
+                raise field_error(path, node, key, where, f"a scalar or a list of {len(scalars)} values", value)
             for s, v in zip(scalars, values):
                 unit.values[s.name] = _in_range(s, _typed(v, s.type, path, node, key, where, s), path, node, key,
                                                 where)
@@ -430,7 +430,7 @@ def _resolve_run_folder_parameters(scenario, unit):
         parts = Path(value).parts
         if value and (Path(value).is_absolute() or ".." in parts or not RUN_FOLDER_PATH.fullmatch(value)):
             node = unit.parameters
-            raise _err(scenario.path, node, name, f"units.{unit.name}.parameters.{name}",
+            raise field_error(scenario.path, node, name, f"units.{unit.name}.parameters.{name}",
                        "a folder inside the run folder: a relative path of letters, digits, '_', '-', '.', '/' "
                        "without '..'", value)
     unit.run_folder_parameters = names
@@ -443,7 +443,7 @@ def _in_range(scalar, value, path, node, key, where):
     low, high = (float(b) if b not in (None, "") else None for b in (scalar.min, scalar.max))
     if (low is not None and value < low) or (high is not None and value > high):
         lo, hi = ("-inf" if low is None else repr(low)), ("inf" if high is None else repr(high))
-        raise _err(path, node, key, where, f"a value in [{lo}, {hi}] (the range {scalar.name} declares)", value)
+        raise field_error(path, node, key, where, f"a value in [{lo}, {hi}] (the range {scalar.name} declares)", value)
     return value
 
 
@@ -456,19 +456,19 @@ def _typed(value, type_, path, node, key, where, scalar=None):
         return _enumeration_value(value, scalar, path, node, key, where)
     if type_ == "Boolean":
         if not isinstance(value, bool):
-            raise _err(path, node, key, where, "true or false", value)
+            raise field_error(path, node, key, where, "true or false", value)
         return value
     if type_ == "String":
         if not isinstance(value, str):
-            raise _err(path, node, key, where, "a text (String)", value)
+            raise field_error(path, node, key, where, "a text (String)", value)
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise _err(path, node, key, where, f"a number ({type_})", value)
+        raise field_error(path, node, key, where, f"a number ({type_})", value)
     if not finite_number(value):
-        raise _err(path, node, key, where, f"a finite number ({type_})", value)
+        raise field_error(path, node, key, where, f"a finite number ({type_})", value)
     if type_ == "Integer":
         if float(value) != int(value) or not INT32[0] <= int(value) <= INT32[1]:
-            raise _err(path, node, key, where, f"an integer in [{INT32[0]}, {INT32[1]}] (fmi2Integer)", value)
+            raise field_error(path, node, key, where, f"an integer in [{INT32[0]}, {INT32[1]}] (fmi2Integer)", value)
         return int(value)
     return float(value)
 
@@ -485,7 +485,7 @@ def _enumeration_value(value, scalar, path, node, key, where) -> int:
     type_name = scalar.declaredType.name if scalar is not None and scalar.declaredType is not None else "?"
     if isinstance(value, bool):   # YAML 1.1: a bare Off, On, No, Yes is a Boolean
         listed += " (YAML reads a bare Off/On/No/Yes as false/true: quote the name, e.g. 'Off')"
-    raise _err(path, node, key, where, f"an item of the enumeration {type_name}, by name or number: {listed}", value)
+    raise field_error(path, node, key, where, f"an item of the enumeration {type_name}, by name or number: {listed}", value)
 
 
 SEGMENT_KINDS = {"move": 0, "letgo": 1, "grab": 2}
@@ -497,35 +497,35 @@ def _resolve_script(scenario, unit):
     where = f"units.{unit.name}.script"
     capacity = iface.lookup("seg_t0")
     if capacity is None or iface.lookup("seg_count") is None:
-        raise _err(path, scenario.raw["units"][unit.name], "script", where,
+        raise field_error(path, scenario.raw["units"][unit.name], "script", where,
                    f"a unit with seg_* script parameters ({unit.fmu} has none)")
     if len(script) > len(capacity):
-        raise _err(path, scenario.raw["units"][unit.name], "script", where, f"at most {len(capacity)} segments", len(script))
+        raise field_error(path, scenario.raw["units"][unit.name], "script", where, f"at most {len(capacity)} segments", len(script))
     n_axes = len(iface.lookup("x_d") or iface.lookup("tau_h") or [])
     columns = {"seg_t0": [], "seg_duration": [], "seg_axis": [], "seg_kind": [], "seg_target": []}
     previous_t = -math.inf
     for i, seg in enumerate(script):
         w = f"{where}[{i}]"
         if not isinstance(seg, Mapping):
-            raise _err(path, script, i, w, "a mapping like {t: 1.0, axis: 1, move: 0.05, duration: 0.5}", seg)
-        _check_fields(seg, {"t", "axis", "move", "duration", "letgo", "grab"}, path, f"{w}.")
-        t = _number(seg, "t", path, f"{w}.t", nonneg=True)
+            raise field_error(path, script, i, w, "a mapping like {t: 1.0, axis: 1, move: 0.05, duration: 0.5}", seg)
+        check_fields(seg, {"t", "axis", "move", "duration", "letgo", "grab"}, path, f"{w}.")
+        t = number_field(seg, "t", path, f"{w}.t", nonneg=True)
         if t < previous_t:
-            raise _err(path, seg, "t", f"{w}.t", f"segments in time order (previous t = {previous_t})", t)
+            raise field_error(path, seg, "t", f"{w}.t", f"segments in time order (previous t = {previous_t})", t)
         previous_t = t
         axis = seg.get("axis", "all")
         if axis == "all":
             axis = 0
         elif isinstance(axis, bool) or not isinstance(axis, int) or not 1 <= axis <= n_axes:
-            raise _err(path, seg, "axis", f"{w}.axis", f"'all' or an axis 1..{n_axes}", axis)
+            raise field_error(path, seg, "axis", f"{w}.axis", f"'all' or an axis 1..{n_axes}", axis)
         kinds = [k for k in SEGMENT_KINDS if k in seg]
         if len(kinds) != 1:
-            raise _err(path, seg, "t", w, "exactly one of move: TARGET, letgo: true, grab: true", sorted(seg))
+            raise field_error(path, seg, "t", w, "exactly one of move: TARGET, letgo: true, grab: true", sorted(seg))
         kind = kinds[0]
         if kind in ("letgo", "grab") and seg[kind] is not True:
-            raise _err(path, seg, kind, f"{w}.{kind}", "true", seg[kind])
-        target = _number(seg, "move", path, f"{w}.move") if kind == "move" else 0.0
-        duration = _number(seg, "duration", path, f"{w}.duration", nonneg=True, default=0.0)
+            raise field_error(path, seg, kind, f"{w}.{kind}", "true", seg[kind])
+        target = number_field(seg, "move", path, f"{w}.move") if kind == "move" else 0.0
+        duration = number_field(seg, "duration", path, f"{w}.duration", nonneg=True, default=0.0)
         for col, v in zip(columns, (t, duration, axis, SEGMENT_KINDS[kind], target)):
             columns[col].append(v)
     unit.values["seg_count"] = len(script)

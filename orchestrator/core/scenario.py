@@ -4,7 +4,7 @@ Validation happens in two passes, both before any FMU binary is loaded:
 1. ``parse_scenario`` (here) checks the file's own structure (types, ranges, names);
 2. ``telecosim.orchestrator.core.resolve.resolve_scenario`` reads each named FMU's modelDescription.xml
    (a zip entry, no code runs) and checks every variable, causality, type and unit.
-The field checks below (``_number``, ``_mapping``, ...) serve both passes.
+The field checks below (``number_field``, ``mapping_field``, ...) serve both passes.
 See docs/scenarios.md for the format.
 """
 from __future__ import annotations
@@ -21,8 +21,9 @@ import yaml
 from telecosim import paths
 from telecosim.orchestrator.core.network import CHANNEL_FIELDS, LOSS_KINDS, ORDERS, ChannelConfig, LossModel, link_rng
 from telecosim.orchestrator.core.waveforms import Signal
-from telecosim.orchestrator.core.yamlsource import (Mapping, ScenarioError, Sequence, finite_number, is_file,
-                                                    load_scenario_tree, plain, resolve_extends, tree_from_data)
+from telecosim.orchestrator.core.yamlsource import (Mapping, ScenarioError, Sequence, check_fields, field_error,
+                                                    is_file, load_scenario_tree, mapping_field, number_field, plain,
+                                                    resolve_extends, sequence_field, tree_from_data)
 
 EXCHANGES = ("gauss-seidel", "jacobi")
 TOP_FIELDS = {"extends", "name", "description", "duration", "base_step", "seed", "exchange", "native_loop", "units",
@@ -31,7 +32,7 @@ UNIT_FIELDS = {"fmu", "step", "rate", "parameters", "start", "script"}
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")   # unit and channel names: they head CSV columns
 MIN_STEP, MAX_STEP = Fraction(1, 10**9), Fraction(10**6)   # the tick grid: 1 ns .. ~11.6 days
 MAX_TICKS = 10**11          # base ticks in a run (about 3 years at 1 kHz)
-_ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 
 
 # ---------------------------------------------------------------- data model
@@ -134,66 +135,6 @@ class Scenario:
 
 # ---------------------------------------------------------------- helpers
 
-def _err(scn_path, node, key, field_name, expected, got=None):
-    """An error at `node[key]`, naming the file that value came from (extends: may merge files)."""
-    if isinstance(node, (Mapping, Sequence)):
-        return ScenarioError(node.file_of(key) or scn_path, node.line_of(key), field_name, expected, got)
-    return ScenarioError(scn_path, 0, field_name, expected, got)
-
-
-def _number(node, key, path, field_name, *, positive=False, nonneg=False, default=None, low=None, high=None):
-    value = node.get(key, default) if isinstance(node, dict) else default
-    if not finite_number(value):
-        raise _err(path, node, key, field_name, number_expected(value), value)
-    if positive and value <= 0:
-        raise _err(path, node, key, field_name, "a positive number", value)
-    if nonneg and value < 0:
-        raise _err(path, node, key, field_name, "a non-negative number", value)
-    if low is not None and not (low <= value <= high):
-        raise _err(path, node, key, field_name, f"a value in [{low}, {high}]", value)
-    return float(value)
-
-
-YAML11_FLOAT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
-
-
-def number_expected(value) -> str:
-    """What a number field expects, with the YAML 1.1 trap spelled out (PyYAML reads 1e3 as text)."""
-    if isinstance(value, str) and YAML11_FLOAT.fullmatch(value.strip()):
-        mantissa, exponent = value.strip().lower().split("e")
-        return (f"a finite number (YAML reads {value!r} as text: write it with a decimal point and a sign, "
-                f"{float(mantissa):.1f}e{int(exponent):+d})")
-    return "a finite number"
-
-
-def _mapping(node, key, path, field_name, required=False):
-    value = node.get(key)
-    if value is None and not required:
-        empty = Mapping()
-        empty.line, empty.key_lines = node.line_of(key), {}
-        return empty
-    if not isinstance(value, dict):
-        raise _err(path, node, key, field_name, "a mapping", value)
-    return value
-
-
-def _sequence(node, key, path, field_name):
-    value = node.get(key)
-    if value is None:
-        empty = Sequence()
-        empty.line, empty.item_lines = node.line_of(key), []
-        return empty
-    if not isinstance(value, list):
-        raise _err(path, node, key, field_name, "a list", value)
-    return value
-
-
-def _check_fields(node, allowed, path, where):
-    unknown = [k for k in node if k not in allowed]
-    if unknown:
-        raise _err(path, node, unknown[0], f"{where}{unknown[0]}", f"one of {sorted(allowed)}", unknown[0])
-
-
 def project_build_dir() -> Path:
     return paths.build_dir() / "fmus"
 
@@ -227,30 +168,30 @@ def parse_scenario(source, origin: Path | None = None) -> Scenario:
 def _parse_root(root, path: Path, files: list, text: str, texts: dict) -> Scenario:
     if not isinstance(root, Mapping):
         raise ScenarioError(path, 1, "(top level)", "a mapping of scenario fields", type(root).__name__)
-    _check_fields(root, TOP_FIELDS, path, "")
+    check_fields(root, TOP_FIELDS, path, "")
     name = root.get("name", path.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]{1,100}", name):
-        raise _err(path, root, "name", "name", "a name of at most 100 letters, digits, '_', '-', '.'", name)
+        raise field_error(path, root, "name", "name", "a name of at most 100 letters, digits, '_', '-', '.'", name)
     description = root.get("description", "")
     if not isinstance(description, str):
-        raise _err(path, root, "description", "description", "a text", description)
+        raise field_error(path, root, "description", "description", "a text", description)
     if "duration" not in root:
         raise ScenarioError(root.file or path, root.line, "duration", "a positive duration in seconds (missing)")
-    duration = _number(root, "duration", path, "duration", positive=True)
+    duration = number_field(root, "duration", path, "duration", positive=True)
     seed = root.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise _err(path, root, "seed", "seed", "a non-negative integer", seed)
+        raise field_error(path, root, "seed", "seed", "a non-negative integer", seed)
     exchange = root.get("exchange", "gauss-seidel")
     if exchange not in EXCHANGES:
-        raise _err(path, root, "exchange", "exchange", " or ".join(map(repr, EXCHANGES)), exchange)
+        raise field_error(path, root, "exchange", "exchange", " or ".join(map(repr, EXCHANGES)), exchange)
     native_loop = root.get("native_loop", True)
     if not isinstance(native_loop, bool):
-        raise _err(path, root, "native_loop", "native_loop", "true or false", native_loop)
+        raise field_error(path, root, "native_loop", "native_loop", "true or false", native_loop)
     scenario = Scenario(path=path, name=name, description=description, duration=duration, seed=seed,
                         units={}, channels={}, raw=root, files=files, text=text, texts=texts, exchange=exchange,
                         native_loop=native_loop)
-    _parse_units(scenario, _mapping(root, "units", path, "units", required=True))
-    _parse_channels(scenario, _mapping(root, "channels", path, "channels"))
+    _parse_units(scenario, mapping_field(root, "units", path, "units", required=True))
+    _parse_channels(scenario, mapping_field(root, "channels", path, "channels"))
     _parse_base_step(scenario, root)
     return scenario
 
@@ -258,27 +199,27 @@ def _parse_root(root, path: Path, files: list, text: str, texts: dict) -> Scenar
 def _parse_units(scenario, units):
     path = scenario.path
     if not units:
-        raise _err(path, scenario.raw, "units", "units", "at least one unit")
+        raise field_error(path, scenario.raw, "units", "units", "at least one unit")
     known = project_unit_names()
     for uname, u in units.items():
         where = f"units.{uname}"
         if not isinstance(uname, str) or not NAME.fullmatch(uname):
-            raise _err(path, units, uname, where, "a unit name: an ASCII identifier of at most 64 characters", uname)
+            raise field_error(path, units, uname, where, "a unit name: an ASCII identifier of at most 64 characters", uname)
         if not isinstance(u, Mapping):
-            raise _err(path, units, uname, where, "a mapping with 'fmu' and 'step'", u)
-        _check_fields(u, UNIT_FIELDS, path, f"{where}.")
+            raise field_error(path, units, uname, where, "a mapping with 'fmu' and 'step'", u)
+        check_fields(u, UNIT_FIELDS, path, f"{where}.")
         fmu = u.get("fmu")
         if not isinstance(fmu, str) or not fmu:
-            raise _err(path, u, "fmu", f"{where}.fmu", "a project unit name or a path to an .fmu file", fmu)
+            raise field_error(path, u, "fmu", f"{where}.fmu", "a project unit name or a path to an .fmu file", fmu)
         if fmu.endswith(".fmu"):
             fmu_path = (Path(u.file_of("fmu") or path).parent / fmu).resolve()   # relative to its file
             if not is_file(fmu_path):
-                raise _err(path, u, "fmu", f"{where}.fmu", "an existing .fmu file", str(fmu_path))
+                raise field_error(path, u, "fmu", f"{where}.fmu", "an existing .fmu file", str(fmu_path))
             project_unit = None
         elif fmu in known:
             fmu_path, project_unit = project_build_dir() / f"{fmu}.fmu", fmu
         else:
-            raise _err(path, u, "fmu", f"{where}.fmu",
+            raise field_error(path, u, "fmu", f"{where}.fmu",
                        f"a project unit ({', '.join(sorted(known))}) or a path ending in .fmu", fmu)
         if ("step" in u) == ("rate" in u):
             raise ScenarioError(u.file or path, u.line, f"{where}.step",
@@ -286,25 +227,25 @@ def _parse_units(scenario, units):
         step = _unit_step(u, path, where)
         script = u.get("script")
         if script is not None and not isinstance(script, list):
-            raise _err(path, u, "script", f"{where}.script", "a list of segments", script)
+            raise field_error(path, u, "script", f"{where}.script", "a list of segments", script)
         scenario.units[uname] = UnitConfig(
             name=uname, fmu=fmu, fmu_path=fmu_path, project_unit=project_unit, step=float(step), line=u.line,
             step_fraction=step,
-            parameters=_mapping(u, "parameters", path, f"{where}.parameters"),
-            start=_mapping(u, "start", path, f"{where}.start"), script=script)
+            parameters=mapping_field(u, "parameters", path, f"{where}.parameters"),
+            start=mapping_field(u, "start", path, f"{where}.start"), script=script)
 
 
 def _unit_step(u, path, where) -> Fraction:
     """A unit's step as an exact fraction, from ``step`` (s) or ``rate`` (Hz), within the tick grid's range."""
     if "step" in u:
-        step = Fraction(_number(u, "step", path, f"{where}.step", positive=True)).limit_denominator(10**9)
+        step = Fraction(number_field(u, "step", path, f"{where}.step", positive=True)).limit_denominator(10**9)
         if not MIN_STEP <= step <= MAX_STEP:
-            raise _err(path, u, "step", f"{where}.step", f"a step between {float(MIN_STEP)} s and {float(MAX_STEP)} s",
+            raise field_error(path, u, "step", f"{where}.step", f"a step between {float(MIN_STEP)} s and {float(MAX_STEP)} s",
                        u["step"])
         return step
-    rate = Fraction(_number(u, "rate", path, f"{where}.rate", positive=True)).limit_denominator(10**6)
+    rate = Fraction(number_field(u, "rate", path, f"{where}.rate", positive=True)).limit_denominator(10**6)
     if not 1 / MAX_STEP <= rate <= 1 / MIN_STEP:   # 30 Hz is exactly 1/30 s, which no decimal step could say
-        raise _err(path, u, "rate", f"{where}.rate",
+        raise field_error(path, u, "rate", f"{where}.rate",
                    f"a rate between {float(1 / MAX_STEP)} Hz and {float(1 / MIN_STEP):.0f} Hz", u["rate"])
     return 1 / rate
 
@@ -314,19 +255,19 @@ def _parse_channels(scenario, channels):
     for cname, c in channels.items():
         where = f"channels.{cname}"
         if not isinstance(cname, str) or not NAME.fullmatch(cname):
-            raise _err(path, channels, cname, where, "a channel name: an ASCII identifier of at most 64 characters",
+            raise field_error(path, channels, cname, where, "a channel name: an ASCII identifier of at most 64 characters",
                        cname)
         if not isinstance(c, Mapping):
-            raise _err(path, channels, cname, where, f"a mapping ({', '.join(CHANNEL_FIELDS)})", c)
-        _check_fields(c, set(CHANNEL_FIELDS), path, f"{where}.")
-        delay = _number(c, "delay", path, f"{where}.delay", nonneg=True, default=0.0)
-        jitter = _number(c, "jitter", path, f"{where}.jitter", nonneg=True, default=0.0)
+            raise field_error(path, channels, cname, where, f"a mapping ({', '.join(CHANNEL_FIELDS)})", c)
+        check_fields(c, set(CHANNEL_FIELDS), path, f"{where}.")
+        delay = number_field(c, "delay", path, f"{where}.delay", nonneg=True, default=0.0)
+        jitter = number_field(c, "jitter", path, f"{where}.jitter", nonneg=True, default=0.0)
         if jitter > delay:
-            raise _err(path, c, "jitter", f"{where}.jitter",
+            raise field_error(path, c, "jitter", f"{where}.jitter",
                        f"at most the delay ({delay} s): a packet cannot arrive before it is sent", jitter)
         order = c.get("order", "fifo")
         if not isinstance(order, str) or order not in ORDERS:
-            raise _err(path, c, "order", f"{where}.order", " or ".join(map(repr, ORDERS)), order)
+            raise field_error(path, c, "order", f"{where}.order", " or ".join(map(repr, ORDERS)), order)
         scenario.channels[cname] = ChannelConfig(cname, delay, jitter, order, _parse_loss(c, path, where))
 
 
@@ -336,27 +277,27 @@ def _parse_loss(c, path, where):
     if loss is None:
         return LossModel()
     if not isinstance(loss, Mapping):
-        raise _err(path, c, "loss", f"{where}.loss", "a mapping with a 'model'", loss)
+        raise field_error(path, c, "loss", f"{where}.loss", "a mapping with a 'model'", loss)
     model = loss.get("model")
     kind = LOSS_KINDS.get(model) if isinstance(model, str) else None
     if kind is None:
         names = [repr(k) for k in LOSS_KINDS]
-        raise _err(path, loss, "model", f"{where}.loss.model", ", ".join(names[:-1]) + " or " + names[-1],
+        raise field_error(path, loss, "model", f"{where}.loss.model", ", ".join(names[:-1]) + " or " + names[-1],
                    loss.get("model"))
-    _check_fields(loss, {"model", *(p.name for p in kind.parameters)}, path, f"{where}.loss.")
-    values = {p.name: _number(loss, p.name, path, f"{where}.loss.{p.name}", low=p.low, high=p.high,
+    check_fields(loss, {"model", *(p.name for p in kind.parameters)}, path, f"{where}.loss.")
+    values = {p.name: number_field(loss, p.name, path, f"{where}.loss.{p.name}", low=p.low, high=p.high,
                               default=None if p.required else p.default) for p in kind.parameters}
     return LossModel(kind.name, **values)
 
 
-def _ticks(value, base, path, node, key, field_name):
+def to_ticks(value, base, path, node, key, field_name):
     value = value if isinstance(value, Fraction) else Fraction(value).limit_denominator(10**9)
     ratio = value / base
     if ratio > MAX_TICKS:
-        raise _err(path, node, key, field_name, f"at most {MAX_TICKS:.0e} base ticks ({float(base)} s each)", value)
+        raise field_error(path, node, key, field_name, f"at most {MAX_TICKS:.0e} base ticks ({float(base)} s each)", value)
     n = round(ratio)
     if n < 1 or abs(float(ratio) - n) > 1e-9 * max(1, n):
-        raise _err(path, node, key, field_name, f"a multiple of the base tick {float(base)} s", value)
+        raise field_error(path, node, key, field_name, f"a multiple of the base tick {float(base)} s", value)
     return n
 
 
@@ -364,9 +305,9 @@ def _parse_base_step(scenario, root):
     path = scenario.path
     steps = [u.step_fraction for u in scenario.units.values()]
     if "base_step" in root:
-        base = Fraction(_number(root, "base_step", path, "base_step", positive=True)).limit_denominator(10**9)
+        base = Fraction(number_field(root, "base_step", path, "base_step", positive=True)).limit_denominator(10**9)
         if base < MIN_STEP:
-            raise _err(path, root, "base_step", "base_step", f"a base tick of at least {float(MIN_STEP)} s",
+            raise field_error(path, root, "base_step", "base_step", f"a base tick of at least {float(MIN_STEP)} s",
                        root["base_step"])
     else:
         base = steps[0]
@@ -376,10 +317,10 @@ def _parse_base_step(scenario, root):
     scenario.base_step = float(base)
     for u in scenario.units.values():
         key = "step" if "step" in scenario.raw["units"][u.name] else "rate"
-        u.step_ticks = _ticks(u.step_fraction, base, path, scenario.raw["units"][u.name], key, f"units.{u.name}.{key}")
+        u.step_ticks = to_ticks(u.step_fraction, base, path, scenario.raw["units"][u.name], key, f"units.{u.name}.{key}")
     scenario.duration_ticks = round(Fraction(scenario.duration).limit_denominator(10**9) / base)
     if not 1 <= scenario.duration_ticks <= MAX_TICKS:
-        raise _err(path, root, "duration", "duration",
+        raise field_error(path, root, "duration", "duration",
                    f"at least one base tick ({float(base)} s) and at most {MAX_TICKS:.0e} of them "
                    f"({float(MAX_TICKS * base):.3g} s)", scenario.duration)
     scenario._base_fraction = base

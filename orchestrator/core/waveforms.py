@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from telecosim.orchestrator.core.yamlsource import Mapping, ScenarioError, finite_number
+from telecosim.orchestrator.core.yamlsource import Mapping, ScenarioError, finite_number, number_expected
 
 # type -> (required fields, optional fields with defaults)
 SIGNAL_FIELDS = {
@@ -93,7 +93,6 @@ def _vector(raw, size, file, line, field):
             raise ScenarioError(file, line, field, f"a list of {size} finite numbers", raw)
         return np.array(raw, dtype=float)
     if not _finite(raw):
-        from telecosim.orchestrator.core.scenario import number_expected
         raise ScenarioError(file, line, field, f"{number_expected(raw)} or a list of {size} of them", raw)
     return np.full(size, float(raw))
 

@@ -9,6 +9,7 @@ run code.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import yaml
@@ -239,3 +240,65 @@ def merge(base: Mapping, over: Mapping) -> Mapping:
         out.key_lines[key] = over.line_of(key)
         out.key_files[key] = over.file_of(key)
     return out
+
+
+# ---------------------------------------------------------------- reading fields (both validation passes)
+
+def field_error(scn_path, node, key, field_name, expected, got=None):
+    """An error at `node[key]`, naming the file that value came from (extends: may merge files)."""
+    if isinstance(node, (Mapping, Sequence)):
+        return ScenarioError(node.file_of(key) or scn_path, node.line_of(key), field_name, expected, got)
+    return ScenarioError(scn_path, 0, field_name, expected, got)
+
+
+def number_field(node, key, path, field_name, *, positive=False, nonneg=False, default=None, low=None, high=None):
+    value = node.get(key, default) if isinstance(node, dict) else default
+    if not finite_number(value):
+        raise field_error(path, node, key, field_name, number_expected(value), value)
+    if positive and value <= 0:
+        raise field_error(path, node, key, field_name, "a positive number", value)
+    if nonneg and value < 0:
+        raise field_error(path, node, key, field_name, "a non-negative number", value)
+    if low is not None and not (low <= value <= high):
+        raise field_error(path, node, key, field_name, f"a value in [{low}, {high}]", value)
+    return float(value)
+
+
+YAML11_FLOAT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
+def number_expected(value) -> str:
+    """What a number field expects, with the YAML 1.1 trap spelled out (PyYAML reads 1e3 as text)."""
+    if isinstance(value, str) and YAML11_FLOAT.fullmatch(value.strip()):
+        mantissa, exponent = value.strip().lower().split("e")
+        return (f"a finite number (YAML reads {value!r} as text: write it with a decimal point and a sign, "
+                f"{float(mantissa):.1f}e{int(exponent):+d})")
+    return "a finite number"
+
+
+def mapping_field(node, key, path, field_name, required=False):
+    value = node.get(key)
+    if value is None and not required:
+        empty = Mapping()
+        empty.line, empty.key_lines = node.line_of(key), {}
+        return empty
+    if not isinstance(value, dict):
+        raise field_error(path, node, key, field_name, "a mapping", value)
+    return value
+
+
+def sequence_field(node, key, path, field_name):
+    value = node.get(key)
+    if value is None:
+        empty = Sequence()
+        empty.line, empty.item_lines = node.line_of(key), []
+        return empty
+    if not isinstance(value, list):
+        raise field_error(path, node, key, field_name, "a list", value)
+    return value
+
+
+def check_fields(node, allowed, path, where):
+    unknown = [k for k in node if k not in allowed]
+    if unknown:
+        raise field_error(path, node, unknown[0], f"{where}{unknown[0]}", f"one of {sorted(allowed)}", unknown[0])

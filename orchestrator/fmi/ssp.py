@@ -88,7 +88,8 @@ def _fmt(value, type_: str) -> str:
     return repr(float(value))
 
 
-def _identifier(text: str) -> str:
+def identifier(text: str) -> str:
+    """`text` as an SSP (and C) identifier: non-word characters become `_`, never a leading digit."""
     name = re.sub(r"\W", "_", text)
     return name if name and not name[0].isdigit() else f"_{name}"
 
@@ -120,7 +121,8 @@ class SspReport:
     warnings: list
 
 
-def _variables(md) -> dict:
+def variables_of(md) -> dict:
+    """A model description's variables by name."""
     return {v.name: v for v in md.modelVariables}
 
 
@@ -191,7 +193,7 @@ def _write_zip(target, entries: dict) -> None:
 
 
 def _parameter_set(name: str, comp: _Component) -> ET.Element:
-    variables = _variables(comp.md)
+    variables = variables_of(comp.md)
     ps = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": name})
     params = ET.SubElement(ps, _q("ssv", "Parameters"))
     for vname, value in comp.values.items():
@@ -342,7 +344,7 @@ def _plan_network_channel(plan: SystemPlan, c) -> str:
     """The channel connection ``c`` through a NetworkChannel component; returns its name."""
     scenario, src, dst = plan.scenario, c.source, c.target
     link_name = f"{c.channel}.{dst.label}"
-    name = _identifier(f"net_{c.channel}_{dst.unit}_{dst.name}")
+    name = identifier(f"net_{c.channel}_{dst.unit}_{dst.name}")
     while name in plan.components:
         name += "_"
     resource = f"resources/{name}.fmu"
@@ -466,7 +468,7 @@ def _write_component(elements: ET.Element, comp: _Component, parameter_files: bo
 
 def _write_connectors(el: ET.Element, comp: _Component) -> None:
     """The connectors used by the connections, typed and with units, in value-reference order."""
-    variables = _variables(comp.md)
+    variables = variables_of(comp.md)
     cons = ET.SubElement(el, _q("ssd", "Connectors"))
     for vname in sorted(comp.connectors, key=lambda n: variables[n].valueReference):
         var = variables[vname]
@@ -534,7 +536,7 @@ def _write_annotation(system: ET.Element, plan: SystemPlan) -> None:
 
 def _write_units(root: ET.Element, plan: SystemPlan) -> None:
     """ssd:Units: the units of the connectors, with their base units."""
-    used = sorted({_unit_of(_variables(plan.components[n].md)[v]) for n in plan.sequence
+    used = sorted({_unit_of(variables_of(plan.components[n].md)[v]) for n in plan.sequence
                    for v in plan.components[n].connectors} - {None})
     if not used:
         return

@@ -40,7 +40,7 @@ def passivity(columns, data, labels) -> dict:
             "holds": bool(margin[k] >= -1e-9)}
 
 
-def _quat_matrices(q):
+def quat_matrices(q):
     """(N, 4) quaternions (w, x, y, z) -> (N, 3, 3) rotation matrices."""
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     w, x, y, z = q.T
@@ -153,7 +153,7 @@ def shared_control(columns, data, spec) -> dict:
     t = data[:, 0]
     settle = float(spec.get("settle", 2.0))
     after = t >= settle
-    R_WG = _quat_matrices(get("q_WG"))
+    R_WG = quat_matrices(get("q_WG"))
     gP_O = np.einsum("nji,nj->ni", R_WG, get("p_WO") - get("p_WG"))       # R_WG^T (p_O - p_G)
     s = gP_O / np.linalg.norm(gP_O, axis=1, keepdims=True)
     s_d = np.asarray(spec.get("s_d", [0.0, 0.0, 1.0]), dtype=float)

@@ -31,7 +31,7 @@ def _model_name(unit) -> str:
     return unit.project_unit or unit.fmu
 
 
-def _vector(unit, name, size=N_AXES) -> list[float]:
+def parameter_vector(unit, name, size=N_AXES) -> list[float]:
     """Parameter `name` of a unit per element: scenario value, else the FMU's start value."""
     out = []
     for i in range(1, size + 1):
@@ -68,7 +68,7 @@ def sampled_data_margins(scenario) -> list[dict]:
     for name, unit in scenario.units.items():
         if _model_name(unit) != "MasterDevice":
             continue
-        B, K = _vector(unit, "B_M"), _vector(unit, "K_M")
+        B, K = parameter_vector(unit, "B_M"), parameter_vector(unit, "K_M")
         for i in range(N_AXES):
             rows.append({"unit": name, "spring": f"{name}.K_M", "axis": i + 1, "b": B[i], "K": K[i],
                          "T": unit.step, "KT_2": K[i] * unit.step / 2, "margin": B[i] - K[i] * unit.step / 2,
@@ -77,7 +77,7 @@ def sampled_data_margins(scenario) -> list[dict]:
             op = scenario.units[src]
             if _model_name(op) != "Operator":
                 continue
-            Kh = _vector(op, "K_h")
+            Kh = parameter_vector(op, "K_h")
             for i in range(N_AXES):
                 rows.append({"unit": name, "spring": f"{src}.K_h", "axis": i + 1, "b": B[i], "K": Kh[i],
                              "T": op.step, "KT_2": Kh[i] * op.step / 2, "margin": B[i] - Kh[i] * op.step / 2,
@@ -118,7 +118,7 @@ def pspm_warnings(scenario) -> list[str]:
         for name, rel, text in (("K_M", lambda p, m: abs(p - m) <= 1e-12 * max(1.0, abs(m)), "equal"),
                                 ("B_M", lambda p, m: p <= m, "be at most"),
                                 ("x0", lambda p, m: abs(p - m) <= 1e-12, "equal")):
-            p, m = _vector(pspm, name), _vector(master, name)
+            p, m = parameter_vector(pspm, name), parameter_vector(master, name)
             for i in range(N_AXES):
                 if not rel(p[i], m[i]):
                     out.append(f"unit '{pspm.name}': {name}[{i + 1}] = {p[i]:g} must {text} unit "

@@ -13,7 +13,7 @@ from telecosim.orchestrator.campaign.properties.base import Property
 from telecosim.orchestrator.campaign.report import md_table, pyplot
 from telecosim.orchestrator.campaign.results import Results
 from telecosim.orchestrator.campaign.case_runs import extend
-from telecosim.orchestrator.post.stability_checks import _vector
+from telecosim.orchestrator.post.stability_checks import parameter_vector
 
 
 def prop2_counterexample(res: Results, work: Path):
@@ -61,9 +61,9 @@ def delayed_position_growth_lti(scenario, order=10):
     Padé delay): the growth rate of the oscillation in delayed_position_pspm_off.yaml."""
     import control as ct
     m, op = scenario.units["master"], scenario.units["operator"]
-    M, B, K = (_vector(m, n)[0] for n in ("M", "B_M", "K_M"))
+    M, B, K = (parameter_vector(m, n)[0] for n in ("M", "B_M", "K_M"))
     sl = float(op.values.get("letgo_scale", 0.01))
-    Kh, Bh = _vector(op, "K_h")[0], _vector(op, "B_h")[0]
+    Kh, Bh = parameter_vector(op, "K_h")[0], parameter_vector(op, "B_h")[0]
     T = scenario.channels["uplink"].delay + 0.5 * m.step
     num, den = ct.pade(T, order)
     poly = np.polysub(np.polymul([M, B + sl * Bh, K + sl * Kh], den), K * np.asarray(num, dtype=float))
