@@ -34,8 +34,7 @@ import numpy as np
 from telecosim.errors import UnitFailure
 from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core import native_loop as native_loops
-from telecosim.orchestrator.fmi.fmu3_loader import load_unit
-from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit, fmi_type, safe_extract
+from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit, fmi_type, load_unit, safe_extract
 from telecosim.orchestrator.core.network import Link
 from telecosim.orchestrator.core.scenario import Port, Scenario
 

@@ -43,7 +43,7 @@ import numpy as np
 
 from telecosim.errors import BadInput, UnitFailure
 from telecosim.orchestrator.core import interrupts
-from telecosim.orchestrator.fmi.fmu3_loader import load_unit
+from telecosim.orchestrator.fmi.fmu_loader import load_unit
 from telecosim.orchestrator.fmi.fmu_loader import safe_extract
 from telecosim.orchestrator.core.execution import Simulation, SimulationView, UnitRuntime
 from telecosim.orchestrator.core.observers import RealtimePacer

@@ -281,35 +281,16 @@ def _mixed_scenario(tmp_path, fmus2, fmus3, fmi3_units, duration=3.0) -> Path:
 
 @pytest.fixture
 def fmi3_orchestrator(monkeypatch):
-    """The orchestrator with the patch that lets it load FMI 3.0 units (docs/export.md, "FMI 3.0"),
-    applied by monkeypatching the same three places: fmu_loader's version checks, resolve's
-    normalization of the types, the master's choice of loader."""
-    import telecosim.orchestrator.fmi.fmu_loader as fmu_loader
+    """The units the master loads, by name (it loads FMI 2.0 and 3.0 FMUs through fmu_loader.load_unit)."""
     import telecosim.orchestrator.core.execution as master
-    from telecosim.orchestrator.fmi import fmu3_loader
-    check2 = fmu_loader.check_model_description
-
-    def check_version(fmu_path, version):
-        if version not in ("2.0", "3.0"):
-            raise fmu_loader.BadFmu(f"{fmu_path}: fmiVersion {version!r}; telecosim loads FMI 2.0 and 3.0 FMUs")
-
-    def check(fmu_path, md):
-        if getattr(md, "fmiVersion", None) == "3.0":
-            fmu3_loader.check_model_description3(fmu_path, md)
-            fmu3_loader.normalize_types(md, fmu_path)      # resolve.read_interface's part of the patch
-            return
-        check2(fmu_path, md)
-
+    from telecosim.orchestrator.fmi import fmu_loader
     loaded = {}
 
     def load_unit(name, interface, extract_dir, log):
-        unit = loaded[name] = fmu3_loader.load_unit(name, interface, extract_dir, log)
+        unit = loaded[name] = fmu_loader.load_unit(name, interface, extract_dir, log)
         return unit
 
-    monkeypatch.setattr(fmu_loader, "_check_version", check_version)
-    monkeypatch.setattr(fmu_loader, "check_model_description", check)
-    monkeypatch.setattr(master, "LoadedUnit", load_unit)            # before the patch
-    monkeypatch.setattr(master, "load_unit", load_unit, raising=False)   # after it
+    monkeypatch.setattr(master, "load_unit", load_unit)
     return loaded
 
 
@@ -322,8 +303,8 @@ def test_mixed_fmi2_fmi3_scenario_matches_all_fmi2(tmp_path, fmus2, fmus3, fmi3_
     assert scenario.units["master"].interface.md.fmiVersion == "3.0"
     assert scenario.units["operator"].interface.md.fmiVersion == "2.0"
     mixed = run_in_memory(scenario)
-    assert {name: type(unit).__name__ for name, unit in fmi3_orchestrator.items()} == \
-           {"master": "LoadedUnit3", "pspm": "LoadedUnit3", "operator": "LoadedUnit"}
+    assert {name: unit.fmi.version for name, unit in fmi3_orchestrator.items()} == \
+           {"master": "3.0", "pspm": "3.0", "operator": "2.0"}
     assert ref.summary["completed"] and mixed.summary["completed"]
     assert mixed.columns == ref.columns and mixed.data.shape == ref.data.shape == (3001, len(ref.columns))
     assert np.array_equal(mixed.data, ref.data, equal_nan=True)
@@ -331,8 +312,7 @@ def test_mixed_fmi2_fmi3_scenario_matches_all_fmi2(tmp_path, fmus2, fmus3, fmi3_
 
 
 def test_loader_refuses_what_the_master_cannot_carry(tmp_path, fmus3):
-    from telecosim.orchestrator.fmi.fmu_loader import BadFmu
-    from telecosim.orchestrator.fmi.fmu3_loader import check_model_description3, normalize_types
+    from telecosim.orchestrator.fmi.fmu_loader import BadFmu, check_model_description, normalize_types
     md = read_model_description(str(fmus3["PSPM"]))
     md.modelVariables[1].type = "Float32"
     with pytest.raises(BadFmu, match="Float32"):
@@ -343,4 +323,4 @@ def test_loader_refuses_what_the_master_cannot_carry(tmp_path, fmus3):
             if not info.filename.startswith("binaries/"):
                 dst.writestr(info, src.read(info))
     with pytest.raises(BadFmu, match="x86_64-linux"):
-        check_model_description3(broken, read_model_description(str(broken)))
+        check_model_description(broken, read_model_description(str(broken)))

@@ -210,8 +210,8 @@ def python_inside(rt) -> bool:
 
 def group_member(rt, python_units: bool = True) -> str | None:
     """None if the unit can be stepped by the native loop, else why not."""
-    from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit
-    if type(rt.loaded) is not LoadedUnit:
+    from telecosim.orchestrator.fmi.fmu_loader import FMI2, LoadedUnit
+    if type(rt.loaded) is not LoadedUnit or rt.loaded.fmi is not FMI2:
         return "not an FMI 2.0 unit"
     if not python_units and python_inside(rt):
         return "runs Python (native_loop_python off)"
