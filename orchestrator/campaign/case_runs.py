@@ -1,4 +1,4 @@
-"""Running the campaign's scenarios in memory through the orchestrator (telecosim.orchestrator.front.runner), and
+"""Running the campaign's scenarios in memory through the orchestrator (telecosim.orchestrator.core.loading), and
 composing them from a base file and overrides."""
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ class Run:
 def run_document(doc: dict, folder: Path, name: str) -> Run:
     """Run the in-memory scenario `doc` (relative paths from `folder`), building stale FMUs; keep it as
     folder/name.yaml, a record of what ran."""
-    from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
+    from telecosim.orchestrator.core.loading import load_scenario, run_in_memory
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.yaml"
     path.write_text(dump_yaml(doc), encoding="utf-8")

@@ -128,7 +128,7 @@ def _verdict(summary: list[dict], failures: list[str]) -> bool:
 
 
 def _campaign(args, out: Path) -> int:
-    from telecosim.orchestrator.front.build import build_project
+    from telecosim.orchestrator.core.loading import build_project
     keys = frozenset(p.strip() for p in args.properties.split(",") if p.strip())
     res = Results()
     t_all = time.perf_counter()

@@ -596,3 +596,13 @@ def base_metadata(scenario, argv, record_format: str = DEFAULT_FORMAT) -> dict:
                           "step_s": u.step} for u in scenario.units.values()},
         "completed": False,
     }
+
+
+def column_block(columns: list[str], data: np.ndarray, label: str) -> np.ndarray:
+    """The columns of a (vector) signal `unit.var` or `unit.var[i]` as an (N, k) array."""
+    exact = [i for i, c in enumerate(columns) if c == label]
+    if not exact:
+        exact = [i for i, c in enumerate(columns) if c.startswith(label + "[")]
+    if not exact:
+        raise KeyError(f"signal '{label}' was not recorded")
+    return data[:, exact]

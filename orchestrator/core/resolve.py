@@ -22,6 +22,15 @@ PLOT_KINDS = ("lines", "stack", "image_plane", "passivity")
 PLOT_FORMATS = (".png", ".svg", ".pdf")
 PLOT_FILE = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,95}(\.png|\.svg|\.pdf)")   # no folders: stays in the run folder
 RUN_FOLDER_PATH = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_./-]{0,199}")
+# The analyses a summary may name and what each reads, checked before the run (the analyses themselves,
+# keyed alike: orchestrator/post/analysis.py ANALYSES): a list of signals in this order, or a mapping that has
+# at least these keys (signals by role, and required options).
+ANALYSIS_SIGNATURES = {
+    "passivity": ("work_human", "kinetic_energy", "spring_energy", "reservoir_energy"),
+    "pspm": ("y", "y_bar", "scale", "reservoir_energy"),
+    "shared_control": frozenset({"q_WG", "p_WG", "p_WO", "true_cam_p_G", "true_cam_p_O", "x_d", "f", "H", "p_d"}),
+    "cue_terms": frozenset({"q_G", "q_C", "H_terms"}),     # issue 18: the cue cost's terms
+}
 
 
 class Interface:
@@ -112,14 +121,13 @@ class _Quoted(str):
 
 
 def _resolve_summary(scenario, node):
-    from telecosim.orchestrator.post.analysis import ANALYSES, SIGNATURES
     path = scenario.path
     recorded = {c for p in scenario.record for c in p.columns}
     for name, labels in node.items():
         where = f"summary.{name}"
-        if name not in ANALYSES:
-            raise field_error(path, node, name, where, f"one of the analyses {sorted(ANALYSES)}", name)
-        _check_signature(path, node, name, labels, SIGNATURES.get(name))
+        if name not in ANALYSIS_SIGNATURES:
+            raise field_error(path, node, name, where, f"one of the analyses {sorted(ANALYSIS_SIGNATURES)}", name)
+        _check_signature(path, node, name, labels, ANALYSIS_SIGNATURES[name])
         if isinstance(labels, Mapping):     # named roles: strings are signals, the rest are options
             items = [(key, labels.line_of(key), value) for key, value in labels.items() if isinstance(value, str)]
         elif isinstance(labels, list) and labels:
@@ -135,7 +143,7 @@ def _resolve_summary(scenario, node):
 
 
 def _check_signature(path, node, name, labels, signature) -> None:
-    """The summary entry gives the analysis what it reads (analysis.SIGNATURES)."""
+    """The summary entry gives the analysis what it reads (ANALYSIS_SIGNATURES)."""
     where = f"summary.{name}"
     if isinstance(signature, tuple):
         if not isinstance(labels, list) or len(labels) != len(signature):

@@ -287,15 +287,15 @@ def _readme(result: ExportResult, scenario, network_fmus: bool) -> str:
 
 
 def export_fmi3(names: list[str], out_dir: Path, validate: bool = True, log=print) -> list:
-    """The native units also as FMI 3.0 Co-Simulation (the same unit.yaml and model.c; fmus/builder/native3.py)."""
+    """The native units also as FMI 3.0 Co-Simulation (the same unit.yaml and model.c; fmus/builder/native.py)."""
     if not names:
         return []
     from fmpy.validation import validate_fmu
 
-    from telecosim.fmus.builder.native3 import build_all3
+    from telecosim.fmus.builder import build_all
     out_dir.mkdir(parents=True, exist_ok=True)
     copies = []
-    for path in build_all3(out_dir, names=names):
+    for path in (r.path for r in build_all(out_dir, names=names, log=None, fmi_version="3.0")):
         problems = validate_fmu(str(path)) if validate else []
         copies.append((path, problems))
         if log:
@@ -318,7 +318,7 @@ def export(units, out_dir, scenario_path=None, network_fmus: bool = False, param
     specs = {s.name: s for s in all_specs()}
     scenario = None
     if scenario_path is not None:
-        from telecosim.orchestrator.front.runner import load_scenario
+        from telecosim.orchestrator.core.loading import load_scenario
         scenario = load_scenario(scenario_path, log=log)
     names = list(units or [])
     if not names:

@@ -168,7 +168,7 @@ def cmd_csv(args) -> int:
 
 
 def cmd_build(args) -> int:
-    from telecosim.orchestrator.front.build import build_project
+    from telecosim.orchestrator.core.loading import build_project
     try:
         build_project(args.out, names=args.units or None, force=args.force)
     except KeyError as e:

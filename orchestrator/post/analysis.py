@@ -12,17 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from telecosim.orchestrator.post.cue_terms_analysis import SIGNATURE as CUE_TERMS_SIGNATURE, cue_terms
-
-
-def column_block(columns: list[str], data: np.ndarray, label: str) -> np.ndarray:
-    """The columns of a (vector) signal `unit.var` or `unit.var[i]` as an (N, k) array."""
-    exact = [i for i, c in enumerate(columns) if c == label]
-    if not exact:
-        exact = [i for i, c in enumerate(columns) if c.startswith(label + "[")]
-    if not exact:
-        raise KeyError(f"signal '{label}' was not recorded")
-    return data[:, exact]
+from telecosim.orchestrator.core.recorder import column_block  # noqa: F401 — the analyses' reader, re-exported
+from telecosim.orchestrator.core.resolve import ANALYSIS_SIGNATURES as SIGNATURES  # noqa: F401 — re-exported
+from telecosim.orchestrator.post.cue_terms_analysis import cue_terms
 
 
 def passivity(columns, data, labels) -> dict:
@@ -241,16 +233,10 @@ def pspm(columns, data, labels) -> dict:
             "reservoir_min_J": float(reservoir.min()), "reservoir_final_J": float(reservoir[-1])}
 
 
-ANALYSES = {"passivity": passivity, "shared_control": shared_control, "pspm": pspm}
-# What each analysis reads, checked before the run (orchestrator/core/resolve.py): a list of signals in this
-# order, or a mapping that has at least these keys (signals by role, and required options).
-SIGNATURES = {
-    "passivity": ("work_human", "kinetic_energy", "spring_energy", "reservoir_energy"),
-    "pspm": ("y", "y_bar", "scale", "reservoir_energy"),
-    "shared_control": frozenset({"q_WG", "p_WG", "p_WO", "true_cam_p_G", "true_cam_p_O", "x_d", "f", "H", "p_d"}),
-}
-ANALYSES["cue_terms"] = cue_terms                # issue 18: the cue cost's terms
-SIGNATURES["cue_terms"] = CUE_TERMS_SIGNATURE
+# What each analysis reads is checked before the run: SIGNATURES, keyed alike, is the core's (a scenario's
+# summary is validated with the rest of it).
+ANALYSES = {"passivity": passivity, "shared_control": shared_control, "pspm": pspm,
+            "cue_terms": cue_terms}                # issue 18: the cue cost's terms
 
 
 def summarize(scenario, columns, data) -> dict:

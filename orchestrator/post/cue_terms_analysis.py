@@ -14,15 +14,16 @@ from __future__ import annotations
 
 import numpy as np
 
-SIGNATURE = frozenset({"q_G", "q_C", "H_terms"})
+from telecosim.orchestrator.core.recorder import column_block
+
 OBSTACLES = ("table", "object", "camera_arm")
 
 
 def cue_terms(columns, data, spec) -> dict:
+    # lazy: Pinocchio and the collision model load only for a scenario whose summary asks for cue_terms
     from telecosim.models.collision import CellGeometry, minimum_distance
     from telecosim.models.cost_terms import TERMS, CellKinematics
     from telecosim.models.manipulability import smallest_singular_value
-    from telecosim.orchestrator.post.analysis import column_block
 
     t = data[:, columns.index("time")]
     q_G, q_C = column_block(columns, data, spec["q_G"]), column_block(columns, data, spec["q_C"])

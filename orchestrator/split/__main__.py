@@ -49,7 +49,7 @@ def print_summary(scenario, run_dir, meta) -> None:
 
 def main(argv=None) -> int:
     from telecosim.orchestrator.core.recorder import new_run_dir
-    from telecosim.orchestrator.front.runner import load_scenario
+    from telecosim.orchestrator.core.loading import load_scenario
     from telecosim.orchestrator.split.plan import plan_split
     from telecosim.orchestrator.split.run import device_scenario, run_split_to_folder
 

@@ -34,10 +34,11 @@ import numpy as np
 import yaml
 
 from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.core.loading import MemoryRun, load_scenario
 from telecosim.orchestrator.core.recorder import (DEFAULT_FORMAT, METADATA_FILE, base_metadata, column_units,
                                                   has_recording, load_signals, recording_metadata, write_json_atomic,
                                                   write_recording)
-from telecosim.orchestrator.front.runner import load_scenario
+from telecosim.orchestrator.post.run_folder import mark_interrupted, stages, write_results
 from telecosim.orchestrator.split.options import check_run
 from telecosim.orchestrator.split.plan import SplitPlan, plan_split
 from telecosim.orchestrator.split.side import DEFAULT_INIT_TIMEOUT_S, DEFAULT_PEER_TIMEOUT_S
@@ -448,19 +449,7 @@ def _blame(plan, procs, results, failure) -> dict:
 
 # ------------------------------------------------------------------ front ends
 
-@dataclass
-class SplitMemoryRun:
-    scenario: object
-    summary: dict
-    columns: list
-    data: np.ndarray
-
-    def get(self, label: str) -> np.ndarray:
-        from telecosim.orchestrator.post.analysis import column_block
-        return column_block(self.columns, self.data, label)
-
-
-def run_split_in_memory(scenario, sides: dict | None = None, **kwargs) -> SplitMemoryRun:
+def run_split_in_memory(scenario, sides: dict | None = None, **kwargs) -> MemoryRun:
     """A split run without a run folder (a temporary one, removed): summary, columns, data."""
     plan = kwargs.pop("plan", None) or plan_split(scenario, sides, kwargs.get("realtime", False))
     out = Path(tempfile.mkdtemp(prefix="telecosim-split-run-"))
@@ -468,16 +457,15 @@ def run_split_in_memory(scenario, sides: dict | None = None, **kwargs) -> SplitM
         summary, columns, data = run_split(scenario, out, plan=plan, **kwargs)
     finally:
         shutil.rmtree(out, ignore_errors=True)
-    return SplitMemoryRun(scenario, summary, columns, data)
+    return MemoryRun(scenario, summary, columns, data)
 
 
 def run_split_to_folder(scenario, run_dir: Path, command: list[str], *, sides: dict | None = None,
                         realtime: bool = False, plots: bool = True, metadata: dict | None = None,
                         record_format: str = DEFAULT_FORMAT, **kwargs) -> dict:
-    """``runner.run_to_folder`` split in two processes: metadata first, the sides' folders, the merged
-    recording (``record_format``), then the analyses and plots by ``runner.write_results`` (its rule for a
+    """``front.runner.run_to_folder`` split in two processes: metadata first, the sides' folders, the merged
+    recording (``record_format``), then the analyses and plots by ``post.run_folder.write_results`` (its rule for a
     signal there: metadata.json complete, ``completed`` false, ``not_done``), metadata.json completed last."""
-    from telecosim.orchestrator.front.runner import _stages, mark_interrupted, write_results
     check_run(realtime, kwargs.get("rt_priority"), kwargs.get("nice"), kwargs.get("peer_timeout"), kwargs.get("device"),
               kwargs.get("init_timeout"))          # before metadata.json is written
     scenario = device_scenario(scenario, kwargs.get("device"))
@@ -491,7 +479,7 @@ def run_split_to_folder(scenario, run_dir: Path, command: list[str], *, sides: d
                                      record_format=record_format, **kwargs)
     except KeyboardInterrupt as e:
         with interrupts.shielded():
-            mark_interrupted(meta, e, ["simulation", *_stages(plots, video=False)])
+            mark_interrupted(meta, e, ["simulation", *stages(plots, video=False)])
             write_json_atomic(meta_path, meta)
         return meta
     return write_results(scenario, run_dir, meta, summary, bool(len(data)), plots=plots)

@@ -16,7 +16,7 @@ from telecosim.orchestrator.post.stability_checks import sampled_data_margins, s
 
 def prop3_sampled_data(res: Results, work: Path, full: bool):
     """Colgate–Schenkel on every shipped scenario, and the sampled wall around b = K T / 2."""
-    from telecosim.orchestrator.front.runner import load_scenario
+    from telecosim.orchestrator.core.loading import load_scenario
     for path in sorted(SCENARIOS.glob("*.yaml")) + sorted(STABILITY.glob("*.yaml")):
         sc = load_scenario(path)
         rows = sampled_data_margins(sc)

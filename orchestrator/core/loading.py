@@ -1,0 +1,103 @@
+"""Loading a scenario and running it in memory: what every front end (the CLI, the split run, the sweep, the
+campaign, the export, the benchmarks and the tests) shares of the master core.
+
+- ``load_scenario(source)``: parse a scenario file or an in-memory mapping, build the project FMUs it names when
+  they are missing or stale (and the native loop), resolve it against them;
+- ``run_in_memory(scenario)``: run it with a ``MemoryRecorder``; no files;
+- ``build_project()``: build every unit and the master's native loop (the units' build knows nothing of the
+  master above it).
+
+A run into a folder, with its analyses and plots, is ``telecosim.orchestrator.front.runner.run_to_folder``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from telecosim import paths
+from telecosim.errors import BuildError
+from telecosim.fmus.builder import DEFAULT_OUT, BuildResult, build_all, build_unit
+from telecosim.fmus.spec import project_spec
+from telecosim.orchestrator.core import execution, native_loop
+from telecosim.orchestrator.core.recorder import MemoryRecorder, column_block
+from telecosim.orchestrator.core.resolve import resolve_scenario
+from telecosim.orchestrator.core.scenario import Scenario, parse_scenario
+
+
+def load_scenario(source, build: bool = True, log=None, origin: Path | None = None) -> Scenario:
+    """Parse (a path, a shipped scenario's name: :func:`telecosim.paths.scenario_file`, or a mapping with
+    ``origin`` for its relative paths), build stale FMUs, resolve."""
+    if isinstance(source, (str, Path)):
+        source = paths.scenario_file(source)
+    scenario = parse_scenario(source, origin)
+    if build:
+        build_project_units(scenario, log)
+    return resolve_scenario(scenario)
+
+
+def build_project_units(scenario: Scenario, log=None) -> None:
+    """Build the project's FMUs that the scenario names, where missing or older than their sources."""
+    for unit in scenario.units.values():
+        if unit.project_unit:
+            result = build_unit(project_spec(unit.project_unit), unit.fmu_path.parent)
+            if result.rebuilt and log:
+                log(f"built {result.path}")
+    if scenario.native_loop:
+        build_native_loop(log)
+
+
+def build_native_loop(log=None) -> None:
+    """The master's C loop where it is missing or stale (a fresh install): without it a run steps in Python."""
+    if not isinstance(native_loop.load_library(), str):
+        return
+    try:
+        library, rebuilt = native_loop.build()
+    except BuildError as e:        # no C compiler: the run steps in Python and its summary says why
+        if log:
+            log(f"the native loop was not built: {e}")
+        return
+    if rebuilt and log:
+        log(f"built {library}")
+
+
+def build_project(out_dir: Path | None = None, names=None, force: bool = False, log=print) -> list[BuildResult]:
+    """Build (incrementally) the named units, or every unit and the native loop; returns the units' results."""
+    results = build_all(Path(out_dir) if out_dir else DEFAULT_OUT, names=names, force=force, log=log)
+    if not names:
+        library, rebuilt = native_loop.build(force=force)
+        if log:
+            log(f"{'built   ' if rebuilt else 'current '} {library}")
+    return results
+
+
+@dataclass
+class MemoryRun:
+    """A run's summary and its recorded signals, kept in memory."""
+
+    scenario: Scenario
+    summary: dict
+    columns: list
+    data: np.ndarray
+
+    def get(self, label: str) -> np.ndarray:
+        return column_block(self.columns, self.data, label)
+
+
+def in_run_folder(scenario: Scenario, run_dir: Path | None) -> Scenario:
+    """The scenario with its units' folder parameters inside ``run_dir`` (None: "" — no files written)."""
+    units = {}
+    for name, unit in scenario.units.items():
+        folders = {p: (str(Path(run_dir) / unit.values[p]) if run_dir is not None and unit.values.get(p) else "")
+                   for p in unit.run_folder_parameters}
+        units[name] = dataclasses.replace(unit, values={**unit.values, **folders}) if folders else unit
+    return dataclasses.replace(scenario, units=units)
+
+
+def run_in_memory(scenario: Scenario, log=None, observers=()) -> MemoryRun:
+    """Run with an in-memory recorder (plus any other observers, after it); the units write no files."""
+    recorder = MemoryRecorder(scenario)
+    summary = execution.run(in_run_folder(scenario, None), [recorder, *observers], log)
+    return MemoryRun(scenario, summary, recorder.columns, recorder.data)
