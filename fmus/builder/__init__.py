@@ -1,8 +1,9 @@
-"""Build every unit into <build>/fmus/<Name>.fmu (telecosim.paths.build_dir), incrementally.
+"""Build every unit into <build>/fmus/<Name>.fmu (telecosim.paths.build_dir), incrementally;
+the native units also as FMI 3.0 into <build>/fmus3/ (``fmi_version="3.0"``).
 
 A unit is rebuilt when its FMU is missing or when the fingerprint of what it
 is built from changed: its declaration and sources, the shared layers, the
-build code itself, the project version and (native units) the compiler.
+build code itself, the FMI version, the units' version and (native units) the compiler.
 """
 from __future__ import annotations
 
@@ -14,11 +15,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from telecosim import paths
+from telecosim.errors import BuildError
 from telecosim.fmus.spec import FMUS_DIR, UnitSpec, all_specs
 
 BUILDER_DIR = Path(__file__).resolve().parent
 PROJECT_ROOT = FMUS_DIR.parent      # the checkout, or the installed telecosim package: it holds every input
 DEFAULT_OUT = paths.build_dir() / "fmus"
+DEFAULT_OUTS = {"2.0": DEFAULT_OUT, "3.0": paths.build_dir() / "fmus3"}
 # the project's own packages bundled into Python-backed FMUs
 PROJECT_PACKAGES = [paths.part_dir("models")]
 project_version = paths.version
@@ -32,12 +35,17 @@ def compiler_id() -> str:
         return f"{cc} (unknown version)"
 
 
-def _inputs(spec: UnitSpec) -> list[Path]:
+def default_out(fmi_version: str = "2.0") -> Path:
+    """Where the incremental build puts the FMUs of ``fmi_version``: <build>/fmus, <build>/fmus3."""
+    return DEFAULT_OUTS[fmi_version]
+
+
+def _inputs(spec: UnitSpec, fmi_version: str = "2.0") -> list[Path]:
     builders = [BUILDER_DIR / "__init__.py", FMUS_DIR / "spec.py", BUILDER_DIR / "modeldescription.py",
                 FMUS_DIR / "units.yaml", BUILDER_DIR / "archive.py"]
     if spec.kind == "native":
         from telecosim.fmus.builder import native as native_build
-        return builders + [BUILDER_DIR / "native.py"] + native_build.native_inputs(spec)
+        return builders + native_build.native_inputs(spec, native_build.layer_of(fmi_version))
     from telecosim.fmus.builder import python as python_build
     return builders + [BUILDER_DIR / "python.py"] + python_build.python_inputs(spec, PROJECT_PACKAGES)
 
@@ -50,11 +58,11 @@ def _external_inputs(spec: UnitSpec) -> list[Path]:
     return python_build.python_external_inputs()
 
 
-def fingerprint(spec: UnitSpec) -> str:
+def fingerprint(spec: UnitSpec, version: str | None = None, fmi_version: str = "2.0") -> str:
     # both kinds compile C (native units; the front end of Python units)
     h = hashlib.sha256()
-    h.update(f"{spec.name}|{spec.kind}|{project_version()}|{compiler_id()}".encode())
-    for path in sorted(set(_inputs(spec))):
+    h.update(f"{spec.name}|{spec.kind}|fmi{fmi_version}|{version or project_version()}|{compiler_id()}".encode())
+    for path in sorted(set(_inputs(spec, fmi_version))):
         h.update(str(path.relative_to(PROJECT_ROOT)).encode())
         h.update(path.read_bytes())
     for path in sorted(set(_external_inputs(spec))):
@@ -70,35 +78,44 @@ class BuildResult:
     rebuilt: bool
 
 
-def build_unit(spec: UnitSpec, out_dir: Path = DEFAULT_OUT, force: bool = False) -> BuildResult:
+def build_unit(spec: UnitSpec, out_dir: Path = DEFAULT_OUT, force: bool = False, version: str | None = None,
+               fmi_version: str = "2.0") -> BuildResult:
+    """``spec`` as ``out_dir/<Name>.fmu`` (FMI ``fmi_version``; version: the project's), unless it is current."""
+    version = version or project_version()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = out_dir / f"{spec.name}.fmu"
     stamp = out_dir / ".stamps" / f"{spec.name}.sha256"
-    digest = fingerprint(spec)
+    digest = fingerprint(spec, version, fmi_version)
     if not force and fmu.is_file() and stamp.is_file() and stamp.read_text(encoding="utf-8").strip() == digest:
         return BuildResult(spec.name, fmu, False)
     if spec.kind == "native":
         from telecosim.fmus.builder.native import build_native
-        build_native(spec, fmu, project_version())
+        build_native(spec, fmu, version, fmi_version)
+    elif fmi_version != "2.0":
+        raise BuildError(f"{spec.name}: a Python unit, built as FMI 2.0 only (pythonfmu); FMI {fmi_version} "
+                       "covers the native units")
     else:
         from telecosim.fmus.builder.python import build_python
-        build_python(spec, fmu, project_version(), PROJECT_PACKAGES)
+        build_python(spec, fmu, version, PROJECT_PACKAGES)
     stamp.parent.mkdir(exist_ok=True)
     stamp.write_text(digest + "\n", encoding="utf-8")
     return BuildResult(spec.name, fmu, True)
 
 
-def build_all(out_dir: Path = DEFAULT_OUT, names=None, force: bool = False, log=print) -> list[BuildResult]:
-    specs = all_specs()
+def build_all(out_dir: Path | None = None, names=None, force: bool = False, log=print, version: str | None = None,
+              fmi_version: str = "2.0") -> list[BuildResult]:
+    """Every unit (or ``names``) into ``out_dir`` (default :func:`default_out`); FMI 3.0: every native unit."""
+    specs = all_specs() if fmi_version == "2.0" else all_specs("native")
     if names:
         unknown = set(names) - {s.name for s in specs}
         if unknown:
-            raise KeyError(f"unknown unit(s): {', '.join(sorted(unknown))}; known: {', '.join(s.name for s in specs)}")
+            raise KeyError(f"unknown unit(s) for FMI {fmi_version}: {', '.join(sorted(unknown))}; known: "
+                           f"{', '.join(s.name for s in specs)}")
         specs = [s for s in specs if s.name in names]
     results = []
     for spec in specs:
-        result = build_unit(spec, out_dir, force)
+        result = build_unit(spec, out_dir or default_out(fmi_version), force, version, fmi_version)
         if log:
             log(f"{'built   ' if result.rebuilt else 'current '} {result.path}")
         results.append(result)

@@ -18,10 +18,9 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from telecosim.fmus.builder.modeldescription import guid
-from telecosim.fmus.builder.modeldescription3 import instantiation_token
+from telecosim.fmus.builder.modeldescription import guid, instantiation_token
 from telecosim.fmus.builder.native import native_specs
-from telecosim.fmus.builder.native3 import build_all3, build_native3
+from telecosim.fmus.builder import build_all
 
 from telecosim.fmus.builder.native import build_native
 from native_harness import unpack
@@ -41,7 +40,7 @@ def fmus2(tmp_path_factory) -> dict[str, Path]:
 @pytest.fixture(scope="module")
 def fmus3(tmp_path_factory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("fmi3_fmus")
-    return {name: build_native3(SPECS[name], out, VERSION) for name in NATIVE_UNITS}
+    return {name: build_native(SPECS[name], out, VERSION, "3.0") for name in NATIVE_UNITS}
 
 
 @pytest.fixture(scope="module")
@@ -80,12 +79,12 @@ def test_archive_layout_and_shared_sources(fmus3, fmus2, name):
 
 
 def test_build_is_deterministic_and_incremental(tmp_path):
-    a = build_native3(SPECS["PSPM"], tmp_path / "a.fmu", VERSION)
-    b = build_native3(SPECS["PSPM"], tmp_path / "b.fmu", VERSION)
+    a = build_native(SPECS["PSPM"], tmp_path / "a.fmu", VERSION, "3.0")
+    b = build_native(SPECS["PSPM"], tmp_path / "b.fmu", VERSION, "3.0")
     assert a.read_bytes() == b.read_bytes()
-    [built] = build_all3(tmp_path / "out", ["PSPM"], version=VERSION)
+    [built] = [r.path for r in build_all(tmp_path / "out", ["PSPM"], log=None, version=VERSION, fmi_version="3.0")]
     mtime = built.stat().st_mtime_ns
-    assert build_all3(tmp_path / "out", ["PSPM"], version=VERSION) == [built]
+    assert [r.path for r in build_all(tmp_path / "out", ["PSPM"], log=None, version=VERSION, fmi_version="3.0")] == [built]
     assert built.stat().st_mtime_ns == mtime          # current: not rebuilt
     assert built.read_bytes() == a.read_bytes()
 

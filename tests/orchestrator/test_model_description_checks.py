@@ -7,15 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from telecosim.fmus.builder.native import native_specs
-from telecosim.fmus.builder.native3 import build_native3
+from telecosim.fmus.builder.native import build_native, native_specs
 from telecosim.orchestrator.front.cli import main
 
 
 @pytest.fixture(scope="module")
 def pspm3(tmp_path_factory):
     spec = {s.name: s for s in native_specs()}["PSPM"]
-    return build_native3(spec, tmp_path_factory.mktemp("fmi3"), "0.1.0")
+    return build_native(spec, tmp_path_factory.mktemp("fmi3"), "0.1.0", "3.0")
 
 
 def without_token(src: Path, dst: Path) -> Path:
