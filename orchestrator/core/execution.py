@@ -16,6 +16,11 @@ With ``exchange: jacobi`` in the scenario, every unit due at tick n is fed first
 the values held before the tick, then all are stepped and read (the parallel order of
 libcosim and other masters): no unit sees another's output of the same tick.
 
+What steps when, every link's delay in ticks, the order and what is recorded is the
+``ExchangePlan`` (orchestrator/core/exchange.py), computed once from the scenario: this loop,
+the C loop (orchestrator/core/native_loop) and each side of a split run (orchestrator/split/side.py,
+a Simulation through the hooks below) execute it.
+
 Whatever watches a run (the recorders, the progress bar, the real-time pacer) is an
 ``Observer`` (orchestrator/core/observers.py): the master hands each one a read-only
 ``SimulationView`` after initialization, after every ``observer.every`` ticks and at the end.
@@ -35,6 +40,7 @@ from telecosim.errors import UnitFailure
 from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core import native_loop as native_loops
 from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit, fmi_type, load_unit, safe_extract
+from telecosim.orchestrator.core.exchange import ExchangePlan, is_due
 from telecosim.orchestrator.core.network import Link
 from telecosim.orchestrator.core.scenario import Port, Scenario
 
@@ -106,13 +112,17 @@ class ScriptedSamples:
 
 
 class Simulation:
-    """Builds the runtime from a resolved scenario and steps it tick by tick."""
+    """Builds the runtime from a resolved scenario and steps it tick by tick, as its ExchangePlan says.
 
-    #: Longest precomputed schedule (the rates' common period, in ticks); longer ones are computed per tick.
-    MAX_SCHEDULE = 100_000
+    A split side is this class over its own units (orchestrator/split/side.py): it overrides the hooks
+    (``_here``, ``_plays``, ``_open``, ``_sender``, ``_received``, ``_before_initializing``, ``_hold_initial``,
+    ``link_class``), which one process never needs, and nothing of the load, the wiring or the stepping."""
 
-    def __init__(self, scenario: Scenario, log=None):
+    link_class = Link
+
+    def __init__(self, scenario: Scenario, log=None, plan: ExchangePlan | None = None):
         self.scenario = scenario
+        self.plan = plan or ExchangePlan(scenario)
         self.log = log or _ignore
         self.units: dict[str, UnitRuntime] = {}
         self.links: dict[str, Link] = {}
@@ -138,9 +148,12 @@ class Simulation:
             for name, cfg in self.scenario.units.items():
                 self._begin_unit(name, cfg)
             self._wire()
-            self._schedule = self._make_schedule()
+            self._runtimes = list(self.units.values())          # the plan's positions
+            periods = self.plan.periods()
+            self._periods = None if periods is None else [[self._runtimes[i] for i in due] for due in periods]
             ready = set()
             for name, rt in self.units.items():
+                self._before_initializing(name, ready)
                 self._finish_unit(name, rt, ready)
                 ready.add(name)
         except BaseException:
@@ -163,8 +176,7 @@ class Simulation:
     def _begin_unit(self, name, cfg):
         """Extract, instantiate, enter initialization mode and set the unit's parameters and start values."""
         sc = self.scenario
-        extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
-        loaded = load_unit(name, cfg.interface, extract_dir, self.log)   # FMI 2.0 or 3.0
+        loaded = self._open(name, cfg)
         rt = self.units[name] = UnitRuntime(cfg, loaded, step_size=cfg.step_ticks * sc.base_step)
         try:
             loaded.instantiate()
@@ -187,7 +199,37 @@ class Simulation:
             raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
         self._read_outputs(rt, 0.0)
         for link, positions in rt.sends:
-            link.held = rt.outputs[positions].copy()
+            self._hold_initial(link, rt.outputs[positions])
+
+    # ------------------------------------------------------------ the hooks of a split side
+
+    def _open(self, name, cfg):
+        """The unit's FMU, extracted and loaded (FMI 2.0 or 3.0); a split side may put a device in its place."""
+        extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
+        return load_unit(name, cfg.interface, extract_dir, self.log)
+
+    def _here(self, unit: str) -> bool:
+        """Whether this process steps the unit (a split side steps its own)."""
+        return True
+
+    def _plays(self, index: int) -> bool:
+        """Whether this process samples scripted input ``index`` (on a split side: the side the plan gives it)."""
+        return True
+
+    def _sender(self, spec):
+        """Where the samples of a link whose consumer is elsewhere go (a split side: over the peer)."""
+        raise AssertionError(f"{spec.name}: every unit runs in this process")
+
+    def _received(self, spec, link) -> None:
+        """A link here whose producer is elsewhere (a split side: the peer feeds its samples)."""
+        raise AssertionError(f"{spec.name}: every unit runs in this process")
+
+    def _before_initializing(self, name: str, ready: set) -> None:
+        """Before ``name`` leaves initialization mode (a split side waits for remote producers listed before)."""
+
+    def _hold_initial(self, link, values) -> None:
+        """A sending link's receiver starts out holding its producer's value at t = 0."""
+        link.held = values.copy()
 
     def _prepare_outputs(self, rt):
         """Order the numeric outputs by type (Reals first) and read each type with one call.
@@ -227,32 +269,55 @@ class Simulation:
         return self.units[unit].loaded.block(port.scalars[0].type, port.vrs)
 
     def _wire(self):
+        """Every connection and scripted input with an end here, in listed order (the plan's link order)."""
         sc = self.scenario
-        for c in sc.connections:
-            src = self.units[c.source.unit]
-            positions = self._positions(src, c.source)
-            if c.source.scalars[0].type == "String":       # held in Python; never on a channel (pass 2)
-                self._feed(c.target, lambda o=src.texts, p=positions: o[p] if isinstance(p, slice)
-                           else [o[i] for i in p], c.source.unit, ("text", None))
-                continue
-            if c.channel is None:
-                self._feed(c.target, lambda o=src.outputs, p=positions: o[p], c.source.unit,
-                           ("output", (src, positions)))
-                continue
-            link = self._link(f"{c.channel}.{c.target.label}", c.channel, src.outputs[positions])
-            src.sends.append((link, positions))
-            self._feed_link(c.target, link, c.counter, c.source.unit)
-        for inp in sc.inputs:
-            held = {"value": inp.signal.value(0.0, 0), "samples": 0}
-            link = None
-            if inp.channel is not None:
-                link = self._link(f"{inp.channel}.{inp.target.label}", inp.channel, held["value"])
-                self._feed_link(inp.target, link, inp.counter)
-            else:
-                self._feed(inp.target, lambda h=held: h["value"], None, ("scripted", len(self._scripted)))
-            self._scripted.append((inp, held, link))
+        for i, c in enumerate(sc.connections):
+            if self._here(c.source.unit) or self._here(c.target.unit):
+                self._wire_connection(i, c)
+        for i, inp in enumerate(sc.inputs):
+            if self._plays(i) or self._here(inp.target.unit):
+                self._wire_input(i, inp)
         for rt in self.units.values():
             self._group_inputs(rt)
+
+    def _wire_connection(self, i, c):
+        src = self.units.get(c.source.unit)            # None: its producer is on the other side of a split run
+        positions = self._positions(src, c.source) if src is not None else None
+        if c.source.scalars[0].type == "String":       # held in Python; never on a channel (pass 2)
+            self._feed(c.target, lambda o=src.texts, p=positions: o[p] if isinstance(p, slice)
+                       else [o[i] for i in p], c.source.unit, ("text", None))
+            return
+        if c.channel is None:                          # a split keeps both ends on one side
+            self._feed(c.target, lambda o=src.outputs, p=positions: o[p], c.source.unit,
+                       ("output", (src, positions)))
+            return
+        spec = self.plan.connection_link[i]
+        if not self._here(c.target.unit):
+            src.sends.append((self._sender(spec), positions))
+            return
+        link = self._link(spec.name, c.channel, src.outputs[positions] if src is not None else np.zeros(spec.width))
+        if src is not None:
+            src.sends.append((link, positions))
+        else:
+            self._received(spec, link)
+        self._feed_link(c.target, link, c.counter, c.source.unit)
+
+    def _wire_input(self, i, inp):
+        held = {"value": inp.signal.value(0.0, 0), "samples": 0}
+        if inp.channel is None:                        # sampled by the side of its target
+            self._feed(inp.target, lambda h=held: h["value"], None, ("scripted", len(self._scripted)))
+            self._scripted.append((inp, held, None))
+            return
+        spec = self.plan.input_link[i]
+        if not self._here(inp.target.unit):
+            self._scripted.append((inp, held, self._sender(spec)))
+            return
+        link = self._link(spec.name, inp.channel, held["value"])
+        self._feed_link(inp.target, link, inp.counter)
+        if self._plays(i):
+            self._scripted.append((inp, held, link))
+        else:
+            self._received(spec, link)
 
     def _feed(self, port: Port, source, producer=None, origin=()):
         self.units[port.unit].feeds.append(Feed(port, source, producer, origin))
@@ -272,7 +337,7 @@ class Simulation:
             rt.inputs.append(group)
 
     def _link(self, name, channel, initial):
-        link = Link(name, self.scenario.channels[channel], self.scenario.base_step, self.scenario.rng(name), initial)
+        link = self.link_class(name, self.scenario.channels[channel], self.scenario.base_step, self.scenario.rng(name), initial)
         self.links[name] = link
         return link
 
@@ -284,20 +349,11 @@ class Simulation:
         if counter is not None:
             self._feed(counter, lambda link=link: (link.count,), producer, ("count", link))
 
-    def _make_schedule(self):
-        """The units due at each tick of the rates' common period (listed order kept)."""
-        period = 1
-        for rt in self.units.values():
-            period = math.lcm(period, rt.config.step_ticks)
-        if period > self.MAX_SCHEDULE:
-            return None
-        return [[rt for rt in self.units.values() if k % rt.config.step_ticks == 0] for k in range(period)]
-
     def due(self, n: int) -> list:
-        """The units stepped at tick n, in listed order."""
-        if self._schedule is not None:
-            return self._schedule[n % len(self._schedule)]
-        return [rt for rt in self.units.values() if n % rt.config.step_ticks == 0]
+        """The units stepped at tick n, in listed order (the plan's, as runtimes)."""
+        if self._periods is not None:
+            return self._periods[n % len(self._periods)]
+        return [self._runtimes[i] for i in self.plan.due(n)]
 
     # ------------------------------------------------------------ stepping
 
@@ -330,7 +386,7 @@ class Simulation:
 
     def _sample_scripted(self, n):
         for k, (inp, held, link) in enumerate(self._scripted):
-            if n % inp.rate_ticks == 0:
+            if is_due(n, inp.rate_ticks):
                 held["value"] = self.scripted_samples(k).take(held["samples"], 1)[0]
                 held["samples"] += 1
                 if link is not None:
@@ -369,7 +425,7 @@ class Simulation:
         if self._scripted:
             self._sample_scripted(n)
         due = self.due(n)
-        if self.scenario.exchange == "jacobi":     # every due unit sees the values held before this tick
+        if self.plan.jacobi:                       # every due unit sees the values held before this tick
             for rt in due:
                 self._feed_inputs(rt, n)
             for rt in due:
@@ -470,7 +526,7 @@ def run(scenario: Scenario, observers=(), log=None, native_loop: bool = True,
                 ticks_done = n + 1
             n = ticks_done
             for every, step_complete in schedules[stretch]:
-                if ticks_done % every == 0:
+                if is_due(ticks_done, every):
                     step_complete(view, ticks_done)
         summary["completed"] = True
     except UnitFailure as e:

@@ -62,6 +62,7 @@ class LossKind:
     name: str
     code: int                  # the NetworkChannel FMU's loss_model parameter
     parameters: tuple = ()
+    draws: int = 0             # uniform draws per packet (Link._lost)
 
 
 # The catalogue of channel models: the scenario parser, the SSP writer and the campaign's
@@ -69,10 +70,11 @@ class LossKind:
 # Link._lost and stationary_loss, and its code in fmus/network/NetworkChannel.
 LOSS_KINDS = {kind.name: kind for kind in (
     LossKind("none", 0),
-    LossKind("bernoulli", 1, (LossParameter("p", "p", required=True),)),
+    LossKind("bernoulli", 1, (LossParameter("p", "p", required=True),), draws=1),
     LossKind("gilbert_elliott", 2, (LossParameter("p_good_to_bad", "pGoodToBad"),
                                     LossParameter("p_bad_to_good", "pBadToGood"),
-                                    LossParameter("loss_good", "lossGood"), LossParameter("loss_bad", "lossBad"))),
+                                    LossParameter("loss_good", "lossGood"), LossParameter("loss_bad", "lossBad")),
+             draws=2),
 )}
 LOSS_PARAMETERS = tuple(p for kind in LOSS_KINDS.values() for p in kind.parameters)   # every model's, in order
 ORDERS = {"fifo": 0, "reorder": 1}     # packet order -> the NetworkChannel FMU's order parameter
@@ -163,6 +165,21 @@ class Link:
         if self.config.jitter > 0:
             delay += self.rng.uniform(-self.config.jitter, self.config.jitter)
         return delay_ticks(delay, self.base_step)
+
+    def draw_ahead(self, count: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The random draws of this link's next ``count`` packets, taken now, in the order ``send`` takes them
+        (per packet the jitter's, then the loss model's): (their delays in ticks, None without jitter; the loss
+        draws, ``count`` rows, None without loss). The native loop sends those packets with them."""
+        jitter = self.config.jitter > 0
+        width = jitter + LOSS_KINDS[self.config.loss.model].draws
+        if not count or not width:
+            return None, None
+        u = self.rng.random((count, width))     # next_double each, in order: what the scalar draws take
+        delays = None
+        if jitter:                              # Generator.uniform(low, high): low + (high - low) * next_double
+            low = -self.config.jitter
+            delays = delay_ticks(self.config.delay + (low + (self.config.jitter - low) * u[:, 0]), self.base_step)
+        return delays, (np.ascontiguousarray(u[:, 1:] if jitter else u) if width > jitter else None)
 
     def send(self, tick: int, value: np.ndarray) -> None:
         self.stats.sent += 1

@@ -13,16 +13,16 @@ base_step)`` ticks is what lets the receiver step tick n knowing every packet th
 was sent at a tick <= n - L. ``L = 0`` (a zero-delay channel, or a direct connection across the cut)
 would need the two sides to exchange within one tick: such a cut is refused (``SplitError``).
 
-Links are numbered in the order a single-process ``Simulation`` creates them (connections with a
-channel in listed order, then scripted inputs with a channel): the id on the wire, and the column order
-of the merged recording.
+The links, their ids and lookaheads are the master's (``ExchangePlan.links``, orchestrator/core/exchange.py):
+numbered in the order a single-process ``Simulation`` creates them (connections with a channel in listed
+order, then scripted inputs with a channel), the id on the wire and the column order of the merged recording.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 from telecosim.errors import BadInput
-from telecosim.orchestrator.core.network import delay_ticks
+from telecosim.orchestrator.core.exchange import ExchangePlan, lookahead_ticks  # noqa: F401 (the package exports it)
 from telecosim.orchestrator.core.yamlsource import Mapping
 
 DEFAULT_SIDES = ("operator", "robot")
@@ -99,14 +99,6 @@ class SplitPlan:
         return lines + [f"  note: {n}" for n in self.notes]
 
 
-def lookahead_ticks(channel, base_step: float) -> int:
-    """The fewest ticks a packet on ``channel`` can take: Link._delay_ticks at the smallest jitter draw.
-
-    Float addition and ceil are monotone, so fl(delay + u) >= fl(delay - jitter) for every draw u >= -jitter:
-    this is exactly the minimum over the draws, computed the way the Link computes a delay."""
-    return delay_ticks(channel.delay - channel.jitter, base_step)
-
-
 def _declared_sides(scenario, sides):
     raw = sides
     where = "sides"
@@ -166,30 +158,24 @@ def plan_split(scenario, sides: dict | None = None, realtime: bool = False) -> S
     names = list(side_map)
     other = {names[0]: names[1], names[1]: names[0]}
     base = scenario.base_step
-    links, problems = [], []
-    for i, c in enumerate(scenario.connections):
+    problems = []
+    for c in scenario.connections:
         src, dst = side_of[c.source.unit], side_of[c.target.unit]
-        if c.channel is None:
-            if src != dst:
-                problems.append(f"connection {c.source.label} -> {c.target.label} (line {c.line}) joins side "
-                                f"'{src}' to side '{dst}' without a channel: a zero-delay exchange cannot cross "
-                                f"the cut (put it on a channel with a delay, or both units on one side)")
-            continue
-        if c.source.scalars[0].type == "String":
-            continue
-        step = scenario.units[c.source.unit].step_ticks
-        links.append(LinkPlan(len(links), f"{c.channel}.{c.target.label}", c.channel, src, dst, "connection", i,
-                              len(c.source.scalars), lookahead_ticks(scenario.channels[c.channel], base), step,
-                              c.source.unit))
-    input_side = []
-    for i, inp in enumerate(scenario.inputs):
-        target_side = side_of[inp.target.unit]
-        player = other[target_side] if inp.channel is not None else target_side
-        input_side.append(player)
-        if inp.channel is not None:
-            links.append(LinkPlan(len(links), f"{inp.channel}.{inp.target.label}", inp.channel, player, target_side,
-                                  "input", i, len(inp.target.scalars),
-                                  lookahead_ticks(scenario.channels[inp.channel], base), inp.rate_ticks, None))
+        if c.channel is None and src != dst:
+            problems.append(f"connection {c.source.label} -> {c.target.label} (line {c.line}) joins side "
+                            f"'{src}' to side '{dst}' without a channel: a zero-delay exchange cannot cross "
+                            f"the cut (put it on a channel with a delay, or both units on one side)")
+    input_side = [other[side_of[inp.target.unit]] if inp.channel is not None else side_of[inp.target.unit]
+                  for inp in scenario.inputs]
+    links = []
+    for spec in ExchangePlan(scenario).links:            # the master's links, ids and lookaheads
+        if spec.kind == "connection":
+            c = scenario.connections[spec.index]
+            sender, receiver = side_of[c.source.unit], side_of[c.target.unit]
+        else:
+            sender, receiver = input_side[spec.index], side_of[scenario.inputs[spec.index].target.unit]
+        links.append(LinkPlan(spec.id, spec.name, spec.channel, sender, receiver, spec.kind, spec.index, spec.width,
+                              spec.lookahead, spec.sender_ticks, spec.producer))
     plan = SplitPlan(scenario, side_map, side_of, input_side, links, declared is not None)
     for lk in plan.crossing():
         ch = scenario.channels[lk.channel]

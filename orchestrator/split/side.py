@@ -43,9 +43,8 @@ import numpy as np
 
 from telecosim.errors import BadInput, UnitFailure
 from telecosim.orchestrator.core import interrupts
-from telecosim.orchestrator.fmi.fmu_loader import load_unit
-from telecosim.orchestrator.fmi.fmu_loader import safe_extract
-from telecosim.orchestrator.core.execution import Simulation, SimulationView, UnitRuntime
+from telecosim.orchestrator.core.exchange import ExchangePlan
+from telecosim.orchestrator.core.execution import Simulation, SimulationView
 from telecosim.orchestrator.core.observers import RealtimePacer
 from telecosim.orchestrator.split import protocol as P
 from telecosim.orchestrator.split.plan import SplitPlan
@@ -57,16 +56,22 @@ DEFAULT_INIT_TIMEOUT_S = 300.0
 
 
 class SideSimulation(Simulation):
-    """A Simulation of one side's units: local exchanges as in one process, crossing links over the Peer."""
+    """A Simulation of one side's units: local exchanges as in one process, crossing links over the Peer.
+
+    The master's load, wiring and stepping, through its hooks: which units and scripted inputs are here,
+    where a crossing link's samples go (an ``Outgoing``) and come from (the ``Peer``), and, at initialization,
+    the wait for a remote producer's value (INIT) where one process would read ``link.held``."""
+
+    link_class = SplitLink
 
     def __init__(self, scenario, plan: SplitPlan, side: str, transport, peer: Peer, log=None):
         import dataclasses
         units = {u: scenario.units[u] for u in plan.sides[side]}
         record = [p for p in scenario.record if plan.side_of[p.unit] == side]
         sub = dataclasses.replace(scenario, units=units, record=record)
-        super().__init__(sub, log)
+        super().__init__(sub, log, ExchangePlan(sub, full=scenario))
         self.full = scenario
-        self.plan = plan
+        self.split = plan
         self.side = side
         self.transport = transport
         self.peer = peer
@@ -74,51 +79,51 @@ class SideSimulation(Simulation):
         self.heartbeat = lambda: None
         self.init_timeout = DEFAULT_INIT_TIMEOUT_S
         self.device = None            # the device bridge's address and timeout, on the side of the device unit
+        self._order = {u: i for i, u in enumerate(scenario.units)}
 
     def load(self):
-        sc = self.scenario
-        for name, cfg in sc.units.items():
-            if self.device is not None and name == self.device.get("unit", "master"):
-                from telecosim.orchestrator.split.device import DeviceUnit
-                loaded = DeviceUnit(name, cfg.interface.md, self.device, self.log)
-            else:
-                extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
-                loaded = load_unit(name, cfg.interface, extract_dir, self.log)   # FMI 2.0 or 3.0
-            rt = self.units[name] = UnitRuntime(cfg, loaded, step_size=cfg.step_ticks * sc.base_step)
-            try:
-                loaded.instantiate()
-            except Exception as e:  # noqa: BLE001
-                raise UnitFailure(name, 0.0, f"instantiate: {e}; {self._last_message(name)}") from None
-            self._prepare_outputs(rt)
-        self._wire()
-        self._schedule = self._make_schedule()
-        order = {u: i for i, u in enumerate(self.full.units)}
-        remote = {lk.producer for lk in self.plan.incoming(self.side) if lk.producer is not None}
-        ready = set()
-        for name, rt in self.units.items():
-            for lk in self.plan.incoming(self.side):      # remote producers listed before this unit
-                if (lk.kind == "connection" and self.full.connections[lk.index].target.unit == name
-                        and order[lk.producer] < order[name]):
-                    self._wait_init(lk)
-            try:
-                rt.loaded.begin_initialization(0.0, sc.duration, rt.config.values)
-                for feed in rt.feeds:
-                    if (feed.producer is None or feed.producer in ready
-                            or (feed.producer in remote and order[feed.producer] < order[name])):
-                        self._block_for(name, feed.port).set(feed.source())
-                rt.loaded.end_initialization()
-            except Exception as e:  # noqa: BLE001
-                raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
-            self._read_outputs(rt, 0.0)
-            for link, positions in rt.sends:
-                if isinstance(link, Outgoing):
-                    self.transport.send(P.INIT, link=link.id, values=rt.outputs[positions])
-                else:
-                    link.held = rt.outputs[positions].copy()
-            ready.add(name)
-        for lk in self.plan.incoming(self.side):          # every remote producer's value, before tick 0
+        super().load()
+        for lk in self.split.incoming(self.side):          # every remote producer's value, before tick 0
             if lk.kind == "connection":
                 self._wait_init(lk)
+
+    # -------------------------------------------------------------- the master's hooks
+
+    def _open(self, name, cfg):
+        if self.device is not None and name == self.device.get("unit", "master"):
+            from telecosim.orchestrator.split.device import DeviceUnit
+            return DeviceUnit(name, cfg.interface.md, self.device, self.log)
+        return super()._open(name, cfg)
+
+    def _here(self, unit: str) -> bool:
+        return self.split.side_of[unit] == self.side
+
+    def _plays(self, index: int) -> bool:
+        return self.split.input_side[index] == self.side
+
+    def _sender(self, spec):
+        out = Outgoing(self.split.links[spec.id], self.transport)
+        self.outgoing.append(out)
+        self.outgoing.sort(key=lambda o: o.id)
+        return out
+
+    def _received(self, spec, link) -> None:
+        self.peer.links[spec.id] = link
+
+    def _before_initializing(self, name: str, ready: set) -> None:
+        """The INIT of each remote producer listed before ``name`` that feeds it; all of those count as ready."""
+        for lk in self.split.incoming(self.side):
+            if (lk.kind == "connection" and self.full.connections[lk.index].target.unit == name
+                    and self._order[lk.producer] < self._order[name]):
+                self._wait_init(lk)
+        ready.update(lk.producer for lk in self.split.incoming(self.side)
+                     if lk.producer is not None and self._order[lk.producer] < self._order[name])
+
+    def _hold_initial(self, link, values) -> None:
+        if isinstance(link, Outgoing):
+            self.transport.send(P.INIT, link=link.id, values=values)
+        else:
+            super()._hold_initial(link, values)
 
     def _wait_init(self, lk):
         link = self.links[lk.name]
@@ -126,68 +131,6 @@ class SideSimulation(Simulation):
             self.peer.wait(lambda: lk.id in self.peer.init_values,
                            f"the initial value of {lk.name}", self.heartbeat, timeout=self.init_timeout)
         link.held = np.array(self.peer.init_values[lk.id], dtype=float)
-
-    def _wire(self):
-        sc, plan, me = self.full, self.plan, self.side
-        by_name = {lk.name: lk for lk in plan.links}
-        for c in sc.connections:
-            s_side, t_side = plan.side_of[c.source.unit], plan.side_of[c.target.unit]
-            if me not in (s_side, t_side):
-                continue
-            if s_side == me:
-                src = self.units[c.source.unit]
-                positions = self._positions(src, c.source)
-            if c.source.scalars[0].type == "String":       # never crosses (plan: direct connections stay on a side)
-                self._feed(c.target, lambda o=src.texts, p=positions: o[p] if isinstance(p, slice)
-                           else [o[i] for i in p], c.source.unit)
-                continue
-            if c.channel is None:
-                self._feed(c.target, lambda o=src.outputs, p=positions: o[p], c.source.unit)
-                continue
-            lk = by_name[f"{c.channel}.{c.target.label}"]
-            if s_side == me and t_side == me:
-                link = self._link(lk.name, c.channel, src.outputs[positions])
-                src.sends.append((link, positions))
-                self._feed_link(c.target, link, c.counter, c.source.unit)
-            elif t_side == me:
-                link = self._link(lk.name, c.channel, np.zeros(lk.width))
-                self.peer.links[lk.id] = link
-                self._feed_link(c.target, link, c.counter, c.source.unit)
-            else:
-                out = Outgoing(lk, self.transport)
-                self.outgoing.append(out)
-                src.sends.append((out, positions))
-        for i, inp in enumerate(sc.inputs):
-            player, t_side = plan.input_side[i], plan.side_of[inp.target.unit]
-            if me not in (player, t_side):
-                continue
-            held = {"value": inp.signal.value(0.0, 0), "samples": 0}
-            if inp.channel is None:
-                self._feed(inp.target, lambda h=held: h["value"])
-                self._scripted.append((inp, held, None))
-                continue
-            lk = by_name[f"{inp.channel}.{inp.target.label}"]
-            if player == me and t_side == me:
-                link = self._link(lk.name, inp.channel, held["value"])
-                self._feed_link(inp.target, link, inp.counter)
-                self._scripted.append((inp, held, link))
-            elif t_side == me:
-                link = self._link(lk.name, inp.channel, held["value"])
-                self.peer.links[lk.id] = link
-                self._feed_link(inp.target, link, inp.counter)
-            else:
-                out = Outgoing(lk, self.transport)
-                self.outgoing.append(out)
-                self._scripted.append((inp, held, out))
-        self.outgoing.sort(key=lambda o: o.id)
-        for rt in self.units.values():
-            self._group_inputs(rt)
-
-    def _link(self, name, channel, initial):
-        link = SplitLink(name, self.scenario.channels[channel], self.scenario.base_step, self.scenario.rng(name),
-                         initial)
-        self.links[name] = link
-        return link
 
 
 class Side:

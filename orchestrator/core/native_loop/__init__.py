@@ -47,12 +47,14 @@ from fmpy.fmi1 import FMICallException
 from telecosim import paths
 from telecosim.errors import BuildError, UnitFailure
 from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.core.exchange import next_due
+from telecosim.orchestrator.core.network import LOSS_KINDS
 
 SOURCE = Path(__file__).with_name("group_loop.c")
 LIBRARY_DIR = paths.build_dir() / "native_loop"
 LIBRARY = LIBRARY_DIR / "libgrouploop.so"
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared", "-fvisibility=hidden")
-ABI_VERSION = 1
+ABI_VERSION = 2
 MAX_STRETCH = 4096        # ticks per call at most (bounds the row buffer and an interrupt's latency)
 MIN_UNIT_STEPS = 24       # with units outside the group, a stretch with fewer unit steps runs in Python:
                           # handing the link state over costs more than it saves
@@ -62,7 +64,6 @@ MAX_PYTHON_STEPS = 256    # Python units' steps per stretch at most: bounds an i
 COPY_OUTPUT, COPY_LINK, COPY_COUNT, COPY_SCRIPTED = range(4)
 TYPE_REAL, TYPE_INT = range(2)
 FAIL_NONE, FAIL_SET, FAIL_STEP, FAIL_GET, FAIL_NONFINITE, FAIL_PROBE = range(6)
-LOSS_CODES = {"none": 0, "bernoulli": 1, "gilbert_elliott": 2}
 
 
 # ---------------------------------------------------------------- building
@@ -151,16 +152,17 @@ class Send(ctypes.Structure):
 
 
 class Unit(ctypes.Structure):
-    _fields_ = [("component", c_void_p), ("do_step", c_void_p), ("step_ticks", c_int), ("step_size", c_double),
+    _fields_ = [("component", c_void_p), ("do_step", c_void_p), ("column", c_int), ("step_size", c_double),
                 ("nin", c_int), ("inp", POINTER(Block)), ("nout", c_int), ("out", POINTER(Block)),
                 ("outputs", c_void_p), ("noutputs", c_int), ("nsends", c_int), ("sends", POINTER(Send))]
 
 
 class Link(ctypes.Structure):
     _fields_ = [("size", c_int), ("fifo", c_int), ("loss_model", c_int),
-                ("delay", c_double), ("jitter", c_double), ("base_step", c_double),
+                ("fixed_ticks", c_longlong), ("base_step", c_double),
                 ("p", c_double), ("p_good_to_bad", c_double), ("p_bad_to_good", c_double),
-                ("loss_good", c_double), ("loss_bad", c_double), ("rng", c_void_p),
+                ("loss_good", c_double), ("loss_bad", c_double),
+                ("delays", c_void_p), ("draws", c_void_p), ("next_delay", c_int), ("next_draw", c_int),
                 ("seq", c_longlong), ("last_arrival", c_longlong), ("bad_state", c_int), ("held", c_void_p),
                 ("held_seq", c_longlong), ("held_send_tick", c_longlong), ("count", c_longlong),
                 ("sent", c_longlong), ("lost", c_longlong), ("delivered", c_longlong), ("stale", c_longlong),
@@ -169,7 +171,7 @@ class Link(ctypes.Structure):
 
 
 class Scripted(ctypes.Structure):
-    _fields_ = [("rate_ticks", c_int), ("size", c_int), ("link", c_int), ("held", c_void_p),
+    _fields_ = [("column", c_int), ("size", c_int), ("link", c_int), ("held", c_void_p),
                 ("values", c_void_p), ("next", c_int)]
 
 
@@ -186,7 +188,8 @@ class Error(ctypes.Structure):
 class Group(ctypes.Structure):
     _fields_ = [("nunits", c_int), ("units", POINTER(Unit)), ("nlinks", c_int), ("links", POINTER(Link)),
                 ("nscripted", c_int), ("scripted", POINTER(Scripted)), ("jacobi", c_int),
-                ("base_step", c_double), ("record_ticks", c_int), ("nprobes", c_int),
+                ("base_step", c_double), ("due", c_void_p), ("ncolumns_due", c_int), ("first_tick", c_longlong),
+                ("record_column", c_int), ("nprobes", c_int),
                 ("probes", POINTER(Probe)), ("nrecord_links", c_int), ("record_links", c_void_p),
                 ("ncolumns", c_int), ("rows", c_void_p), ("max_rows", c_int), ("nrows", c_int),
                 ("error", Error)]
@@ -235,6 +238,7 @@ class NativeLoop:
         self._owned = [False] * len(self.link_names)   # C holds the link's current state
         self._queues = [None] * len(self.link_names)
         self._stretch_values = {}
+        self._stretch_draws = {}
         self.member_names = {rt.config.name for rt in members}
         self.everyone = len(members) == len(sim.units)      # no unit outside: links never go back
         self.max_ticks = stretch_ticks([rt.config.step_ticks for rt in members if python_inside(rt)])
@@ -259,32 +263,53 @@ class NativeLoop:
     def _build(self):
         sim = self.sim
         self.links = _array([self._link_struct(sim.links[name]) for name in self.link_names], Link)
-        self.scripted = _array([self._scripted_struct(inp, held, link) for inp, held, link in sim._scripted],
-                               Scripted)
+        self.scripted = _array([self._scripted_struct(k, inp, held, link)
+                                for k, (inp, held, link) in enumerate(sim._scripted)], Scripted)
         self._scripted_held = [self._np(np.array(held["value"], dtype=float), float) for _, held, _ in sim._scripted]
         for k, s in enumerate(self.scripted[:len(sim._scripted)]):
             s.held = self._scripted_held[k].ctypes.data
-        self.units = _array([self._unit_struct(rt) for rt in self.members], Unit)
+        self.units = _array([self._unit_struct(k, rt) for k, rt in enumerate(self.members)], Unit)
         group = Group(nunits=len(self.members), units=self.units, nlinks=len(self.link_names), links=self.links,
                       nscripted=len(sim._scripted), scripted=self.scripted,
-                      jacobi=int(sim.scenario.exchange == "jacobi"), base_step=sim.scenario.base_step)
+                      jacobi=int(sim.plan.jacobi), base_step=sim.scenario.base_step, record_column=-1)
         self.group = group
+        self._senders = self._sender_columns()
         self._recording(group)
+
+    def _sender_columns(self) -> dict:
+        """Link position -> the table's column of what sends on it in C (a member, a scripted input)."""
+        senders = {}
+        for k, rt in enumerate(self.members):
+            for link, _ in rt.sends:
+                senders[self._link_index[link.name]] = k
+        for k, (_, _, link) in enumerate(self.sim._scripted):
+            if link is not None:
+                senders[self._link_index[link.name]] = len(self.members) + k
+        return senders
+
+    def _table(self, n0: int, n1: int) -> np.ndarray:
+        """The plan's table of ticks [n0, n1): who is due (members, scripted inputs), then whether a row follows."""
+        plan = self.sim.plan
+        steps = [rt.config.step_ticks for rt in self.members] + [inp.rate_ticks for inp, _, _ in self.sim._scripted]
+        table = plan.due_table(n0, n1, steps)
+        if self.group.record_column >= 0:        # a row after tick n when n + 1 is a recording tick
+            table = np.hstack([table, plan.due_table(n0 + 1, n1 + 1, [plan.record_ticks])])
+        return np.ascontiguousarray(table)
 
     def _link_struct(self, link) -> Link:
         cfg, loss = link.config, link.config.loss
+        spec = next(spec for spec in self.sim.plan.links if spec.name == link.name)
         held = self._np(np.zeros(len(link.held)), float)
-        return Link(size=len(link.held), fifo=int(cfg.order == "fifo"), loss_model=LOSS_CODES[loss.model],
-                    delay=cfg.delay, jitter=cfg.jitter, base_step=link.base_step, p=loss.p,
+        return Link(size=len(link.held), fifo=int(cfg.order == "fifo"), loss_model=LOSS_KINDS[loss.model].code,
+                    fixed_ticks=spec.delay_ticks or 0, base_step=link.base_step, p=loss.p,
                     p_good_to_bad=loss.p_good_to_bad, p_bad_to_good=loss.p_bad_to_good,
-                    loss_good=loss.loss_good, loss_bad=loss.loss_bad,
-                    rng=link.rng.bit_generator.ctypes.bit_generator.value, held=held.ctypes.data)
+                    loss_good=loss.loss_good, loss_bad=loss.loss_bad, held=held.ctypes.data)
 
-    def _scripted_struct(self, inp, held, link) -> Scripted:
-        return Scripted(rate_ticks=inp.rate_ticks, size=len(np.atleast_1d(held["value"])),
+    def _scripted_struct(self, k, inp, held, link) -> Scripted:
+        return Scripted(column=len(self.members) + k, size=len(np.atleast_1d(held["value"])),
                         link=-1 if link is None else self._link_index[link.name])
 
-    def _unit_struct(self, rt) -> Unit:
+    def _unit_struct(self, k, rt) -> Unit:
         inputs = [self._input_block(rt, group) for group in rt.inputs]
         outputs = []
         if rt.real_block is not None:
@@ -299,7 +324,7 @@ class NativeLoop:
         keep = [_array(inputs, Block), _array(outputs, Block), _array(sends, Send)]
         self._keep += keep
         return Unit(component=rt.loaded._component, do_step=_address(rt.loaded._do_step),
-                    step_ticks=rt.config.step_ticks, step_size=rt.step_size, nin=len(inputs), inp=keep[0],
+                    column=k, step_size=rt.step_size, nin=len(inputs), inp=keep[0],
                     nout=len(outputs), out=keep[1], outputs=rt.outputs.ctypes.data, noutputs=len(rt.outputs),
                     nsends=len(sends), sends=keep[2])
 
@@ -330,11 +355,11 @@ class NativeLoop:
 
     def _recording(self, group):
         """Row layout of SignalSampler: time, each recorded port, per link its count and age."""
-        sim, scenario = self.sim, self.sim.scenario
+        sim = self.sim
         if not self.samplers:
             return
         probes = []
-        for port in scenario.record:
+        for port in sim.plan.record:
             rt = sim.units[port.unit]
             if all(s.causality == "output" for s in port.scalars):
                 pos = self._np([rt.out_index[s.name] for s in port.scalars], np.int64)
@@ -346,11 +371,12 @@ class NativeLoop:
                 self._keep.append(cblock)
                 probes.append(Probe(kind=1, n=block.n, block=cblock, component=rt.loaded._component))
         self.ncolumns = 1 + sum(p.n for p in probes) + 2 * len(self.link_names)
-        self.max_rows = MAX_STRETCH // scenario.record_ticks + 1
+        self.max_rows = MAX_STRETCH // sim.plan.record_ticks + 1
         self.rows = self._np(np.zeros((self.max_rows, self.ncolumns)), float)
         record_links = self._np(np.arange(len(self.link_names)), np.int32)
         self.probes = _array(probes, Probe)
-        group.record_ticks, group.nprobes, group.probes = scenario.record_ticks, len(probes), self.probes
+        group.record_column = len(self.members) + len(sim._scripted)     # the table's last column
+        group.nprobes, group.probes = len(probes), self.probes
         group.nrecord_links, group.record_links = len(self.link_names), record_links.ctypes.data
         group.ncolumns, group.rows, group.max_rows = self.ncolumns, self.rows.ctypes.data, self.max_rows
 
@@ -422,6 +448,16 @@ class NativeLoop:
 
     # ------------------------------------------------------------ stepping
 
+    def _draw_links(self, n0: int, table: np.ndarray) -> None:
+        """Each link's random draws for the packets C sends on it in this stretch (the table says how many)."""
+        for k, column in self._senders.items():
+            link, c = self.sim.links[self.link_names[k]], self.links[k]
+            delays, draws = link.draw_ahead(int(table[:, column].sum()))
+            self._stretch_draws[k] = (delays, draws)              # alive during the call
+            c.delays = None if delays is None else delays.ctypes.data
+            c.draws = None if draws is None else draws.ctypes.data
+            c.next_delay = c.next_draw = 0
+
     def _sample_scripted(self, n0: int, n1: int) -> None:
         """Python's samples of every scripted input for ticks [n0, n1), input by input.
 
@@ -430,7 +466,7 @@ class NativeLoop:
         """
         for k, (inp, held, _link) in enumerate(self.sim._scripted):
             self._scripted_held[k][:] = held["value"]    # what Python ticks sampled since the last stretch
-            first = -(-n0 // inp.rate_ticks) * inp.rate_ticks
+            first = next_due(n0, inp.rate_ticks)
             count = len(range(first, n1, inp.rate_ticks))
             if not count:
                 self.scripted[k].values = None
@@ -450,6 +486,9 @@ class NativeLoop:
         self.ticks_done = n0
         self._take_links(n1 - n0 + 1)
         self._sample_scripted(n0, n1)
+        table = self._table(n0, n1)
+        self.group.due, self.group.ncolumns_due, self.group.first_tick = table.ctypes.data, table.shape[1], n0
+        self._draw_links(n0, table)
         with interrupts.deferred():     # a signal during the stretch or its hand-over: raised after both
             done = self.lib.group_run(ctypes.byref(self.group), n0, n1)
             failed = self.group.error.kind not in (FAIL_NONE, FAIL_PROBE)
@@ -503,7 +542,7 @@ def native_samplers(sim, observers) -> tuple[list, list]:
     for obs in observers:
         plain = (isinstance(obs, SignalSampler) and "step_complete" not in vars(obs)
                  and type(obs).step_complete is SignalSampler.step_complete
-                 and obs.every == sim.scenario.record_ticks)
+                 and obs.every == sim.plan.record_ticks)
         (native if plain else other).append(obs)
     return native, other
 
@@ -538,13 +577,13 @@ def attach(sim, observers, enabled: bool = True, python_units: bool = True):
         return None, {"used": False, "reason": "no unit the C loop can step", "outside": outside}
     samplers, _ = native_samplers(sim, observers)
     member_names = {rt.config.name for rt in members}
-    for port in sim.scenario.record:
+    for port in sim.plan.record:
         outputs = all(s.causality == "output" for s in port.scalars)
         if not outputs and port.unit not in member_names:
             samplers = []       # an input of a unit outside the group: its rows stay in Python
     loop = NativeLoop(lib, sim, members, samplers)
     if any(len(sampler.columns) != loop.ncolumns for sampler in samplers):   # a sampler of another layout
-        loop.samplers, loop.group.record_ticks = [], 0
+        loop.samplers, loop.group.record_column = [], -1
     return loop, {"used": True, "units": [rt.config.name for rt in members], "outside": outside,
                   "rows_in_c": bool(loop.samplers)}
 
@@ -562,10 +601,8 @@ def stretch_end(sim, loop, n: int, total: int, python_observers) -> int:
         return end
     for name, rt in sim.units.items():
         if name not in loop.member_names:
-            st = rt.config.step_ticks
-            end = min(end, -(-n // st) * st)
-    steps = sum(len(range(-(-n // rt.config.step_ticks) * rt.config.step_ticks, end, rt.config.step_ticks))
-                for rt in loop.members)
+            end = min(end, next_due(n, rt.config.step_ticks))
+    steps = sum(len(range(next_due(n, rt.config.step_ticks), end, rt.config.step_ticks)) for rt in loop.members)
     return end if steps >= MIN_UNIT_STEPS else n
 
 

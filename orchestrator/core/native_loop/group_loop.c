@@ -3,14 +3,17 @@
  * orchestrator/core/native_loop/__init__.py describes the group (units, their input and
  * output blocks, links, scripted inputs, recorded columns) once, in the structs below,
  * then calls group_run(group, n0, n1) for the ticks [n0, n1) in which only group units
- * are due. Each tick does exactly what orchestrator/core/execution.py's Python loop does, in the
- * same order and with the same floating-point operations:
+ * are due. It executes the plan (orchestrator/core/exchange.py's ExchangePlan) it is handed as
+ * data, deriving none of it: who is due at each tick and which tick ends with a recorded row (the
+ * stretch's table), Gauss-Seidel or Jacobi, each link's delay in ticks (fixed, or per packet when
+ * the channel has jitter: drawn and rounded by Python's network.delay_ticks) and the loss draws
+ * of its packets. Each tick does exactly what orchestrator/core/execution.py's Python loop does,
+ * in the same order and with the same floating-point operations:
  *   scripted inputs sampled (their values precomputed by Python) and sent on their links;
  *   the due units fed (links delivered), stepped and read (Gauss-Seidel, or Jacobi: all fed
  *   first), outputs checked for NaN/Inf and sent on their links (orchestrator/core/network.py's
- *   Link: delay + jitter rounded up to the tick grid, FIFO or reorder, Bernoulli or
- *   Gilbert-Elliott loss, the draws taken from numpy's own bit generator of the link);
- *   a recorded row after each tick that is a multiple of record_ticks.
+ *   Link: FIFO or reorder, Bernoulli or Gilbert-Elliott loss);
+ *   a recorded row after each tick the table marks.
  * It returns the number of ticks done; on a failed FMI call or a non-finite output it
  * stops at once and fills group->error for Python to raise the same error it raises.
  */
@@ -25,15 +28,6 @@ typedef int (*get_int_fn)(void *, const unsigned *, size_t, int *);
 typedef int (*do_step_fn)(void *, double, double, int);
 
 #define FMI2_WARNING 1
-
-/* numpy's bitgen_t (numpy/random/bitgen.h) */
-typedef struct {
-    void *state;
-    unsigned long long (*next_uint64)(void *);
-    unsigned int (*next_uint32)(void *);
-    double (*next_double)(void *);
-    unsigned long long (*next_raw)(void *);
-} bitgen_t;
 
 enum { COPY_OUTPUT = 0, COPY_LINK = 1, COPY_COUNT = 2, COPY_SCRIPTED = 3 };
 enum { TYPE_REAL = 0, TYPE_INT = 1 };
@@ -72,7 +66,7 @@ typedef struct {
 typedef struct {
     void *component;
     do_step_fn do_step;
-    int step_ticks;
+    int column;           /* its column in the stretch's table of who is due */
     double step_size;
     int nin;
     Block *in;
@@ -89,9 +83,13 @@ typedef struct {
     int size;
     int fifo;
     int loss_model;
-    double delay, jitter, base_step;
+    long long fixed_ticks;   /* every packet's delay, without jitter */
+    double base_step;
     double p, p_good_to_bad, p_bad_to_good, loss_good, loss_bad;
-    bitgen_t *rng;
+    /* this stretch's random draws, taken by Python from the link's generator in the order sends take them */
+    const long long *delays; /* per packet, with jitter (NULL: fixed_ticks) */
+    const double *draws;     /* the loss model's, per packet */
+    int next_delay, next_draw;
     /* state (orchestrator/core/network.py's Link, copied in and out by Python) */
     long long seq, last_arrival;
     int bad_state;
@@ -106,7 +104,7 @@ typedef struct {
 } Link;
 
 typedef struct {
-    int rate_ticks;
+    int column;           /* its column in the stretch's table */
     int size;
     int link;             /* -1: no channel */
     double *held;
@@ -141,8 +139,12 @@ typedef struct {
     Scripted *scripted;
     int jacobi;
     double base_step;
-    /* recording (0 rows wanted: record_ticks = 0) */
-    int record_ticks;
+    /* the stretch's table: per tick from first_tick, ncolumns_due flags (units, scripted inputs, row recorded after) */
+    const unsigned char *due;
+    int ncolumns_due;
+    long long first_tick;
+    /* recording (no rows wanted: record_column = -1) */
+    int record_column;
     int nprobes;
     Probe *probes;
     int nrecord_links;
@@ -156,7 +158,7 @@ typedef struct {
 
 /* ------------------------------------------------------------------ links */
 
-static double uniform01(Link *l) { return l->rng->next_double(l->rng->state); }
+static double uniform01(Link *l) { return l->draws[l->next_draw++]; }
 
 static int link_lost(Link *l) {
     if (l->loss_model == LOSS_BERNOULLI)
@@ -173,13 +175,7 @@ static int link_lost(Link *l) {
 }
 
 static long long link_delay_ticks(Link *l) {
-    double delay = l->delay;
-    if (l->jitter > 0) {   /* numpy's uniform(low, high): low + (high - low) * next_double */
-        double low = -l->jitter, range = l->jitter - low;
-        delay += low + range * uniform01(l);
-    }
-    double ticks = ceil(delay / l->base_step - 1e-9);
-    return ticks > 0 ? (long long)ticks : 0;
+    return l->delays ? l->delays[l->next_delay++] : l->fixed_ticks;
 }
 
 static void queue_make_room(Link *l) {
@@ -335,10 +331,14 @@ static int advance(Group *g, int k, long long tick) {
 
 /* ------------------------------------------------------------------ ticks */
 
+static int is_due(const Group *g, long long tick, int column) {
+    return g->due[(size_t)(tick - g->first_tick) * g->ncolumns_due + column];
+}
+
 static void sample_scripted(Group *g, long long tick) {
     for (int s = 0; s < g->nscripted; s++) {
         Scripted *sc = &g->scripted[s];
-        if (tick % sc->rate_ticks) continue;
+        if (!is_due(g, tick, sc->column)) continue;
         memcpy(sc->held, sc->values + (size_t)sc->next * sc->size, (size_t)sc->size * sizeof(double));
         sc->next++;
         if (sc->link >= 0) link_send(&g->links[sc->link], tick, sc->held);
@@ -375,13 +375,13 @@ static int step_tick(Group *g, long long tick) {
     sample_scripted(g, tick);
     if (g->jacobi) {
         for (int k = 0; k < g->nunits; k++)
-            if (tick % g->units[k].step_ticks == 0 && !feed(g, k, tick)) return 0;
+            if (is_due(g, tick, g->units[k].column) && !feed(g, k, tick)) return 0;
         for (int k = 0; k < g->nunits; k++)
-            if (tick % g->units[k].step_ticks == 0 && !advance(g, k, tick)) return 0;
+            if (is_due(g, tick, g->units[k].column) && !advance(g, k, tick)) return 0;
         return 1;
     }
     for (int k = 0; k < g->nunits; k++) {
-        if (tick % g->units[k].step_ticks) continue;
+        if (!is_due(g, tick, g->units[k].column)) continue;
         if (!feed(g, k, tick) || !advance(g, k, tick)) return 0;
     }
     return 1;
@@ -394,7 +394,7 @@ long long group_run(Group *g, long long n0, long long n1) {
     for (int s = 0; s < g->nscripted; s++) g->scripted[s].next = 0;
     for (long long n = n0; n < n1; n++) {
         if (!step_tick(g, n)) return n - n0;
-        if (g->record_ticks > 0 && (n + 1) % g->record_ticks == 0 && g->nrows < g->max_rows &&
+        if (g->record_column >= 0 && is_due(g, n, g->record_column) && g->nrows < g->max_rows &&
             !record_row(g, n + 1))
             return n + 1 - n0;
     }
@@ -402,4 +402,4 @@ long long group_run(Group *g, long long n0, long long n1) {
 }
 
 __attribute__((visibility("default")))
-int group_abi_version(void) { return 1; }
+int group_abi_version(void) { return 2; }
