@@ -34,11 +34,13 @@ def cmd_validate(args) -> int:
         print("  inputs left at their start values: " + ", ".join(unconnected))
     for warning in scenario_warnings(scenario):
         print(f"  warning: {warning}")
+    from telecosim.orchestrator.split.options import sides   # lazy: the split's modules, for this command only
     from telecosim.orchestrator.split.plan import SplitError, plan_split
-    try:                                   # declared sides must split; inferred ones are shown if they do
-        print("\n".join("  " + line for line in plan_split(scenario).describe()))
+    asked = sides(args.sides)
+    try:                                   # declared or asked sides must split; inferred ones are shown if they do
+        print("\n".join("  " + line for line in plan_split(scenario, asked).describe()))
     except SplitError:
-        if "sides" in scenario.raw:
+        if "sides" in scenario.raw or asked or args.split:
             raise
     return EXIT_OK
 
@@ -76,7 +78,8 @@ def cmd_run(args) -> int:
     except (FileExistsError, OSError) as e:
         _err(str(e))
         return EXIT_BAD_INPUT
-    bar = tqdm(total=scenario.duration_ticks, unit="tick", unit_scale=True, disable=args.quiet,
+    # no bar for a split run: the progress is the sides' (PROGRESS between them), the coordinator only waits
+    bar = tqdm(total=scenario.duration_ticks, unit="tick", unit_scale=True, disable=args.quiet or args.split,
                desc=scenario.name, file=sys.stderr, mininterval=0.5)
     last = [0]
 
@@ -97,7 +100,9 @@ def cmd_run(args) -> int:
                              plots=not args.no_plots, video=not args.no_video, video_note=note,
                              video_progress=not args.quiet, record_format=args.format)
     bar.close()
-    _print_summary(scenario, run_dir, meta)
+    print_summary(scenario, run_dir, meta)
+    if args.split and not meta["completed"]:
+        _err(f"split run failed: {meta['error']}")
     return EXIT_OK if meta["completed"] else EXIT_RUN_FAILED
 
 
@@ -111,23 +116,42 @@ def _split_options(args) -> dict:
     return options.run_options(args)
 
 
-def _print_summary(scenario, run_dir, meta):
+def print_summary(scenario, run_dir, meta):
+    """What ``telecosim run`` prints of a run, split (its sides and the transport of each link) or not."""
+    split = meta.get("split")
     state = "completed" if meta["completed"] else "INCOMPLETE"
-    print(f"{scenario.name}: {state} — {meta['simulated_time_s']:.3f} s simulated in {meta['wall_time_s']:.2f} s "
-          f"(real-time factor {meta['real_time_factor']:.2f})")
+    print(f"{scenario.name}{' (split)' if split else ''}: {state} — {meta['simulated_time_s']:.3f} s simulated in "
+          f"{meta['wall_time_s']:.2f} s (real-time factor {meta['real_time_factor']:.2f})")
     if meta.get("error"):
         print(f"  error: {meta['error']}")
     if "realtime" in meta:
-        rt = meta["realtime"]
-        print(f"  real time: {rt['deadline_misses']} of {rt['periods']} periods ({rt['period_ms']:.3g} ms) "
-              f"missed their deadline; lateness p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms")
+        print(f"  real time: {_realtime_text(meta['realtime'], 'missed their deadline')}")
+    for side, res in (split or {}).get("sides", {}).items():
+        rt = res.get("realtime")
+        print(f"  side {side}: {', '.join(res.get('units') or []) or '(scripted inputs only)'}"
+              + (f"; real time: {_realtime_text(rt, 'late')}" if rt else ""))
     for name, st in meta["channels"].items():
         print(f"  link {name}: sent {st['sent']}, delivered {st['delivered']}, lost {st['lost']}, "
-              f"reordered {st['reordered']}, max age {st['max_age_s'] * 1e3:.1f} ms")
+              f"reordered {st['reordered']}, max age {st['max_age_s'] * 1e3:.1f} ms"
+              + _transport_text((split or {}).get("network", {}).get(name)))
     for name, result in meta.get("summary", {}).items():
         print(f"  {name}: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
                                        for k, v in result.items()))
     print(f"  results: {run_dir}")
+
+
+def _realtime_text(rt: dict, missed: str) -> str:
+    return (f"{rt['deadline_misses']} of {rt['periods']} periods ({rt['period_ms']:.3g} ms) {missed}; "
+            f"lateness p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms")
+
+
+def _transport_text(net: dict | None) -> str:
+    """A split run's link as the UDP transport saw it (docs/split.md)."""
+    if not net:
+        return ""
+    latency = net["latency_ms"] or {}
+    return (f"; transport: lost {net['lost']}, reordered {net['reordered']}, late {net['late']}, "
+            f"latency p99 {latency.get('p99', 0):.3f} ms")
 
 
 def cmd_view(args) -> int:
@@ -228,6 +252,10 @@ def build_parser():
     w.set_defaults(func=cmd_view)
     v = sub.add_parser("validate", help="check a scenario against its units without running it")
     v.add_argument("scenario")
+    v.add_argument("--sides", nargs="+", metavar="SIDE=UNIT,UNIT",
+                   help="check this cut of a split run (default: the scenario's sides:, else inferred)")
+    v.add_argument("--split", action="store_true",
+                   help="the scenario must split (an inferred cut too: exit 2 if it does not)")
     v.set_defaults(func=cmd_validate)
     b = sub.add_parser("build", help="build the project's FMUs into build/fmus (incremental)")
     b.add_argument("units", nargs="*")
