@@ -8,7 +8,8 @@ fmi2*, so C calls it like any other. ctypes releases the GIL for the call into t
 the unit's front end takes it for each FMI call (pythonfmu: PyGILState_Ensure). Units with
 String variables and FMI 3.0 units stay in Python.
 The master hands the loop a *stretch* of ticks in which no other unit is due and no other
-observer looks (``stretch_end``); the C loop then does per tick exactly what
+observer looks (``stretch_end``); the C loop then executes the simulation's ``ExchangePlan``
+(orchestrator/core/exchange.py) over it, doing per tick exactly what
 the Python loop does, with the same FMI calls in the same order and the same floating-point
 operations, so recordings are identical byte for byte (tests/orchestrator/test_native_loop.py).
 
@@ -20,8 +21,12 @@ that latency.
 
 State moves between the two loops only at the edges of a stretch:
 - a link's state (queue, held value, loss state, statistics) is copied into C when C
-  first needs it and back when Python needs it (a Python tick, the end of the run); its
-  random draws come from numpy's own bit generator of the link, called from C;
+  first needs it and back when Python needs it (a Python tick, the end of the run); the
+  random draws of the packets C will send on it in a stretch are taken beforehand by
+  ``Link.draw_ahead`` (the same draws in the same order; the delays in ticks rounded by
+  ``network.delay_ticks``), so C neither draws nor rounds;
+- who is due at each tick of the stretch, and after which tick a row is recorded, is the
+  plan's table (``ExchangePlan.due_table``), handed to C as data;
 - scripted inputs are sampled by Python for the whole stretch beforehand (the same calls
   in the same order), C takes one sample per due tick;
 - rows of a ``SignalSampler`` (the recorders) are built in C and handed to its ``keep``, row by
