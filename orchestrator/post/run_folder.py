@@ -14,9 +14,22 @@ from telecosim.orchestrator.post import analysis
 from telecosim.orchestrator.post.stability_checks import pspm_warnings, sampled_data_warnings
 
 
+# Parameters kept for the scenarios users already wrote, warned about at validate and run:
+# (project unit, parameter) -> what to write instead.
+DEPRECATED_PARAMETERS = {("Vision", "worker_thread"): "worker: 1 (a worker thread)"}
+
+
 def scenario_warnings(scenario: Scenario) -> list[str]:
     """Checks that do not make a scenario invalid but that a user must hear about."""
-    return sampled_data_warnings(scenario) + pspm_warnings(scenario)
+    return sampled_data_warnings(scenario) + pspm_warnings(scenario) + deprecation_warnings(scenario)
+
+
+def deprecation_warnings(scenario: Scenario) -> list[str]:
+    """A deprecated parameter the scenario sets: where, and what to write instead."""
+    return [f"{unit.parameters.file_of(name) or scenario.path}:{unit.parameters.line_of(name)}: "
+            f"units.{unit.name}.parameters.{name} is deprecated: write {instead}"
+            for unit in scenario.units.values() for (kind, name), instead in DEPRECATED_PARAMETERS.items()
+            if unit.project_unit == kind and name in (unit.parameters or {})]
 
 
 def _unit_folders(scenario: Scenario) -> list[Path]:
