@@ -44,9 +44,10 @@ def _inputs(spec: UnitSpec, fmi_version: str = "2.0") -> list[Path]:
     builders = [BUILDER_DIR / "__init__.py", FMUS_DIR / "spec.py", BUILDER_DIR / "modeldescription.py",
                 FMUS_DIR / "units.yaml", BUILDER_DIR / "archive.py"]
     if spec.kind == "native":
+        # lazy: `python -m telecosim.fmus.builder.native` runs it as __main__ (imported here first: loaded twice)
         from telecosim.fmus.builder import native as native_build
         return builders + native_build.native_inputs(spec, native_build.layer_of(fmi_version))
-    from telecosim.fmus.builder import python as python_build
+    from telecosim.fmus.builder import python as python_build   # lazy: it imports pythonfmu (native builds need not)
     return builders + [BUILDER_DIR / "python.py"] + python_build.python_inputs(spec, PROJECT_PACKAGES)
 
 
@@ -54,7 +55,7 @@ def _external_inputs(spec: UnitSpec) -> list[Path]:
     """Files outside the repository that end up in the FMU (pythonfmu's runtime)."""
     if spec.kind == "native":
         return []
-    from telecosim.fmus.builder import python as python_build
+    from telecosim.fmus.builder import python as python_build   # lazy: it imports pythonfmu
     return python_build.python_external_inputs()
 
 
@@ -90,13 +91,13 @@ def build_unit(spec: UnitSpec, out_dir: Path = DEFAULT_OUT, force: bool = False,
     if not force and fmu.is_file() and stamp.is_file() and stamp.read_text(encoding="utf-8").strip() == digest:
         return BuildResult(spec.name, fmu, False)
     if spec.kind == "native":
-        from telecosim.fmus.builder.native import build_native
+        from telecosim.fmus.builder.native import build_native   # lazy: see _inputs
         build_native(spec, fmu, version, fmi_version)
     elif fmi_version != "2.0":
         raise BuildError(f"{spec.name}: a Python unit, built as FMI 2.0 only (pythonfmu); FMI {fmi_version} "
                        "covers the native units")
     else:
-        from telecosim.fmus.builder.python import build_python
+        from telecosim.fmus.builder.python import build_python   # lazy: it imports pythonfmu
         build_python(spec, fmu, version, PROJECT_PACKAGES)
     stamp.parent.mkdir(exist_ok=True)
     stamp.write_text(digest + "\n", encoding="utf-8")

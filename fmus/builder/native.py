@@ -33,7 +33,8 @@ from pathlib import Path
 from telecosim.fmus.builder.modeldescription import build_description, guid, model_description
 from telecosim.fmus.builder.archive import write_fmu_archive
 from telecosim.errors import BuildError
-from telecosim.fmus.spec import FMUS_DIR, UNITS_FILE, UnitSpec
+from telecosim.fmus.builder import build_all, default_out
+from telecosim.fmus.spec import FMUS_DIR, UNITS_FILE, UnitSpec, all_specs
 
 COMMON_DIR = FMUS_DIR / "fmi_c"
 HEADER_NAME = "unit_variables.h"
@@ -327,14 +328,12 @@ def build_native(spec: UnitSpec, fmu_path: Path, version: str = DEFAULT_VERSION,
 
 def native_specs() -> list[UnitSpec]:
     """All native unit declarations (fmus/<role>/*/unit.yaml of kind native), sorted by name."""
-    from telecosim.fmus.spec import all_specs
     return all_specs("native")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Build native units, incrementally (telecosim.fmus.builder.build_all), as FMI 2.0 or 3.0."""
     import argparse
-    from telecosim.fmus.builder import build_all, default_out
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, nargs="?", default=None,
                         help="output directory for <Name>.fmu (default: build/fmus, FMI 3.0 build/fmus3)")

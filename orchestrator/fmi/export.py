@@ -292,7 +292,7 @@ def export_fmi3(names: list[str], out_dir: Path, validate: bool = True, log=prin
         return []
     from fmpy.validation import validate_fmu
 
-    from telecosim.fmus.builder import build_all
+    from telecosim.fmus.builder import build_all   # lazy: the build only when exporting
     out_dir.mkdir(parents=True, exist_ok=True)
     copies = []
     for path in (r.path for r in build_all(out_dir, names=names, log=None, fmi_version="3.0")):
