@@ -448,7 +448,7 @@ def main(argv=None) -> int:
 
 def _run_side(config_path: Path) -> int:
     from telecosim.orchestrator.core.recorder import Recorder, write_json_atomic
-    from telecosim.orchestrator.front.runner import in_run_folder
+    from telecosim.orchestrator.core.loading import in_run_folder
     from telecosim.orchestrator.split.plan import plan_split
     from telecosim.orchestrator.split.run import device_scenario, scenario_from_config
 
