@@ -10,8 +10,9 @@ The one import name of the project. Its parts, each a subpackage (the repository
 - :mod:`telecosim.errors` -- the error hierarchy and exit codes every layer raises;
 - :mod:`telecosim.paths` -- where the project's files are and where builds go.
 
-Importing ``telecosim`` loads nothing else: the Python FMUs bundle this package's parts, and a run imports
-only what it uses.
+The Python API (``docs/api.md``) is :func:`load`, :func:`run`, :func:`open_run` and :func:`sweep`, with their
+:class:`Run` and :class:`Sweep` (defined in :mod:`telecosim.api`). Importing ``telecosim`` loads nothing else:
+the Python FMUs bundle this package's parts, and a run imports only what it uses.
 """
 import os as _os
 
@@ -21,3 +22,13 @@ import os as _os
 _CHECKOUT = _os.path.dirname(_os.path.dirname(_os.path.abspath(__file__)))
 if _os.path.isfile(_os.path.join(_CHECKOUT, "pyproject.toml")) and _CHECKOUT not in __path__:
     __path__.append(_CHECKOUT)
+
+_API = ("load", "run", "open_run", "sweep", "Run", "Sweep")
+__all__ = list(_API)
+
+
+def __getattr__(name):          # the API on first use (PEP 562): `import telecosim` stays cheap
+    if name in _API:
+        from telecosim import api         # lazy: the API's modules load on first use
+        return getattr(api, name)
+    raise AttributeError(f"module 'telecosim' has no attribute {name!r}")

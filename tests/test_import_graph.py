@@ -2,7 +2,7 @@
 
 Imports run downwards only, through the layers (highest first)::
 
-    front -> split, campaign -> post -> fmi -> core -> fmus -> models -> telecosim (errors, paths)
+    api -> front -> split, campaign -> post -> fmi -> core -> fmus -> models -> telecosim (errors, paths)
 
 and three rules keep the graph readable:
 
@@ -30,7 +30,8 @@ PARTS = {"telecosim": "telecosim", "telecosim.fmus": "fmus", "telecosim.models":
 # docs/design.md §1.1, highest first; a module's layer is that of its longest matching prefix. The FMI part
 # has two layers: FMUs and SSPs out and SSPs in (export, ssp, ssp_read: they read and write scenarios) above
 # the core, the loading of an FMU (both versions) below it: the core loads its units through it.
-LAYERS = [("telecosim.orchestrator.front",),
+LAYERS = [("telecosim.api",),
+          ("telecosim.orchestrator.front",),
           ("telecosim.orchestrator.split", "telecosim.orchestrator.campaign"),
           ("telecosim.orchestrator.post",),
           ("telecosim.orchestrator.fmi.export", "telecosim.orchestrator.fmi.ssp", "telecosim.orchestrator.fmi.ssp_read"),
@@ -70,7 +71,7 @@ def layer(module):
     """The rank of a module's layer (0 = highest), by its longest matching prefix; a ``__main__`` is an entry
     point (``python -m ...``), which nothing imports: the front end's layer wherever it sits."""
     if module.endswith(".__main__"):
-        return 0
+        return 1
     best, rank = -1, None
     for i, prefixes in enumerate(LAYERS):
         for prefix in prefixes:

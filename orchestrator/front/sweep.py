@@ -308,7 +308,7 @@ def main(argv=None) -> int:
         sweep = parse_sweep(Path(args.sweep), args.max_runs)
         if out.exists() and not out.is_dir():
             raise BadInput(f"--out {out}: exists and is not a folder")
-        _validate_base(sweep)
+        validate_base(sweep)
         if args.scheduler:
             check_scheduler(args.scheduler)      # before anything is written
         rows = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler)
@@ -324,7 +324,7 @@ def main(argv=None) -> int:
     return EXIT_OK if not failed else EXIT_RUN_FAILED
 
 
-def _validate_base(sweep: dict) -> None:
+def validate_base(sweep: dict) -> None:
     """The base scenario, checked once before any run (building its FMUs if stale), and the metrics against
     what its analyses report."""
     from telecosim.orchestrator.front.runner import load_scenario

@@ -38,7 +38,7 @@ def test_the_documented_fmi3_build_commands(tmp_path):
     out = tmp_path / "OUT"
     for command in commands:
         argv = [sys.executable if a == "python" else str(out) if a == "OUT" else a for a in shlex.split(command)]
-        run = subprocess.run(argv, env=env, capture_output=True, text=True, cwd=tmp_path)
+        run = subprocess.run(argv, env=env, capture_output=True, text=True, encoding="utf-8", cwd=tmp_path)
         assert run.returncode == 0, run.stderr
     every = sorted((tmp_path / "build" / "fmus3").glob("*.fmu"))
     assert [p.stem for p in every] == sorted(SPECS)
