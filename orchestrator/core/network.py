@@ -67,8 +67,8 @@ class LossKind:
 
 # The catalogue of channel models: the scenario parser, the SSP writer and the campaign's
 # random draws read it. A new loss model is a LossModel field, an entry here (with its draws per
-# packet), its branch in Link._lost, stationary_loss and the native loop's link_lost, and its code
-# in fmus/network/NetworkChannel.
+# packet), its branch in Link._lost, stationary_loss and the native loop's link_lost (and its code in
+# group_implements: until then the C loop declines it), and its code in fmus/network/NetworkChannel.
 LOSS_KINDS = {kind.name: kind for kind in (
     LossKind("none", 0),
     LossKind("bernoulli", 1, (LossParameter("p", "p", required=True),), draws=1),

@@ -32,9 +32,10 @@ State moves between the two loops only at the edges of a stretch:
 - rows of a ``SignalSampler`` (the recorders) are built in C and handed to its ``keep``, row by
   row, or as one block to its ``keep_rows(block)`` if it has one.
 
-Without the library (not built, or built by another compiler run that failed) or with
-``native_loop=False`` the master steps everything in Python and says why
-(``summary["native_loop"]``).
+Without the library (not built, or built by another compiler run that failed), with
+``native_loop=False``, or with a channel whose loss model or order ``group_loop.c`` does not
+implement (``group_implements``: a kind added to network.py before its C branch) the master
+steps everything in Python and says why (``summary["native_loop"]``).
 """
 from __future__ import annotations
 
@@ -53,7 +54,7 @@ from telecosim import paths
 from telecosim.errors import BuildError, UnitFailure
 from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core.exchange import next_due
-from telecosim.orchestrator.core.network import LOSS_KINDS
+from telecosim.orchestrator.core.network import LOSS_KINDS, ORDERS
 
 SOURCE = Path(__file__).with_name("group_loop.c")
 LIBRARY_DIR = paths.build_dir() / "native_loop"
@@ -133,6 +134,7 @@ def load_library(path: Path = LIBRARY):
         return f"{path} cannot be loaded ({e})"
     if lib.group_abi_version() != ABI_VERSION:
         return f"{path} has ABI {lib.group_abi_version()}, expected {ABI_VERSION} (telecosim build rebuilds it)"
+    lib.group_implements.argtypes = [c_int, c_int]
     lib.group_run.argtypes = [c_void_p, c_longlong, c_longlong]
     lib.group_run.restype = c_longlong
     _LOADED[str(path)] = lib
@@ -225,6 +227,25 @@ def group_member(rt, python_units: bool = True) -> str | None:
         return "runs Python (native_loop_python off)"
     if rt.text_block is not None or any(g.block.type == "String" for g in rt.inputs):
         return "has String variables"
+    return None
+
+
+def unimplemented(lib) -> list[str]:
+    """The loss models and orders of network.py's catalogue that the library does not implement."""
+    kinds = [f"loss model {kind.name!r} (code {kind.code})" for kind in LOSS_KINDS.values()
+             if not lib.group_implements(0, kind.code)]
+    return kinds + [f"order {name!r} (code {code})" for name, code in ORDERS.items() if not lib.group_implements(1, code)]
+
+
+def declined_channel(lib, sim) -> str | None:
+    """Why the C loop cannot carry one of the simulation's links (a loss model or order it lacks), or None."""
+    for name, link in sim.links.items():
+        cfg = link.config
+        if not lib.group_implements(0, LOSS_KINDS[cfg.loss.model].code):
+            return (f"link {name!r}: loss model {cfg.loss.model!r} is not in {SOURCE.name} "
+                    f"(its branch in link_lost, docs/extending.md)")
+        if not lib.group_implements(1, ORDERS[cfg.order]):
+            return f"link {name!r}: order {cfg.order!r} is not in {SOURCE.name}"
     return None
 
 
@@ -571,6 +592,9 @@ def attach(sim, observers, enabled: bool = True, python_units: bool = True):
     lib = load_library()
     if isinstance(lib, str):
         return None, {"used": False, "reason": lib}
+    declined = declined_channel(lib, sim)
+    if declined:
+        return None, {"used": False, "reason": declined}
     members, outside = [], {}
     for name, rt in sim.units.items():
         why = group_member(rt, python_units)
