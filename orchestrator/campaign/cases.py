@@ -3,6 +3,7 @@ one a pure function of its seed (``--case haptic:17``, ``robot:3``, ``grid:0.4:0
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,29 +57,65 @@ class Case:
                 + dump_yaml(self.over))
 
 
-# How often each loss model of the catalogue (orchestrator/core/network.py) is drawn; a new model
-# joins the random cases when it gets a weight here (and a draw of its parameters below).
+# How often each loss model of the catalogue (orchestrator/core/network.py) is drawn (relative
+# weights); a new model joins the random cases when it gets a weight here and a draw of its
+# parameters in LOSS_PARAMETER_DRAWS.
 LOSS_DRAW_WEIGHTS = {"none": 0.2, "bernoulli": 0.4, "gilbert_elliott": 0.4}
-assert set(LOSS_DRAW_WEIGHTS) == set(LOSS_KINDS), "every loss model of the catalogue has a draw weight"
+# The models drawn before issue 26, by one uniform of the case's own stream as then: those cases
+# are unchanged. A model added later races them on a stream of its own (``_loss_kind``).
+FIRST_LOSS_KINDS = ("none", "bernoulli", "gilbert_elliott")
 
 
-def random_network(rng, max_delay=1.0) -> tuple[dict, dict]:
-    """A channel: delay 0–1 s (0 in 15 % of cases), jitter, fifo or reorder, none / Bernoulli /
-    Gilbert–Elliott loss up to ~90 %. Returns (channel mapping, numbers for the table)."""
+def _gilbert_elliott(rng) -> dict:
+    gb, bg = rnd(rng.uniform(0.01, 0.3)), rnd(rng.uniform(0.05, 0.5))
+    lg, lb = rnd(rng.uniform(0.0, 0.2)), rnd(rng.uniform(0.5, 1.0))
+    return {"p_good_to_bad": gb, "p_bad_to_good": bg, "loss_good": lg, "loss_bad": lb}
+
+
+# Each model's parameters, drawn from the case's stream (Bernoulli and Gilbert–Elliott up to ~90 % loss).
+LOSS_PARAMETER_DRAWS = {
+    "none": lambda rng: {},
+    "bernoulli": lambda rng: {"p": rnd(rng.uniform(0.0, 0.9))},
+    "gilbert_elliott": _gilbert_elliott,
+}
+assert set(LOSS_DRAW_WEIGHTS) == set(LOSS_KINDS) == set(LOSS_PARAMETER_DRAWS), \
+    "every loss model of the catalogue has a draw weight and a draw of its parameters"
+
+
+def _race_time(key: tuple, name: str, weight: float) -> float:
+    """An exponential clock of rate ``weight`` on the stream of (``key``, ``name``): the lowest wins."""
+    return float(np.random.default_rng([*key, zlib.crc32(name.encode())]).exponential()) / weight
+
+
+def _loss_kind(rng, key: tuple) -> str:
+    """The loss model of the channel ``key`` names (seed, case kind, link).
+
+    The first models share one contestant of the race (their total weight), which then picks among
+    them by one uniform of the case's stream, as before; each later model races on its own stream.
+    So adding a model changes only the cases it wins (each with probability weight / total), and
+    every draw of the others, those of the case's stream included, stays the same."""
+    u = rng.random()
+    first = {k: LOSS_DRAW_WEIGHTS[k] for k in FIRST_LOSS_KINDS}
+    later = {k: w for k, w in LOSS_DRAW_WEIGHTS.items() if k not in first}
+    if later:
+        times = {k: _race_time(key, k, w) for k, w in later.items()}
+        winner = min(times, key=times.get)
+        if times[winner] < _race_time(key, "", sum(first.values())):
+            return winner
+    cdf = np.cumsum(list(first.values()))
+    return FIRST_LOSS_KINDS[int(np.searchsorted(cdf / cdf[-1], u, side="right"))]
+
+
+def random_network(rng, key: tuple, max_delay=1.0) -> tuple[dict, dict]:
+    """A channel: delay 0–1 s (0 in 15 % of cases), jitter, fifo or reorder, a loss model of the
+    catalogue (``_loss_kind``; ``key`` names the channel: seed, case kind, link) and its parameters.
+    Returns (channel mapping, numbers for the table)."""
     delay = 0.0 if rng.random() < 0.15 else rnd(rng.uniform(0.0, max_delay))
     jitter = rnd(rng.uniform(0.0, delay)) if rng.random() < 0.7 else 0.0
     order = "reorder" if rng.random() < 0.4 else "fifo"
-    kind = str(rng.choice(list(LOSS_DRAW_WEIGHTS), p=list(LOSS_DRAW_WEIGHTS.values())))
-    if kind == "none":
-        loss, stationary = {"model": "none"}, 0.0
-    elif kind == "bernoulli":
-        p = rnd(rng.uniform(0.0, 0.9))
-        loss, stationary = {"model": "bernoulli", "p": p}, p
-    else:
-        gb, bg = rnd(rng.uniform(0.01, 0.3)), rnd(rng.uniform(0.05, 0.5))
-        lg, lb = rnd(rng.uniform(0.0, 0.2)), rnd(rng.uniform(0.5, 1.0))
-        loss = {"model": "gilbert_elliott", "p_good_to_bad": gb, "p_bad_to_good": bg, "loss_good": lg, "loss_bad": lb}
-        stationary = LossModel(**loss).stationary_loss()
+    kind = _loss_kind(rng, key)
+    loss = {"model": kind, **LOSS_PARAMETER_DRAWS[kind](rng)}
+    stationary = LossModel(**loss).stationary_loss()
     channel = {"delay": delay, "jitter": jitter, "order": order, "loss": loss}
     return channel, {"delay": delay, "jitter": jitter, "order": order, "loss_model": kind, "loss": rnd(stationary, 3)}
 
@@ -135,7 +172,7 @@ def haptic_case(seed: int) -> Case:
     v0 = _vec(rng, 0.3) if rng.random() < 0.25 else [0.0] * 4
     E_init = float(rng.choice([0.0, 0.0, 0.0, 0.01, 0.01, 0.1, 1.0]))
     E_min = min(E_init, 0.005) if rng.random() < 0.15 else 0.0
-    channel, net = random_network(rng)
+    channel, net = random_network(rng, (seed, 1, 0))
     cue, cue_kind = random_cue(rng, duration)
     rate = float(rng.choice([0.001, 0.002, 0.005, 0.01, 0.02]))
     events = []
@@ -177,8 +214,8 @@ def robot_case(seed: int) -> Case:
     """A random short robot-cell case: random network on both links, a random push into the cue
     zone, a let-go and a grab (the cues are the cell's own, eq. 10)."""
     rng = np.random.default_rng([seed, 2])
-    up, net_up = random_network(rng)
-    down, net_down = random_network(rng)
+    up, net_up = random_network(rng, (seed, 2, 0))
+    down, net_down = random_network(rng, (seed, 2, 1))
     axis = int(rng.integers(1, 5))
     sign = float(rng.choice([-1.0, 1.0]))
     move = sign * (rnd(rng.uniform(0.01, 0.03)) if axis == 2 else rnd(rng.uniform(0.02, 0.05)))

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
+from telecosim.orchestrator.campaign.cases import LOSS_PARAMETER_DRAWS
+from telecosim.orchestrator.core.network import LOSS_KINDS
 from telecosim.orchestrator.post.analysis import passivity
 from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
 
@@ -31,14 +33,8 @@ def random_case(seed):
     base = yaml.safe_load((SCENARIOS / "haptic_loop.yaml").read_text(encoding="utf-8"))
     base.update(name=f"case{seed}", duration=2.5, seed=seed)
     delay = float(rng.choice([0.0, rng.uniform(0, 1.0)]))
-    loss_kind = rng.choice(["none", "bernoulli", "gilbert_elliott"])
-    loss = {"model": "none"}
-    if loss_kind == "bernoulli":
-        loss = {"model": "bernoulli", "p": float(rng.uniform(0, 0.9))}
-    elif loss_kind == "gilbert_elliott":
-        loss = {"model": "gilbert_elliott", "p_good_to_bad": float(rng.uniform(0.01, 0.3)),
-                "p_bad_to_good": float(rng.uniform(0.05, 0.5)), "loss_good": float(rng.uniform(0, 0.2)),
-                "loss_bad": float(rng.uniform(0.5, 1.0))}
+    loss_kind = str(rng.choice(list(LOSS_KINDS)))           # every model of the catalogue, as the campaign
+    loss = {"model": loss_kind, **LOSS_PARAMETER_DRAWS[loss_kind](rng)}     # draws its parameters
     base["channels"]["downlink"] = {"delay": delay, "jitter": float(rng.uniform(0, delay)),
                                     "order": str(rng.choice(["fifo", "reorder"])), "loss": loss}
     cue = str(rng.choice(sorted(CUES)))
@@ -77,3 +73,12 @@ def test_without_pspm_the_same_loop_generates_energy(tmp_path, project_fmus):
     on = run_case(tmp_path, case, enabled=True)
     assert off["min_margin_J"] < -0.05, off      # the device pushed the hand: energy came from nowhere
     assert on["min_margin_J"] >= -1e-9, on
+
+
+def test_the_cases_cover_every_loss_model_of_the_catalogue(monkeypatch):
+    """The loss models come from network.LOSS_KINDS: a new one is drawn without editing this file."""
+    from telecosim.orchestrator.core import network
+    monkeypatch.setitem(network.LOSS_KINDS, "fake", network.LossKind("fake", 99))
+    monkeypatch.setitem(LOSS_PARAMETER_DRAWS, "fake", lambda rng: {})
+    drawn = {random_case(seed)[0]["channels"]["downlink"]["loss"]["model"] for seed in range(50)}
+    assert drawn == set(network.LOSS_KINDS)
