@@ -219,7 +219,21 @@ def cmd_list(args) -> int:
     return EXIT_OK
 
 
+def cmd_new(args) -> int:
+    from telecosim.orchestrator.front.scaffold import ScaffoldError, new_unit   # lazy: this command only
+    try:
+        files = new_unit(args.name, "native" if args.native else "python", args.role)
+    except ScaffoldError as e:
+        _err(e)
+        return EXIT_BAD_INPUT
+    for path in files:
+        print(f"wrote {path}")
+    print(f"next: telecosim build {args.name}; pytest {files[-1]} (docs/extending.md, 'A unit')")
+    return EXIT_OK
+
+
 def build_parser():
+    from telecosim.fmus.spec import ROLES       # lazy: it loads yaml, after the signal handlers (module top)
     from telecosim.orchestrator.core.recorder import DEFAULT_FORMAT, FORMATS
     p = argparse.ArgumentParser(prog="telecosim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -265,6 +279,16 @@ def build_parser():
     ls = sub.add_parser("list", help="list the units and their variables")
     ls.add_argument("units", nargs="*")
     ls.set_defaults(func=cmd_list)
+    new = sub.add_parser("new", help="write the skeleton of a new unit (docs/extending.md)")
+    what = new.add_subparsers(dest="what", required=True)
+    nu = what.add_parser("unit", help="a unit that builds, validates and passes its generated test at once")
+    nu.add_argument("name", help="the unit's name: its folder, model identifier and class")
+    lang = nu.add_mutually_exclusive_group(required=True)
+    lang.add_argument("--native", action="store_true", help="a C unit (model.c)")
+    lang.add_argument("--python", action="store_true", help="a Python unit (unit.py)")
+    nu.add_argument("--role", default="robot_side", choices=ROLES,
+                    help="the part of the block diagram it is (default robot_side)")
+    nu.set_defaults(func=cmd_new)
     for name, (_, help_text) in DELEGATED.items():   # listed in --help; parsed by their own modules
         sub.add_parser(name, help=help_text, add_help=False)
     return p

@@ -7,7 +7,21 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 HOST_SOURCE = HERE / "host.c"
-NATIVE_UNITS = ("MasterDevice", "PSPM", "Operator", "NetworkChannel")
+
+
+def _native_specs() -> dict:
+    from telecosim.fmus.builder.native import native_specs
+    return {s.name: s for s in native_specs()}
+
+
+#: every native unit declared under fmus/<role>/ (a new unit is exported and run by the host tests unlisted)
+NATIVE_UNITS = tuple(_native_specs())
+
+
+def host_sets(name: str) -> dict:
+    """Start values for a run of the native unit ``name`` in the C host, from its unit.yaml: every Real input
+    0.5, so that an output that follows an input moves (the tests' own values, where they have them, win)."""
+    return {s.name: 0.5 for s in _native_specs()[name].scalars if s.causality == "input" and s.type == "Real"}
 #: a process environment without any Python variable: what a C host on the target has
 BARE_ENV = {"PATH": "/usr/bin:/bin", "LANG": "C"}
 

@@ -14,7 +14,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from export_helpers import BARE_ENV, NATIVE_UNITS, extract, model_description, run_host
+from export_helpers import BARE_ENV, NATIVE_UNITS, extract, host_sets, model_description, run_host
 
 STEPS = 1000
 
@@ -71,14 +71,14 @@ def test_native_fmu_runs_in_the_c_host(host_exe, exported, tmp_path, name):
     md = model_description(unzipdir)
     step = float(md.defaultExperiment.stepSize)
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]
-    run = run_host(host_exe, unzipdir, STEPS, step, NATIVE_SETS[name], outputs, every=100,
+    run = run_host(host_exe, unzipdir, STEPS, step, NATIVE_SETS.get(name) or host_sets(name), outputs, every=100,
                    env=BARE_ENV, extra=["--no-python", "--logging"])
     assert run.returncode == 0, run.stderr
     assert len(run.rows) == STEPS // 100
     assert math.isclose(run.last["time"], STEPS * step, rel_tol=1e-12)
     assert all(math.isfinite(x) for x in run.last.values())
     # same numbers as the same binary driven by fmpy
-    ref = _fmpy_reference(exported[name], unzipdir, STEPS, step, NATIVE_SETS[name], outputs)
+    ref = _fmpy_reference(exported[name], unzipdir, STEPS, step, NATIVE_SETS.get(name) or host_sets(name), outputs)
     for key, value in ref.items():
         assert run.last[key] == value, key
     assert any(run.last[k] != 0 for k in outputs), "every output is 0"

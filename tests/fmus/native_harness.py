@@ -1,5 +1,6 @@
-"""The native FMU tests' helpers: the units, and the exact mass-spring-damper response; the FMUs are driven
-by the shared tests/helpers/fmu_driver.py."""
+"""The native FMU tests' helpers: the units and what the shared-layer tests do with each, read from their
+unit.yaml (a new unit is covered without editing a list), and the exact mass-spring-damper response; the
+FMUs are driven by the shared tests/helpers/fmu_driver.py."""
 from __future__ import annotations
 
 import math
@@ -7,8 +8,60 @@ import math
 import numpy as np
 
 from fmu_driver import FmuDriver, expect_error, unpack  # noqa: F401 — re-exported for the native tests
+from telecosim.fmus.builder.native import native_specs
 
-NATIVE_UNITS = ("MasterDevice", "Operator", "PSPM")
+SPECS = {s.name: s for s in native_specs()}
+NATIVE_UNITS = tuple(SPECS)       # every native unit declared under fmus/<role>/
+
+
+def _scalars(name, causality, type_="Real"):
+    return [s for s in SPECS[name].scalars if s.causality == causality and s.type == type_]
+
+
+def probes(name) -> tuple:
+    """One Real output, parameter and input of the unit: its first of each (names; None when it has none)."""
+    return tuple(next((s.name for s in _scalars(name, c)), None) for c in ("output", "parameter", "input"))
+
+
+def start_of(name, scalar) -> float:
+    return float(next(s.start for s in SPECS[name].scalars if s.name == scalar))
+
+
+def perturbed_parameters(name) -> dict:
+    """Every Real parameter with a non-zero default 1 % off it (within its declared range): a run that is not the
+    default one, whose defaults a reset must bring back."""
+    values = {}
+    for s in _scalars(name, "parameter"):
+        value = float(s.start) * 1.01
+        value = min(value, s.max) if s.max is not None else value
+        if s.start and value != float(s.start):
+            values[s.name] = value
+    return values
+
+
+def bad_parameter(name) -> tuple | None:
+    """A Real parameter and a value outside its declared min/max, which the unit must refuse when initialized;
+    None when no Real parameter declares a range."""
+    for s in _scalars(name, "parameter"):
+        if s.min is not None:
+            return s.name, s.min - 1.0
+        if s.max is not None:
+            return s.name, s.max + 1.0
+    return None
+
+
+def drive(name):
+    """Non-trivial inputs for the unit, from its declared inputs: each Real one a small sinusoid of its own phase,
+    each Integer one a count that rises every 5 steps, each Boolean one toggling."""
+    reals = _scalars(name, "input")
+    counts = _scalars(name, "input", "Integer")
+    flags = _scalars(name, "input", "Boolean")
+
+    def inputs(unit, k):
+        unit.set({s.name: 0.001 * np.sin(0.02 * k + i) for i, s in enumerate(reals)})
+        unit.set({s.name: k // 5 for s in counts})
+        unit.set({s.name: k % 2 == 1 for s in flags})
+    return inputs
 
 
 class Unit(FmuDriver):

@@ -1,4 +1,5 @@
-"""The shared C layer (fmus/fmi_c/fmu.c): state machine, argument checks, reset, FMU states."""
+"""The shared C layer (fmus/fmi_c/fmu.c): state machine, argument checks, reset, FMU states, on every native
+unit; what each test sets, drives and breaks is read from the unit's unit.yaml (native_harness)."""
 from __future__ import annotations
 
 import ctypes
@@ -8,14 +9,8 @@ import pytest
 from fmpy.fmi2 import (fmi2CoSimulation, fmi2Integer, fmi2LastSuccessfulTime, fmi2ModelExchange,
                        fmi2Real, fmi2Terminated, fmi2True, fmi2ValueReference)
 
-from native_harness import NATIVE_UNITS, expect_error
-
-# one output, one parameter and one input of each unit (Real)
-PROBES = {
-    "MasterDevice": ("x_M[1]", "M[1]", "tau_h[1]"),
-    "PSPM": ("y_bar[2]", "E_init", "x_M[3]"),
-    "Operator": ("tau_h[4]", "K_h[2]", "v_M[1]"),
-}
+from native_harness import (NATIVE_UNITS, bad_parameter, drive, expect_error, perturbed_parameters, probes,
+                            start_of)
 
 
 def _instance(make_unit, name):
@@ -33,7 +28,7 @@ def _last_error(unit):
 @pytest.mark.parametrize("name", NATIVE_UNITS)
 def test_set_output_is_rejected(make_unit, name):
     unit = _instance(make_unit, name)
-    out, _, _ = PROBES[name]
+    out, _, _ = probes(name)
     for phase in ("instantiated", "init", "step"):
         if phase == "init":
             unit.fmu.enterInitializationMode()
@@ -50,16 +45,17 @@ def test_set_output_is_rejected(make_unit, name):
 @pytest.mark.parametrize("name", NATIVE_UNITS)
 def test_set_parameter_after_initialization_is_rejected(make_unit, name):
     unit = _instance(make_unit, name)
-    _, par, inp = PROBES[name]
+    _, par, inp = probes(name)
+    value = start_of(name, par)                      # its default: a value the unit accepts
     unit.fmu.enterInitializationMode()
-    unit.fmu.setReal([unit.vr[par]], [1.0])          # allowed in Initialization Mode
+    unit.fmu.setReal([unit.vr[par]], [value])        # allowed in Initialization Mode
     unit.fmu.exitInitializationMode()
-    expect_error(unit.fmu.setReal, [unit.vr[par]], [2.0])
+    expect_error(unit.fmu.setReal, [unit.vr[par]], [value + 1.0])
     msg = _last_error(unit)
     assert "fmi2SetReal" in msg and par in msg and "after initialization" in msg
     # a rejected call changes nothing, even the valid entries before the bad one
-    expect_error(unit.fmu.setReal, [unit.vr[inp], unit.vr[par]], [0.5, 2.0])
-    assert unit.fmu.getReal([unit.vr[inp], unit.vr[par]]) == [0.0, 1.0]
+    expect_error(unit.fmu.setReal, [unit.vr[inp], unit.vr[par]], [0.5, value + 1.0])
+    assert unit.fmu.getReal([unit.vr[inp], unit.vr[par]]) == [start_of(name, inp), value]
     unit.fmu.setReal([unit.vr[inp]], [0.5])          # inputs can be set
     assert unit.fmu.getReal([unit.vr[inp]]) == [0.5]
     unit.step(0.0, 0.001)                            # and the instance goes on
@@ -74,7 +70,7 @@ def test_bad_value_references_and_types(make_unit, name):
     assert f"unknown value reference {n}" in _last_error(unit)
     expect_error(unit.fmu.setReal, [n + 1000], [0.0])
     expect_error(unit.fmu.getReal, [2**32 - 1])
-    out, par, _ = PROBES[name]
+    out, par, _ = probes(name)
     expect_error(unit.fmu.getInteger, [unit.vr[out]])
     assert f"'{out}'" in _last_error(unit) and "is Real, not Integer" in _last_error(unit)
     expect_error(unit.fmu.setBoolean, [unit.vr[par]], [True])
@@ -118,7 +114,7 @@ def test_null_pointers_and_bad_calls(make_unit, name):
     assert f.getBooleanStatus(fmi2Terminated) == 0
     f.terminate()
     expect_error(f.doStep, 0.001, 0.001)
-    assert f.getReal([unit.vr[PROBES[name][0]]])  # values can be read when terminated
+    assert f.getReal([unit.vr[probes(name)[0]]])  # values can be read when terminated
 
 
 @pytest.mark.parametrize("name", NATIVE_UNITS)
@@ -162,34 +158,13 @@ def _run(unit, steps, h=0.001, t0=0.0, inputs=None):
     return np.array(out)
 
 
-def _drive(name):
-    """Non-trivial inputs per unit."""
-    def inputs(unit, k):
-        if name == "MasterDevice":
-            unit.set(tau_h=[np.sin(0.01 * k), 1.0, -0.5, 0.0], y_bar=[0.01, 0.0, 0.0, -0.02])
-        elif name == "PSPM":
-            unit.set(x_M=[0.001 * np.sin(0.02 * k)] * 4, f=[k % 7, -1.0, 2.0, 0.5])
-            unit.set(packet_count=k // 5)
-        else:
-            unit.set(x_M=[0.001 * k] * 4, v_M=[0.01] * 4)
-    return inputs
-
-
-PARAMS = {
-    "MasterDevice": {"x0": [0.01, 0.0, -0.02, 0.0], "v0": [0.0, 0.1, 0.0, 0.0]},
-    "PSPM": {"E_init": 0.001},
-    "Operator": {"seg_count": 2, "seg_t0": [0.01, 0.02] + [0.02] * 62, "seg_kind": [0, 1] + [0] * 62,
-                 "seg_target": [0.05] + [0.0] * 63, "seg_duration": [0.005] + [0.0] * 63},
-}
-
-
 @pytest.mark.parametrize("name", NATIVE_UNITS)
 def test_reset_reproduces_the_run(make_unit, name):
     unit = _instance(make_unit, name)
     unit.fmu.enterInitializationMode()
-    unit.set(**PARAMS[name])
+    unit.set(perturbed_parameters(name))
     unit.fmu.exitInitializationMode()
-    first = _run(unit, 50, inputs=_drive(name))
+    first = _run(unit, 50, inputs=drive(name))
     unit.reset()
     # defaults are back
     unit.fmu.setupExperiment(startTime=0.0)
@@ -197,23 +172,21 @@ def test_reset_reproduces_the_run(make_unit, name):
     for v in unit.md.modelVariables:
         if v.causality == "parameter" and v.type == "Real":
             assert unit.fmu.getReal([v.valueReference])[0] == float(v.start), v.name
-    unit.set(**PARAMS[name])
+    unit.set(perturbed_parameters(name))
     unit.fmu.exitInitializationMode()
-    second = _run(unit, 50, inputs=_drive(name))
+    second = _run(unit, 50, inputs=drive(name))
     np.testing.assert_array_equal(first, second)
 
 
-@pytest.mark.parametrize("name", NATIVE_UNITS)
+@pytest.mark.parametrize("name", [name for name in NATIVE_UNITS if bad_parameter(name)])
 def test_reset_recovers_from_error_state(make_unit, name):
     unit = _instance(make_unit, name)
-    bad = {"MasterDevice": {"M": [1.0, -2.0, 1.0, 1.0]}, "PSPM": {"K_M": [100, 100, 0.0, 100]},
-           "Operator": {"letgo_scale": 2.0}}[name]
+    param, value = bad_parameter(name)               # outside the range its unit.yaml declares
     unit.fmu.enterInitializationMode()
-    unit.set(**bad)
+    unit.set({param: value})
     expect_error(unit.fmu.exitInitializationMode)
     msg = _last_error(unit)
-    param = list(bad)[0]
-    assert "fmi2ExitInitializationMode" in msg and param in msg
+    assert "fmi2ExitInitializationMode" in msg and param.split("[")[0] in msg
     expect_error(unit.fmu.doStep, 0.0, 0.001)
     assert "state Error" in _last_error(unit)
     unit.reset()
@@ -225,21 +198,21 @@ def test_reset_recovers_from_error_state(make_unit, name):
 def test_fmu_state_get_set_serialize(make_unit, name):
     unit = _instance(make_unit, name)
     unit.fmu.enterInitializationMode()
-    unit.set(**PARAMS[name])
+    unit.set(perturbed_parameters(name))
     unit.fmu.exitInitializationMode()
-    drive = _drive(name)
-    _run(unit, 10, inputs=drive)
+    inputs = drive(name)
+    _run(unit, 10, inputs=inputs)
     state = unit.fmu.getFMUstate()
     blob = unit.fmu.serializeFMUstate(state)
-    ahead = _run(unit, 20, t0=0.01, inputs=lambda u, k: drive(u, k + 10))
+    ahead = _run(unit, 20, t0=0.01, inputs=lambda u, k: inputs(u, k + 10))
     unit.fmu.setFMUstate(state)
-    again = _run(unit, 20, t0=0.01, inputs=lambda u, k: drive(u, k + 10))
+    again = _run(unit, 20, t0=0.01, inputs=lambda u, k: inputs(u, k + 10))
     np.testing.assert_array_equal(ahead, again)
     # a de-serialized state restores a *different* instance
     other = make_unit(name, "other")
     restored = other.fmu.deSerializeFMUstate(blob)
     other.fmu.setFMUstate(restored)
-    third = _run(other, 20, t0=0.01, inputs=lambda u, k: drive(u, k + 10))
+    third = _run(other, 20, t0=0.01, inputs=lambda u, k: inputs(u, k + 10))
     np.testing.assert_array_equal(ahead, third)
     other.fmu.freeFMUstate(restored)
     unit.fmu.freeFMUstate(state)
