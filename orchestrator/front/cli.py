@@ -11,6 +11,7 @@ from pathlib import Path
 
 from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, BadInput, BuildError, TelecosimError
 from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.post.report_text import summary_lines
 
 # The run machinery (numpy, fmpy, the recorder) is imported inside the commands, once the signal
 # handlers are in place: a Ctrl-C during start-up then ends the command cleanly (exit 1).
@@ -117,41 +118,9 @@ def _split_options(args) -> dict:
 
 
 def print_summary(scenario, run_dir, meta):
-    """What ``telecosim run`` prints of a run, split (its sides and the transport of each link) or not."""
-    split = meta.get("split")
-    state = "completed" if meta["completed"] else "INCOMPLETE"
-    print(f"{scenario.name}{' (split)' if split else ''}: {state} — {meta['simulated_time_s']:.3f} s simulated in "
-          f"{meta['wall_time_s']:.2f} s (real-time factor {meta['real_time_factor']:.2f})")
-    if meta.get("error"):
-        print(f"  error: {meta['error']}")
-    if "realtime" in meta:
-        print(f"  real time: {_realtime_text(meta['realtime'], 'missed their deadline')}")
-    for side, res in (split or {}).get("sides", {}).items():
-        rt = res.get("realtime")
-        print(f"  side {side}: {', '.join(res.get('units') or []) or '(scripted inputs only)'}"
-              + (f"; real time: {_realtime_text(rt, 'late')}" if rt else ""))
-    for name, st in meta["channels"].items():
-        print(f"  link {name}: sent {st['sent']}, delivered {st['delivered']}, lost {st['lost']}, "
-              f"reordered {st['reordered']}, max age {st['max_age_s'] * 1e3:.1f} ms"
-              + _transport_text((split or {}).get("network", {}).get(name)))
-    for name, result in meta.get("summary", {}).items():
-        print(f"  {name}: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
-                                       for k, v in result.items()))
-    print(f"  results: {run_dir}")
-
-
-def _realtime_text(rt: dict, missed: str) -> str:
-    return (f"{rt['deadline_misses']} of {rt['periods']} periods ({rt['period_ms']:.3g} ms) {missed}; "
-            f"lateness p99 {rt['p99_lateness_ms']:.3f} ms, max {rt['max_lateness_ms']:.3f} ms")
-
-
-def _transport_text(net: dict | None) -> str:
-    """A split run's link as the UDP transport saw it (docs/split.md)."""
-    if not net:
-        return ""
-    latency = net["latency_ms"] or {}
-    return (f"; transport: lost {net['lost']}, reordered {net['reordered']}, late {net['late']}, "
-            f"latency p99 {latency.get('p99', 0):.3f} ms")
+    """What ``telecosim run`` prints of a run, split (its sides and the transport of each link) or not: short
+    tables (orchestrator/post/report_text.py); the full records are in metadata.json."""
+    print("\n".join(summary_lines(scenario.name, run_dir, meta)))
 
 
 def cmd_view(args) -> int:
