@@ -102,10 +102,11 @@ def test_pspm_and_passivity_tables(short_pushes):
     head, row = block(lines, "pspm")
     assert re.split(r"\s{2,}", head.strip()) == ["attenuated", "with cue", "min scale", "cue delivered",
                                                  "max |y - y_bar|", "reservoir min J", "reservoir final J"]
-    assert row.split() == [f"{100 * pspm['attenuated_fraction']:.1f}%", f"{100 * pspm['attenuated_fraction_with_cue']:.1f}%",
-                           f"{pspm['min_scale']:.4g}", f"{100 * pspm['cue_delivered_fraction']:.1f}%",
-                           f"{pspm['max_abs_y_minus_y_bar']:.4g}", f"{pspm['reservoir_min_J']:.4g}",
-                           f"{pspm['reservoir_final_J']:.4g}"]
+    share = lambda key: f"{100 * pspm[key]:.1f}%"
+    digits = lambda key: f"{pspm[key]:.4g}"
+    assert row.split() == [share("attenuated_fraction"), share("attenuated_fraction_with_cue"), digits("min_scale"),
+                           share("cue_delivered_fraction"), digits("max_abs_y_minus_y_bar"),
+                           digits("reservoir_min_J"), digits("reservoir_final_J")]
     head, row = block(lines, "passivity")
     assert re.split(r"\s{2,}", head.strip()) == ["bound J", "min margin J", "at s", "final work J",
                                                  "final reservoir J", "holds"]
@@ -158,7 +159,8 @@ MADE_UP = {
              "t_end_s": 156.67, "H_end": 1.5e-7, "cue_max_N": [1.0, 2.0, 7.25, 3.0],
              "cue_opposes_command_fraction": 0.875}]},
         "passivity": {"error": "missing signal master.work_human"},
-        "cue_terms": {"terms": ["joint_limits", "singularity"], "H_term_max": {"joint_limits": 0.5, "singularity": 2e-5},
+        "cue_terms": {"terms": ["joint_limits", "singularity"],
+                      "H_term_max": {"joint_limits": 0.5, "singularity": 2e-5},
                       "sigma_min": 0.031234},
         "sweepish": {"cases": [{f"column_{k}": k * 1.23456 for k in range(14)}, {"column_0": None, "column_3": True}]},
     },
@@ -176,7 +178,8 @@ def test_the_rules_on_a_made_up_run():
     assert push == ["4", "all", "+-++", "139.56", "156.67", "1.5e-07", "7.25", "3", "87.5%", "-", "-"]
     assert "  passivity: not computed: missing signal master.work_human" in lines
     assert "    terms = joint_limits singularity    sigma_min = 0.03123" in lines
-    assert lines[lines.index("    H_term_max:") + 1].split() == ["joint_limits", "=", "0.5", "singularity", "=", "2e-05"]
+    nested = lines[lines.index("    H_term_max:") + 1]
+    assert nested.split() == ["joint_limits", "=", "0.5", "singularity", "=", "2e-05"]
     cases = block(lines, "sweepish")
     assert cases[0] == "    cases:" and cases[1].split()[:2] == ["column_0", "column_1"]
     second_part = [line for line in cases[1:] if line.split()[0] == "column_0"]
