@@ -89,7 +89,7 @@ def test_the_unit_checklist_followed_through_the_scaffold(scratch):
     assert run(*cli, "new", "unit", "Lag", "--python", check=False).returncode == 2
     assert run(*cli, "new", "unit", "2lag", "--python", check=False).returncode == 2
     assert sorted(p for p in scratch.rglob("*") if p.is_file()) == before
-    # 4. build and look; regenerate docs/units.md; the README row
+    # 4. build and look; regenerate docs/units.md; 6. the README row
     run(*cli, "build", "Lag")
     assert "tau" in run(*cli, "list", "Lag").stdout
     run("-m", "telecosim.fmus.builder.docs")
@@ -104,13 +104,29 @@ def test_the_unit_checklist_followed_through_the_scaffold(scratch):
         out = run(*pytest, *selection).stdout
         assert "failed" not in out and " passed" in out, out
     assert "Lag" in (scratch / "docs" / "units.md").read_text(encoding="utf-8")
-    # 6. in a scenario: validated, then run
+    # the Python skeleton too: built, and its generated test
+    run(*cli, "new", "unit", "PyLag", "--python")
+    run(*cli, "build", "PyLag")
+    out = run(*pytest, "tests/fmus/python/test_py_lag.py").stdout
+    assert "failed" not in out and "2 passed" in out, out
+    # 7. in a scenario: validated, then run
     scenario = scratch / "lag.yaml"
     scenario.write_text("name: lag_check\nduration: 0.1\n"
                         "units:\n  lag: {fmu: Lag, step: 0.001, parameters: {tau: 0.05}}\n"
+                        "  pylag: {fmu: PyLag, step: 0.002}\nconnections:\n  - lag.y -> pylag.u\n"
                         "inputs:\n  - to: lag.u\n    signal: {type: table, times: [0.0, 1.0], values: [1.0, 1.0]}\n"
-                        "record: {every: 0.001, signals: [lag.y]}\n", encoding="utf-8")
+                        "record: {every: 0.001, signals: [lag.y, pylag.y]}\n", encoding="utf-8")
     run(*cli, "validate", "lag.yaml")
     run(*cli, "run", "lag.yaml", "--out", "runs/lag", "--quiet", "--no-plots", "--no-video")
     meta = json.loads((scratch / "runs" / "lag" / "metadata.json").read_text(encoding="utf-8"))
-    assert "Lag" in json.dumps(meta)
+    assert meta["completed"], meta
+    y = run("-c", "import telecosim; r = telecosim.open_run('runs/lag'); print(r.get('lag.y')[-1], r.get('pylag.y')[-1])")
+    lag, pylag = map(float, y.stdout.split())
+    assert 0.8 < lag < 1.0 and 0.0 < pylag < lag, y.stdout
+
+
+def test_every_test_a_checklist_names_exists():
+    text = (ROOT / "docs" / "extending.md").read_text(encoding="utf-8")
+    named = set(re.findall(r"tests/[\w/]+\.py", text))
+    missing = sorted(p for p in named if not (ROOT / p).is_file())
+    assert named and not missing, f"docs/extending.md names tests that do not exist: {missing}"
