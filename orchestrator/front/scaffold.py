@@ -18,7 +18,7 @@ from pathlib import Path
 
 from telecosim import paths
 from telecosim.errors import BadInput
-from telecosim.fmus.spec import FMUS_DIR, ROLES, unit_declarations
+from telecosim.fmus.spec import ROLES
 
 #: a unit's name is its model identifier: a C identifier (the FMU's symbols) and a Python class name
 NAME_RULE = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
@@ -42,7 +42,8 @@ def check_name(name: str, kind: str, role: str, root: Path) -> None:
                             "starting with a letter (it is the FMU's model identifier and C prefix)")
     if role not in ROLES:
         raise ScaffoldError(f"--role {role!r}: expected one of {', '.join(ROLES)}")
-    taken = [p for p in unit_declarations() if p.parent.name.lower() == name.lower()]
+    taken = [p for r in ROLES for p in sorted((root / "fmus" / r).glob("*/unit.yaml"))
+             if p.parent.name.lower() == name.lower()]    # case too: FMU files on a case-blind disk
     if taken:
         raise ScaffoldError(f"unit name {name!r}: taken by {taken[0]}")
     test = test_path(name, kind, root)
@@ -56,7 +57,7 @@ def test_path(name: str, kind: str, root: Path) -> Path:
 
 def unit_files(name: str, kind: str, role: str, root: Path) -> dict[Path, str]:
     """The skeleton's files (path -> text), nothing written."""
-    folder = FMUS_DIR / role / name
+    folder = root / "fmus" / role / name
     adapter = ("model.c", MODEL_C) if kind == "native" else ("unit.py", UNIT_PY)
     return {folder / "unit.yaml": UNIT_YAML.format(name=name, kind=kind),
             folder / adapter[0]: adapter[1].format(name=name),
@@ -64,8 +65,8 @@ def unit_files(name: str, kind: str, role: str, root: Path) -> dict[Path, str]:
 
 
 def new_unit(name: str, kind: str, role: str = "robot_side", root: Path | None = None) -> list[Path]:
-    """Write the skeleton of unit ``name`` of ``kind`` ("native" or "python") under ``role``; returns the files.
-    ``root``: the checkout (its ``tests/``); the unit goes where the project's units are (``fmus/<role>/``)."""
+    """Write the skeleton of unit ``name`` of ``kind`` ("native" or "python") under ``role``; returns the files
+    (the test last). ``root``: the checkout (default: the one this telecosim runs from)."""
     root = Path(root) if root is not None else _checkout()
     check_name(name, kind, role, root)
     files = unit_files(name, kind, role, root)
