@@ -3,6 +3,9 @@
 A channel model added by docs/extending.md's checklist (a LOSS_KINDS entry, its branch in
 Link._lost) but not yet in group_loop.c's link_lost must not crash a default run nor run in C
 as if it had no loss: the master steps it in Python and the summary says why (issue 26)."""
+import copy
+import ctypes
+import types
 from pathlib import Path
 
 import pytest
@@ -57,3 +60,19 @@ def test_what_c_declines_is_named(project_fmus, monkeypatch):
     monkeypatch.setitem(network.LOSS_KINDS, PERIODIC.name, PERIODIC)
     monkeypatch.setitem(network.ORDERS, "newest_only", 7)
     assert native_loop.unimplemented(lib) == ["loss model 'periodic' (code 99)", "order 'newest_only' (code 7)"]
+
+
+def test_a_unit_with_values_c_cannot_pass_is_stepped_in_python(tmp_path, project_fmus, monkeypatch):
+    """A unit whose block holds values that are neither double nor int (TYPE_REAL, TYPE_INT) stays out of the group."""
+    judge = native_loop.group_member
+
+    def member(rt, python_units=True):          # pspm as if it had an 8-bit input block
+        if rt.config.name == "pspm":
+            rt = copy.copy(rt)
+            rt.inputs = [types.SimpleNamespace(block=types.SimpleNamespace(type="Int8", buf=(ctypes.c_int8 * 1)()))]
+        return judge(rt, python_units)
+    monkeypatch.setattr(native_loop, "group_member", member)
+    result = run_in_memory(haptic(tmp_path, {"model": "none"}))
+    assert result.summary["completed"], result.summary["error"]
+    assert result.summary["native_loop"]["outside"] == {
+        "pspm": "has Int8 variables the C loop cannot pass (it passes double and int)"}

@@ -227,6 +227,11 @@ def group_member(rt, python_units: bool = True) -> str | None:
         return "runs Python (native_loop_python off)"
     if rt.text_block is not None or any(g.block.type == "String" for g in rt.inputs):
         return "has String variables"
+    blocks = [g.block for g in rt.inputs] + [b for b, _ in rt.out_blocks]
+    blocks += [rt.real_block] if rt.real_block is not None else []
+    odd = sorted({b.type for b in blocks if b.buf._type_ not in (c_double, c_int)})    # TYPE_REAL, TYPE_INT
+    if odd:
+        return f"has {', '.join(odd)} variables the C loop cannot pass (it passes double and int)"
     return None
 
 
@@ -234,7 +239,8 @@ def unimplemented(lib) -> list[str]:
     """The loss models and orders of network.py's catalogue that the library does not implement."""
     kinds = [f"loss model {kind.name!r} (code {kind.code})" for kind in LOSS_KINDS.values()
              if not lib.group_implements(0, kind.code)]
-    return kinds + [f"order {name!r} (code {code})" for name, code in ORDERS.items() if not lib.group_implements(1, code)]
+    orders = [f"order {name!r} (code {code})" for name, code in ORDERS.items() if not lib.group_implements(1, code)]
+    return kinds + orders
 
 
 def declined_channel(lib, sim) -> str | None:
