@@ -32,9 +32,12 @@ import pinocchio as pin
 
 from telecosim.models import poses
 from telecosim.models.cell import CellConfig
+from telecosim.models.collision import CollisionTerm
 from telecosim.models.kinematics import ArmKinematics
+from telecosim.models.manipulability import ManipulabilityTerm
 from telecosim.models.shared_control import joint_limit_cost_and_gradient
 from telecosim.models.viper850 import URDF_PATH
+from telecosim.models.visual_quality import VisualQualityTerm
 
 GRIPPER_FRAME = "gripper_tcp"
 CAMERA_FRAME = "camera_optical"
@@ -217,11 +220,6 @@ class CompositeCost:
 
 
 def _registry() -> dict:
-    from telecosim.models.collision import CollisionTerm
-    from telecosim.models.manipulability import ManipulabilityTerm
-
-    from telecosim.models.visual_quality import VisualQualityTerm
-
     return {"joint_limits": JointLimitTerm, "manipulability": ManipulabilityTerm, "collision": CollisionTerm,
             "visual_quality": VisualQualityTerm}
 

@@ -59,7 +59,7 @@ from telecosim.models.lazy import lazy_module
 from telecosim.models.markers import MarkerLayout
 from telecosim.models.poses import matrix_from_quat
 from telecosim.models.render import MarkerSceneRenderer, RenderConfig, aruco_dictionary
-from telecosim.models.vision import EstimatorConfig, MarkerPoseEstimator, PoseMeasurement
+from telecosim.models.vision import EstimatorConfig, MarkerPoseEstimator, PoseMeasurement, ProjectedCornerVision
 
 cv2 = lazy_module("cv2")   # imported on first use (models/lazy.py)
 
@@ -534,8 +534,6 @@ def random_facing_pose(rng: np.random.Generator, layout: MarkerLayout, intrinsic
     of ``pixel_box`` (u0, u1, v0, v1) and depth, resampled until at least ``min_visible`` of its markers
     are visible (:func:`telecosim.models.vision.marker_visibility`: in front, facing the camera within
     ``max_view_angle_deg``, inside the image by 4 px)."""
-    from telecosim.models.vision import ProjectedCornerVision
-
     intr = intrinsics or CameraIntrinsics()
     vis = ProjectedCornerVision(intr, noise_px=0.0, occlusion=False, max_view_angle_deg=max_view_angle_deg)
     c = layout.hull.T_body_box[:3, 3] if layout.hull is not None else np.zeros(3)

@@ -59,6 +59,7 @@ from telecosim.models.camera import CameraIntrinsics
 from telecosim.models.markers import (MAX_VIEW_ANGLE_DEG, NEAR, VISIBLE_MARGIN_PX, MarkerLayout, gripper_layout,
                                       object_layout)
 from telecosim.models.poses import inverse
+from telecosim.models.shared_control import camera_interaction_matrix, pseudo_inverse
 
 __all__ = ["VisualQualityParams", "MarkerArrays", "BodyQuality", "VisualQuality", "marker_arrays",
            "body_quality", "visual_quality", "joint_gradients", "VisualQualityTerm", "camera_jacobian",
@@ -263,7 +264,6 @@ def gripper_gradient_with_camera_following(vq: VisualQuality, T_cam_G, T_cam_O) 
     (the index ``_G``: the two rows of the gripper point). Without it the cue would describe a gripper moving
     under a still camera, which is not what the cell does: along the visual orbit the camera's response undoes
     most of the change the gripper alone would make (docs/experiments.md)."""
-    from telecosim.models.shared_control import camera_interaction_matrix, pseudo_inverse
     T_cam_G, T_cam_O = np.asarray(T_cam_G, dtype=float), np.asarray(T_cam_O, dtype=float)
     P_O, P_G = T_cam_O[:3, 3], T_cam_G[:3, 3]
     L = camera_interaction_matrix(np.concatenate([P_O[:2] / P_O[2], P_G[:2] / P_G[2]]), P_O[2], P_G[2])
@@ -310,7 +310,8 @@ class VisualQualityTerm:
 
 def camera_jacobian(cfg) -> np.ndarray:
     """J_C: the LOCAL 6x6 Jacobian of the camera arm's ``camera_optical`` (rows [v; omega] in F_C)."""
+    # lazy: cost_terms (and Pinocchio) load only for the cue; the CameraController's measure needs neither
     import pinocchio as pin
-    from telecosim.models.cost_terms import CAMERA_FRAME
+    from telecosim.models.cost_terms import CAMERA_FRAME  # and cycle: cost_terms registers VisualQualityTerm
     arm = cfg.camera_arm()
     return pin.getFrameJacobian(arm.model, arm.data, arm.frame_ids[CAMERA_FRAME], pin.LOCAL)

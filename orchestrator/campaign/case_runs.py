@@ -11,6 +11,8 @@ import numpy as np
 
 from telecosim.orchestrator.post.analysis import column_block
 from telecosim.orchestrator.campaign.common import dump_yaml
+from telecosim.orchestrator.core.loading import load_scenario, run_in_memory
+from telecosim.orchestrator.core.yamlsource import load_scenario_tree, plain
 
 if TYPE_CHECKING:
     from telecosim.orchestrator.campaign.cases import Case
@@ -34,7 +36,6 @@ class Run:
 def run_document(doc: dict, folder: Path, name: str) -> Run:
     """Run the in-memory scenario `doc` (relative paths from `folder`), building stale FMUs; keep it as
     folder/name.yaml, a record of what ran."""
-    from telecosim.orchestrator.core.loading import load_scenario, run_in_memory
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.yaml"
     path.write_text(dump_yaml(doc), encoding="utf-8")
@@ -59,7 +60,6 @@ def extend(base: Path, over: dict, folder: Path, name: str) -> Run:
 
 def compose(base: Path, over: dict) -> dict:
     """`base` (with its own extends resolved) merged with `over`; channels in `over` replace."""
-    from telecosim.orchestrator.core.yamlsource import load_scenario_tree, plain
     root, _ = load_scenario_tree(base)
     doc = merge(plain(root), over)
     for name, channel in over.get("channels", {}).items():

@@ -18,6 +18,8 @@ from telecosim.orchestrator.campaign.report import fmt, write_report
 from telecosim.orchestrator.campaign.results import Results, ResultsFileError
 from telecosim.orchestrator.campaign.robot_properties import robot_row
 from telecosim.orchestrator.campaign.case_runs import run_case
+from telecosim.fmus.builder import DEFAULT_OUT
+from telecosim.orchestrator.core.loading import build_project
 
 PROG = "telecosim campaign"
 DESCRIPTION = "The stability and passivity campaign (docs/stability.md): every property as numbers and figures."
@@ -30,7 +32,6 @@ def _error(message: str) -> int:
 
 def _fmu_hashes() -> dict:
     import hashlib
-    from telecosim.fmus.builder import DEFAULT_OUT
     return {p.stem: hashlib.sha256(p.read_bytes()).hexdigest()[:16] for p in sorted(Path(DEFAULT_OUT).glob("*.fmu"))}
 
 
@@ -128,7 +129,6 @@ def _verdict(summary: list[dict], failures: list[str]) -> bool:
 
 
 def _campaign(args, out: Path) -> int:
-    from telecosim.orchestrator.core.loading import build_project
     keys = frozenset(p.strip() for p in args.properties.split(",") if p.strip())
     res = Results()
     t_all = time.perf_counter()

@@ -57,6 +57,8 @@ def pyplot():
 # ---------------------------------------------------------------- the report
 
 def _properties():
+    # cycle: campaign.report <-> properties (each property's module writes its section with report's md_table
+    # and pyplot; the report lists PROPERTIES); moving those helpers to campaign.common would remove it
     from telecosim.orchestrator.campaign.properties import PROPERTIES
     return PROPERTIES
 

@@ -13,6 +13,7 @@ import zlib
 from pathlib import Path
 
 from telecosim.errors import BadInput
+from telecosim.fmus.spec import project_spec
 from telecosim.orchestrator.core.scenario import ELEMENT, Connection, Port, PlotPanel, Scenario, ScriptedInput, to_ticks
 from telecosim.orchestrator.core.waveforms import parse_signal
 from telecosim.orchestrator.core.yamlsource import (Mapping, ScenarioError, check_fields, field_error, finite_number,
@@ -67,7 +68,8 @@ def read_interface(fmu_path: Path) -> Interface:
     """The FMU's variables, after the archive checks of ``fmu_loader`` (raises BadFmu, UnsafeArchive)."""
     from fmpy import read_model_description
 
-    from telecosim.orchestrator.fmi.fmu_loader import BadFmu, check_model_description, inspect_archive
+    # lazy, like fmpy above: the FMU loader (fmpy, ctypes: ~30 ms) loads only when an FMU is read
+    from telecosim.orchestrator.fmi.fmu_loader import BadFmu, check_model_description, inspect_archive, normalize_types
     inspect_archive(fmu_path)
     try:
         md = read_model_description(str(fmu_path), validate=False)
@@ -75,7 +77,6 @@ def read_interface(fmu_path: Path) -> Interface:
         raise BadFmu(f"{fmu_path}: malformed modelDescription.xml ({type(e).__name__}: {e})") from None
     check_model_description(fmu_path, md)
     if md.fmiVersion == "3.0":   # Float64/Int32 under the master's FMI 2.0 names (orchestrator/fmi/fmu_loader.py)
-        from telecosim.orchestrator.fmi.fmu_loader import normalize_types
         normalize_types(md, fmu_path)
     return Interface(md, fmu_path)
 
@@ -431,7 +432,6 @@ def _resolve_run_folder_parameters(scenario, unit):
     """A project unit's folder parameters (``relative_to: run_folder``): plain paths inside the run folder."""
     if not unit.project_unit:
         return
-    from telecosim.fmus.spec import project_spec
     names = tuple(v.name for v in project_spec(unit.project_unit).variables if v.relative_to == "run_folder")
     for name in names:
         value = unit.values.get(name, "")

@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from telecosim import paths
+from telecosim.fmus.spec import unit_declarations
 from telecosim.orchestrator.core.network import CHANNEL_FIELDS, LOSS_KINDS, ORDERS, ChannelConfig, LossModel, link_rng
 from telecosim.orchestrator.core.waveforms import Signal
 from telecosim.orchestrator.core.yamlsource import (Mapping, ScenarioError, Sequence, check_fields, field_error,
@@ -140,7 +141,6 @@ def project_build_dir() -> Path:
 
 
 def project_unit_names() -> set[str]:
-    from telecosim.fmus.spec import unit_declarations
     return {p.parent.name for p in unit_declarations()}
 
 

@@ -35,8 +35,11 @@ from importlib import metadata
 from pathlib import Path
 
 from telecosim import paths
-from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK
+from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK, BadInput
 from telecosim.errors import EXIT_RUN_FAILED as EXIT_FAILED
+from telecosim.fmus.builder import DEFAULT_OUT, build_all
+from telecosim.fmus.builder.archive import write_fmu_archive
+from telecosim.fmus.spec import all_specs
 
 ENV_FILE = "resources/python_env.txt"
 DOCS_URL_HINT = "docs/units.md and docs/export.md of the telecosim repository"
@@ -195,8 +198,6 @@ def _usage_section(spec, md, requirements: list[str]) -> str:
 def export_fmu(spec, built: Path, out_dir: Path, validate: bool = True) -> ExportedFmu:
     """Copy the built FMU of ``spec`` to ``out_dir/<Name>.fmu``, completed for use elsewhere."""
     from fmpy import read_model_description
-
-    from telecosim.fmus.builder.archive import write_fmu_archive
     with zipfile.ZipFile(built) as zf:
         entries = {i.filename: zf.read(i.filename) for i in zf.infolist() if not i.is_dir()}
     md = read_model_description(str(built), validate=False)
@@ -291,8 +292,6 @@ def export_fmi3(names: list[str], out_dir: Path, validate: bool = True, log=prin
     if not names:
         return []
     from fmpy.validation import validate_fmu
-
-    from telecosim.fmus.builder import build_all   # lazy: the build only when exporting
     out_dir.mkdir(parents=True, exist_ok=True)
     copies = []
     for path in (r.path for r in build_all(out_dir, names=names, log=None, fmi_version="3.0")):
@@ -307,9 +306,6 @@ def export_fmi3(names: list[str], out_dir: Path, validate: bool = True, log=prin
 def export(units, out_dir, scenario_path=None, network_fmus: bool = False, parameter_files: bool = False,
            validate: bool = True, log=print) -> ExportResult:
     """Build and export ``units`` (names; default see module docstring) into ``out_dir``."""
-    from telecosim.fmus.builder import DEFAULT_OUT, build_all
-    from telecosim.fmus.spec import all_specs
-
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise FileExistsError(f"{out_dir}: --out names a file, not a folder (choose another --out)")
@@ -318,7 +314,7 @@ def export(units, out_dir, scenario_path=None, network_fmus: bool = False, param
     specs = {s.name: s for s in all_specs()}
     scenario = None
     if scenario_path is not None:
-        from telecosim.orchestrator.core.loading import load_scenario
+        from telecosim.orchestrator.core.loading import load_scenario  # lazy: the master core (~300 ms) only with a scenario
         scenario = load_scenario(scenario_path, log=log)
     names = list(units or [])
     if not names:
@@ -340,7 +336,7 @@ def export(units, out_dir, scenario_path=None, network_fmus: bool = False, param
             log(f"exported {exported.path} ({status})")
     result.fmi3 = export_fmi3([n for n in names if specs[n].kind == "native"], out_dir / "fmi3", validate, log)
     if scenario is not None:
-        from telecosim.orchestrator.fmi.ssp import write_ssp
+        from telecosim.orchestrator.fmi.ssp import write_ssp  # lazy: the SSP writer (numpy, xml: ~90 ms) only with a scenario
         exported_paths = {f.name: f.path for f in result.fmus}
         sources = {}
         with tempfile.TemporaryDirectory(prefix="telecosim-export-") as tmp:
@@ -380,7 +376,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from telecosim.errors import BadInput
     args = build_parser().parse_args(argv)
     try:
         result = export(args.units, args.out, args.scenario, args.network_fmus, args.ssv_files)

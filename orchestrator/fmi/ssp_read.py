@@ -10,6 +10,9 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from telecosim.orchestrator.core.resolve import resolve_scenario
+from telecosim.orchestrator.core.scenario import parse_scenario
+from telecosim.orchestrator.fmi.fmu_loader import safe_extract
 from telecosim.orchestrator.fmi.ssp import ANNOTATION_TYPE, NS, SspError, identifier, variables_of
 
 def read_annotation(ssp_path) -> dict | None:
@@ -67,8 +70,6 @@ def scenario_yaml_from_ssp(ssp_path, workdir, duration: float | None = None, ste
     """
     import yaml
     from fmpy.ssp.ssd import read_ssd
-
-    from telecosim.orchestrator.fmi.fmu_loader import safe_extract
 
     ssp_path = Path(ssp_path)
     workdir = Path(workdir)
@@ -177,8 +178,6 @@ def scenario_from_ssp(ssp_path, duration: float | None = None, step: float | Non
 
     The FMUs are extracted into ``workdir`` (default: a new temporary folder, which the
     caller removes when done; it is ``scenario.path.parent``)."""
-    from telecosim.orchestrator.core.resolve import resolve_scenario
-    from telecosim.orchestrator.core.scenario import parse_scenario
     workdir = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="telecosim-ssp-"))
     path = scenario_yaml_from_ssp(ssp_path, workdir, duration, step)
     return resolve_scenario(parse_scenario(path))

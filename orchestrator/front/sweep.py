@@ -43,7 +43,8 @@ from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.post.sweep_report import (check_metric_names, label, metric, parse_metrics, plot_summary,
                                                       write_summary)
 from telecosim.orchestrator.core.yamlsource import (Mapping, Replace, ScenarioError, finite_number, is_file,
-                                                    load_yaml, plain)
+                                                    load_scenario_tree, load_yaml, plain)
+from telecosim.orchestrator.front.runner import load_scenario, run_to_folder
 
 SCHEDULER_TIMEOUT_S = 10
 
@@ -176,7 +177,6 @@ def run_document(sweep: dict, point: dict, index: int) -> str:
 
 def fingerprint(scenario_path: Path) -> str:
     """What a run runs: its scenario merged over its bases, as they read now."""
-    from telecosim.orchestrator.core.yamlsource import load_scenario_tree
     root, _ = load_scenario_tree(scenario_path)
     return hashlib.sha256(json.dumps(plain(root), sort_keys=True, default=repr).encode()).hexdigest()
 
@@ -188,7 +188,6 @@ def execute_run(text: str, out_dir: str, mapping: dict | None = None) -> dict:
     in-memory ``mapping``; ``text``, its YAML, is kept there as the record of what ran.
 
     Never raises: errors come back in the result."""
-    from telecosim.orchestrator.front.runner import load_scenario, run_to_folder
     t0 = time.perf_counter()
     out = Path(out_dir)
     try:
@@ -327,7 +326,6 @@ def main(argv=None) -> int:
 def validate_base(sweep: dict) -> None:
     """The base scenario, checked once before any run (building its FMUs if stale), and the metrics against
     what its analyses report."""
-    from telecosim.orchestrator.front.runner import load_scenario
     try:
         base = load_scenario(sweep["base"])
     except ScenarioError as e:

@@ -38,7 +38,10 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
+from telecosim.models.poses import inverse
 from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.core.recorder import METADATA_FILE, load_signals
+from telecosim.orchestrator.post.analysis import column_block
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -110,7 +113,6 @@ class RunData:
     """The recorded signals of a run folder, by label; ``get`` gives None for a signal not recorded."""
 
     def __init__(self, run_dir: Path, columns=None, data=None):
-        from telecosim.orchestrator.core.recorder import METADATA_FILE, load_signals
         self.run_dir = Path(run_dir)
         meta_path = self.run_dir / METADATA_FILE
         self.meta = json.loads(meta_path.read_text(encoding="utf-8")) if meta_path.exists() else {}
@@ -125,7 +127,6 @@ class RunData:
         return f"{unit}.{var}" if unit else None
 
     def get(self, role: str, var: str) -> np.ndarray | None:
-        from telecosim.orchestrator.post.analysis import column_block
         label = self.label(role, var)
         if label is None:
             return None
@@ -163,6 +164,7 @@ class CellGeometry:
     CHAIN_C = CHAIN_G[:-1] + ("camera_optical",)
 
     def __init__(self, config=None):
+        # lazy: Pinocchio (~150 ms) only when there is a cell to draw (a run without one: missing_for_animation)
         from telecosim.models.cell import CellConfig
         from telecosim.models.kinematics import ArmKinematics
         self.config = cfg = config if config is not None else CellConfig()
@@ -276,13 +278,14 @@ class _Frames:
         self.animated += [self.arm_G, self.arm_C, self.fingers, self.fr, self.line_s, self.line_sd]
 
     def _camera_inset(self, ax):
+        # lazy: the marker renderer and detector (~70 ms) only with the camera inset (settings.camera_image)
         from telecosim.models.marker_detection import RenderedMarkerVision
+        from telecosim.models.render import RenderConfig
         self.ax_img = ax
         cfg = self.geo.config
         vision = self.run.parameter("Vision", "seed", 0) if "Vision" in self.run.roles else 0
         # the Vision unit's renderer and detector, cheaper: no supersampling (the inset is shown at a third of
         # the image size) and detection in the regions around the last estimates
-        from telecosim.models.render import RenderConfig
         self.vision = RenderedMarkerVision(cfg.camera, seed=int(vision), render_config=RenderConfig(supersample=1),
                                            roi_tracking=True, roi_max_age=math.inf, blur_px=0.0, noise_std=0.0)
         self.img_size = (int(self.s.width * 0.28), int(self.s.width * 0.28 * cfg.camera.height / cfg.camera.width))
@@ -411,8 +414,7 @@ class _Frames:
             return None
         import cv2
 
-        from telecosim.models.marker_detection import draw_detections
-        from telecosim.models.poses import inverse
+        from telecosim.models.marker_detection import draw_detections  # lazy: only the camera inset draws them
         geo = self.cam_geo
         T_WG = geo.link_poses(geo.base_G, self.q_G[k], geo.CHAIN_G[-1:])[0]
         T_WC = geo.link_poses(geo.base_C, self.q_C[k], geo.CHAIN_C[-1:])[0]

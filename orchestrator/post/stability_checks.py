@@ -22,6 +22,8 @@ Both return human-readable lines (empty: nothing to report).
 """
 from __future__ import annotations
 
+from telecosim.orchestrator.core.resolve import read_interface
+
 N_AXES = 4
 
 
@@ -45,7 +47,6 @@ def parameter_vector(unit, name, size=N_AXES) -> list[float]:
             continue
         scalars = unit.interface.lookup(name) if unit.interface is not None else None
         if scalars is None:
-            from telecosim.orchestrator.core.resolve import read_interface
             scalars = read_interface(unit.fmu_path).lookup(name) if unit.fmu_path.is_file() else None
         if scalars is None:
             raise KeyError(f"{unit.name}: no parameter {name}")

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from telecosim.orchestrator.core.yamlsource import ScenarioError
+from telecosim.orchestrator.post.cue_terms_analysis import OBSTACLES
 
 PASSIVITY_TOLERANCE_J = 1e-9     # the tolerance of analysis.passivity's `holds`
 DEFAULT_BOUNDS = {               # what an analysis states about its own numbers (plain-name form)
@@ -215,7 +216,6 @@ def analysis_metrics(name: str, spec) -> list[str]:
     """The metric names ('<analysis>.<key>') the analysis ``name`` reports with the options ``spec``."""
     keys = list(ANALYSIS_METRICS.get(name, ()))
     if name == "cue_terms":
-        from telecosim.orchestrator.post.cue_terms_analysis import OBSTACLES
         keys += [f"distance_min_{o}_{unit}" for o in OBSTACLES for unit in ("m", "time_s")]
     if name == "shared_control" and isinstance(spec, dict):
         keys += [k for option, added in _SHARED_CONTROL_OPTIONS.items() if option in spec for k in added]

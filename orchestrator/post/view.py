@@ -26,6 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from telecosim.models.poses import quat_from_matrix
+from telecosim.orchestrator.post.animation import CellGeometry, RunData, missing_for_animation
+
 RECORDING_FILE = "recording.rrd"
 TIMELINE = "sim_time"
 INSTALL_HINT = "pip install 'telecosim[view]' (or: pip install rerun-sdk)"
@@ -54,7 +57,6 @@ def _signal_groups(columns) -> dict[str, list[int]]:
 
 
 def _quat_xyzw(R: np.ndarray) -> np.ndarray:
-    from telecosim.models.poses import quat_from_matrix
     w, x, y, z = quat_from_matrix(R)     # (w, x, y, z)
     return np.array([x, y, z, w])
 
@@ -66,7 +68,6 @@ def export_run(run_dir, out: Path | None = None, pose_every: float = 0.05) -> Pa
     gets the signals only.
     """
     rr = _rerun()
-    from telecosim.orchestrator.post.animation import CellGeometry, RunData, missing_for_animation
     run_dir = Path(run_dir)
     out = Path(out) if out is not None else run_dir / RECORDING_FILE
     run = RunData(run_dir)

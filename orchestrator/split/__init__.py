@@ -15,9 +15,9 @@ __all__ = ["SplitError", "SplitPlan", "lookahead_ticks", "plan_split", "run_spli
 
 def __getattr__(name):
     if name in ("run_split", "run_split_in_memory", "run_split_to_folder"):
-        from telecosim.orchestrator.split import run
+        from telecosim.orchestrator.split import run  # lazy (PEP 562): see the docstring; a child side is __main__
         return getattr(run, name)
     if name in ("SplitError", "SplitPlan", "lookahead_ticks", "plan_split"):
-        from telecosim.orchestrator.split import plan
+        from telecosim.orchestrator.split import plan  # lazy (PEP 562): see the docstring; a child side is __main__
         return getattr(plan, name)
     raise AttributeError(name)

@@ -48,6 +48,8 @@ import time
 import numpy as np
 
 from telecosim.orchestrator.split import protocol as P
+from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.split.options import seconds
 
 STATE_LINK, FORCE_LINK = 0, 1
 AXES = 4
@@ -496,8 +498,6 @@ def main(argv=None) -> int:
     import errno
     from pathlib import Path
 
-    from telecosim.orchestrator.core import interrupts
-    from telecosim.orchestrator.split.options import seconds
     p = argparse.ArgumentParser(prog=PROG)
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("simulate", help="a simulated 4-axis device on UDP (prints 'DEVICE PORT n')")

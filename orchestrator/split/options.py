@@ -60,6 +60,7 @@ def device_address(text: str) -> tuple[str, int]:
 def force_limit(text: str):
     """argparse type: ``N`` or ``N,N,N,N`` (N, Nm on the roll), checked by the bridge's own rule
     (``device.force_limits``: finite, > 0); a number or a list of 4."""
+    # lazy: ~25 ms at each CLI start (its parser loads this module); cycle: device imports seconds from here
     from telecosim.orchestrator.split.device import AXES, force_limits
     try:
         values = [float(v) for v in text.split(",")]
@@ -142,6 +143,7 @@ def check_run(realtime=False, rt_priority=None, nice=None, peer_timeout=None, de
     if device and "timeout" in device:
         check_seconds("--device-timeout", device["timeout"])
     if device and "force_limit" in device:
+        # lazy: ~25 ms at each CLI start (its parser loads this module); cycle: device imports seconds from here
         from telecosim.orchestrator.split.device import force_limits
         try:
             force_limits(device["force_limit"])
@@ -161,6 +163,7 @@ def run_options(args) -> dict:
     if args.peer_timeout is not None:
         options["peer_timeout"] = args.peer_timeout
     if args.device is not None:
+        # lazy: ~25 ms at each CLI start (its parser loads this module); cycle: device imports seconds from here
         from telecosim.orchestrator.split.device import DEFAULT_TIMEOUT_S
         host, port = args.device
         options["device"] = {"host": host, "port": port,

@@ -40,8 +40,9 @@ from telecosim.orchestrator.core.recorder import (DEFAULT_FORMAT, METADATA_FILE,
                                                   write_recording)
 from telecosim.orchestrator.post.run_folder import mark_interrupted, stages, write_results
 from telecosim.orchestrator.split.options import check_run
+from telecosim.orchestrator.split.device import with_device
 from telecosim.orchestrator.split.plan import SplitPlan, plan_split
-from telecosim.orchestrator.split.side import DEFAULT_INIT_TIMEOUT_S, DEFAULT_PEER_TIMEOUT_S
+from telecosim.orchestrator.split.side import DEFAULT_INIT_TIMEOUT_S, DEFAULT_PEER_TIMEOUT_S, haptic_side
 
 SIDES_DIR = "sides"
 START_TIMEOUT_S = 60.0        # a child must report its port within this
@@ -253,14 +254,12 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
 
 def device_scenario(scenario, device: dict | None):
     """The scenario with its MasterDevice driven by ``device`` (None: as it is)."""
-    from telecosim.orchestrator.split.device import with_device
     if not device or getattr(scenario, "device_unit", None):
         return scenario
     return with_device(scenario, device.get("unit", "master"), device.get("drop", ["operator"]))
 
 
 def _scheduling(scenario, plan, realtime, pin, rt_priority, nice) -> dict:
-    from telecosim.orchestrator.split.side import haptic_side
     out = {side: {} for side in plan.names}
     haptic = haptic_side(scenario, plan)
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []

@@ -46,8 +46,12 @@ from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core.exchange import ExchangePlan
 from telecosim.orchestrator.core.execution import Simulation, SimulationView
 from telecosim.orchestrator.core.observers import RealtimePacer
+from telecosim.orchestrator.core.loading import in_run_folder
+from telecosim.orchestrator.core.recorder import Recorder, write_json_atomic
 from telecosim.orchestrator.split import protocol as P
-from telecosim.orchestrator.split.plan import SplitPlan
+from telecosim.orchestrator.split.device import DeviceUnit
+from telecosim.orchestrator.split.options import check_run
+from telecosim.orchestrator.split.plan import SplitPlan, plan_split
 
 from telecosim.orchestrator.split.peer import FLOW_WINDOW, HEARTBEAT_S, Outgoing, Peer, PeerFailure, SplitLink, window  # noqa: F401
 
@@ -91,7 +95,6 @@ class SideSimulation(Simulation):
 
     def _open(self, name, cfg):
         if self.device is not None and name == self.device.get("unit", "master"):
-            from telecosim.orchestrator.split.device import DeviceUnit
             return DeviceUnit(name, cfg.interface.md, self.device, self.log)
         return super()._open(name, cfg)
 
@@ -376,7 +379,6 @@ PROG = "python -m telecosim.orchestrator.split.side"
 
 def read_config(path: Path) -> dict:
     """The side's CONFIG.json, checked: ``BadInput`` naming the file and the field."""
-    from telecosim.orchestrator.split.options import check_run
     try:
         config = json.loads(path.read_text(encoding="utf-8"))
     except OSError as e:
@@ -447,9 +449,8 @@ def main(argv=None) -> int:
 
 
 def _run_side(config_path: Path) -> int:
-    from telecosim.orchestrator.core.recorder import Recorder, write_json_atomic
-    from telecosim.orchestrator.core.loading import in_run_folder
-    from telecosim.orchestrator.split.plan import plan_split
+    # cycle: split.run <-> side (run starts the sides and imports side's names); as a child process this module
+    # is __main__, and importing run at the top would load it a second time as split.side
     from telecosim.orchestrator.split.run import device_scenario, scenario_from_config
 
     config = read_config(config_path)

@@ -11,12 +11,12 @@ from telecosim.orchestrator.campaign.properties.base import Property
 from telecosim.orchestrator.campaign.report import md_table, pyplot
 from telecosim.orchestrator.campaign.results import Results
 from telecosim.orchestrator.campaign.case_runs import extend
+from telecosim.orchestrator.core.loading import load_scenario
 from telecosim.orchestrator.post.stability_checks import sampled_data_margins, sampled_data_warnings
 
 
 def prop3_sampled_data(res: Results, work: Path, full: bool):
     """Colgate–Schenkel on every shipped scenario, and the sampled wall around b = K T / 2."""
-    from telecosim.orchestrator.core.loading import load_scenario
     for path in sorted(SCENARIOS.glob("*.yaml")) + sorted(STABILITY.glob("*.yaml")):
         sc = load_scenario(path)
         rows = sampled_data_margins(sc)
