@@ -216,80 +216,30 @@ def test_no_upward_import_between_the_layers():
     assert not found, "imports up the layers of docs/design.md §1.1:\n" + "\n".join(found)
 
 
-# The function-local imports without a stated reason when this test was written (issue 25), as (importer,
-# imported) without the ``telecosim.`` prefix: each is to be given its reason or moved to the module's head by the
-# owner of its module; none may be added. Most are the front end's and post-processing's lazy imports (start-up
-# cost); the cycles they break are those ``python tests/test_import_graph.py`` lists.
-UNEXPLAINED_AT_THE_START = frozenset({
-    ("models.cost_terms", "models.collision"),
-    ("models.cost_terms", "models.manipulability"),
-    ("models.cost_terms", "models.visual_quality"),
-    ("models.marker_detection", "models.vision"),
-    ("models.visual_quality", "models.cost_terms"),
-    ("models.visual_quality", "models.shared_control"),
-    ("orchestrator.campaign.case_runs", "orchestrator.core.loading"),
-    ("orchestrator.campaign.case_runs", "orchestrator.core.yamlsource"),
-    ("orchestrator.campaign.cli", "fmus.builder"),
-    ("orchestrator.campaign.cli", "orchestrator.core.loading"),
-    ("orchestrator.campaign.properties.sampled_data", "orchestrator.core.loading"),
-    ("orchestrator.campaign.report", "orchestrator.campaign.properties"),
+# The function-local imports without a stated reason that are left (issue 25 began with 60 such pairs), as
+# (importer, imported) without the ``telecosim.`` prefix: each is to be moved to its module's head by the owner of
+# its module (neither a cycle nor a start-up cost keeps it local); none may be added.
+UNEXPLAINED_LEFT = frozenset({
     ("orchestrator.core.native_loop", "orchestrator.core.recorder"),
     ("orchestrator.core.native_loop", "orchestrator.fmi.fmu_loader"),
-    ("orchestrator.core.resolve", "fmus.spec"),
-    ("orchestrator.core.resolve", "orchestrator.fmi.fmu_loader"),
-    ("orchestrator.core.scenario", "fmus.spec"),
-    ("orchestrator.fmi.export", "errors"),
-    ("orchestrator.fmi.export", "fmus.builder"),
-    ("orchestrator.fmi.export", "fmus.builder.archive"),
-    ("orchestrator.fmi.export", "fmus.spec"),
-    ("orchestrator.fmi.export", "orchestrator.core.loading"),
-    ("orchestrator.fmi.export", "orchestrator.fmi.ssp"),
-    ("orchestrator.fmi.ssp_read", "orchestrator.core.resolve"),
-    ("orchestrator.fmi.ssp_read", "orchestrator.core.scenario"),
-    ("orchestrator.fmi.ssp_read", "orchestrator.fmi.fmu_loader"),
-    ("orchestrator.front.cli", "fmus.builder"),
-    ("orchestrator.front.cli", "orchestrator.core.loading"),
-    ("orchestrator.front.cli", "orchestrator.core.recorder"),
-    ("orchestrator.front.cli", "orchestrator.core.resolve"),
-    ("orchestrator.front.cli", "orchestrator.front.runner"),
-    ("orchestrator.front.cli", "orchestrator.post.view"),
     ("orchestrator.front.cli", "orchestrator.split.options"),
-    ("orchestrator.front.cli", "orchestrator.split.plan"),
-    ("orchestrator.front.cli", "orchestrator.split.run"),
-    ("orchestrator.front.sweep", "orchestrator.core.yamlsource"),
-    ("orchestrator.front.sweep", "orchestrator.front.runner"),
-    ("orchestrator.post.animation", "models.cell"),
-    ("orchestrator.post.animation", "models.kinematics"),
-    ("orchestrator.post.animation", "models.marker_detection"),
-    ("orchestrator.post.animation", "models.poses"),
-    ("orchestrator.post.animation", "orchestrator.core.recorder"),
-    ("orchestrator.post.animation", "orchestrator.post.analysis"),
-    ("orchestrator.post.stability_checks", "orchestrator.core.resolve"),
-    ("orchestrator.post.sweep_report", "orchestrator.post.cue_terms_analysis"),
-    ("orchestrator.post.view", "models.poses"),
-    ("orchestrator.post.view", "orchestrator.post.animation"),
-    ("orchestrator.split", "orchestrator.split.plan"),
-    ("orchestrator.split", "orchestrator.split.run"),
-    ("orchestrator.split.device", "orchestrator.core.interrupts"),
-    ("orchestrator.split.device", "orchestrator.split.options"),
-    ("orchestrator.split.options", "orchestrator.split.device"),
-    ("orchestrator.split.run", "orchestrator.split.device"),
-    ("orchestrator.split.run", "orchestrator.split.side"),
-    ("orchestrator.split.side", "orchestrator.core.loading"),
-    ("orchestrator.split.side", "orchestrator.core.recorder"),
-    ("orchestrator.split.side", "orchestrator.split.device"),
-    ("orchestrator.split.side", "orchestrator.split.options"),
-    ("orchestrator.split.side", "orchestrator.split.plan"),
-    ("orchestrator.split.side", "orchestrator.split.run"),
 })
 
 
 def test_every_function_local_project_import_states_its_reason():
     found = [_where(imp) for imp in local_imports(imports()) if not imp.reason
              and (imp.source.removeprefix("telecosim."), imp.target.removeprefix("telecosim.")) not in
-             UNEXPLAINED_AT_THE_START]
+             UNEXPLAINED_LEFT]
     assert not found, ("function-local imports of project modules without a comment saying why (lazy for "
                        "start-up cost, or the cycle they break and why it stays):\n" + "\n".join(found))
+
+
+def test_the_list_of_unexplained_imports_holds_only_what_is_left():
+    """A pair given its reason or moved leaves UNEXPLAINED_LEFT too, so that it cannot come back unexplained."""
+    left = {(imp.source.removeprefix("telecosim."), imp.target.removeprefix("telecosim."))
+            for imp in local_imports(imports()) if not imp.reason}
+    stale = sorted(UNEXPLAINED_LEFT - left)
+    assert not stale, f"explained or moved, to strike from UNEXPLAINED_LEFT: {stale}"
 
 
 def test_the_graph_sees_the_project():

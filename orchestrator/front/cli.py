@@ -23,7 +23,7 @@ def _err(msg):
 
 
 def cmd_validate(args) -> int:
-    from telecosim.orchestrator.front.runner import load_scenario, scenario_warnings
+    from telecosim.orchestrator.front.runner import load_scenario, scenario_warnings   # lazy: the core, ~100 ms
     scenario = load_scenario(args.scenario, log=print)
     unconnected = _unconnected_inputs(scenario)
     print(f"{args.scenario}: valid — {len(scenario.units)} units, {len(scenario.connections)} connections, "
@@ -59,8 +59,8 @@ def _unconnected_inputs(scenario):
 def cmd_run(args) -> int:
     from tqdm import tqdm
 
-    from telecosim.orchestrator.core.recorder import new_run_dir
-    from telecosim.orchestrator.front.runner import load_scenario, run_to_folder, scenario_warnings
+    from telecosim.orchestrator.core.recorder import new_run_dir   # lazy: numpy after the signal handlers (module top)
+    from telecosim.orchestrator.front.runner import load_scenario, run_to_folder, scenario_warnings   # lazy: the core, ~100 ms
 
     def log(unit, level, text):     # after a signal, a unit cut short by it says so: kept in the metadata only
         if level in ("ERROR", "FATAL", "WARNING") and not interrupts.signalled():
@@ -71,8 +71,8 @@ def cmd_run(args) -> int:
     for warning in scenario_warnings(scenario):
         print(f"warning: {warning}", file=sys.stderr)
     if args.split:                         # refuses a bad cut (exit 2) before any folder
-        from telecosim.orchestrator.split.plan import plan_split
-        from telecosim.orchestrator.split.run import device_scenario
+        from telecosim.orchestrator.split.plan import plan_split   # lazy: ~20 ms, only with --split
+        from telecosim.orchestrator.split.run import device_scenario   # lazy: ~20 ms, only with --split
         plan_split(device_scenario(scenario, split.get("device")), split["sides"], args.realtime)
     try:
         run_dir = new_run_dir(Path(args.runs_dir), scenario.name, Path(args.out) if args.out else None)
@@ -93,7 +93,7 @@ def cmd_run(args) -> int:
         print(line, file=sys.stderr)
 
     if args.split:                         # two processes (docs/split.md); no video yet
-        from telecosim.orchestrator.split.run import run_split_to_folder
+        from telecosim.orchestrator.split.run import run_split_to_folder   # lazy: ~20 ms, only with --split
         meta = run_split_to_folder(scenario, run_dir, sys.argv, plots=not args.no_plots, record_format=args.format,
                                    **split)
     else:
@@ -124,8 +124,8 @@ def print_summary(scenario, run_dir, meta):
 
 
 def cmd_view(args) -> int:
-    from telecosim.orchestrator.post import view
-    from telecosim.orchestrator.core.recorder import recording_path
+    from telecosim.orchestrator.post import view   # lazy: matplotlib, animation (~350 ms)
+    from telecosim.orchestrator.core.recorder import recording_path   # lazy: numpy after the signal handlers (module top)
     run_dir = Path(args.run)
     try:
         recording_path(run_dir)
@@ -150,7 +150,7 @@ def cmd_view(args) -> int:
 
 def cmd_csv(args) -> int:
     """The CSV of a run's recording, byte for byte what ``run --format csv`` writes."""
-    from telecosim.orchestrator.core.recorder import export_csv
+    from telecosim.orchestrator.core.recorder import export_csv   # lazy: numpy after the signal handlers (module top)
     try:
         path = export_csv(Path(args.run), Path(args.out) if args.out else None)
     except (OSError, ValueError) as e:
@@ -161,7 +161,7 @@ def cmd_csv(args) -> int:
 
 
 def cmd_build(args) -> int:
-    from telecosim.orchestrator.core.loading import build_project
+    from telecosim.orchestrator.core.loading import build_project   # lazy: the core (~100 ms), for this command only
     try:
         build_project(args.out, names=args.units or None, force=args.force)
     except KeyError as e:
@@ -171,8 +171,8 @@ def cmd_build(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from telecosim.fmus.builder import DEFAULT_OUT, build_all
-    from telecosim.orchestrator.core.resolve import read_interface
+    from telecosim.fmus.builder import DEFAULT_OUT, build_all   # lazy: ~35 ms with resolve, this command only
+    from telecosim.orchestrator.core.resolve import read_interface   # lazy: ~35 ms with the builder, this command only
     try:
         results = build_all(DEFAULT_OUT, names=args.units or None, log=None)
     except KeyError as e:
