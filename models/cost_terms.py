@@ -36,11 +36,8 @@ from telecosim.models.collision import CollisionTerm
 from telecosim.models.kinematics import ArmKinematics
 from telecosim.models.manipulability import ManipulabilityTerm
 from telecosim.models.shared_control import joint_limit_cost_and_gradient
-from telecosim.models.viper850 import URDF_PATH
+from telecosim.models.viper850 import CAMERA_FRAME, GRIPPER_FRAME, URDF_PATH
 from telecosim.models.visual_quality import VisualQualityTerm
-
-GRIPPER_FRAME = "gripper_tcp"
-CAMERA_FRAME = "camera_optical"
 
 
 class CostTerm(Protocol):

@@ -42,6 +42,8 @@ import numpy as np
 from telecosim.models.poses import homogeneous
 
 URDF_PATH = Path(__file__).with_suffix(".urdf")
+GRIPPER_FRAME = "gripper_tcp"     # the tool frame of the gripper arm
+CAMERA_FRAME = "camera_optical"   # the tool frame of the camera arm
 
 # Standard DH rows (a [m], d [m], alpha [rad], theta offset [rad]), exactly as docs/design.md §4.
 DH_TABLE = np.array(

@@ -60,6 +60,7 @@ from telecosim.models.markers import (MAX_VIEW_ANGLE_DEG, NEAR, VISIBLE_MARGIN_P
                                       object_layout)
 from telecosim.models.poses import inverse
 from telecosim.models.shared_control import camera_interaction_matrix, pseudo_inverse
+from telecosim.models.viper850 import CAMERA_FRAME
 
 __all__ = ["VisualQualityParams", "MarkerArrays", "BodyQuality", "VisualQuality", "marker_arrays",
            "body_quality", "visual_quality", "joint_gradients", "VisualQualityTerm", "camera_jacobian",
@@ -310,8 +311,6 @@ class VisualQualityTerm:
 
 def camera_jacobian(cfg) -> np.ndarray:
     """J_C: the LOCAL 6x6 Jacobian of the camera arm's ``camera_optical`` (rows [v; omega] in F_C)."""
-    # lazy: cost_terms (and Pinocchio) load only for the cue; the CameraController's measure needs neither
-    import pinocchio as pin
-    from telecosim.models.cost_terms import CAMERA_FRAME  # and cycle: cost_terms registers VisualQualityTerm
+    import pinocchio as pin   # lazy: only for the cue; the CameraController's measure needs no Pinocchio
     arm = cfg.camera_arm()
     return pin.getFrameJacobian(arm.model, arm.data, arm.frame_ids[CAMERA_FRAME], pin.LOCAL)

@@ -11,10 +11,10 @@ from pathlib import Path
 
 from telecosim.orchestrator.campaign import results as stored
 from telecosim.orchestrator.campaign.cases import parse_case_spec
-from telecosim.orchestrator.campaign.common import FULL, GRID_DELAYS, GRID_DELAYS_BEYOND, GRID_LOSSES, say
+from telecosim.orchestrator.campaign.common import FULL, GRID_DELAYS, GRID_DELAYS_BEYOND, GRID_LOSSES, fmt, say
 from telecosim.orchestrator.campaign.energy import passivity_row
 from telecosim.orchestrator.campaign.properties import PROPERTIES, Context
-from telecosim.orchestrator.campaign.report import fmt, write_report
+from telecosim.orchestrator.campaign.report import write_report
 from telecosim.orchestrator.campaign.results import Results, ResultsFileError
 from telecosim.orchestrator.campaign.robot_properties import robot_row
 from telecosim.orchestrator.campaign.case_runs import run_case

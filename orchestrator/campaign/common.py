@@ -2,6 +2,8 @@
 of the haptic cases, printing and plain YAML."""
 from __future__ import annotations
 
+import math
+
 import yaml
 
 from telecosim import paths
@@ -47,3 +49,32 @@ def dump_yaml(doc) -> str:
 def rnd(x, nd=4) -> float:
     """x rounded to nd digits, as a plain float (what the case files show)."""
     return float(round(float(x), nd))
+
+
+def fmt(v, nd=3) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "—"
+        return f"{v:.{nd}g}"
+    return str(v)
+
+
+def md_table(rows, cols, headers=None) -> str:
+    headers = headers or cols
+    cell = lambda text: str(text).replace("|", "\\|")
+    out = ["| " + " | ".join(cell(h) for h in headers) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        out.append("| " + " | ".join(cell(fmt(r.get(c))) for c in cols) + " |")
+    return "\n".join(out)
+
+
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display needed)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt

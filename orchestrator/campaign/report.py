@@ -3,10 +3,11 @@ contributing its summary rows, figures and section (telecosim.orchestrator.campa
 from __future__ import annotations
 
 import csv
-import math
 import os
 from pathlib import Path
 
+from telecosim.orchestrator.campaign.common import md_table
+from telecosim.orchestrator.campaign.properties import PROPERTIES
 from telecosim.orchestrator.campaign.results import Results
 
 
@@ -25,53 +26,17 @@ def write_csv(path: Path, rows: list[dict]):
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
-def fmt(v, nd=3) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "—"
-        return f"{v:.{nd}g}"
-    return str(v)
-
-
-def md_table(rows, cols, headers=None) -> str:
-    headers = headers or cols
-    cell = lambda text: str(text).replace("|", "\\|")
-    out = ["| " + " | ".join(cell(h) for h in headers) + " |", "|" + "---|" * len(cols)]
-    for r in rows:
-        out.append("| " + " | ".join(cell(fmt(r.get(c))) for c in cols) + " |")
-    return "\n".join(out)
-
-
-def pyplot():
-    """matplotlib.pyplot on the Agg backend (no display needed)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 # ---------------------------------------------------------------- the report
-
-def _properties():
-    # cycle: campaign.report <-> properties (each property's module writes its section with report's md_table
-    # and pyplot; the report lists PROPERTIES); moving those helpers to campaign.common would remove it
-    from telecosim.orchestrator.campaign.properties import PROPERTIES
-    return PROPERTIES
-
 
 def summary_rows(res: Results) -> list[dict]:
     """One row per claim (property, cases, passed, worst_margin, unit), property by property."""
-    return [row for prop in _properties() for row in prop.rows(res)]
+    return [row for prop in PROPERTIES for row in prop.rows(res)]
 
 
 def figures(res: Results, out: Path) -> dict:
     """Every property's figures into `out`: {figure key: file name}."""
     files = {}
-    for prop in _properties():
+    for prop in PROPERTIES:
         files.update(prop.figures(res, out))
     return files
 
@@ -103,7 +68,7 @@ def write_report(res: Results, out: Path, full: bool, seed: int, wall_s: float) 
     write_csv(out / "summary.csv", summary)
     files = figures(res, out)
     lines = _header(full, seed, wall_s, summary)
-    for prop in _properties():
+    for prop in PROPERTIES:
         lines += prop.report(res, files)
     lines += _unit_versions(res)
     lines += ["## Timing", "", md_table([{"part": k, "wall_s": v} for k, v in res.timing.items()], ["part", "wall_s"]),

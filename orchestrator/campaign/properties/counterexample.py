@@ -10,7 +10,7 @@ import numpy as np
 from telecosim.orchestrator.campaign.common import HAPTIC_SIGNALS, PROJECT, SCENARIOS, STABILITY, TOL_J, say
 from telecosim.orchestrator.campaign.energy import energy_terms, growth_rate
 from telecosim.orchestrator.campaign.properties.base import Property
-from telecosim.orchestrator.campaign.report import md_table, pyplot
+from telecosim.orchestrator.campaign.common import md_table, pyplot
 from telecosim.orchestrator.campaign.results import Results
 from telecosim.orchestrator.campaign.case_runs import extend
 from telecosim.orchestrator.post.stability_checks import parameter_vector

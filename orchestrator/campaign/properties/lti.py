@@ -10,9 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from telecosim.orchestrator.campaign.common import PARAM_SETS, SINC_MIN, STABILITY, U_STAR, say
+from telecosim.orchestrator.campaign.common import PARAM_SETS, SINC_MIN, STABILITY, U_STAR, md_table, pyplot, say
 from telecosim.orchestrator.campaign.properties.base import Property
-from telecosim.orchestrator.campaign.report import md_table, pyplot
 from telecosim.orchestrator.campaign.results import Results
 from telecosim.orchestrator.campaign.case_runs import extend
 

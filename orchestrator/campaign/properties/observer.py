@@ -3,7 +3,7 @@ the exact check, and the energy flows per port — on property 1's haptic cases 
 from __future__ import annotations
 
 from telecosim.orchestrator.campaign.properties.base import Property
-from telecosim.orchestrator.campaign.report import md_table
+from telecosim.orchestrator.campaign.common import md_table
 from telecosim.orchestrator.campaign.results import Results
 
 

@@ -14,7 +14,7 @@ from telecosim.orchestrator.campaign.common import (GRID_DELAYS, GRID_DELAYS_BEY
                                                     say)
 from telecosim.orchestrator.campaign.energy import passivity_row
 from telecosim.orchestrator.campaign.properties.base import Context, Property
-from telecosim.orchestrator.campaign.report import md_table, pyplot
+from telecosim.orchestrator.campaign.common import md_table, pyplot
 from telecosim.orchestrator.campaign.results import Results
 from telecosim.orchestrator.campaign.robot_properties import robot_row
 from telecosim.orchestrator.campaign.case_runs import run_case

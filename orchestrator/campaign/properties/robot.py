@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from telecosim.orchestrator.campaign.common import ROBOT_CLAIM_RT_S
+from telecosim.orchestrator.campaign.common import ROBOT_CLAIM_RT_S, md_table, pyplot
 from telecosim.orchestrator.campaign.properties.base import Property
-from telecosim.orchestrator.campaign.report import md_table, pyplot
 from telecosim.orchestrator.campaign.results import Results
 
 

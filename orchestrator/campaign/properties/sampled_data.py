@@ -5,10 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from telecosim.orchestrator.campaign.common import PROJECT, SCENARIOS, STABILITY, say
+from telecosim.orchestrator.campaign.common import PROJECT, SCENARIOS, STABILITY, md_table, pyplot, say
 from telecosim.orchestrator.campaign.energy import growth_rate
 from telecosim.orchestrator.campaign.properties.base import Property
-from telecosim.orchestrator.campaign.report import md_table, pyplot
 from telecosim.orchestrator.campaign.results import Results
 from telecosim.orchestrator.campaign.case_runs import extend
 from telecosim.orchestrator.core.loading import load_scenario

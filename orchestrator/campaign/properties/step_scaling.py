@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from telecosim.orchestrator.campaign.common import HAPTIC_BASE, HAPTIC_SIGNALS, say
+from telecosim.orchestrator.campaign.common import HAPTIC_BASE, HAPTIC_SIGNALS, md_table, pyplot, say
 from telecosim.orchestrator.campaign.energy import energy_terms, observer
 from telecosim.orchestrator.campaign.properties.base import Property
-from telecosim.orchestrator.campaign.report import md_table, pyplot
 from telecosim.orchestrator.campaign.results import Results
 from telecosim.orchestrator.campaign.case_runs import extend
 
