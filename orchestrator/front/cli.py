@@ -203,7 +203,7 @@ def cmd_new(args) -> int:
 
 def build_parser():
     from telecosim.fmus.spec import ROLES       # lazy: it loads yaml, after the signal handlers (module top)
-    from telecosim.orchestrator.core.recorder import DEFAULT_FORMAT, FORMATS
+    from telecosim.orchestrator.core.recorder import DEFAULT_FORMAT, FORMATS   # lazy: numpy after the signal handlers (module top)
     p = argparse.ArgumentParser(prog="telecosim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scenario, writing signals, metadata and plots to a new run folder")

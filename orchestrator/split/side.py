@@ -449,8 +449,7 @@ def main(argv=None) -> int:
 
 
 def _run_side(config_path: Path) -> int:
-    # cycle: split.run <-> side (run starts the sides and imports side's names); as a child process this module
-    # is __main__, and importing run at the top would load it a second time as split.side
+    # cycle: split.run imports this module; a child side is __main__, which run at the top would load twice
     from telecosim.orchestrator.split.run import device_scenario, scenario_from_config
 
     config = read_config(config_path)
