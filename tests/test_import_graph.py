@@ -219,11 +219,7 @@ def test_no_upward_import_between_the_layers():
 # The function-local imports without a stated reason that are left (issue 25 began with 60 such pairs), as
 # (importer, imported) without the ``telecosim.`` prefix: each is to be moved to its module's head by the owner of
 # its module (neither a cycle nor a start-up cost keeps it local); none may be added.
-UNEXPLAINED_LEFT = frozenset({
-    ("orchestrator.core.native_loop", "orchestrator.core.recorder"),
-    ("orchestrator.core.native_loop", "orchestrator.fmi.fmu_loader"),
-    ("orchestrator.front.cli", "orchestrator.split.options"),
-})
+UNEXPLAINED_LEFT = frozenset()
 
 
 def test_every_function_local_project_import_states_its_reason():

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, BadInput, BuildError, TelecosimError
+from telecosim.orchestrator.split import options        # the split run's options: stdlib only, as the parser needs them
 from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.post.report_text import summary_lines
 
@@ -35,9 +36,8 @@ def cmd_validate(args) -> int:
         print("  inputs left at their start values: " + ", ".join(unconnected))
     for warning in scenario_warnings(scenario):
         print(f"  warning: {warning}")
-    from telecosim.orchestrator.split.options import sides   # lazy: the split's modules, for this command only
-    from telecosim.orchestrator.split.plan import SplitError, plan_split
-    asked = sides(args.sides)
+    from telecosim.orchestrator.split.plan import SplitError, plan_split   # lazy: the split's plan, this command only
+    asked = options.sides(args.sides)
     try:                                   # declared or asked sides must split; inferred ones are shown if they do
         print("\n".join("  " + line for line in plan_split(scenario, asked).describe()))
     except SplitError:
@@ -109,7 +109,6 @@ def cmd_run(args) -> int:
 
 def _split_options(args) -> dict:
     """``run_split_to_folder``'s options (orchestrator/split/options.py); refused without ``--split``."""
-    from telecosim.orchestrator.split import options
     if not args.split:
         if options.given(args):
             raise BadInput(f"{', '.join(options.given(args))}: an option of a split run only: add --split")
@@ -218,8 +217,7 @@ def build_parser():
                    help="pace the run to wall-clock time tick by tick and report missed deadlines")
     r.add_argument("--split", action="store_true",
                    help="run the operator side and the robot side as two processes joined by UDP (docs/split.md)")
-    from telecosim.orchestrator.split.options import add_run_options
-    add_run_options(r.add_argument_group("split run (with --split)"))
+    options.add_run_options(r.add_argument_group("split run (with --split)"))
     r.add_argument("--format", choices=FORMATS, default=DEFAULT_FORMAT,
                    help="the recording: arrow (signals.arrows, the default) or csv (signals.csv); "
                         "'telecosim csv RUN' writes the CSV of any run")

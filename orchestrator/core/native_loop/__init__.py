@@ -55,6 +55,8 @@ from telecosim.errors import BuildError, UnitFailure
 from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core.exchange import next_due
 from telecosim.orchestrator.core.network import LOSS_KINDS, ORDERS
+from telecosim.orchestrator.core.recorder import SignalSampler
+from telecosim.orchestrator.fmi.fmu_loader import FMI2, LoadedUnit
 
 SOURCE = Path(__file__).with_name("group_loop.c")
 LIBRARY_DIR = paths.build_dir() / "native_loop"
@@ -220,7 +222,6 @@ def python_inside(rt) -> bool:
 
 def group_member(rt, python_units: bool = True) -> str | None:
     """None if the unit can be stepped by the native loop, else why not."""
-    from telecosim.orchestrator.fmi.fmu_loader import FMI2, LoadedUnit
     if type(rt.loaded) is not LoadedUnit or rt.loaded.fmi is not FMI2:
         return "not an FMI 2.0 unit"
     if not python_units and python_inside(rt):
@@ -569,7 +570,6 @@ class NativeLoop:
 def native_samplers(sim, observers) -> tuple[list, list]:
     """(observers whose rows C can build, the others): plain SignalSamplers of end-of-step rows
     whose probes C can read (outputs of any unit; inputs and locals only of group units)."""
-    from telecosim.orchestrator.core.recorder import SignalSampler
     native, other = [], []
     for obs in observers:
         plain = (isinstance(obs, SignalSampler) and "step_complete" not in vars(obs)
