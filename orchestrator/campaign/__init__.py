@@ -23,8 +23,8 @@ The tests in tests/stability call the same functions on the same seeds.
 
 Layout: ``properties/`` one module per property and the list PROPERTIES (the order of the
 console, the summary and the report); ``cases`` the random networks, cues and cases;
-``running`` composing and running scenarios; ``energy`` the energy books and the observer;
-``robot_checks`` property 6's criteria; ``results`` the results and results.json; ``report`` the
+``case_runs`` composing and running scenarios; ``energy`` the energy books and the observer;
+``robot_properties`` property 6's criteria; ``results`` the results and results.json; ``report`` the
 CSVs, markdown and report.md; ``cli`` the command line (``main``).
 """
 from telecosim.orchestrator.campaign.cases import (Case, grid_case, haptic_case, in_claim, parse_case_spec,
