@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from processes import worker_processes_of
 
 from telecosim.orchestrator.post.animation import ffmpeg_binary
 from telecosim.orchestrator.core.recorder import load_signals
@@ -159,18 +160,6 @@ def test_whatever_the_moment_of_the_signal_the_metadata_is_complete(tmp_path, pr
 STALL_TIMEOUT_S = 3.0
 
 
-def worker_processes_of(parent: int) -> set[int]:
-    """Pids of the frame-pipeline worker processes whose parent is ``parent`` (exited, unreaped ones included)."""
-    found = set()
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text(encoding="utf-8").rsplit(")", 1)[1].split()
-            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        if fields[1] == str(parent) and "frame_pipeline worker" in cmdline:
-            found.add(int(stat.parent.name))
-    return found
 
 
 def test_a_stopped_vision_worker_fails_the_run_within_its_timeout(tmp_path, project_fmus):

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from fmu_driver import FmuDriver
+from processes import worker_processes_of
 
 from telecosim.models.cell import CellConfig, initial_state
 from telecosim.models.poses import pose_vector
@@ -605,15 +606,3 @@ def test_ctrl_c_during_loading_leaves_no_worker(tmp_path, project_fmus):
     assert not alive(child), "the worker process outlived the interrupted run"
 
 
-def worker_processes_of(parent: int, zombies: bool = True) -> set[int]:
-    """Pids of the worker processes whose parent is ``parent`` (with the exited, unreaped ones unless told)."""
-    found = set()
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text(encoding="utf-8").rsplit(")", 1)[1].split()
-            cmdline = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        if fields[1] == str(parent) and (zombies or fields[0] != "Z") and "frame_pipeline worker" in cmdline:
-            found.add(int(stat.parent.name))
-    return found
