@@ -143,8 +143,9 @@ def test_the_links_of_the_plan_are_those_of_the_run_and_of_the_split(name):
     """One list of links: the names and order Simulation creates, the ids and lookaheads of the split plan."""
     from telecosim.orchestrator.core.exchange import ExchangePlan
     from telecosim.orchestrator.core.execution import Simulation
+    from telecosim.orchestrator.core.loading import in_run_folder
     from telecosim.orchestrator.split import plan_split
-    scenario = _scenario(name)
+    scenario = in_run_folder(_scenario(name), None)     # no run folder: the Vision unit saves no frames (into cwd)
     plan = ExchangePlan(scenario)
     sim = Simulation(scenario)
     try:
