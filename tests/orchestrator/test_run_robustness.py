@@ -44,6 +44,22 @@ DRIVER = textwrap.dedent("""\
     """)
 
 
+def start_run(scenario, run_dir):
+    """`telecosim run` of ``scenario`` into ``run_dir`` in a session of its own (signals go to it alone)."""
+    return subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.front.cli", "run", str(scenario), "--out",
+                             str(run_dir), "--quiet", "--no-plots", "--no-video"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, encoding="utf-8", cwd=ROOT, start_new_session=True)
+
+
+def wait_for_recording(proc, run_dir, timeout=240):
+    """Until the run has recorded a while (its worker is busy), the run still alive."""
+    deadline = time.monotonic() + timeout
+    while not ((run_dir / "signals.arrows").is_file() and (run_dir / "signals.arrows").stat().st_size > 50_000):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the run recorded nothing"
+        time.sleep(0.1)
+
+
 def interrupted_run(tmp_path, stage, env=None, options=()):
     """Run 2 s of experiment 1 to a folder (with ``options`` of ``telecosim run``); Ctrl-C (SIGINT to the
     process group, as a terminal sends it) once ``stage`` is reached. Returns (process, stderr, run folder,
@@ -168,15 +184,9 @@ def test_a_stopped_vision_worker_fails_the_run_within_its_timeout(tmp_path, proj
                         f"units:\n  vision:\n    parameters: {{worker: 2, worker_timeout: {STALL_TIMEOUT_S}}}\n",
                         encoding="utf-8")
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.front.cli", "run", str(scenario), "--out", str(run_dir),
-                             "--quiet", "--no-plots", "--no-video"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, encoding="utf-8", cwd=ROOT, start_new_session=True)
+    proc = start_run(scenario, run_dir)
     try:
-        deadline = time.monotonic() + 240
-        while not ((run_dir / "signals.arrows").is_file() and (run_dir / "signals.arrows").stat().st_size > 50_000):
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "the run recorded nothing"
-            time.sleep(0.1)
+        wait_for_recording(proc, run_dir)
         (worker,) = worker_processes_of(proc.pid)
         os.kill(worker, signal.SIGSTOP)
         stopped = time.monotonic()
@@ -231,16 +241,10 @@ def test_a_sigterm_inside_a_python_units_step_is_the_interrupt_and_leaves_no_wor
     scenario.write_text(f"extends: {ROOT / 'scenarios' / 'experiment1.yaml'}\nduration: 170.0\nnative_loop: false\n"
                         f"units:\n  vision:\n    parameters: {{worker: 2}}\n", encoding="utf-8")
     run_dir = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "telecosim.orchestrator.front.cli", "run", str(scenario), "--out", str(run_dir),
-                             "--quiet", "--no-plots", "--no-video"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, encoding="utf-8", cwd=ROOT, start_new_session=True)
+    proc = start_run(scenario, run_dir)
     workers = set()
     try:
-        deadline = time.monotonic() + 240
-        while not ((run_dir / "signals.arrows").is_file() and (run_dir / "signals.arrows").stat().st_size > 50_000):
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "the run recorded nothing"
-            time.sleep(0.1)
+        wait_for_recording(proc, run_dir)
         workers = worker_processes_of(proc.pid)
         (worker,) = workers
         os.kill(worker, signal.SIGSTOP)
