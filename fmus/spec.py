@@ -39,6 +39,7 @@ from typing import Any
 import yaml
 
 from telecosim.errors import SpecError
+from telecosim.fmus.contracts import CONTRACTS, contract_violations
 
 FMUS_DIR = Path(__file__).resolve().parent
 UNITS_FILE = FMUS_DIR / "units.yaml"
@@ -103,6 +104,7 @@ class UnitSpec:
     default_stop: float
     variables: tuple[Variable, ...]
     source_dir: Path
+    implements: tuple[str, ...] = ()   # contracts it meets (fmus/contracts.py), checked at load
 
     @property
     def scalars(self) -> tuple[Scalar, ...]:
@@ -270,8 +272,21 @@ def load_spec(path: Path) -> UnitSpec:
     dupes = {n for n in names if names.count(n) > 1}
     if dupes:
         _fail(path, "variables", "unique names", sorted(dupes))
+    implements = _contracts(raw.get("implements", []), variables, path)
     return UnitSpec(name, kind, raw["description"].strip(), float(raw["default_step"]),
-                    float(raw["default_stop"]), variables, path.parent)
+                    float(raw["default_stop"]), variables, path.parent, implements)
+
+
+def _contracts(raw, variables, path) -> tuple[str, ...]:
+    """``implements:``: the contracts (fmus/contracts.py) the unit claims; each must be met."""
+    if not isinstance(raw, list) or any(c not in CONTRACTS for c in raw):
+        _fail(path, "implements", f"a list of contract names from {sorted(CONTRACTS)}", raw)
+    for contract in raw:
+        problems = contract_violations(contract, variables)
+        if problems:
+            _fail(path, "implements", f"the variables of the contract '{contract}' (docs/design.md §3.9)",
+                  "; ".join(problems))
+    return tuple(raw)
 
 
 def expand(variables) -> tuple[Scalar, ...]:

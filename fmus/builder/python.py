@@ -14,7 +14,7 @@ non-deterministic zip)::
     resources/<entry>.py                 generated entry module (see BOOTSTRAP)
     resources/telecosim_bundle.json      SHA-256 of every bundled file
     resources/telecosim/                 the part of the telecosim package the unit runs on: errors.py,
-                                           fmus/{spec.py, units.yaml, fmi_python/pyunit.py}, the unit's
+                                           fmus/{spec.py, contracts.py, units.yaml, fmi_python/pyunit.py}, the unit's
                                            fmus/<role>/<Name>/ (unit.py, unit.yaml, any other files there)
                                            and each of ``project_packages`` (e.g. models/)
     resources/pythonfmu/                 pythonfmu's Python package (matches the binary)
@@ -109,6 +109,7 @@ COSIM_ATTRIBUTES = {
 #: beside it).
 RUNTIME_FILES = {"telecosim/errors.py": TELECOSIM_DIR / "errors.py",
                  "telecosim/fmus/spec.py": FMUS_DIR / "spec.py",
+                 "telecosim/fmus/contracts.py": FMUS_DIR / "contracts.py",
                  "telecosim/fmus/units.yaml": FMUS_DIR / "units.yaml",
                  "telecosim/fmus/fmi_python/pyunit.py": SHIM_DIR / "pyunit.py"}
 _BUILD_FILES = (Path(__file__).resolve(), Path(__file__).resolve().parent / "modeldescription.py", *SHIM_SOURCES)

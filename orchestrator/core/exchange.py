@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from telecosim.orchestrator.core.network import delay_ticks
+from telecosim.orchestrator.core.network import delay_ticks, link_stream
 
 #: Longest precomputed schedule (the rates' common period, in ticks); longer ones are computed per tick.
 MAX_SCHEDULE = 100_000
@@ -36,7 +36,7 @@ def next_due(tick: int, every: int) -> int:
 
 
 def link_name(channel: str, target_label: str) -> str:
-    """A link's name, the same in one process and on each side of a split run: its RNG is seeded from it."""
+    """A link's name, the same in one process and on each side of a split run (its columns, its statistics)."""
     return f"{channel}.{target_label}"
 
 
@@ -54,6 +54,7 @@ class LinkSpec:
 
     id: int                       # position in the order Simulation creates the links (the wire id of a split run)
     name: str
+    stream: str                   # what its random stream is seeded from (link_stream)
     channel: str
     kind: str                     # "connection" | "input"
     index: int                    # into scenario.connections or scenario.inputs
@@ -72,12 +73,14 @@ def _links(scenario) -> list[LinkSpec]:
              if c.channel is not None and c.source.scalars[0].type != "String"]
     found += [("input", i, inp.channel, inp.target.label, len(inp.target.scalars), None, inp.rate_ticks)
               for i, inp in enumerate(scenario.inputs) if inp.channel is not None]
-    specs = []
+    specs, places = [], {}
     for k, (kind, index, channel, label, width, producer, every) in enumerate(found):
         ch = scenario.channels[channel]
         fixed = delay_ticks(ch.delay, scenario.base_step) if ch.jitter == 0 else None
-        specs.append(LinkSpec(k, link_name(channel, label), channel, kind, index, width, producer, every, fixed,
-                              lookahead_ticks(ch, scenario.base_step)))
+        name, place = link_name(channel, label), places.setdefault(channel, 0)
+        places[channel] += 1
+        specs.append(LinkSpec(k, name, link_stream(scenario.network_seeding, channel, place, name), channel, kind,
+                              index, width, producer, every, fixed, lookahead_ticks(ch, scenario.base_step)))
     return specs
 
 

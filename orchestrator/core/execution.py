@@ -295,7 +295,7 @@ class Simulation:
         if not self._here(c.target.unit):
             src.sends.append((self._sender(spec), positions))
             return
-        link = self._link(spec.name, c.channel, src.outputs[positions] if src is not None else np.zeros(spec.width))
+        link = self._link(spec, src.outputs[positions] if src is not None else np.zeros(spec.width))
         if src is not None:
             src.sends.append((link, positions))
         else:
@@ -312,7 +312,7 @@ class Simulation:
         if not self._here(inp.target.unit):
             self._scripted.append((inp, held, self._sender(spec)))
             return
-        link = self._link(spec.name, inp.channel, held["value"])
+        link = self._link(spec, held["value"])
         self._feed_link(inp.target, link, inp.counter)
         if self._plays(i):
             self._scripted.append((inp, held, link))
@@ -336,9 +336,10 @@ class Simulation:
                 start += len(feed.port.vrs)
             rt.inputs.append(group)
 
-    def _link(self, name, channel, initial):
-        link = self.link_class(name, self.scenario.channels[channel], self.scenario.base_step, self.scenario.rng(name), initial)
-        self.links[name] = link
+    def _link(self, spec, initial):
+        link = self.link_class(spec.name, self.scenario.channels[spec.channel], self.scenario.base_step,
+                               self.scenario.rng(spec.stream), initial)
+        self.links[spec.name] = link
         return link
 
     def _feed_link(self, port, link, counter, producer=None):

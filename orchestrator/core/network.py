@@ -10,7 +10,8 @@ The receiver holds the newest packet by send time and counts accepted
 packets, so a unit (PSPM) can tell that a new packet arrived.
 
 All randomness comes from a per-link generator seeded from the scenario seed
-and the link's name: runs are reproducible bit for bit.
+and the link's stream name (``link_stream``: the channel and the link's place on
+it): runs are reproducible bit for bit, and a renamed unit sees the same network.
 """
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ class LossModel:
             total = self.p_good_to_bad + self.p_bad_to_good
             pi_bad = self.p_good_to_bad / total if total > 0 else 0.0
             return (1 - pi_bad) * self.loss_good + pi_bad * self.loss_bad
+        # telecosim new channel-model: stationary_loss branches above this line
         return 0.0
 
 
@@ -76,6 +78,7 @@ LOSS_KINDS = {kind.name: kind for kind in (
                                     LossParameter("p_bad_to_good", "pBadToGood"),
                                     LossParameter("loss_good", "lossGood"), LossParameter("loss_bad", "lossBad")),
              draws=2),
+    # telecosim new channel-model: LOSS_KINDS entries above this line
 )}
 LOSS_PARAMETERS = tuple(p for kind in LOSS_KINDS.values() for p in kind.parameters)   # every model's, in order
 ORDERS = {"fifo": 0, "reorder": 1}     # packet order -> the NetworkChannel FMU's order parameter
@@ -123,6 +126,18 @@ def delay_ticks(delay, base_step: float):
     return np.maximum(np.ceil(ticks), 0).astype(np.int64)
 
 
+#: How a link's random stream is named (the scenario's ``network_seeding``). ``channel``: by the channel's name
+#: and the link's place among that channel's links (``downlink#0``), so renaming a unit or swapping the
+#: passivity layer leaves every delay and loss draw as it was. ``link`` (before issue 27): by the link's name,
+#: which holds the receiving unit's name (``downlink.pspm.f``).
+NETWORK_SEEDINGS = ("channel", "link")
+
+
+def link_stream(seeding: str, channel: str, place: int, name: str) -> str:
+    """The name a link's random stream is seeded from (with the scenario seed): THE rule (see NETWORK_SEEDINGS)."""
+    return f"{channel}#{place}" if seeding == "channel" else name
+
+
 def link_rng(seed: int, name: str) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, zlib.crc32(name.encode())])))
 
@@ -159,6 +174,7 @@ class Link:
             else:
                 self._bad_state = flip < loss.p_good_to_bad
             return self.rng.random() < (loss.loss_bad if self._bad_state else loss.loss_good)
+        # telecosim new channel-model: Link._lost branches above this line
         return False
 
     def _delay_ticks(self) -> int:

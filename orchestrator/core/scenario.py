@@ -20,14 +20,16 @@ import yaml
 
 from telecosim import paths
 from telecosim.fmus.spec import unit_declarations
-from telecosim.orchestrator.core.network import CHANNEL_FIELDS, LOSS_KINDS, ORDERS, ChannelConfig, LossModel, link_rng
+from telecosim.orchestrator.core.network import (CHANNEL_FIELDS, LOSS_KINDS, NETWORK_SEEDINGS, ORDERS, ChannelConfig,
+                                                  LossModel, link_rng)
 from telecosim.orchestrator.core.waveforms import Signal
 from telecosim.orchestrator.core.yamlsource import (Mapping, ScenarioError, Sequence, check_fields, field_error,
                                                     is_file, load_scenario_tree, mapping_field, number_field, plain,
                                                     resolve_extends, sequence_field, tree_from_data)
 
 EXCHANGES = ("gauss-seidel", "jacobi")
-TOP_FIELDS = {"extends", "name", "description", "duration", "base_step", "seed", "exchange", "native_loop", "units",
+TOP_FIELDS = {"extends", "name", "description", "duration", "base_step", "seed", "exchange", "native_loop",
+              "network_seeding", "units",
               "connections", "channels", "inputs", "record", "plots", "summary", "sides"}   # sides: orchestrator/split/plan.py
 UNIT_FIELDS = {"fmu", "step", "rate", "parameters", "start", "script"}
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")   # unit and channel names: they head CSV columns
@@ -120,6 +122,7 @@ class Scenario:
     texts: dict = field(default_factory=dict)     # resolved path -> text of each file in files, as parsed
     exchange: str = "gauss-seidel"                # gauss-seidel (listed order) | jacobi (all from the last tick)
     native_loop: bool = True                      # native units stepped by orchestrator/core/native_loop (same results)
+    network_seeding: str = "channel"              # channel | link: what a link's random stream is named by (exchange.py)
     base_step: float = 0.0
     duration_ticks: int = 0
     connections: list = field(default_factory=list)
@@ -130,8 +133,9 @@ class Scenario:
     plots: list = field(default_factory=list)
     summary: Mapping | None = None
 
-    def rng(self, name: str) -> np.random.Generator:
-        return link_rng(self.seed, name)
+    def rng(self, stream: str) -> np.random.Generator:
+        """The random stream named ``stream`` (a link's: exchange.link_stream; a scripted input's noise)."""
+        return link_rng(self.seed, stream)
 
 
 # ---------------------------------------------------------------- helpers
@@ -187,9 +191,13 @@ def _parse_root(root, path: Path, files: list, text: str, texts: dict) -> Scenar
     native_loop = root.get("native_loop", True)
     if not isinstance(native_loop, bool):
         raise field_error(path, root, "native_loop", "native_loop", "true or false", native_loop)
+    seeding = root.get("network_seeding", "channel")
+    if seeding not in NETWORK_SEEDINGS:
+        raise field_error(path, root, "network_seeding", "network_seeding",
+                          " or ".join(map(repr, NETWORK_SEEDINGS)), seeding)
     scenario = Scenario(path=path, name=name, description=description, duration=duration, seed=seed,
                         units={}, channels={}, raw=root, files=files, text=text, texts=texts, exchange=exchange,
-                        native_loop=native_loop)
+                        native_loop=native_loop, network_seeding=seeding)
     _parse_units(scenario, mapping_field(root, "units", path, "units", required=True))
     _parse_channels(scenario, mapping_field(root, "channels", path, "channels"))
     _parse_base_step(scenario, root)

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from telecosim.errors import SspError
+from telecosim.orchestrator.core.exchange import ExchangePlan
 from telecosim.orchestrator.core.network import LOSS_KINDS, LOSS_PARAMETERS, ORDERS
 
 NS = {
@@ -286,8 +287,9 @@ def plan_system(scenario, fmu_sources: dict | None = None, *, network_fmus: bool
     _plan_units(plan, dict(fmu_sources or {}))
     if network_fmus:
         _plan_channel_fmu(plan)
-    for c in scenario.connections:
-        _plan_connection(plan, c)
+    links = ExchangePlan(scenario).connection_link
+    for i, c in enumerate(scenario.connections):
+        _plan_connection(plan, c, links.get(i))
     _plan_scripted_inputs(plan)
     plan.entries.update(_scenario_files(scenario))
     return plan
@@ -317,7 +319,7 @@ def _plan_channel_fmu(plan: SystemPlan) -> None:
     plan.unit_table.update(_base_units(read_model_description(str(plan.channel_fmu), validate=False)))
 
 
-def _plan_connection(plan: SystemPlan, c) -> None:
+def _plan_connection(plan: SystemPlan, c, spec) -> None:
     """One connection of the scenario: direct; or over a channel, as a NetworkChannel
     component (with ``network_fmus``, if one can carry the signal) or a direct connection."""
     src, dst = c.source, c.target
@@ -327,7 +329,7 @@ def _plan_connection(plan: SystemPlan, c) -> None:
     link = _Link(c.channel, src.label, dst.label, c.counter.label if c.counter else None)
     plan.links.append(link)
     if plan.network_fmus and all(s.type == "Real" for s in src.scalars) and len(src.scalars) <= CHANNEL_CAPACITY:
-        link.component = _plan_network_channel(plan, c)
+        link.component = _plan_network_channel(plan, c, spec)
     else:
         _plan_direct_channel(plan, c)
 
@@ -340,10 +342,9 @@ def _channel_parameters(cfg) -> dict:
             **{p.name: getattr(cfg.loss, p.name) for p in LOSS_PARAMETERS}}
 
 
-def _plan_network_channel(plan: SystemPlan, c) -> str:
-    """The channel connection ``c`` through a NetworkChannel component; returns its name."""
+def _plan_network_channel(plan: SystemPlan, c, spec) -> str:
+    """The channel connection ``c`` (its link ``spec``) through a NetworkChannel component; returns its name."""
     scenario, src, dst = plan.scenario, c.source, c.target
-    link_name = f"{c.channel}.{dst.label}"
     name = identifier(f"net_{c.channel}_{dst.unit}_{dst.name}")
     while name in plan.components:
         name += "_"
@@ -353,14 +354,14 @@ def _plan_network_channel(plan: SystemPlan, c) -> str:
     order = {u.name: i for i, u in enumerate(scenario.units.values())}
     values = {
         **_channel_parameters(scenario.channels[c.channel]),
-        "seed": (scenario.seed + zlib.crc32(link_name.encode())) % 2**31,
+        "seed": (scenario.seed + zlib.crc32(spec.stream.encode())) % 2**31,   # seeded as the orchestrator seeds the link
         "size": len(src.scalars), "send_every": scenario.units[src.unit].step_ticks,
         # the consumer sees the channel's output of the previous tick when it is
         # stepped before the producer (and the channel, placed after the producer)
         "arrived_by_end": order[dst.unit] <= order[src.unit],
     }
     plan.add(_Component(name, resource, _md_from_bytes(plan.entries[resource]), values, 1, scenario.base_step,
-                        role="network", link=link_name), after=src.unit)
+                        role="network", link=spec.name), after=src.unit)
     for k, (s, t) in enumerate(zip(src.scalars, dst.scalars)):
         plan.connect(src.unit, s.name, name, f"in[{k + 1}]")
         plan.connect(name, f"out[{k + 1}]", dst.unit, t.name)

@@ -1,7 +1,8 @@
 /*
- * MasterDevice: 4 decoupled axes  m x'' = -b x' - k (x - y_bar) + tau_h   (eqs 7, 11 with C = 0)
+ * MasterDevice: 4 decoupled axes  m x'' = -b x' - k (x - y_bar) + tau_h + f_layer   (eqs 7, 11 with C = 0;
+ * f_layer: the additive force of a passivity layer, docs/design.md §3.9)
  *
- * Per axis the state z = (x, v) obeys z' = A z + g u with u = tau_h + k y_bar held over the step,
+ * Per axis the state z = (x, v) obeys z' = A z + g u with u = tau_h + k y_bar + f_layer held over the step,
  * A = [[0, 1], [-k/m, -b/m]], g = [0, 1/m]. The exact discretization is
  *   z(t+h) = Phi z(t) + Gamma u,   [[Phi, Gamma], [0, 1]] = expm([[A, g], [0, 0]] h),
  * the 3x3 exponential computed by scaling and squaring with a Taylor series, once per step size.
@@ -102,6 +103,8 @@ static void update_outputs(Variables *v)
         const double dx = v->x_M[i] - v->y_bar[i];
         v->lambda[i] = v->K_lambda[i] * v->x_M[i];
         v->tau[i] = -v->B_M[i] * v->v_M[i] - v->K_M[i] * dx;
+        if (v->f_layer[i] != 0.0)   /* not + 0.0: that turns a recorded -0 into 0 */
+            v->tau[i] += v->f_layer[i];
         ke += 0.5 * v->M[i] * v->v_M[i] * v->v_M[i];
         spring += 0.5 * v->K_M[i] * dx * dx;
         power += v->tau_h[i] * v->v_M[i];
@@ -131,6 +134,7 @@ fmi2Status model_initialize(ModelInstance *inst)
         v->v_M[i] = v->v0[i];
     }
     v->work_human = 0.0;
+    v->work_layer = 0.0;
     v->energy_dissipated = 0.0;
     ((ModelState *)inst->model)->h = 0.0;
     update_outputs(v);
@@ -141,19 +145,21 @@ fmi2Status model_do_step(ModelInstance *inst, double t, double h)
 {
     ModelState *st = (ModelState *)inst->model;
     Variables *v = &inst->v;
-    double work = 0.0, dissipated = 0.0;
+    double work = 0.0, work_layer = 0.0, dissipated = 0.0;
     int i;
     (void)t;
     if (h != st->h)
         discretize(inst, h);
     for (i = 0; i < N; i++) {
-        const double m = v->M[i], k = v->K_M[i], yb = v->y_bar[i], th = v->tau_h[i];
-        const double x = v->x_M[i], vel = v->v_M[i], u = th + k * yb;
+        const double m = v->M[i], k = v->K_M[i], yb = v->y_bar[i], th = v->tau_h[i], fl = v->f_layer[i];
+        /* + fl is exact for fl = 0: PSPM's runs are unchanged bit for bit */
+        const double x = v->x_M[i], vel = v->v_M[i], u = th + k * yb + fl;
         const double x1 = st->phi[i][0][0] * x + st->phi[i][0][1] * vel + st->gamma[i][0] * u;
         const double v1 = st->phi[i][1][0] * x + st->phi[i][1][1] * vel + st->gamma[i][1] * u;
-        /* energy balance of the step (exact for held tau_h, y_bar): dKE = W_h + W_spring - D */
+        /* energy balance of the step (exact for held tau_h, y_bar, f_layer): dKE = W_h + W_layer + W_spring - D */
         const double d_kinetic = 0.5 * m * (v1 - vel) * (v1 + vel);
         const double w_human = th * (x1 - x);
+        const double w_layer = fl * (x1 - x);
         const double w_spring = -0.5 * k * (x1 - x) * (x1 + x - 2.0 * yb);
         if (!isfinite(x1) || !isfinite(v1)) {
             fmu_log(inst, fmi2Error, "axis %d diverged at t = %g (x_M = %g, v_M = %g)", i + 1,
@@ -161,11 +167,13 @@ fmi2Status model_do_step(ModelInstance *inst, double t, double h)
             return fmi2Error;
         }
         work += w_human;
-        dissipated += w_human + w_spring - d_kinetic;
+        work_layer += w_layer;
+        dissipated += w_human + w_layer + w_spring - d_kinetic;
         v->x_M[i] = x1;
         v->v_M[i] = v1;
     }
     v->work_human += work;
+    v->work_layer += work_layer;
     v->energy_dissipated += dissipated;
     update_outputs(v);
     return fmi2OK;

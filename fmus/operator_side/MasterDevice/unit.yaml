@@ -96,10 +96,10 @@ variables:
   - name: tau
     type: Real
     causality: output
-    depends_on: [y_bar]
+    depends_on: [y_bar, f_layer]
     size: 4
     unit: N
-    description: feedback force tau = -B_M v_M - K_M (x_M - y_bar) at the end of the step, eq (11) (refreshed when y_bar is set)
+    description: feedback force tau = -B_M v_M - K_M (x_M - y_bar) + f_layer at the end of the step, eq (11) (refreshed when y_bar or f_layer is set)
   - name: kinetic_energy
     type: Real
     causality: output
@@ -130,3 +130,16 @@ variables:
     depends_on: [tau_h]
     unit: W
     description: power of the human force tau_h . v_M at the end of the step
+  - name: f_layer
+    type: Real
+    causality: input
+    size: 4
+    start: 0.0
+    unit: N
+    description: additive force from a passivity layer that acts as a force (TDPA, wave variables), held over the step; 0 for PSPM
+  - name: work_layer
+    type: Real
+    causality: output
+    depends_on: []
+    unit: J
+    description: cumulative work of f_layer on the device, sum of f_layer . (x_M(k+1) - x_M(k)) (exact for the held force)

@@ -29,6 +29,17 @@ static double spring(const double k[N], const double a[N], const double b[N])
     return s;
 }
 
+/* The contract's outputs that follow from the state (fmus/contracts.py). */
+static void contract_outputs(Variables *v)
+{
+    int i;
+    for (i = 0; i < N; i++) {
+        v->force[i] = 0.0;
+        v->cue_rendered[i] = v->K_M[i] * v->y_bar[i];
+    }
+    v->stored_energy = v->reservoir_energy;
+}
+
 fmi2Status model_initialize(ModelInstance *inst)
 {
     Variables *v = &inst->v;
@@ -57,6 +68,7 @@ fmi2Status model_initialize(ModelInstance *inst)
     v->energy_harvested = 0.0;
     v->scale = 1.0;
     v->packets_received = 0;
+    contract_outputs(v);
     return fmi2OK;
 }
 
@@ -104,5 +116,6 @@ fmi2Status model_do_step(ModelInstance *inst, double t, double h)
     v->reservoir_energy = energy < v->E_max ? energy : v->E_max;
     v->energy_harvested += harvested;
     v->scale = alpha;
+    contract_outputs(v);
     return fmi2OK;
 }

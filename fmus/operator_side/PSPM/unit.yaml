@@ -1,5 +1,6 @@
 name: PSPM
 kind: native
+implements: [passivity_layer]
 description: >-
   Passive set-position modulation (Lee and Huang, IEEE T-RO 26(2), 2010) of the master's
   feedback spring, eq (11) of Abi-Farraj et al. (IROS 2016). The received cue f gives the
@@ -126,3 +127,31 @@ variables:
     causality: output
     depends_on: []
     description: number of steps in which a new packet (a change of packet_count) was taken
+  # the passivity-layer contract (fmus/contracts.py, docs/design.md §3.9)
+  - name: v_M
+    type: Real
+    causality: input
+    size: 4
+    start: 0.0
+    unit: m/s
+    description: device velocity (the contract's; PSPM harvests from positions and does not read it)
+  - name: force
+    type: Real
+    causality: output
+    depends_on: []
+    size: 4
+    unit: N
+    description: additive force on the device; PSPM acts through y_bar only, so 0
+  - name: stored_energy
+    type: Real
+    causality: output
+    depends_on: []
+    unit: J
+    description: the contract's E_L, PSPM's reservoir energy E (= reservoir_energy)
+  - name: cue_rendered
+    type: Real
+    causality: output
+    depends_on: []
+    size: 4
+    unit: N
+    description: the cue the device renders, K_M y_bar
