@@ -14,9 +14,12 @@ the scenario)::
       seed: [1, 2]
     metrics: [passivity.min_margin_J]       # summary entries to tabulate and plot; bounds: sweep_report.py
     duration: 5.0              # optional override of every run's duration
+    variants:                  # optional: whole-scenario variants, an axis `variant` (sweep_variants.py)
+      pspm: {}                 # an overlay merged onto the base (as `extends:` merges), or a file holding one
+      off: {units: {pspm: {parameters: {enabled: false}}}}
 
-Each run is an in-memory scenario (`extends:` the base plus the run's values), kept as a scenario file
-in its run folder so that it can be rerun alone. Runs execute on a Dask
+Each run is an in-memory scenario (`extends:` the base, or its variant's level, plus the run's values), kept as
+a scenario file in its run folder (``runNNNN``, ``runNNNN_<variant>``) so that it can be rerun alone. Runs execute on a Dask
 cluster: a local one by default (one process per worker), or an existing
 scheduler (``--scheduler tcp://host:8786``). A failed run is recorded with its
 error and does not stop the others; a sweep started again in the same folder
@@ -40,11 +43,13 @@ import yaml
 
 from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, BadInput
 from telecosim.orchestrator.core import interrupts
-from telecosim.orchestrator.post.sweep_report import (check_metric_names, label, metric, parse_metrics, plot_summary,
-                                                      write_summary)
+from telecosim.orchestrator.post.sweep_report import (VARIANT, check_metric_names, label, metric, parse_metrics,
+                                                      plot_summary, write_summary)
 from telecosim.orchestrator.core.yamlsource import (Mapping, Replace, ScenarioError, finite_number, is_file,
                                                     load_scenario_tree, load_yaml, plain)
 from telecosim.orchestrator.front.runner import load_scenario, run_to_folder
+from telecosim.orchestrator.front.sweep_variants import (LAYER_FILE, MAX_NODES, count_nodes, parse_variants,
+                                                         variant_layer)
 
 SCHEDULER_TIMEOUT_S = 10
 
@@ -52,25 +57,16 @@ SCHEDULER_TIMEOUT_S = 10
 class SchedulerUnreachable(BadInput):
     """The --scheduler given does not answer."""
 
-SWEEP_FIELDS = {"scenario", "mode", "samples", "seed", "axes", "metrics", "duration"}
+SWEEP_FIELDS = {"scenario", "mode", "samples", "seed", "axes", "metrics", "duration", "variants"}
 DONE = "metadata.json"
 MAX_RUNS = 1000          # a larger sweep needs --max-runs: a typo in a grid should not start a day of runs
-MAX_AXIS_NODES = 10_000  # values (with everything nested in them) over all axes: YAML aliases cannot blow up
+MAX_AXIS_NODES = MAX_NODES  # values (with everything nested in them) over all axes: YAML aliases cannot blow up
 
 
 # ---------------------------------------------------------------- the sweep file
 
 def _fail(path, node, key, expected, got=None):
     return ScenarioError(path, node.line_of(key), key, expected, got)
-
-
-def _count_nodes(node, budget: list) -> None:
-    """Count the nodes of an axis value (aliases counted every time they are used), up to the budget."""
-    budget[0] -= 1
-    if budget[0] < 0:
-        raise OverflowError
-    for child in (node.values() if isinstance(node, dict) else node if isinstance(node, list) else ()):
-        _count_nodes(child, budget)
 
 
 def _positive_int(root, key, path, default):
@@ -91,7 +87,11 @@ def parse_sweep(path: Path, max_runs: int = MAX_RUNS) -> dict:
     base = root.get("scenario")
     if not isinstance(base, str) or not is_file(path.parent / base):
         raise _fail(path, root, "scenario", "an existing base scenario file", base)
-    axes = _parse_axes(root, path)
+    budget = [MAX_AXIS_NODES]
+    variants = parse_variants(root, path, budget)
+    axes = _parse_axes(root, path, budget, variants_only=bool(variants))
+    if variants:
+        axes = {VARIANT: list(variants), **axes}     # the variant is an axis: crossed with the others, outermost
     mode = root.get("mode", "grid")
     if mode not in ("grid", "random"):
         raise _fail(path, root, "mode", "'grid' or 'random'", mode)
@@ -110,20 +110,25 @@ def parse_sweep(path: Path, max_runs: int = MAX_RUNS) -> dict:
         raise _fail(path, root, "axes" if mode == "grid" else "samples",
                     f"at most {max_runs} runs (this sweep has {runs}; give --max-runs {runs} to run it anyway)")
     return {"path": path, "base": (path.parent / base).resolve(), "axes": axes, "mode": mode, "samples": samples,
-            "seed": seed, "metrics": metrics, "duration": duration, "runs": runs,
+            "seed": seed, "metrics": metrics, "duration": duration, "runs": runs, "variants": variants,
             "scenario_line": root.line_of("scenario")}
 
 
-def _parse_axes(root, path) -> dict:
+def _parse_axes(root, path, budget: list, variants_only: bool = False) -> dict:
+    """The `axes` field (which may be left out of a sweep over variants alone)."""
+    if variants_only and "axes" not in root:
+        return {}
     axes = root.get("axes")
     if not isinstance(axes, Mapping) or not axes:
         raise _fail(path, root, "axes", "a mapping of field path -> list of values", axes)
-    budget = [MAX_AXIS_NODES]
     for key, values in axes.items():
+        if key == VARIANT:
+            raise ScenarioError(path, axes.line_of(key), f"axes.{key}", "a field path of the scenario (whole-"
+                                "scenario variants are listed under `variants:`, which makes the `variant` axis)")
         if not isinstance(key, str) or not isinstance(values, list) or not values:
             raise ScenarioError(path, axes.line_of(key), f"axes.{key}", "a non-empty list of values", values)
         try:
-            _count_nodes(values, budget)
+            count_nodes(values, budget)
         except (OverflowError, RecursionError):
             raise ScenarioError(path, axes.line_of(key), f"axes.{key}",
                                 f"at most {MAX_AXIS_NODES} values over all axes, nested ones included "
@@ -132,7 +137,7 @@ def _parse_axes(root, path) -> dict:
 
 
 def run_points(sweep: dict) -> list[dict]:
-    """The sweep's points: dicts of field path -> value, in a fixed order."""
+    """The sweep's points: dicts of field path (or `variant`) -> value, in a fixed order."""
     names = list(sweep["axes"])
     if sweep["mode"] == "grid":
         return [dict(zip(names, combo)) for combo in itertools.product(*sweep["axes"].values())]
@@ -160,11 +165,18 @@ class _RunDumper(yaml.SafeDumper):
 _RunDumper.add_representer(Replace, lambda dumper, data: dumper.represent_mapping("!replace", dict(data)))
 
 
+def run_folder(point: dict, index: int) -> str:
+    """run0007, or run0007_<variant> in a sweep over variants (also the run's scenario name)."""
+    return f"run{index:04d}" + (f"_{point[VARIANT]}" if VARIANT in point else "")
+
+
 def run_mapping(sweep: dict, point: dict, index: int) -> dict:
-    """One run as an in-memory scenario: ``extends:`` the base plus the run's values (an axis value that
-    is a mapping replaces the base's mapping whole, as ``!replace`` does in a file)."""
-    override = nested_override({k: Replace(v) if isinstance(v, dict) else v for k, v in point.items()})
-    override.update(extends=str(sweep["base"]), name=f"run{index:04d}")
+    """One run as an in-memory scenario: ``extends:`` the base (or, in a sweep over variants, its variant's level
+    in the run folder, ``variant.yaml``) plus the run's values (an axis value that is a mapping replaces the
+    base's mapping whole, as ``!replace`` does in a file)."""
+    values = {k: Replace(v) if isinstance(v, dict) else v for k, v in point.items() if k != VARIANT}
+    override = nested_override(values)
+    override.update(extends=LAYER_FILE if VARIANT in point else str(sweep["base"]), name=run_folder(point, index))
     if sweep["duration"] is not None:
         override["duration"] = sweep["duration"]
     return override
@@ -175,6 +187,15 @@ def run_document(sweep: dict, point: dict, index: int) -> str:
     return yaml.dump(run_mapping(sweep, point, index), Dumper=_RunDumper, sort_keys=True)
 
 
+def run_layers(sweep: dict, point: dict) -> dict:
+    """The files a run's scenario.yaml extends inside its folder: {'variant.yaml': its text} in a sweep over
+    variants, else none. The variant's level ``extends:`` the base, so the loader merges base, variant, run."""
+    if VARIANT not in point:
+        return {}
+    layer = variant_layer(sweep["variants"][point[VARIANT]], sweep["base"])
+    return {LAYER_FILE: yaml.dump(layer, Dumper=_RunDumper, sort_keys=False)}
+
+
 def fingerprint(scenario_path: Path) -> str:
     """What a run runs: its scenario merged over its bases, as they read now."""
     root, _ = load_scenario_tree(scenario_path)
@@ -183,9 +204,10 @@ def fingerprint(scenario_path: Path) -> str:
 
 # ---------------------------------------------------------------- one run (on a worker)
 
-def execute_run(text: str, out_dir: str, mapping: dict | None = None) -> dict:
+def execute_run(text: str, out_dir: str, mapping: dict | None = None, layers: dict | None = None) -> dict:
     """Run one point of the sweep into `out_dir` (made here, when the run starts): the scenario is the
-    in-memory ``mapping``; ``text``, its YAML, is kept there as the record of what ran.
+    in-memory ``mapping``; ``text``, its YAML, is kept there as the record of what ran; ``layers`` (file name ->
+    text: ``run_layers``) are written there first, for the scenario extends them.
 
     Never raises: errors come back in the result."""
     t0 = time.perf_counter()
@@ -194,6 +216,8 @@ def execute_run(text: str, out_dir: str, mapping: dict | None = None) -> dict:
         if out.exists():
             shutil.rmtree(out)                    # an interrupted or stale run starts again from nothing
         out.mkdir(parents=True)
+        for name, layer_text in (layers or {}).items():
+            (out / name).write_text(layer_text, encoding="utf-8")
         path = out / "scenario.yaml"
         path.write_text(text, encoding="utf-8")
         scenario = load_scenario(mapping, origin=path) if mapping is not None else load_scenario(path)
@@ -208,18 +232,20 @@ def execute_run(text: str, out_dir: str, mapping: dict | None = None) -> dict:
                 "wall_s": time.perf_counter() - t0}
 
 
-def previous_result(folder: Path, text: str, log=print):
+def previous_result(folder: Path, text: str, log=print, layers: dict | None = None):
     """The result a folder holds, if it completed running exactly what the sweep asks now."""
     try:
         data = json.loads((folder / DONE).read_text(encoding="utf-8"))
         ran = (folder / "scenario.yaml").read_text(encoding="utf-8")
+        ran_layers = {name: (folder / name).read_text(encoding="utf-8") for name in layers or {}}
     except (OSError, ValueError):
         return None                               # missing, truncated or unreadable: run it (again)
     if not isinstance(data, dict) or not data.get("completed"):
         return None
-    if ran != text or data.get("sweep_fingerprint") != fingerprint(folder / "scenario.yaml"):
+    if (ran != text or ran_layers != (layers or {})
+            or data.get("sweep_fingerprint") != fingerprint(folder / "scenario.yaml")):
         log(f"{folder.name}: what it ran differs from what the sweep asks now (values, duration, base "
-            f"scenario or axis order changed): running it again")
+            f"scenario, variant or axis order changed): running it again")
         return None
     return {"completed": True, "error": None, "summary": data.get("summary", {}), "wall_s": 0.0, "resumed": True}
 
@@ -231,15 +257,15 @@ def run_sweep(sweep: dict, out: Path, workers: int = 2, scheduler: str | None = 
     out.mkdir(parents=True, exist_ok=True)
     rows, pending = [], []
     for k, point in enumerate(run_points(sweep)):
-        folder = out / f"run{k:04d}"
-        text = run_document(sweep, point, k)
+        folder = out / run_folder(point, k)
+        text, layers = run_document(sweep, point, k), run_layers(sweep, point)
         row = {"run": k, "folder": folder.name, **point}
         rows.append(row)
-        done = previous_result(folder, text, log) if folder.is_dir() else None
+        done = previous_result(folder, text, log, layers) if folder.is_dir() else None
         if done is not None:
             row.update(done)
         else:
-            pending.append((row, text, str(folder), run_mapping(sweep, point, k)))
+            pending.append((row, text, str(folder), run_mapping(sweep, point, k), layers))
     log(f"{len(rows)} runs, {len(rows) - len(pending)} already done, {len(pending)} to run")
     try:
         if pending:
@@ -265,13 +291,13 @@ def _run_on_dask(pending, workers, scheduler, log):
             cluster.close()
         raise SchedulerUnreachable(f"--scheduler {scheduler}: cannot connect ({e})") from None
     try:
-        futures = {client.submit(execute_run, text, folder, mapping, pure=False): row
-                   for row, text, folder, mapping in pending}
+        futures = {client.submit(execute_run, text, folder, mapping, layers, pure=False): row
+                   for row, text, folder, mapping, layers in pending}
         for n, future in enumerate(as_completed(futures), start=1):
             row = futures[future]
             row.update(future.result())
             state = "ok" if row["completed"] else f"FAILED: {row['error']}"
-            log(f"[{n}/{len(pending)}] run{row['run']:04d} {state} ({row['wall_s']:.1f} s)")
+            log(f"[{n}/{len(pending)}] {row['folder']} {state} ({row['wall_s']:.1f} s)")
     finally:
         with interrupts.shielded():
             client.close()
@@ -324,14 +350,24 @@ def main(argv=None) -> int:
 
 
 def validate_base(sweep: dict) -> None:
-    """The base scenario, checked once before any run (building its FMUs if stale), and the metrics against
-    what its analyses report."""
+    """The base scenario and each variant, checked once before any run (building their FMUs if stale), and the
+    metrics against what their analyses report (every variant's, in a sweep over variants)."""
     try:
         base = load_scenario(sweep["base"])
     except ScenarioError as e:
         raise ScenarioError(sweep["path"], sweep["scenario_line"], "scenario", "a valid base scenario",
                             _Said(str(e))) from None
-    check_metric_names(sweep, base.summary)
+    variants = sweep.get("variants") or {}
+    if not variants:
+        check_metric_names(sweep, base.summary)
+    for variant in variants.values():
+        origin = Path(variant.source) if variant.source != "inline" else sweep["path"]
+        try:
+            scenario = load_scenario(variant_layer(variant, sweep["base"]), origin=origin)
+        except ScenarioError as e:
+            raise ScenarioError(sweep["path"], variant.line, f"variants.{variant.name}",
+                                "an overlay that makes a valid scenario of the base", _Said(str(e))) from None
+        check_metric_names(sweep, scenario.summary, whose=f"variant {variant.name!r}'s")
 
 
 class _Said(str):

@@ -41,6 +41,9 @@ DEFAULT_BOUNDS = {               # what an analysis states about its own numbers
 METRIC_KEYS = ("name", "bound", "worse", "aggregate")
 HOW = ("worst", "mean")
 MAX_PANELS = 12                  # panels per figure; more combinations continue in sweep_<m>_2.png, ...
+MAX_LINES = 8                    # lines in a line figure; more combinations are drawn as heat maps
+LINE_MARKERS = "osD^v<>p"
+VARIANT = "variant"              # the axis of a sweep's whole-scenario variants (orchestrator/front/sweep_variants.py)
 WORST_LISTED = 3                 # worst runs per metric in report.md
 _OPS = {">=": operator.ge, ">": operator.gt, "<=": operator.le, "<": operator.lt}
 _BOUND_RE = re.compile(r"^\s*(>=|<=|>|<)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
@@ -116,7 +119,7 @@ def parse_metrics(root, path) -> list[Metric]:
     if not isinstance(metrics, list):
         raise ScenarioError(path, root.line_of("metrics"), "metrics",
                             "a list of 'analysis.key' names or {name, bound, worse, aggregate} mappings", metrics)
-    axes = list(root.get("axes") or {})
+    axes = list(root.get("axes") or {}) + ([VARIANT] if root.get("variants") else [])
     out = []
     for i, item in enumerate(metrics):
         line = metrics.line_of(i) if hasattr(metrics, "line_of") else root.line_of("metrics")
@@ -224,15 +227,15 @@ def analysis_metrics(name: str, spec) -> list[str]:
     return [f"{name}.{k}" for k in keys]
 
 
-def check_metric_names(sweep: dict, summary: dict) -> None:
-    """Every metric of the sweep is one the base scenario's analyses (its ``summary:``) report: a misspelled
-    one would be a column of blanks, and its bound would hold in every run. ScenarioError naming the sweep
-    file, the metric's line and field, and the known metrics."""
+def check_metric_names(sweep: dict, summary: dict, whose: str = "the base scenario's") -> None:
+    """Every metric of the sweep is one the base scenario's analyses (its ``summary:``; or a variant's, ``whose``)
+    report: a misspelled one would be a column of blanks, and its bound would hold in every run. ScenarioError
+    naming the sweep file, the metric's line and field, and the known metrics."""
     known = [m for name, spec in (summary or {}).items() for m in analysis_metrics(name, spec)]
     for i, m in enumerate(sweep["metrics"]):
         if str(m) not in known:
-            expected = (f"a metric the base scenario's analyses report, one of {', '.join(known)}" if known else
-                        "a metric of the base scenario's analyses, but its summary: names none")
+            expected = (f"a metric {whose} analyses report, one of {', '.join(known)}" if known else
+                        f"a metric of {whose} analyses, but its summary: names none")
             raise ScenarioError(sweep["path"], getattr(m, "line", None), getattr(m, "field", f"metrics[{i}]"),
                                 expected, str(m))
 
@@ -306,7 +309,13 @@ def axis_values(sweep: dict, axis: str) -> list:
 
 
 def varied_axes(sweep: dict) -> list[str]:
-    return [a for a in sweep["axes"] if len(axis_values(sweep, a)) > 1]
+    """The axes with more than one value, the variant last: a panel or a line of its own, not a figure's x or y."""
+    varied = [a for a in sweep["axes"] if len(axis_values(sweep, a)) > 1]
+    return sorted(varied, key=lambda a: a == VARIANT)
+
+
+def is_numeric(values) -> bool:
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
 def violations(row: dict, specs) -> list[str]:
@@ -340,6 +349,23 @@ class Cell:
     runs: list = field(default_factory=list)
     violating: list = field(default_factory=list)
     failed: list = field(default_factory=list)
+
+
+def add_run(cell: Cell, row: dict, m: Metric) -> None:
+    cell.runs.append(row)
+    if not row.get("completed"):
+        cell.failed.append(row)
+    elif m.violates(metric(row, m)):
+        cell.violating.append(row)
+
+
+def reduce_cells(cells, m: Metric) -> bool:
+    """Each cell's value from its completed runs (m.reduce); whether any cell folds more than one run."""
+    folded = False
+    for cell in cells:
+        cell.value = m.reduce([metric(r, m) for r in cell.runs if r.get("completed")])
+        folded |= len(cell.runs) > 1
+    return folded
 
 
 @dataclass
@@ -380,17 +406,8 @@ def plot_plan(sweep: dict, rows: list[dict], m: Metric, stem: str | None = None)
               for c in combos]
     for r in rows:
         p = pi[tuple(_key(r[a]) for a in panel_axes)]
-        cell = panels[p].cells[(xi[_key(r[x])] if x else 0, yi[_key(r[y])] if y else 0)]
-        cell.runs.append(r)
-        if not r.get("completed"):
-            cell.failed.append(r)
-        elif m.violates(metric(r, m)):
-            cell.violating.append(r)
-    folded = False
-    for p in panels:
-        for cell in p.cells.values():
-            cell.value = m.reduce([metric(r, m) for r in cell.runs if r.get("completed")])
-            folded |= len(cell.runs) > 1
+        add_run(panels[p].cells[(xi[_key(r[x])] if x else 0, yi[_key(r[y])] if y else 0)], r, m)
+    folded = reduce_cells([c for p in panels for c in p.cells.values()], m)
     stem = stem or figure_stem(m)
     pages = [panels[k:k + MAX_PANELS] for k in range(0, len(panels), MAX_PANELS)] or [[]]
     plans = []
@@ -402,22 +419,23 @@ def plot_plan(sweep: dict, rows: list[dict], m: Metric, stem: str | None = None)
     return plans
 
 
-def _title(plan: HeatmapPlan, rows, page: int, pages: int) -> str:
+def _title(plan, rows, page: int = 0, pages: int = 1, each: str = "cell", marked: str = "hatched, red outline",
+           failed_as: str = "grey") -> str:
     m = plan.metric
     lines = [str(m) + (f"  (figure {page + 1} of {pages})" if pages > 1 else "")]
     if plan.folded:
         over = ", ".join(short_axis(a) for a in plan.aggregated) or "repeated values"
-        lines.append(f"each cell: {m.how_text} over {over}")
+        lines.append(f"each {each}: {m.how_text} over {over}")
     if m.bound is not None:
         done = [r for r in rows if r.get("completed")]
         bad = [r for r in done if m.violates(metric(r, m))]
         lines.append(f"bound {m.bound}: {len(bad)} of {len(done)} runs violate"
-                     + (" (hatched, red outline)" if bad else ""))
+                     + (f" ({marked})" if bad else ""))
     else:
         lines.append("no bound declared")
     failed = sum(1 for r in rows if not r.get("completed"))
     if failed:
-        lines.append(f"{failed} run{'s' * (failed != 1)} failed (grey)")
+        lines.append(f"{failed} run{'s' * (failed != 1)} failed ({failed_as})")
     return "\n".join(lines)
 
 
@@ -507,6 +525,91 @@ def draw_heatmap(plan: HeatmapPlan, sweep: dict):
     return fig
 
 
+@dataclass
+class Line:
+    fixed: dict                  # the other axes' values on this line (variant, pspm on/off, ...)
+    cells: list                  # Cell per x value, in the order of LinePlan.xs
+
+
+@dataclass
+class LinePlan:
+    metric: Metric
+    file: str
+    x: str                       # the one numeric axis
+    xs: list                     # its values, ascending
+    line_axes: list              # the categorical axes: one line per combination of their values
+    lines: list                  # Line
+    aggregated: list
+    folded: bool
+    title: str = ""
+
+    @property
+    def labels(self) -> list[str]:
+        return [", ".join(f"{short_axis(a)} = {label(v)}" for a, v in ln.fixed.items()) or str(self.metric)
+                for ln in self.lines]
+
+
+def line_plan(sweep: dict, rows: list[dict], m: Metric, stem: str | None = None) -> LinePlan | None:
+    """Grid sweeps along one numeric axis: metric `m` against it, one line per combination of the other
+    (categorical) varied axes -- the variant, a switch, a loss model. None when the sweep is not of that shape
+    (no numeric axis or two, or more than MAX_LINES lines): it is drawn as heat maps."""
+    m = m if isinstance(m, Metric) else metric_specs({"metrics": [m]})[0]
+    shown = [a for a in varied_axes(sweep) if a not in m.aggregate]
+    numeric = [a for a in shown if is_numeric(axis_values(sweep, a))]
+    if len(numeric) != 1:
+        return None
+    x = numeric[0]
+    line_axes = [a for a in shown if a != x]
+    combos = list(itertools.product(*[axis_values(sweep, a) for a in line_axes]))
+    if len(combos) > MAX_LINES:
+        return None
+    xs = sorted(axis_values(sweep, x))
+    xi = {_key(v): i for i, v in enumerate(xs)}
+    li = {tuple(_key(v) for v in c): k for k, c in enumerate(combos)}
+    lines = [Line(dict(zip(line_axes, c)), [Cell() for _ in xs]) for c in combos]
+    for r in rows:
+        add_run(lines[li[tuple(_key(r[a]) for a in line_axes)]].cells[xi[_key(r[x])]], r, m)
+    folded = reduce_cells([c for ln in lines for c in ln.cells], m)
+    plan = LinePlan(m, f"{stem or figure_stem(m)}.png", x, xs, line_axes, lines, list(m.aggregate), folded)
+    plan.title = _title(plan, rows, each="point", marked="red x", failed_as="not drawn")
+    return plan
+
+
+def draw_lines(plan: LinePlan, sweep: dict):
+    """The matplotlib figure of a line plan: one line per combination of the categorical axes (gid 'metric'),
+    the bound as a dashed red line (gid 'bound'), the violating points as red crosses (gid 'violates')."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(constrained_layout=True, figsize=(7.5, 4.8))
+    bad_x, bad_y = [], []
+    for k, (line, text) in enumerate(zip(plan.lines, plan.labels)):
+        points = [(x, c.value) for x, c in zip(plan.xs, line.cells) if math.isfinite(c.value)]
+        xs, ys = zip(*points) if points else ((), ())
+        ax.plot(xs, ys, "-", marker=LINE_MARKERS[k % len(LINE_MARKERS)], color=f"C{k % 10}", lw=1.6, label=text,
+                ms=max(9 - 1.5 * k, 3), mfc="none", mew=1.5, gid="metric")   # lines that coincide stay visible
+        bad = [(x, c.value) for x, c in zip(plan.xs, line.cells) if c.violating and math.isfinite(c.value)]
+        bad_x += [x for x, _ in bad]
+        bad_y += [y for _, y in bad]
+    m = plan.metric
+    if bad_x:
+        ax.plot(bad_x, bad_y, "x", color="red", ms=11, mew=2.5, label=f"violates ({len(bad_x)})", gid="violates")
+    if m.bound is not None:
+        ax.axhline(m.bound.value, color="red", ls="--", lw=1.2, label=f"bound {m.bound}", gid="bound")
+    if len(plan.xs) <= 12:
+        ax.set_xticks(plan.xs, [label(v) for v in plan.xs], fontsize=8)
+    ax.set_xlabel(short_axis(plan.x), fontsize=9)
+    ax.set_ylabel(str(m), fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    title = plan.title
+    fixed = [a for a in sweep["axes"] if a not in varied_axes(sweep)]
+    if fixed:
+        title += "\nfixed: " + ", ".join(f"{short_axis(a)} = {label(sweep['axes'][a][0])}" for a in fixed)
+    fig.suptitle(title, fontsize=9)
+    return fig
+
+
 def scatter_plan(sweep: dict, rows: list[dict], m: Metric, stem: str | None = None) -> dict:
     """Random sweeps: metric `m` against each sampled axis (one panel each)."""
     m = m if isinstance(m, Metric) else metric_specs({"metrics": [m]})[0]
@@ -532,7 +635,7 @@ def draw_scatter(plan: dict, sweep: dict):
             continue
         a = axes[k]
         vals = axis_values(sweep, a)
-        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
+        numeric = is_numeric(vals)
         index = {_key(v): i for i, v in enumerate(vals)}
 
         def xpos(r, n):
@@ -592,6 +695,8 @@ def plot_summary(sweep: dict, rows: list[dict], out: Path) -> list[str]:
         if sweep.get("mode") == "random":
             plan = scatter_plan(sweep, rows, m, stem)
             figs = [(plan["file"], draw_scatter(plan, sweep))]
+        elif (lines := line_plan(sweep, rows, m, stem)) is not None:
+            figs = [(lines.file, draw_lines(lines, sweep))]
         else:
             figs = [(p.file, draw_heatmap(p, sweep)) for p in plot_plan(sweep, rows, m, stem)]
         for name, fig in figs:
@@ -639,6 +744,8 @@ def report_text(sweep: dict, rows: list[dict], out: Path, figures: list[str]) ->
     for a in axes:
         vals = axis_values(sweep, a)
         L.append(f"| `{a}` | {_cell(', '.join(label(v) for v in vals))} | {len(vals)} |")
+    if VARIANT in sweep["axes"]:
+        L += variants_section(sweep, rows, specs)
     L += ["", "## Bounds", ""]
     bounded = [m for m in specs if m.bound is not None]
     if not bounded:
@@ -673,15 +780,62 @@ def report_text(sweep: dict, rows: list[dict], out: Path, figures: list[str]) ->
     if sweep.get("mode") == "random":
         L.append("Each metric against each sampled axis; the dashed red line is the bound, red crosses violate it.")
     else:
-        L.append("Heat maps with every axis that has more than one value: x, y, then one panel per combination of "
-                 "the others (same colour scale in every panel). Hatched cells with a red outline violate "
-                 "the metric's bound. A cell shows one run unless the title says over what it folds and how.")
+        L.append("A sweep along one numeric axis: the metric against it, one line per combination of the other "
+                 "axes (the variant, a switch, ...); the dashed red line is the bound, red crosses violate it. "
+                 "Otherwise heat maps with every axis that has more than one value: x, y, then one panel per "
+                 "combination of the others (same colour scale in every panel). Hatched cells with a red outline "
+                 "violate the metric's bound. A cell or a point shows one run unless the title says over what it "
+                 "folds and how.")
     L.append("")
     for name in figures:
         L += [f"![{name}]({name})", ""]
     L += ["Every run's values are in `summary.csv` (short labels; structured values in full in "
           "`<axis> (value)`; bound violations in `violates`).", ""]
     return "\n".join(L)
+
+
+def variants_section(sweep: dict, rows: list[dict], specs) -> list[str]:
+    """report.md's variants: what each one is, then side by side per metric its worst run (where: the values of
+    the other varied axes) and, per bound, the runs that violate it."""
+    names = axis_values(sweep, VARIANT)
+    defined = sweep.get("variants") or {}
+    L = ["", "## Variants", "", "| variant | what it is |", "|---|---|"]
+    for name in names:
+        v = defined.get(name)
+        what = "" if v is None else "the base as it is" if v.overlay == {} else \
+            f"`{v.source}`" if v.source != "inline" else f"`{full_value(v.overlay)}`"
+        L.append(f"| {_cell(name)} | {_cell(what)} |")
+    where_axes = [a for a in varied_axes(sweep) if a != VARIANT]
+    by_variant = {n: [r for r in rows if r.get(VARIANT) == n] for n in names}
+    L += ["", "### Side by side", "",
+          "Each variant's worst run per metric, at the values of the other axes, and the runs violating each bound.",
+          "", "| metric | " + " | ".join(_cell(n) for n in names) + " |", "|---" * (len(names) + 1) + "|"]
+    for m in specs:
+        worst = [_worst_cell(by_variant[n], m, where_axes) for n in names]
+        L.append(f"| `{m}`: worst ({'lowest' if m.worse == 'lower' else 'highest'}) | " + " | ".join(worst) + " |")
+        if m.bound is not None:
+            bad = [_violating_cell(by_variant[n], m) for n in names]
+            L.append(f"| `{m}` {m.bound}: violated by | " + " | ".join(bad) + " |")
+    return L
+
+
+def _worst_cell(rows, m: Metric, where_axes) -> str:
+    worst = worst_runs(rows, m, n=len(rows))
+    if not worst:
+        return "no completed run"
+    first, value = worst[0], metric(worst[0], m)
+    ties = sum(1 for r in worst if metric(r, m) == value)
+    where = ", ".join(f"{short_axis(a)}={label(first[a])}" for a in where_axes)
+    text = f"{value:.6g}" + (f" at {where}" if where else "") + f" ({_folder(first)}"
+    return _cell(text + (f"; {ties} of {len(worst)} runs tie)" if ties > 1 else ")"))
+
+
+def _violating_cell(rows, m: Metric) -> str:
+    done = [r for r in rows if r.get("completed")]
+    bad = [r for r in done if m.violates(metric(r, m))]
+    if not bad:
+        return f"none of {len(done)}"
+    return _cell(f"**{len(bad)} of {len(done)}**: " + ", ".join(_folder(r) for r in bad))
 
 
 def write_report(sweep: dict, rows: list[dict], out: Path, figures: list[str]) -> None:
