@@ -12,11 +12,13 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from telecosim.fmus.spec import all_specs
 
 ROOT = Path(__file__).resolve().parents[1]
 KIND_TEXT = {"native": "native C", "python": "Python"}
+CLI = ("-m", "telecosim.orchestrator.front.cli")
 
 
 def rate_text(step: float) -> str:
@@ -76,6 +78,7 @@ def _in(copy: Path):
                               encoding="utf-8", timeout=300)
         assert not check or proc.returncode == 0, f"{args}:\n{proc.stdout}\n{proc.stderr}"
         return proc
+    run.copy = copy
     return run
 
 
@@ -123,6 +126,99 @@ def test_the_unit_checklist_followed_through_the_scaffold(scratch):
     y = run("-c", "import telecosim; r = telecosim.open_run('runs/lag'); print(r.get('lag.y')[-1], r.get('pylag.y')[-1])")
     lag, pylag = map(float, y.stdout.split())
     assert 0.8 < lag < 1.0 and 0.0 < pylag < lag, y.stdout
+
+
+def _files(copy: Path) -> dict[str, bytes]:
+    """Every file of the copy but its build and run folders: what a refused scaffold must leave as it was."""
+    return {p.relative_to(copy).as_posix(): p.read_bytes() for p in sorted(copy.rglob("*"))
+            if p.is_file() and p.relative_to(copy).parts[0] not in ("build", "runs") and "__pycache__" not in p.parts}
+
+
+def _pytest(run, *selection):
+    out = run("-m", "pytest", "-q", "-p", "no:cacheprovider", *selection).stdout
+    assert "failed" not in out and " passed" in out, out
+    return out
+
+
+def _edit(copy: Path, name: str, old: str, new: str) -> None:
+    """Replace the one ``old`` of a file of the copy: a checklist step written as its smallest real change."""
+    path = copy / name
+    text = path.read_text(encoding="utf-8")
+    assert text.count(old) == 1, f"{name}: {old!r}"
+    path.write_text(text.replace(old, new), encoding="utf-8")
+
+
+def _haptic(copy: Path, name: str, duration: float, **fields) -> str:
+    """The copy's haptic loop, ``duration`` s, no plots or summary unless given, as ``name``.yaml."""
+    doc = yaml.safe_load((copy / "scenarios" / "haptic_loop.yaml").read_text(encoding="utf-8"))
+    doc.update(duration=duration, plots=[], summary={})
+    for key, value in fields.items():
+        doc[key] = value
+    (copy / f"{name}.yaml").write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    return f"{name}.yaml"
+
+
+def _run_folder(run, scenario: str, out: str) -> tuple[dict, dict]:
+    """``telecosim run`` of a scenario of the copy: (its metadata.json, every other file it wrote)."""
+    run(*CLI, "run", scenario, "--out", out, "--quiet", "--no-plots", "--no-video")
+    folder = Path(run.copy) / out
+    meta = json.loads((folder / "metadata.json").read_text(encoding="utf-8"))
+    assert meta["completed"], meta["error"]
+    return meta, {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.name != "metadata.json"}
+
+
+CASES_DUMP = ("import json; from telecosim.orchestrator.campaign import cases; "
+              "print(json.dumps([[c.over for c in (cases.haptic_case(s), cases.robot_case(s))] for s in range(150)]))")
+
+
+def _loss_models(case: dict) -> set:
+    return {channel["loss"]["model"] for channel in case["channels"].values()}
+
+
+def test_the_channel_model_checklist_followed_through_the_scaffold(scratch):
+    """"A channel model" through ``telecosim new channel-model``: the model in every place the list names runs
+    in the C loop (not declined) as in the Python loop, at its stationary rate, in the NetworkChannel FMU as in
+    the orchestrator (its generated test), and the campaign's keyed draws leave the other cases as they were."""
+    run = _in(scratch)
+    cases_before = json.loads(run("-c", CASES_DUMP).stdout)
+    # 1-3: network.py, group_loop.c, NetworkChannel (model.c, unit.yaml), cases.py and a test, from the scaffold
+    made = run(*CLI, "new", "channel-model", "periodic").stdout
+    for name in ("orchestrator/core/network.py", "orchestrator/core/native_loop/group_loop.c",
+                 "fmus/network/NetworkChannel/model.c", "fmus/network/NetworkChannel/unit.yaml",
+                 "orchestrator/campaign/cases.py", "tests/orchestrator/test_loss_periodic.py"):
+        assert f"{name}\n" in made, made
+    before = _files(scratch)
+    for refused in ("periodic", "bernoulli", "gilbert", "Periodic", "2x", "class"):   # taken (C: LOSS_GILBERT), bad
+        proc = run(*CLI, "new", "channel-model", refused, check=False)
+        assert proc.returncode == 2 and "telecosim: error: channel model name" in proc.stderr, proc.stderr
+    assert _files(scratch) == before
+    # 2. the FMU rebuilt, docs/units.md regenerated (the loss_model parameter's range and description)
+    run(*CLI, "build", "NetworkChannel")
+    run("-m", "telecosim.fmus.builder.docs")
+    # 4. its generated test (stationary rate, no draws, parser, both loops, the FMU against the orchestrator)
+    # and the tests the list names that read the catalogue
+    _pytest(run, "tests/orchestrator/test_loss_periodic.py", "tests/orchestrator/test_network.py",
+            "tests/orchestrator/test_native_loop_declines.py::test_the_implemented_kinds_are_the_catalogue",
+            "tests/stability/test_campaign_draws.py::test_a_new_kind_changes_only_the_cases_that_draw_it",
+            "tests/stability/test_campaign_draws.py::test_every_kind_of_the_catalogue_is_drawn", "tests/test_docs.py")
+    # a scenario with the model, in both loops: the C loop does not decline it and records what Python records
+    loss = {"delay": 0.05, "jitter": 0.02, "order": "fifo", "loss": {"model": "periodic", "p": 0.25}}
+    native, native_files = _run_folder(run, _haptic(scratch, "periodic_c", 1.0, channels={"downlink": loss}),
+                                       "runs/periodic-c")
+    python, python_files = _run_folder(run, _haptic(scratch, "periodic_py", 1.0, channels={"downlink": loss},
+                                                    native_loop=False), "runs/periodic-py")
+    assert native["native_loop"]["used"] is True and "reason" not in native["native_loop"], native["native_loop"]
+    assert python["native_loop"]["used"] is False and "native_loop: false" in python["native_loop"]["reason"]
+    assert native["channels"] == python["channels"] and native_files == python_files and native_files
+    [link] = native["channels"].values()
+    assert link["sent"] == 500 and abs(link["lost"] / link["sent"] - 0.25) <= 1 / link["sent"]
+    # 3. keyed draws: every case that does not draw the new model is the case drawn before it
+    cases_after = json.loads(run("-c", CASES_DUMP).stdout)
+    drawn = [a for pair in cases_after for a in pair if "periodic" in _loss_models(a)]
+    assert 0.03 < len(drawn) / (2 * len(cases_after)) < 0.3
+    for old, new in zip(cases_before, cases_after):
+        for b, a in zip(old, new):
+            assert a == b or "periodic" in _loss_models(a)
 
 
 def test_every_test_a_checklist_names_exists():

@@ -61,6 +61,7 @@ class Case:
 # weights); a new model joins the random cases when it gets a weight here and a draw of its
 # parameters in LOSS_PARAMETER_DRAWS.
 LOSS_DRAW_WEIGHTS = {"none": 0.2, "bernoulli": 0.4, "gilbert_elliott": 0.4}
+# telecosim new channel-model: LOSS_DRAW_WEIGHTS entries above this line
 # The models drawn before issue 26, by one uniform of the case's own stream as then: those cases
 # are unchanged. A model added later races them on a stream of its own (``_loss_kind``).
 FIRST_LOSS_KINDS = ("none", "bernoulli", "gilbert_elliott")
@@ -77,6 +78,7 @@ LOSS_PARAMETER_DRAWS = {
     "none": lambda rng: {},
     "bernoulli": lambda rng: {"p": rnd(rng.uniform(0.0, 0.9))},
     "gilbert_elliott": _gilbert_elliott,
+    # telecosim new channel-model: LOSS_PARAMETER_DRAWS entries above this line
 }
 assert set(LOSS_DRAW_WEIGHTS) == set(LOSS_KINDS) == set(LOSS_PARAMETER_DRAWS), \
     "every loss model of the catalogue has a draw weight and a draw of its parameters"

@@ -189,14 +189,20 @@ def cmd_list(args) -> int:
 
 def cmd_new(args) -> int:
     from telecosim.orchestrator.front.scaffold import ScaffoldError, new_unit   # lazy: this command only
+    from telecosim.orchestrator.front.scaffold_channel import new_channel_model   # lazy: this command only
     try:
-        files = new_unit(args.name, "native" if args.native else "python", args.role)
+        if args.what == "unit":
+            files = new_unit(args.name, "native" if args.native else "python", args.role)
+            then, checklist = f"telecosim build {args.name}", "A unit"
+        else:
+            files = new_channel_model(args.name)
+            then, checklist = "telecosim build NetworkChannel; python -m telecosim.fmus.builder.docs", "A channel model"
     except ScaffoldError as e:
         _err(e)
         return EXIT_BAD_INPUT
     for path in files:
         print(f"wrote {path}")
-    print(f"next: telecosim build {args.name}; pytest {files[-1]} (docs/extending.md, 'A unit')")
+    print(f"next: {then}; pytest {files[-1]} (docs/extending.md, '{checklist}')")
     return EXIT_OK
 
 
@@ -246,7 +252,7 @@ def build_parser():
     ls = sub.add_parser("list", help="list the units and their variables")
     ls.add_argument("units", nargs="*")
     ls.set_defaults(func=cmd_list)
-    new = sub.add_parser("new", help="write the skeleton of a new unit (docs/extending.md)")
+    new = sub.add_parser("new", help="write the skeleton of a new unit or channel model (docs/extending.md)")
     what = new.add_subparsers(dest="what", required=True)
     nu = what.add_parser("unit", help="a unit that builds, validates and passes its generated test at once")
     nu.add_argument("name", help="the unit's name: its folder, model identifier and class")
@@ -256,6 +262,10 @@ def build_parser():
     nu.add_argument("--role", default="robot_side", choices=ROLES,
                     help="the part of the block diagram it is (default robot_side)")
     nu.set_defaults(func=cmd_new)
+    nc = what.add_parser("channel-model", help="a loss model in every place the channel checklist names, "
+                                               "working in both loops and the NetworkChannel FMU at once")
+    nc.add_argument("name", help="the model's name: the scenario's loss.model (lowercase, snake_case)")
+    nc.set_defaults(func=cmd_new)
     for name, (_, help_text) in DELEGATED.items():   # listed in --help; parsed by their own modules
         sub.add_parser(name, help=help_text, add_help=False)
     return p

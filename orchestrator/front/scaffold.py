@@ -9,6 +9,7 @@ range, an input and an output, so that each file shows the one thing it is for. 
 - ``tests/fmus/<native|python>/test_<name>.py``: the unit built and driven through the FMI C interface.
 
 Nothing is written when the name is not a C identifier or a unit or test of that name exists (ScaffoldError).
+``telecosim new channel-model``: scaffold_channel.py.
 """
 from __future__ import annotations
 
@@ -67,7 +68,7 @@ def unit_files(name: str, kind: str, role: str, root: Path) -> dict[Path, str]:
 def new_unit(name: str, kind: str, role: str = "robot_side", root: Path | None = None) -> list[Path]:
     """Write the skeleton of unit ``name`` of ``kind`` ("native" or "python") under ``role``; returns the files
     (the test last). ``root``: the checkout (default: the one this telecosim runs from)."""
-    root = Path(root) if root is not None else _checkout()
+    root = Path(root) if root is not None else checkout()
     check_name(name, kind, role, root)
     files = unit_files(name, kind, role, root)
     for path, text in files.items():
@@ -76,7 +77,8 @@ def new_unit(name: str, kind: str, role: str = "robot_side", root: Path | None =
     return list(files)
 
 
-def _checkout() -> Path:
+def checkout() -> Path:
+    """The checkout telecosim runs from, which the scaffolds write into."""
     root = paths.checkout_root()
     if root is None:
         raise ScaffoldError("telecosim new writes into a checkout of the repository (git clone; pip install -e .): "

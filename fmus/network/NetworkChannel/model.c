@@ -167,6 +167,7 @@ static int lost(const Variables *v, ModelState *st)
         st->bad = st->bad ? !(flip < v->p_bad_to_good) : flip < v->p_good_to_bad;
         return uniform(st) < (st->bad ? v->loss_bad : v->loss_good);
     }
+    /* telecosim new channel-model: lost branches above this line */
     return 0;
 }
 

@@ -32,6 +32,7 @@ typedef int (*do_step_fn)(void *, double, double, int);
 enum { COPY_OUTPUT = 0, COPY_LINK = 1, COPY_COUNT = 2, COPY_SCRIPTED = 3 };
 enum { TYPE_REAL = 0, TYPE_INT = 1 };
 enum { LOSS_NONE = 0, LOSS_BERNOULLI = 1, LOSS_GILBERT = 2 };
+/* telecosim new channel-model: loss codes above this line */
 enum { ORDER_FIFO = 0, ORDER_REORDER = 1 };   /* network.py's ORDERS; a Link has fifo = (order == ORDER_FIFO) */
 enum { FAIL_NONE = 0, FAIL_SET = 1, FAIL_STEP = 2, FAIL_GET = 3, FAIL_NONFINITE = 4, FAIL_PROBE = 5 };
 
@@ -172,6 +173,7 @@ static int link_lost(Link *l) {
             l->bad_state = flip < l->p_good_to_bad;
         return uniform01(l) < (l->bad_state ? l->loss_bad : l->loss_good);
     }
+    /* telecosim new channel-model: link_lost branches above this line */
     return 0;
 }
 
@@ -410,6 +412,7 @@ int group_abi_version(void) { return 2; }
  * model added to network.py before its branch here runs in Python, never in C as if lossless. */
 __attribute__((visibility("default")))
 int group_implements(int what, int code) {
+    /* telecosim new channel-model: group_implements codes above this line */
     if (what == 0) return code == LOSS_NONE || code == LOSS_BERNOULLI || code == LOSS_GILBERT;
     if (what == 1) return code == ORDER_FIFO || code == ORDER_REORDER;
     return 0;
