@@ -8,8 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from telecosim.orchestrator.post.sweep_report import (Metric, draw_heatmap, draw_scatter, label, parse_bound,
-                                                      parse_metrics, plot_plan, scatter_plan, write_summary)
+from telecosim.orchestrator.post.sweep_report import (MAX_LINES, Metric, draw_heatmap, draw_lines, draw_scatter, label,
+                                                      line_plan, parse_bound, parse_metrics, plot_plan, scatter_plan,
+                                                      write_summary)
 from telecosim.orchestrator.core.yamlsource import ScenarioError, load_yaml
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -93,6 +94,53 @@ def test_one_varied_axis_and_none():
     (plan,) = plot_plan(sweep, rows, MARGIN)
     assert len(plan.panels[0].cells) == 1
     draw_heatmap(plan, sweep)
+
+
+# ---------------------------------------------------------------- one numeric axis: lines
+
+DELAY, ENABLED = "channels.downlink.delay", "units.pspm.parameters.enabled"
+
+
+def test_one_numeric_axis_is_drawn_as_lines_one_per_combination_of_the_other_axes(tmp_path):
+    sweep, rows = synthetic({DELAY: [0.5, 0.0, 0.15], ENABLED: [True, False], "variant": ["a", "b"]})
+    plan = line_plan(sweep, rows, MARGIN)
+    assert (plan.x, plan.xs, plan.line_axes) == (DELAY, [0.0, 0.15, 0.5], [ENABLED, "variant"])
+    assert plan.labels == ["pspm.enabled = true, variant = a", "pspm.enabled = true, variant = b",
+                           "pspm.enabled = false, variant = a", "pspm.enabled = false, variant = b"]
+    for line in plan.lines:
+        assert [c.value for c in line.cells] == [margin_of({DELAY: d, ENABLED: line.fixed[ENABLED]})
+                                                 for d in plan.xs]
+        assert all(len(c.runs) == 1 for c in line.cells)
+    fig = draw_lines(plan, sweep)
+    (ax,) = fig.axes
+    assert [ln.get_label() for ln in ax.get_lines() if ln.get_gid() == "metric"] == plan.labels
+    (crosses,) = [ln for ln in ax.get_lines() if ln.get_gid() == "violates"]
+    assert len(crosses.get_xdata()) == 6                  # PSPM off, 3 delays x 2 variants
+    assert "bound >= -1e-09: 6 of 12 runs violate (red x)" in fig.get_suptitle()
+    unbounded = draw_lines(line_plan(sweep, rows, RESERVOIR), sweep).axes[0].get_lines()
+    assert [ln.get_gid() for ln in unbounded] == ["metric"] * 4     # no bound, no violations: the lines alone
+    write_summary(sweep, rows, tmp_path)
+    assert (tmp_path / "sweep_passivity_min_margin_J.png").is_file()
+
+
+def test_lines_only_for_one_numeric_axis_and_a_few_lines():
+    two_numeric = {DELAY: [0.0, 0.5], ENABLED: [True, False], "seed": [1, 2]}
+    sweep, rows = synthetic(two_numeric)
+    assert line_plan(sweep, rows, MARGIN) is None         # heat maps
+    plan = line_plan(sweep, rows, Metric(MARGIN, parse_bound(">= -1e-9"), aggregate=["seed"]))
+    assert plan.x == DELAY and len(plan.lines) == 2       # seed folded: one numeric axis left
+    assert all(len(c.runs) == 2 and c.value == min(metric_of(r) for r in c.runs) for ln in plan.lines for c in ln.cells)
+    assert "each point: worst (min) over seed" in plan.title
+    sweep, rows = synthetic({DELAY: [0.0, 0.5], ENABLED: [False], "variant": [f"v{k}" for k in range(MAX_LINES + 1)]})
+    assert line_plan(sweep, rows, MARGIN) is None
+    sweep, rows = synthetic({ENABLED: [True, False], "variant": ["a", "b"], DELAY: [0.1]})
+    assert line_plan(sweep, rows, MARGIN) is None         # no numeric axis varies
+    (plan,) = plot_plan(sweep, rows, MARGIN)
+    assert (plan.x, plan.y) == (ENABLED, "variant")       # the variant is never x before another axis
+
+
+def metric_of(row):
+    return row["summary"]["passivity"]["min_margin_J"]
 
 
 # ---------------------------------------------------------------- the worst case, not the mean
