@@ -127,7 +127,7 @@ def test_the_report_puts_the_variants_side_by_side(swept):
         low = min(mine, key=lambda r: r["summary"]["passivity"]["min_margin_J"])
         assert cell.startswith(f"{low['summary']['passivity']['min_margin_J']:.6g} at downlink.delay="), cell
         assert low["folder"] in cell
-    assert "-0.0253" in cells[1] and "downlink.delay=0.5" in cells[1]       # PSPM off: worst at the longest delay
+    assert "downlink.delay=0.5" in cells[1] and "(run0003_pspm_off)" in cells[1]   # PSPM off: worst at 0.5 s
     violated = next(ln for ln in side.splitlines() if ln.startswith(f"| `{MARGIN}` >= -1e-09: violated by"))
     assert "none of 2 | **2 of 2**: run0002_pspm_off, run0003_pspm_off | none of 2 |" in violated
     assert "| pspm_off | `" in report and "pspm_off.yaml` |" in report      # what each variant is
