@@ -1,7 +1,9 @@
 """The results of a sweep: summary.csv, the figures and report.md (issue 19).
 
-Nothing is averaged away by default: every axis with more than one value is visible in each figure
-(heat-map x and y, then one panel per combination of the other axes). A metric may declare a bound
+Nothing is averaged away by default: every axis with more than one value is visible in each figure. A sweep
+along one numeric axis is drawn as lines (the metric against it, one line per combination of the other, categorical
+axes: the variant, a switch, a loss model); any other as heat maps (x and y, then one panel per combination of the
+other axes). A metric may declare a bound
 and the direction in which it gets worse; runs that violate the bound are marked in the figures
 (hatched cells with a red outline, a count in the titles) and named in summary.csv (`violates`).
 
