@@ -2,7 +2,8 @@
 overlays merged onto the base by the scenario loader's own `extends:` (docs/sweeps_and_realtime.md).
 
 Real runs of the haptic loop, 8 s each (the first 8 s are where PSPM off first breaks passivity: at 7 s
-the margins of on and off are still both 0)."""
+the margins of on and off are still both 0). The units the runs need are built by the sweep's own check of its
+variants (validate_base), before any worker starts: no fixture builds the whole project."""
 import csv
 import textwrap
 from pathlib import Path
@@ -37,7 +38,7 @@ def variant_sweep(tmp_path, variants: str, axes="axes: {channels.downlink.delay:
 
 
 @pytest.fixture(scope="module")
-def swept(tmp_path_factory, project_fmus):
+def swept(tmp_path_factory):
     """pspm (the base) x pspm_off (a file, relative to the sweep file) x lossless (inline, !replace) over two
     delays, run once on 2 workers."""
     tmp = tmp_path_factory.mktemp("variants")
@@ -134,7 +135,7 @@ def test_the_report_puts_the_variants_side_by_side(swept):
     assert "| pspm | the base as it is |" in report
 
 
-def test_a_changed_variant_is_run_again(tmp_path, project_fmus, capsys):
+def test_a_changed_variant_is_run_again(tmp_path, capsys):
     layer = write(tmp_path / "off.yaml", OFF_OVERLAY)
     path = write(tmp_path / "s.yaml", f"scenario: {BASE}\nduration: 0.2\nvariants: {{pspm: {{}}, pspm_off: off.yaml}}\n"
                  "metrics: [passivity.min_margin_J]\n")
@@ -209,8 +210,7 @@ def test_an_axis_may_not_be_called_variant(tmp_path):
     assert err.value.field == "axes.variant" and "listed under `variants:`" in str(err.value)
 
 
-def test_a_variant_that_breaks_the_scenario_or_drops_a_metric_is_bad_input_before_any_run(tmp_path, project_fmus,
-                                                                                           capsys):
+def test_a_variant_that_breaks_the_scenario_or_drops_a_metric_is_bad_input_before_any_run(tmp_path, capsys):
     path = variant_sweep(tmp_path, "a: {}\nbad: {units: {pspm: {parameters: {K_M: soft}}}}\n")
     out = tmp_path / "out"
     assert main([str(path), "--out", str(out)]) == 2
