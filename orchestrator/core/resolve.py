@@ -31,6 +31,7 @@ ANALYSIS_SIGNATURES = {
     "pspm": ("y", "y_bar", "scale", "reservoir_energy"),
     "shared_control": frozenset({"q_WG", "p_WG", "p_WO", "true_cam_p_G", "true_cam_p_O", "x_d", "f", "H", "p_d"}),
     "cue_terms": frozenset({"q_G", "q_C", "H_terms"}),     # issue 18: the cue cost's terms
+    "transparency": frozenset({"cue", "cue_rendered"}),   # issue 27: optional roles in post/analysis.py
 }
 
 

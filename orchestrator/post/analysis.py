@@ -233,10 +233,101 @@ def pspm(columns, data, labels) -> dict:
             "reservoir_min_J": float(reservoir.min()), "reservoir_final_J": float(reservoir[-1])}
 
 
+# transparency: the roles of its mapping; strings are recorded signals, the delays numbers (s), a wall_* a signal or a
+# number. ANALYSIS_SIGNATURES (the core's) requires cue and cue_rendered; each optional metric is asked for by its
+# own roles (given one, give all) and reads x_M besides.
+TRANSPARENCY_METRICS = {"position drift": ("x_remote", "position_delay"),
+                        "wall stiffness": ("wall_stiffness", "wall_position", "wall_axis")}
+TRANSPARENCY_OPTIONAL = {"position_delay"}
+TRANSPARENCY_ROLES = {"cue", "cue_rendered", "cue_delay", "x_M"} | {r for g in TRANSPARENCY_METRICS.values() for r in g}
+
+
+def delayed_rows(t, delay: float):
+    """(rows, earlier): the samples k with t_k − delay within the recording, and the index of the sample held at
+    t_k − delay (the last one at or before it: signals are held between samples). A delay that is a multiple of
+    the recording interval maps sample k onto k − delay/interval exactly (the tolerance absorbs rounding)."""
+    if delay < 0:
+        raise ValueError(f"a delay must be >= 0 s, got {delay}")
+    tol = 1e-6 * (float(np.median(np.diff(t))) if len(t) > 1 else 1.0)
+    rows = np.flatnonzero(t - delay >= t[0] - tol)
+    if not rows.size:
+        raise ValueError(f"a delay of {delay} s is longer than the recording ({t[-1] - t[0]:g} s)")
+    earlier = np.searchsorted(t, t[rows] - delay + tol, side="right") - 1
+    return rows, earlier
+
+
+def cue_tracking(t, cue, rendered, delay: float) -> dict:
+    """The cue c the robot side sent against the cue c_r the device rendered, c_r(t) against c(t − T):
+    share = Σ_k ‖c_r(k)‖₁ / Σ_k ‖c(k − T)‖₁ over the samples with a cue (c ≠ 0; 1: all of it rendered);
+    error RMS = √(mean_k ‖c_r(k) − c(k − T)‖²) and its ratio to √(mean_k ‖c(k − T)‖²) (0: a perfect rendering)."""
+    rows, earlier = delayed_rows(t, delay)
+    sent, got = cue[earlier], rendered[rows]
+    with_cue = np.any(sent != 0.0, axis=1)
+    sent_l1 = float(np.abs(sent[with_cue]).sum())
+    error_rms = float(np.sqrt(np.mean(np.sum((got - sent) ** 2, axis=1))))
+    cue_rms = float(np.sqrt(np.mean(np.sum(sent ** 2, axis=1))))
+    return {"cue_delivered_fraction": float(np.abs(got[with_cue]).sum()) / sent_l1 if sent_l1 > 0 else float("nan"),
+            "cue_samples": int(with_cue.sum()),
+            "cue_error_rms_N": error_rms, "cue_rms_N": cue_rms,
+            "cue_error_ratio": error_rms / cue_rms if cue_rms > 0 else float("nan")}
+
+
+def position_drift(t, x_M, x_remote, delay: float) -> dict:
+    """How far the robot side's copy of the device position is from the device's, ‖x_remote(t) − x_M(t − T)‖₂:
+    max and final (0 when the copy is the device position delayed by T)."""
+    rows, earlier = delayed_rows(t, delay)
+    drift = np.linalg.norm(x_remote[rows] - x_M[earlier], axis=1)
+    return {"position_drift_max_m": float(drift.max()), "position_drift_final_m": float(drift[-1])}
+
+
+def wall_stiffness(x_M, rendered, K_w: float, x_w: float, axis: int) -> dict:
+    """The stiffness felt at a wall of stiffness K_w at x_w on `axis` (1-based): the least-squares slope of
+    −c_r[axis] against the penetration p = x_M[axis] − x_w over the contact samples (p > 0), on the line through
+    the origin (a wall exerts nothing at p = 0): K_felt = Σ p (−c_r) / Σ p². The ratio K_felt / K_w is 1 for a
+    layer that renders the wall as the robot side computes it."""
+    if not 1 <= axis <= x_M.shape[1]:
+        raise ValueError(f"wall_axis must be in 1..{x_M.shape[1]}, got {axis}")
+    p = x_M[:, axis - 1] - x_w
+    contact = p > 0.0
+    if not np.any(contact):
+        raise ValueError(f"no contact: x_M[{axis}] never exceeds the wall position {x_w:g} m")
+    pen, push = p[contact], -rendered[contact, axis - 1]
+    felt = float(pen @ push / (pen @ pen))
+    return {"wall_stiffness_felt_N_per_m": felt, "wall_stiffness_rendered_N_per_m": float(K_w),
+            "wall_stiffness_ratio": felt / K_w if K_w > 0 else float("nan"), "wall_contact_samples": int(contact.sum()),
+            "wall_penetration_max_m": float(pen.max())}
+
+
+def transparency(columns, data, spec) -> dict:
+    """What a passivity layer leaves of the robot side's cue (docs/stability.md, transparency metrics), from the
+    contract's signals and the robot side's: the share of the cue rendered and the tracking error (cue,
+    cue_rendered, cue_delay), the drift of the robot side's copy of the device position (x_M, x_remote,
+    position_delay) and the stiffness felt at a wall (x_M, wall_stiffness, wall_position, wall_axis)."""
+    unknown = sorted(set(spec) - TRANSPARENCY_ROLES)
+    if unknown:
+        raise ValueError(f"transparency: unknown role {unknown[0]!r} (roles: {', '.join(sorted(TRANSPARENCY_ROLES))})")
+    get = lambda role: column_block(columns, data, spec[role])
+    t = data[:, 0]
+    out = cue_tracking(t, get("cue"), get("cue_rendered"), float(spec.get("cue_delay", 0.0)))
+    for metric, roles in TRANSPARENCY_METRICS.items():
+        if any(role in spec for role in roles):
+            missing = [r for r in ("x_M",) + roles if r not in spec and r not in TRANSPARENCY_OPTIONAL]
+            if missing:
+                raise ValueError(f"transparency: the {metric} needs {', '.join(missing)} as well")
+    if "x_remote" in spec:
+        out.update(position_drift(t, get("x_M"), get("x_remote"), float(spec.get("position_delay", 0.0))))
+    if "wall_stiffness" in spec:
+        value = lambda role: float(get(role)[0, 0]) if isinstance(spec[role], str) else float(spec[role])
+        out.update(wall_stiffness(get("x_M"), get("cue_rendered"), value("wall_stiffness"), value("wall_position"),
+                                  int(value("wall_axis"))))
+    return out
+
+
 # What each analysis reads is checked before the run: SIGNATURES, keyed alike, is the core's (a scenario's
 # summary is validated with the rest of it).
 ANALYSES = {"passivity": passivity, "shared_control": shared_control, "pspm": pspm,
-            "cue_terms": cue_terms}                # issue 18: the cue cost's terms
+            "cue_terms": cue_terms,                # issue 18: the cue cost's terms
+            "transparency": transparency}          # issue 27: what a passivity layer leaves of the cue
 
 
 def summarize(scenario, columns, data) -> dict:

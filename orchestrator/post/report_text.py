@@ -123,7 +123,7 @@ COLUMNS = {
              ("reservoir final J", "reservoir_final_J", fmt)],
     "passivity": [("bound J", "bound_J", fmt), ("min margin J", "min_margin_J", fmt),
                   ("at s", "min_margin_time_s", lambda v: f"{v:.2f}"), ("final work J", "final_work_J", fmt),
-                  ("final reservoir J", "final_reservoir_J", fmt), ("holds", "holds", fmt)],
+                  ("final E_L J", "final_reservoir_J", fmt), ("holds", "holds", fmt)],
 }
 
 

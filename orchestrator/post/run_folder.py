@@ -11,7 +11,7 @@ from telecosim.orchestrator.core.loading import in_run_folder
 from telecosim.orchestrator.core.recorder import METADATA_FILE, load_signals, write_json_atomic
 from telecosim.orchestrator.core.scenario import Scenario
 from telecosim.orchestrator.post import analysis
-from telecosim.orchestrator.post.stability_checks import pspm_warnings, sampled_data_warnings
+from telecosim.orchestrator.post.stability_checks import layer_warnings, sampled_data_warnings
 
 
 # Parameters kept for the scenarios users already wrote, warned about at validate and run:
@@ -21,7 +21,7 @@ DEPRECATED_PARAMETERS = {("Vision", "worker_thread"): "worker: 1 (a worker threa
 
 def scenario_warnings(scenario: Scenario) -> list[str]:
     """Checks that do not make a scenario invalid but that a user must hear about."""
-    return sampled_data_warnings(scenario) + pspm_warnings(scenario) + deprecation_warnings(scenario)
+    return sampled_data_warnings(scenario) + layer_warnings(scenario) + deprecation_warnings(scenario)
 
 
 def deprecation_warnings(scenario: Scenario) -> list[str]:

@@ -17,11 +17,14 @@ seconds and held (zero-order hold) on a device with physical damping b is passiv
   in the simulation it *is* a sampled spring K_h acting on the device
   (scenarios/stability/colgate_wall_*.yaml show the growth when b < K_h T / 2).
 
-``pspm_warnings(scenario)`` checks what PSPM's guarantee assumes of its parameters.
+``layer_warnings(scenario)`` checks what a passivity layer's guarantee assumes of its parameters: every
+unit whose unit.yaml implements the passivity-layer contract (fmus/contracts.py: PSPM, TDPA, the wave
+layer) and drives a MasterDevice has the device's K_M and x0 and at most its B_M.
 Both return human-readable lines (empty: nothing to report).
 """
 from __future__ import annotations
 
+from telecosim.fmus.spec import project_spec
 from telecosim.orchestrator.core.resolve import read_interface
 
 N_AXES = 4
@@ -106,22 +109,49 @@ def sampled_data_warnings(scenario) -> list[str]:
     return out
 
 
-def pspm_warnings(scenario) -> list[str]:
-    """PSPM's guarantee assumes its K_M equals the device's, its B_M is at most the device's and
-    both start at the same x0 (the harvest B dx^2 / h starts from PSPM's x0)."""
-    out = []
+def implements(unit, contract: str) -> bool:
+    """Whether a scenario's unit is a project unit (by name, or an FMU built from one: its model name) whose
+    unit.yaml declares ``contract``; a foreign FMU declares no contract."""
+    try:
+        spec = project_spec(_model_name(unit))
+    except KeyError:
+        return False
+    return contract in spec.implements
+
+
+def passivity_layers(scenario) -> list[tuple[str, str]]:
+    """(layer, device) pairs: a unit implementing the passivity-layer contract (fmus/contracts.py) that drives a
+    MasterDevice by its y_bar (-> y_bar) or its force (-> f_layer)."""
+    drives = {("y_bar", "y_bar"), ("force", "f_layer")}
+    pairs = []
     for c in getattr(scenario, "connections", []):
-        if c.target.name.split("[")[0] != "y_bar" or c.source.name.split("[")[0] != "y_bar":
+        if (c.source.name.split("[")[0], c.target.name.split("[")[0]) not in drives:
             continue
-        pspm, master = scenario.units[c.source.unit], scenario.units[c.target.unit]
-        if _model_name(pspm) != "PSPM" or _model_name(master) != "MasterDevice":
-            continue
-        for name, rel, text in (("K_M", lambda p, m: abs(p - m) <= 1e-12 * max(1.0, abs(m)), "equal"),
-                                ("B_M", lambda p, m: p <= m, "be at most"),
-                                ("x0", lambda p, m: abs(p - m) <= 1e-12, "equal")):
-            p, m = parameter_vector(pspm, name), parameter_vector(master, name)
+        layer, device = scenario.units[c.source.unit], scenario.units[c.target.unit]
+        if implements(layer, "passivity_layer") and _model_name(device) == "MasterDevice":
+            if (layer.name, device.name) not in pairs:
+                pairs.append((layer.name, device.name))
+    return pairs
+
+
+# What the layer's guarantee assumes of its parameters against the device's (docs/design.md §3.9):
+# the same spring and start, and no more damping than the device has (the layer counts on it).
+LAYER_PARAMETER_RULES = (("K_M", lambda p, m: abs(p - m) <= 1e-12 * max(1.0, abs(m)), "equal"),
+                         ("B_M", lambda p, m: p <= m, "be at most"),
+                         ("x0", lambda p, m: abs(p - m) <= 1e-12, "equal"))
+
+
+def layer_warnings(scenario) -> list[str]:
+    """Every passivity layer's K_M, B_M and x0 against the MasterDevice it drives: one line per element that
+    voids the layer's passivity guarantee, naming both units (empty when all hold)."""
+    out = []
+    for layer_name, device_name in passivity_layers(scenario):
+        layer, device = scenario.units[layer_name], scenario.units[device_name]
+        for name, holds, text in LAYER_PARAMETER_RULES:
+            p, m = parameter_vector(layer, name), parameter_vector(device, name)
             for i in range(N_AXES):
-                if not rel(p[i], m[i]):
-                    out.append(f"unit '{pspm.name}': {name}[{i + 1}] = {p[i]:g} must {text} unit "
-                               f"'{master.name}' {name}[{i + 1}] = {m[i]:g}: PSPM's passivity guarantee does not hold")
+                if not holds(p[i], m[i]):
+                    out.append(f"unit '{layer_name}': {name}[{i + 1}] = {p[i]:g} must {text} unit "
+                               f"'{device_name}' {name}[{i + 1}] = {m[i]:g}: the layer's passivity guarantee "
+                               f"does not hold")
     return out

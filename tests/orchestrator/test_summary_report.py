@@ -109,7 +109,7 @@ def test_pspm_and_passivity_tables(short_pushes):
                            digits("reservoir_min_J"), digits("reservoir_final_J")]
     head, row = block(lines, "passivity")
     assert re.split(r"\s{2,}", head.strip()) == ["bound J", "min margin J", "at s", "final work J",
-                                                 "final reservoir J", "holds"]
+                                                 "final E_L J", "holds"]
     assert row.split()[:2] == [f"{passivity['bound_J']:.4g}", f"{passivity['min_margin_J']:.4g}"]
     assert row.split()[-1] == "yes" and passivity["holds"] is True
 

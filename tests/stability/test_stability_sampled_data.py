@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from telecosim.orchestrator import campaign
-from telecosim.orchestrator.post.stability_checks import pspm_warnings, sampled_data_margins, sampled_data_warnings
+from telecosim.orchestrator.post.stability_checks import layer_warnings, sampled_data_margins, sampled_data_warnings
 from telecosim.orchestrator.front.runner import load_scenario
 
 SHIPPED = sorted(campaign.SCENARIOS.glob("*.yaml")) + sorted(campaign.STABILITY.glob("*.yaml"))
@@ -25,7 +25,7 @@ def variant(tmp_path, base, over, name):
 def test_every_shipped_scenario_passes(project_fmus, path):
     scenario = load_scenario(path)
     assert sampled_data_warnings(scenario) == []
-    assert pspm_warnings(scenario) == []
+    assert layer_warnings(scenario) == []
     rows = sampled_data_margins(scenario)
     assert rows, "every shipped scenario has a MasterDevice"
     assert all(r["margin"] > 0 or r["K"] == 0 for r in rows)
@@ -73,5 +73,7 @@ def test_the_wall_threshold_is_sharp(stability_work, ratio):
 
 def test_pspm_parameter_mismatch_is_warned_about(project_fmus, tmp_path):
     sc = variant(tmp_path, campaign.HAPTIC_BASE, {"units": {"pspm": {"parameters": {"K_M": 60.0, "B_M": 2.5}}}}, "mismatch")
-    warnings = pspm_warnings(sc)
+    warnings = layer_warnings(sc)
     assert any("K_M[1] = 60" in w for w in warnings) and any("B_M[1] = 2.5" in w for w in warnings), warnings
+    assert all("unit 'pspm'" in w and "unit 'master'" in w and "the layer's passivity guarantee" in w
+               for w in warnings), warnings
