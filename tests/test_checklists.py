@@ -148,6 +148,11 @@ def _edit(copy: Path, name: str, old: str, new: str) -> None:
     path.write_text(text.replace(old, new), encoding="utf-8")
 
 
+def _append(copy: Path, name: str, text: str) -> None:
+    with (copy / name).open("a", encoding="utf-8") as file:
+        file.write(text)
+
+
 def _haptic(copy: Path, name: str, duration: float, **fields) -> str:
     """The copy's haptic loop, ``duration`` s, no plots or summary unless given, as ``name``.yaml."""
     doc = yaml.safe_load((copy / "scenarios" / "haptic_loop.yaml").read_text(encoding="utf-8"))
@@ -226,3 +231,302 @@ def test_every_test_a_checklist_names_exists():
     named = set(re.findall(r"tests/[\w/]+\.py", text))
     missing = sorted(p for p in named if not (ROOT / p).is_file())
     assert named and not missing, f"docs/extending.md names tests that do not exist: {missing}"
+
+
+def test_the_readme_lists_every_top_level_scenario():
+    """"A scenario", step 3: each file at the top of scenarios/ is named in README.md's scenario table."""
+    assert not missing_scenario_rows(ROOT), "README.md: a row of its scenario table for each scenarios/*.yaml"
+
+
+def missing_scenario_rows(root: Path) -> list[str]:
+    table = (root / "README.md").read_text(encoding="utf-8").split("\n| scenario | what |\n", 1)[1].split("\n\n", 1)[0]
+    named = {name for line in table.splitlines() for name in re.findall(r"`([\w.-]+\.yaml)`", line.split("|")[1])}
+    return sorted(p.name for p in (root / "scenarios").glob("*.yaml") if p.name not in named)
+
+
+LOSSLESS_SCENARIO = """\
+# The haptic loop over the same delay and jitter without loss: every cue packet sent arrives.
+extends: haptic_loop.yaml
+name: haptic_loop_lossless
+duration: 2.0
+channels:
+  downlink:
+    loss: !replace {model: none}
+"""
+
+LOSSLESS_CLAIM = '''\
+"""haptic_loop_lossless.yaml: without loss every cue packet arrives; the base's Gilbert-Elliott link loses
+about a fifth of them (the counterfactual)."""
+import telecosim
+from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
+
+
+def downlink(scenario):
+    [stats] = run_in_memory(scenario).summary["channels"].values()
+    return stats
+
+
+def test_every_cue_packet_arrives():
+    stats = downlink(load_scenario("haptic_loop_lossless"))
+    assert stats["sent"] == 1000 and stats["lost"] == 0 and stats["delivered"] + stats["in_flight"] == 1000
+
+
+def test_the_base_with_its_loss_loses_packets():
+    stats = downlink(telecosim.load("haptic_loop", duration=2.0))
+    assert 0.05 < stats["lost"] / stats["sent"] < 0.5
+'''
+
+
+def test_the_scenario_checklist_followed(scratch):
+    run = _in(scratch)
+    # 1. a file in scenarios/ extending a shipped one, validated without running
+    (scratch / "scenarios" / "haptic_loop_lossless.yaml").write_text(LOSSLESS_SCENARIO, encoding="utf-8")
+    run(*CLI, "validate", "scenarios/haptic_loop_lossless.yaml")
+    # 2. its claim run in memory, and the counterfactual that violates it
+    (scratch / "tests" / "experiments" / "test_haptic_loop_lossless.py").write_text(LOSSLESS_CLAIM, encoding="utf-8")
+    _pytest(run, "tests/experiments/test_haptic_loop_lossless.py")
+    # 3. its README row (checked), its numbers in docs/experiments.md
+    assert missing_scenario_rows(scratch) == ["haptic_loop_lossless.yaml"]
+    _edit(scratch, "README.md", "\n| `variants/` |",
+          "\n| `haptic_loop_lossless.yaml` | the haptic loop over the same delay without loss |\n| `variants/` |")
+    assert missing_scenario_rows(scratch) == []
+    with (scratch / "docs" / "experiments.md").open("a", encoding="utf-8") as doc:
+        doc.write("\n`haptic_loop_lossless.yaml`: 1000 cue packets in 2 s, none lost (the base loses about 20 %).\n")
+    _pytest(run, "tests/test_docs.py", "tests/test_checklists.py::test_the_readme_lists_every_top_level_scenario")
+
+
+PEAK = '''\
+def peak(columns, data, labels) -> dict:
+    """The largest value of a recorded signal (its first element) and when."""
+    values = column_block(columns, data, labels[0])[:, 0]
+    k = int(np.argmax(values))
+    return {"max": float(values[k]), "time_s": float(data[k, 0])}
+
+
+'''
+
+PEAK_DOC = """### `peak`
+The largest value of a signal and when.
+
+- Inputs, a list of one signal: `signal`; for example `[master.kinetic_energy]`.
+- Outputs: `max`, `time_s`.
+
+"""
+
+
+def test_the_analysis_and_plot_kind_checklist_followed(scratch):
+    run = _in(scratch)
+    # the analysis: its function registered in ANALYSES, its signature checked before the run, its section
+    # (registered by statements at the end of the modules: the smallest change, whatever the tables hold today)
+    _append(scratch, "orchestrator/post/analysis.py", "\n\n" + PEAK + 'ANALYSES["peak"] = peak\n')
+    _append(scratch, "orchestrator/core/resolve.py", '\nANALYSIS_SIGNATURES["peak"] = ("signal",)\n')
+    _edit(scratch, "docs/scenarios.md", "### `pspm`\n", PEAK_DOC + "### `pspm`\n")
+    # the plot kind: its name in PLOT_KINDS, its drawing in scenario_plots
+    _append(scratch, "orchestrator/core/resolve.py", 'PLOT_KINDS = (*PLOT_KINDS, "log")\n')
+    _edit(scratch, "orchestrator/post/plots.py", "                _lines(ax, columns, data, port.label)\n",
+          "                _lines(ax, columns, data, port.label)\n"
+          "            if panel.kind == \"log\":\n                ax.set_yscale(\"log\")\n")
+    scenario = _haptic(scratch, "peak", 1.0, summary={"peak": ["master.kinetic_energy"]},
+                       plots=[{"title": "KE", "kind": "log", "signals": ["master.kinetic_energy"], "file": "ke.png"}])
+    run(*CLI, "validate", scenario)
+    run(*CLI, "run", scenario, "--out", "runs/peak", "--quiet", "--no-video")
+    meta = json.loads((scratch / "runs" / "peak" / "metadata.json").read_text(encoding="utf-8"))
+    recorded = run("-c", "import telecosim; print(repr(float(telecosim.open_run('runs/peak').get('master.kinetic_energy').max())))")
+    assert meta["summary"]["peak"]["max"] == float(recorded.stdout) > 0, meta["summary"]
+    assert (scratch / "runs" / "peak" / "ke.png").read_bytes().startswith(b"\x89PNG")
+    _pytest(run, "tests/test_scenarios_doc.py", "-k", "analysis or documented_inputs", "tests/test_docs.py")
+
+
+PROPERTY_MODULE = '''\
+"""Property 7: PSPM keeps the shipped haptic loop passive at every seed of its network; off, it does not."""
+from __future__ import annotations
+
+from telecosim.orchestrator.campaign.case_runs import extend
+from telecosim.orchestrator.campaign.common import SCENARIOS, md_table, say
+from telecosim.orchestrator.campaign.properties.base import Property
+from telecosim.orchestrator.post.analysis import passivity
+
+LABELS = ["master.work_human", "master.kinetic_energy", "master.spring_energy", "pspm.reservoir_energy"]
+
+
+def margin(ctx, seed: int, enabled: bool) -> float:
+    over = {"seed": seed, "plots": [], "summary": {}, "record": {"every": 0.001, "signals": LABELS},
+            "units": {"pspm": {"parameters": {"enabled": enabled}}}}
+    run = extend(SCENARIOS / "haptic_loop_pspm_off.yaml", over, ctx.work, f"p7_seed{seed}_{'on' if enabled else 'off'}")
+    return passivity(run.columns, run.data, LABELS)["min_margin_J"]
+
+
+def run(ctx) -> None:
+    for seed in (ctx.seed, ctx.seed + 1):
+        row = {"seed": seed, "margin_on_J": margin(ctx, seed, True), "margin_off_J": margin(ctx, seed, False)}
+        row["passes"] = row["margin_on_J"] >= -1e-9
+        ctx.results.add("p7", row)
+        say(f"[7] seed {seed}: margin {row['margin_on_J']:.3g} J with PSPM, {row['margin_off_J']:.3g} J without")
+
+
+def rows(res) -> list[dict]:
+    p7 = res.rows.get("p7", [])
+    return [{"property": "7 PSPM passive at every network seed", "cases": len(p7), "passed": sum(r["passes"] for r in p7),
+             "worst_margin": min(r["margin_on_J"] for r in p7), "unit": "J"}] if p7 else []
+
+
+def report(res, files) -> list[str]:
+    p7 = res.rows.get("p7", [])
+    return ["## 7. PSPM at every network seed", "",
+            md_table(p7, ["seed", "margin_on_J", "margin_off_J"], ["seed", "margin, PSPM on", "PSPM off"]), ""] if p7 else []
+
+
+PROPERTY = Property(key="7", title="PSPM passive at every network seed", part="7 network seeds", run=run, rows=rows,
+                    report=report)
+'''
+
+PROPERTY_TEST = '''\
+"""Property 7 (haptic_seeds.py) on two seeds, and its counterfactual: PSPM off violates the bound."""
+from telecosim.orchestrator.campaign import Context, Results
+from telecosim.orchestrator.campaign.properties import haptic_seeds
+
+
+def test_pspm_holds_and_off_it_does_not(tmp_path):
+    ctx = Context(Results(), tmp_path, seed=3)
+    haptic_seeds.PROPERTY.run(ctx)
+    [row] = haptic_seeds.PROPERTY.rows(ctx.results)
+    assert row["cases"] == row["passed"] == 2
+    assert all(r["margin_off_J"] < -1e-3 for r in ctx.results.rows["p7"])
+'''
+
+
+def test_the_stability_property_checklist_followed(scratch):
+    run = _in(scratch)
+    # 1. its module with PROPERTY; 2. its line in PROPERTIES
+    (scratch / "orchestrator" / "campaign" / "properties" / "haptic_seeds.py").write_text(PROPERTY_MODULE, encoding="utf-8")
+    _edit(scratch, "orchestrator/campaign/properties/__init__.py", "import (counterexample,", "import (counterexample, haptic_seeds,")
+    _edit(scratch, "orchestrator/campaign/properties/__init__.py", "    robot.PROPERTY,", "    robot.PROPERTY,\n    haptic_seeds.PROPERTY,")
+    # 3. its test with the counterfactual; 4. its paragraph in docs/stability.md
+    (scratch / "tests" / "stability" / "test_stability_haptic_seeds.py").write_text(PROPERTY_TEST, encoding="utf-8")
+    _pytest(run, "tests/stability/test_stability_haptic_seeds.py")
+    _edit(scratch, "docs/stability.md", "\n## Figures from the full campaign",
+          "\n## 7. PSPM at every network seed\n\nThe shipped haptic loop with PSPM on at two seeds: passive; off: not.\n"
+          "\n## Figures from the full campaign")
+    # the campaign selects it, and its row and section reach the summary and report.md
+    run("-m", "telecosim.orchestrator.campaign", "--properties", "7", "--out", "runs/campaign7")
+    report = (scratch / "runs" / "campaign7" / "report.md").read_text(encoding="utf-8")
+    assert "7 PSPM passive at every network seed" in report and "## 7. PSPM at every network seed" in report, report
+
+
+CUE_TERM = '''\
+"""Wrist-roll cue term: a quadratic barrier on joint 6 outside [-roll_th, roll_th],
+H = k_roll max(|q6| - roll_th, 0)^2, dH/dq6 = 2 k_roll max(|q6| - roll_th, 0) sign(q6)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+class WristRollTerm:
+    name = "wrist_roll"
+    parameters = ("roll_th", "k_roll")
+
+    def __init__(self, roll_th, k_roll):
+        self.roll_th, self.k = float(roll_th), float(k_roll)
+        if not self.roll_th >= 0:
+            raise ValueError(f"roll_th must be >= 0, got {self.roll_th}")
+        if not self.k >= 0:
+            raise ValueError(f"k_roll must be >= 0, got {self.k}")
+
+    def value_and_gradient(self, cfg) -> tuple[float, np.ndarray]:
+        q6 = float(cfg.q_G[5])
+        excess = abs(q6) - self.roll_th
+        gradient = np.zeros(6)
+        if excess <= 0:
+            return 0.0, gradient
+        gradient[5] = 2 * self.k * excess * np.sign(q6)
+        return self.k * excess ** 2, gradient
+'''
+
+CUE_TERM_TEST = '''\
+"""The wrist-roll term: its gradient against central differences, descent along its cue, and zero inside."""
+import numpy as np
+import pytest
+
+from telecosim.models.cell import CellConfig, initial_state
+from telecosim.models.cost_terms import CellKinematics, object_direction_and_distance
+from telecosim.models.shared_control import damped_inverse, force_cues, null_space_basis
+from telecosim.models.wrist_roll import WristRollTerm
+
+START = initial_state(CellConfig())
+Q = START.q_G + np.array([0, 0, 0, 0, 0, 0.9])
+TERM = WristRollTerm(0.5, 2.0)
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return CellKinematics()
+
+
+def value(kin, q):
+    return TERM.value_and_gradient(kin.configuration(q, START.q_C))[0]
+
+
+def test_gradient_matches_finite_differences(kin):
+    h, grad = TERM.value_and_gradient(kin.configuration(Q, START.q_C))
+    fd = np.array([(value(kin, Q + 1e-6 * e) - value(kin, Q - 1e-6 * e)) / 2e-6 for e in np.eye(6)])
+    assert h > 0 and np.abs(grad - fd).max() <= 1e-6
+
+
+def test_commanding_along_the_cue_lowers_h(kin):
+    cfg = kin.configuration(Q, START.q_C)
+    s, d = object_direction_and_distance(cfg)
+    J, N = cfg.gripper_jacobian(), null_space_basis(s, d)
+    f = force_cues(TERM.value_and_gradient(cfg)[1], J, N)
+    step = 1e-3 / np.abs(f).max()
+    along, against = (value(kin, Q + step * damped_inverse(J) @ N @ (sign * f)) for sign in (1, -1))
+    assert along < value(kin, Q) < against
+
+
+def test_zero_inside_and_a_bad_parameter_names_itself(kin):
+    assert TERM.value_and_gradient(kin.configuration(START.q_G, START.q_C))[0] == 0.0
+    with pytest.raises(ValueError, match="^roll_th"):
+        WristRollTerm(-1.0, 1.0)
+'''
+
+CUE_TERM_FMU = """\
+import json, sys
+import numpy as np
+sys.path.insert(0, "tests/helpers")
+from fmu_driver import FmuDriver
+from telecosim.fmus.builder import DEFAULT_OUT
+from telecosim.models.cell import CellConfig, initial_state
+q = initial_state(CellConfig()).q_G + np.array([0, 0, 0, 0, 0, 0.9])
+unit = FmuDriver(DEFAULT_OUT / "ForceCues.fmu", instance_name="cues")
+unit.initialize(w_joint_limits=0.0, w_wrist_roll=1.0, roll_th=0.5, k_roll=2.0, q_G=q)
+unit.step(0.0, 0.002)
+print(json.dumps([list(unit.get("H_terms")), float(np.abs(unit.get("f")).max())]))
+unit.close()
+"""
+
+
+def test_the_cue_term_checklist_followed(scratch):
+    run = _in(scratch)
+    # 1. the term, once, in models/; 2. its line in the registry
+    (scratch / "models" / "wrist_roll.py").write_text(CUE_TERM, encoding="utf-8")
+    _edit(scratch, "models/cost_terms.py", "from telecosim.models.visual_quality import VisualQualityTerm\n",
+          "from telecosim.models.visual_quality import VisualQualityTerm\nfrom telecosim.models.wrist_roll import WristRollTerm\n")
+    _edit(scratch, "models/cost_terms.py", '"visual_quality": VisualQualityTerm}',
+          '"visual_quality": VisualQualityTerm, "wrist_roll": WristRollTerm}')
+    # 3. ForceCues: its weight (0: off), its parameters, H_terms one longer; docs/units.md regenerated
+    _edit(scratch, "fmus/robot_side/ForceCues/unit.yaml", "  - {name: q_G, type: Real, causality: input,",
+          '  - {name: w_wrist_roll, type: Real, causality: parameter, start: 0.0, unit: "1", description: "weight of the '
+          'wrist-roll term (roll_th, k_roll) in H; 0: off, not evaluated"}\n'
+          "  - {name: roll_th, type: Real, causality: parameter, start: 2.5, unit: rad, description: "
+          '"wrist-roll term: active while |q6| exceeds this"}\n'
+          "  - {name: k_roll, type: Real, causality: parameter, start: 1.0, unit: J/rad2, description: "
+          '"wrist-roll term: k_roll (|q6| - roll_th)^2"}\n'
+          "  - {name: q_G, type: Real, causality: input,")
+    _edit(scratch, "fmus/robot_side/ForceCues/unit.yaml", "causality: output, size: 4, unit: J, description: \"w_term H_term",
+          "causality: output, size: 5, unit: J, description: \"w_term H_term")
+    run("-m", "telecosim.fmus.builder.docs")
+    # 4. its tests; the unit built and stepped: the term's value in H_terms, a cue
+    (scratch / "tests" / "models" / "test_models_wrist_roll.py").write_text(CUE_TERM_TEST, encoding="utf-8")
+    _pytest(run, "tests/models/test_models_wrist_roll.py", "tests/test_docs.py")
+    run(*CLI, "build", "ForceCues")
+    H_terms, cue = json.loads(run("-c", CUE_TERM_FMU).stdout)
+    assert H_terms == [0.0, 0.0, 0.0, 0.0, pytest.approx(2.0 * 0.4 ** 2)] and cue > 0

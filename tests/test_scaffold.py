@@ -1,5 +1,6 @@
-"""``telecosim new unit`` (orchestrator/front/scaffold.py): what it writes, and what it refuses without writing.
-The skeleton built, tested and run in a scenario: tests/test_checklists.py."""
+"""``telecosim new unit`` (orchestrator/front/scaffold.py) and ``telecosim new channel-model``
+(orchestrator/front/scaffold_channel.py): what they write, and what they refuse without writing. The skeletons
+built, tested and run in a scenario: tests/test_checklists.py."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,6 +10,8 @@ import pytest
 from telecosim.fmus.spec import load_spec
 from telecosim.orchestrator.front import cli
 from telecosim.orchestrator.front.scaffold import ScaffoldError, new_unit, snake
+from telecosim.orchestrator.front.scaffold_channel import (CASES, CHANNEL_C, CHANNEL_YAML, GROUP_LOOP, NETWORK, catalogue,
+                                                           new_channel_model)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -80,3 +83,81 @@ def test_the_scaffold_refuses_an_installed_package(monkeypatch):
     monkeypatch.setattr(scaffold.paths, "checkout_root", lambda: None)
     with pytest.raises(ScaffoldError, match="writes into a checkout"):
         new_unit("Lag", "native")
+
+
+# ---------------------------------------------------------------- telecosim new channel-model
+
+CHANNEL_FILES = [NETWORK, GROUP_LOOP, CHANNEL_C, CHANNEL_YAML, CASES]
+
+
+@pytest.fixture
+def checkout_part(tmp_path) -> Path:
+    """The five files the channel-model scaffold edits, copied from this checkout."""
+    for name in CHANNEL_FILES:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_bytes((ROOT / name).read_bytes())
+    return tmp_path
+
+
+def _texts(root: Path) -> dict:
+    return {p.relative_to(root): p.read_bytes() for p in _files(root)}
+
+
+def test_the_channel_model_goes_above_each_marker_with_the_next_code(checkout_part):
+    code = max(catalogue(ROOT).values()) + 1
+    files = new_channel_model("periodic", checkout_part)
+    assert files == [checkout_part / n for n in CHANNEL_FILES] + [checkout_part / "tests/orchestrator/test_loss_periodic.py"]
+    text = {n: (checkout_part / n).read_text(encoding="utf-8") for n in CHANNEL_FILES}
+    assert catalogue(checkout_part)["periodic"] == code
+    for name, inserted, marker in [
+            (NETWORK, f'    LossKind("periodic", {code}, (LossParameter("p", "p", required=True),)),', "LOSS_KINDS entries"),
+            (NETWORK, '        if loss.model == "periodic":', "Link._lost branches"),
+            (NETWORK, '        if self.model == "periodic":', "stationary_loss branches"),
+            (GROUP_LOOP, f"enum {{ LOSS_PERIODIC = {code} }};", "loss codes"),
+            (GROUP_LOOP, "    if (what == 0 && code == LOSS_PERIODIC) return 1;", "group_implements codes"),
+            (CASES, '    "periodic": lambda rng: {"p": rnd(rng.uniform(0.0, 0.5))},', "LOSS_PARAMETER_DRAWS entries")]:
+        lines = text[name].splitlines()
+        at = next(k for k, line in enumerate(lines) if f"telecosim new channel-model: {marker} above" in line)
+        assert inserted in "\n".join(lines[at - 2:at]), (name, marker)
+    assert f"v->loss_model <= {code}," in text[CHANNEL_C] and f"or {code} (periodic)\"" in text[CHANNEL_C]
+    declared = {v.name: v for v in load_spec(checkout_part / CHANNEL_YAML).scalars}["loss_model"]
+    assert declared.max == code and declared.description.endswith(f"{code} = periodic (p, evenly spaced)")
+    assert 'NAME = "periodic"' in files[-1].read_text(encoding="utf-8")
+    new_channel_model("burst_every", checkout_part)                  # a second one takes the code after
+    assert catalogue(checkout_part)["burst_every"] == code + 1
+
+
+@pytest.mark.parametrize("name, why", [("Periodic", "lowercase identifier"), ("2x", "lowercase identifier"),
+                                       ("la-g", "lowercase identifier"), ("class", "lowercase identifier"),
+                                       ("bernoulli", "taken by a loss model"), ("gilbert", "LOSS_GILBERT is taken")])
+def test_a_bad_or_taken_channel_model_name_is_refused_and_nothing_written(checkout_part, name, why):
+    before = _texts(checkout_part)
+    with pytest.raises(ScaffoldError, match=why):
+        new_channel_model(name, checkout_part)
+    assert _texts(checkout_part) == before
+
+
+def test_a_missing_marker_writes_no_file(checkout_part):
+    """All or none: the last file edited lacks its marker, so the first ones are not written either."""
+    cases = checkout_part / CASES
+    cases.write_text(cases.read_text(encoding="utf-8").replace(
+        "# telecosim new channel-model: LOSS_PARAMETER_DRAWS entries above this line", "#"), encoding="utf-8")
+    before = _texts(checkout_part)
+    with pytest.raises(ScaffoldError, match="cases.py: expected one marker line .*LOSS_PARAMETER_DRAWS entries.*found 0"):
+        new_channel_model("periodic", checkout_part)
+    assert _texts(checkout_part) == before
+
+
+def test_an_existing_channel_model_test_is_refused(checkout_part):
+    test = checkout_part / "tests" / "orchestrator" / "test_loss_periodic.py"
+    test.parent.mkdir(parents=True)
+    test.write_text("# someone's\n", encoding="utf-8")
+    with pytest.raises(ScaffoldError, match="test_loss_periodic.py exists"):
+        new_channel_model("periodic", checkout_part)
+
+
+def test_the_cli_refuses_a_taken_channel_model_with_exit_2(capsys):
+    before = {n: (ROOT / n).read_bytes() for n in CHANNEL_FILES}
+    assert cli.main(["new", "channel-model", "gilbert_elliott"]) == 2
+    assert "telecosim: error: channel model name 'gilbert_elliott': taken by a loss model" in capsys.readouterr().err
+    assert {n: (ROOT / n).read_bytes() for n in CHANNEL_FILES} == before
