@@ -34,23 +34,18 @@ def load(source: str | Path | Mapping, *, origin: str | Path | None = None, **ov
     naming the file, the field and what was expected."""
     from telecosim import paths   # lazy: `import telecosim` loads nothing
     from telecosim.orchestrator.core.loading import load_scenario   # lazy: `import telecosim` loads nothing
+    from telecosim.orchestrator.core.yamlsource import merge, tree_from_data   # lazy, as the others
     from telecosim.orchestrator.front.sweep import nested_override   # lazy: `import telecosim` loads nothing
 
     if not overrides:
         return load_scenario(source, origin=Path(origin) if origin else None)
-    if isinstance(source, Mapping):
+    if isinstance(source, Mapping):   # merged as extends: merges (yamlsource.merge: !replace / Replace kept)
         base_origin = Path(origin) if origin else Path.cwd() / "scenario.yaml"
-        return load_scenario(_merged(dict(source), nested_override(overrides)), origin=base_origin)
+        tree = merge(tree_from_data(dict(source), base_origin), tree_from_data(nested_override(overrides), base_origin))
+        return load_scenario(tree, origin=base_origin)
     path = paths.scenario_file(source).resolve()
     overlay = {"extends": str(path), **nested_override(overrides)}
     return load_scenario(overlay, origin=path.with_name(f"{path.stem}+overrides.yaml"))
-
-
-def _merged(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for key, value in over.items():
-        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
-    return out
 
 
 @dataclass

@@ -39,6 +39,18 @@ def test_load_reads_a_mapping_relative_to_its_origin(tmp_path, project_fmus):
     assert scenario.duration == 0.5 and scenario.seed == 7
 
 
+def test_overrides_of_a_mapping_merge_as_extends_does_and_keep_its_replace(project_fmus):
+    """A mapping's `Replace` (a file's `!replace`) survives the overrides: the loader's own merge, not a second one."""
+    from telecosim.orchestrator.core.yamlsource import Replace
+    bernoulli = {"extends": "../haptic_loop.yaml",
+                 "channels": {"downlink": {"delay": 0.1, "loss": Replace(model="bernoulli", p=0.2)}}}
+    scenario = telecosim.load(bernoulli, origin=ROOT / "scenarios" / "variants" / "mine.yaml",
+                              **{"channels.downlink.loss.p": 0.3, "units.pspm.parameters.E_init": 0.5})
+    channel = scenario.channels["downlink"]
+    assert (channel.delay, channel.loss.model, channel.loss.p) == (0.1, "bernoulli", 0.3)
+    assert scenario.units["pspm"].values["E_init"] == 0.5 and scenario.units["pspm"].values["enabled"] is True
+
+
 def test_a_bad_override_names_the_field(project_fmus):
     with pytest.raises(BadInput, match=r"units\.pspm\.parameters\.no_such: expected a parameter of PSPM"):
         telecosim.load("haptic_loop", **{"units.pspm.parameters.no_such": 1.0})

@@ -229,9 +229,12 @@ class Replace(dict):
 
 
 def merge(base: Mapping, over: Mapping) -> Mapping:
+    """``over`` merged onto ``base``, mapping by mapping; a mapping of ``over`` tagged replace replaces the base's.
+    The result keeps ``base``'s own tag: two overlays merged first (the API's overrides onto a mapping) still
+    replace what the first one replaced."""
     out = Mapping(base)
     out.file, out.line, out.key_lines = base.file, base.line, dict(base.key_lines)
-    out.key_files = dict(base.key_files or {})
+    out.key_files, out.replace = dict(base.key_files or {}), base.replace
     for key, value in over.items():
         if isinstance(value, Mapping) and isinstance(base.get(key), Mapping) and not value.replace:
             out[key] = merge(base[key], value)
