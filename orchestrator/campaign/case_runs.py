@@ -12,7 +12,8 @@ import numpy as np
 from telecosim.orchestrator.post.analysis import column_block
 from telecosim.orchestrator.campaign.common import dump_yaml
 from telecosim.orchestrator.core.loading import load_scenario, run_in_memory
-from telecosim.orchestrator.core.yamlsource import load_scenario_tree, plain
+from telecosim.orchestrator.core.yamlsource import Replace, load_scenario_tree, plain, tree_from_data
+from telecosim.orchestrator.core.yamlsource import merge as merge_trees
 
 if TYPE_CHECKING:
     from telecosim.orchestrator.campaign.cases import Case
@@ -61,15 +62,11 @@ def extend(base: Path, over: dict, folder: Path, name: str) -> Run:
 def compose(base: Path, over: dict) -> dict:
     """`base` (with its own extends resolved) merged with `over`; channels in `over` replace."""
     root, _ = load_scenario_tree(base)
-    doc = merge(plain(root), over)
-    for name, channel in over.get("channels", {}).items():
-        doc["channels"][name] = channel
-    return doc
+    channels = {name: Replace(channel) for name, channel in over.get("channels", {}).items()}
+    return merge(plain(root), {**over, "channels": channels} if channels else over)
 
 
 def merge(a: dict, b: dict) -> dict:
-    """`b` merged over `a`, mapping by mapping (as `extends:` does)."""
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = merge(a[k], v) if isinstance(v, dict) and isinstance(a.get(k), dict) else v
-    return out
+    """`b` merged over `a` as `extends:` merges (yamlsource.merge: mapping by mapping, a Replace whole)."""
+    origin = Path("campaign.yaml")
+    return plain(merge_trees(tree_from_data(a, origin), tree_from_data(b, origin)))
