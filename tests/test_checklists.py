@@ -205,6 +205,7 @@ def test_the_channel_model_checklist_followed_through_the_scaffold(scratch):
     _pytest(run, "tests/orchestrator/test_loss_periodic.py", "tests/orchestrator/test_network.py",
             "tests/orchestrator/test_native_loop_declines.py::test_the_implemented_kinds_are_the_catalogue",
             "tests/stability/test_campaign_draws.py::test_a_new_kind_changes_only_the_cases_that_draw_it",
+            "tests/stability/test_campaign_draws.py::test_the_cases_are_those_drawn_before_keyed_draws",
             "tests/stability/test_campaign_draws.py::test_every_kind_of_the_catalogue_is_drawn", "tests/test_docs.py")
     # a scenario with the model, in both loops: the C loop does not decline it and records what Python records
     loss = {"delay": 0.05, "jitter": 0.02, "order": "fifo", "loss": {"model": "periodic", "p": 0.25}}

@@ -1,6 +1,7 @@
 """The randomized campaign cases are keyed: a new channel model changes only the cases it wins (issue 26)."""
 import hashlib
 import json
+from pathlib import Path
 
 import pytest
 
@@ -25,11 +26,25 @@ def add_kind(monkeypatch, name, weight):
     monkeypatch.setitem(cases.LOSS_PARAMETER_DRAWS, name, lambda rng: {"p": rnd(rng.uniform(0.0, 0.5))})
 
 
+PINNED = Path(__file__).resolve().parents[1] / "fixtures" / "campaign_cases_pinned.json"
+PINNED_MODELS = {"none", "bernoulli", "gilbert_elliott"}   # the loss models when the cases were pinned
+
+
+def case_digest(case) -> str:
+    return hashlib.sha256(json.dumps(case.over, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def test_the_cases_are_those_drawn_before_keyed_draws():
-    """The first 100 haptic and robot cases, as drawn before the draws were keyed (pinned)."""
-    doc = [[cases.haptic_case(s).over, cases.robot_case(s).over] for s in range(100)]
-    digest = hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
-    assert digest == "e65f481fe98870deec5c7a61cecb6b92e1babeb4821cf84e8cc004586b968334"
+    """The first 100 haptic and robot cases, as drawn before the draws were keyed (pinned per case): each one that
+    draws only the loss models of that time is unchanged, so a channel model added since leaves them alone."""
+    pinned = json.loads(PINNED.read_text(encoding="utf-8"))["cases"]
+    compared = 0
+    for s in range(100):
+        for kind, case in (("haptic", cases.haptic_case(s)), ("robot", cases.robot_case(s))):
+            if loss_models((case.over,)) <= PINNED_MODELS:
+                assert case_digest(case) == pinned[f"{kind}:{s}"], f"{kind} case {s} changed"
+                compared += 1
+    assert compared >= 150
 
 
 def test_a_new_kind_changes_only_the_cases_that_draw_it(monkeypatch):
