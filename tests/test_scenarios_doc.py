@@ -105,3 +105,9 @@ def test_the_forgotten_replace_gives_the_quoted_error(tmp_path, project_fmus, ca
     err = capsys.readouterr().err.strip()
     assert err.replace(str(tmp_path), "...") == quoted
     assert main(["validate", str(tmp_path / "bernoulli_downlink_replaced.yaml")]) == 0
+
+
+def test_every_plot_kind_has_its_row():
+    """The table of docs/scenarios.md's "Plot kinds" names every kind the scenario check accepts, and no other."""
+    from telecosim.orchestrator.core.resolve import PLOT_KINDS
+    assert set(re.findall(r"^\| `(\w+)` \|", section("Plot kinds"), re.M)) == set(PLOT_KINDS)
