@@ -110,4 +110,4 @@ def test_the_forgotten_replace_gives_the_quoted_error(tmp_path, project_fmus, ca
 def test_every_plot_kind_has_its_row():
     """The table of docs/scenarios.md's "Plot kinds" names every kind the scenario check accepts, and no other."""
     from telecosim.orchestrator.core.resolve import PLOT_KINDS
-    assert set(re.findall(r"^\| `(\w+)` \|", section("Plot kinds"), re.M)) == set(PLOT_KINDS)
+    assert set(re.findall(r"^\| `(\w+)` \|", section("Plot kinds"), re.M)) - {"kind"} == set(PLOT_KINDS)
