@@ -3,7 +3,7 @@
 Scenario form::
 
     summary:
-      passivity: [master.work_human, master.kinetic_energy, master.spring_energy, pspm.reservoir_energy]
+      passivity: [master.work_human, master.kinetic_energy, master.spring_energy, layer.stored_energy]
 
 Each key names one analysis of ANALYSES; its value lists the recorded signals
 it reads. Nothing in the scenario is evaluated as code.
@@ -18,10 +18,11 @@ from telecosim.orchestrator.post.cue_terms_analysis import cue_terms
 
 
 def passivity(columns, data, labels) -> dict:
-    """Passivity at the operator port (docs/design.md §3).
+    """Passivity at the operator port (docs/design.md §3.9), whatever the passivity layer:
 
-    ∫₀ᵗ τ_h·ẋ dt ≥ −(½ẋ(0)ᵀMẋ(0) + ½‖x(0) − ȳ(0)‖²_K + E(0)) for all t.
-    Returns the bound, the smallest margin (work − bound) and when it occurs.
+    ∫₀ᵗ τ_h·ẋ dt ≥ −(½ẋ(0)ᵀMẋ(0) + ½‖x(0) − ȳ(0)‖²_K + E_L(0)) for all t, E_L the layer's stored energy
+    (PSPM's reservoir). Returns the bound, the smallest margin (work − bound) and when it occurs, and the final
+    E_L (under the key final_reservoir_J, which sweeps and docs read).
     """
     work, kinetic, spring, reservoir = (column_block(columns, data, lab)[:, 0] for lab in labels)
     bound = 0.0 - (kinetic[0] + spring[0] + reservoir[0])
