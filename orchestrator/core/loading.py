@@ -3,6 +3,7 @@ campaign, the export, the benchmarks and the tests) shares of the master core.
 
 - ``load_scenario(source)``: parse a scenario file or an in-memory mapping, build the project FMUs it names when
   they are missing or stale (and the native loop), resolve it against them;
+- ``load_variant(base, *overlays)``: a base file with overlays (variant files or mappings) merged on it in turn;
 - ``run_in_memory(scenario)``: run it with a ``MemoryRecorder``; no files;
 - ``build_project()``: build every unit and the master's native loop (the units' build knows nothing of the
   master above it).
@@ -25,6 +26,7 @@ from telecosim.orchestrator.core import execution, native_loop
 from telecosim.orchestrator.core.recorder import MemoryRecorder, column_block
 from telecosim.orchestrator.core.resolve import resolve_scenario
 from telecosim.orchestrator.core.scenario import Scenario, parse_scenario
+from telecosim.orchestrator.core.yamlsource import Mapping, ScenarioError, load_yaml, merge, tree_from_data
 
 
 def load_scenario(source, build: bool = True, log=None, origin: Path | None = None) -> Scenario:
@@ -36,6 +38,22 @@ def load_scenario(source, build: bool = True, log=None, origin: Path | None = No
     if build:
         build_project_units(scenario, log)
     return resolve_scenario(scenario)
+
+
+def load_variant(base: Path, *overlays, log=None) -> Scenario:
+    """The scenario file ``base`` with each overlay merged onto it in turn, as a file that ``extends:`` it would be
+    (``!replace`` and ``Replace`` kept): an overlay is a file (a variant, such as those of
+    scenarios/stability/layers/, naming no ``extends:``) or a mapping. Relative paths are the base's folder's."""
+    base = Path(paths.scenario_file(base)).resolve()
+    origin = base.with_name(f"{base.stem}+variant.yaml")
+    tree = tree_from_data({}, origin)
+    for overlay in overlays:
+        layer = load_yaml(paths.scenario_file(overlay)) if isinstance(overlay, (str, Path)) \
+            else tree_from_data(dict(overlay), origin)
+        if not isinstance(layer, Mapping) or "extends" in layer:
+            raise ScenarioError(origin, 0, "(overlay)", "a mapping of scenario fields without extends:", overlay)
+        tree = merge(tree, layer)
+    return load_scenario({**tree, "extends": str(base)}, log=log, origin=origin)
 
 
 def build_project_units(scenario: Scenario, log=None) -> None:

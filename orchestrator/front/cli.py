@@ -190,10 +190,14 @@ def cmd_list(args) -> int:
 def cmd_new(args) -> int:
     from telecosim.orchestrator.front.scaffold import ScaffoldError, new_unit   # lazy: this command only
     from telecosim.orchestrator.front.scaffold_channel import new_channel_model   # lazy: this command only
+    from telecosim.orchestrator.front.scaffold_layer import new_layer   # lazy: this command only
     try:
         if args.what == "unit":
             files = new_unit(args.name, "native" if args.native else "python", args.role)
             then, checklist = f"telecosim build {args.name}", "A unit"
+        elif args.what == "layer":
+            files = new_layer(args.name)
+            then, checklist = f"telecosim build {args.name}", "A passivity layer"
         else:
             files = new_channel_model(args.name)
             then, checklist = "telecosim build NetworkChannel; python -m telecosim.fmus.builder.docs", "A channel model"
@@ -252,7 +256,8 @@ def build_parser():
     ls = sub.add_parser("list", help="list the units and their variables")
     ls.add_argument("units", nargs="*")
     ls.set_defaults(func=cmd_list)
-    new = sub.add_parser("new", help="write the skeleton of a new unit or channel model (docs/extending.md)")
+    new = sub.add_parser("new", help="write the skeleton of a new unit, channel model or passivity layer "
+                                          "(docs/extending.md)")
     what = new.add_subparsers(dest="what", required=True)
     nu = what.add_parser("unit", help="a unit that builds, validates and passes its generated test at once")
     nu.add_argument("name", help="the unit's name: its folder, model identifier and class")
@@ -266,6 +271,10 @@ def build_parser():
                                                "working in both loops and the NetworkChannel FMU at once")
     nc.add_argument("name", help="the model's name: the scenario's loss.model (lowercase, snake_case)")
     nc.set_defaults(func=cmd_new)
+    nl = what.add_parser("layer", help="a passivity layer (the contract of docs/design.md §3.9) that builds, "
+                                       "meets the contract and holds the passivity bound at once")
+    nl.add_argument("name", help="the layer's name: its folder under fmus/operator_side and model identifier")
+    nl.set_defaults(func=cmd_new)
     for name, (_, help_text) in DELEGATED.items():   # listed in --help; parsed by their own modules
         sub.add_parser(name, help=help_text, add_help=False)
     return p
