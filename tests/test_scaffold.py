@@ -161,3 +161,26 @@ def test_the_cli_refuses_a_taken_channel_model_with_exit_2(capsys):
     assert cli.main(["new", "channel-model", "gilbert_elliott"]) == 2
     assert "telecosim: error: channel model name 'gilbert_elliott': taken by a loss model" in capsys.readouterr().err
     assert {n: (ROOT / n).read_bytes() for n in CHANNEL_FILES} == before
+
+
+def test_the_layer_skeleton_meets_the_contract_and_comes_with_its_variant_and_test(tmp_path):
+    from telecosim.orchestrator.front.scaffold_layer import new_layer
+    files = new_layer("HoldOrJump", tmp_path)
+    folder = tmp_path / "fmus" / "operator_side" / "HoldOrJump"
+    assert files == [folder / "unit.yaml", folder / "model.c",
+                     tmp_path / "scenarios" / "stability" / "layers" / "hold_or_jump.yaml",
+                     tmp_path / "tests" / "fmus" / "native" / "test_hold_or_jump.py"]
+    assert load_spec(folder / "unit.yaml").implements == ("passivity_layer",)   # load_spec checks the contract
+    assert "fmu: HoldOrJump" in files[2].read_text(encoding="utf-8")
+
+
+def test_a_taken_layer_name_or_variant_is_refused_and_nothing_is_written(tmp_path):
+    from telecosim.orchestrator.front.scaffold_layer import new_layer
+    variant = tmp_path / "scenarios" / "stability" / "layers" / "hold_or_jump.yaml"
+    variant.parent.mkdir(parents=True)
+    variant.write_text("{}\n", encoding="utf-8")
+    with pytest.raises(ScaffoldError, match="its variant"):
+        new_layer("HoldOrJump", tmp_path)
+    assert _files(tmp_path) == [variant]
+    with pytest.raises(ScaffoldError, match="taken by"):
+        new_layer("PSPM", ROOT)
