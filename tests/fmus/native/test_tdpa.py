@@ -388,3 +388,21 @@ def test_the_variant_is_passive_over_random_networks(seed, tmp_path):
     for base, overlay in (("haptic_loop", haptic), ("position_loop", position)):
         result = _bound(_with_tdpa(base, tmp_path, **overlay))
         assert result["holds"], (base, seed, delay, loss, result)
+
+
+def test_with_the_controllers_off_tdpa_and_pspm_drive_the_same_device(tmp_path):
+    """A force f and a spring to y_bar = f / K_M (x0 = 0) are the same device input: the counterfactuals of
+    the two layers give the same run (to round-off), so the layers' comparison starts from one baseline."""
+    tdpa = _with_tdpa("position_loop", tmp_path, enabled=False)
+    pspm = run_in_memory(load_scenario({"extends": str(LAYERS / "position_loop.yaml"),
+                                        "units": {"layer": {"parameters": {"enabled": False}}}}, origin=tmp_path))
+    column = tdpa.columns.index("master.x_M[1]")
+    np.testing.assert_allclose(tdpa.data[:, column], pspm.data[:, column], rtol=1e-9, atol=1e-12)
+    assert _bound(tdpa)["min_margin_J"] == pytest.approx(_bound(pspm)["min_margin_J"], rel=1e-9)
+
+
+def test_the_observer_is_capped(make_unit):
+    unit = _tdpa(make_unit, E_init=0.01, E_max=0.01)
+    unit.set(x_M=[1e-3, 0.0, 0.0, 0.0])       # a harvest of B dx^2 / h = 2e-3 J, above the cap
+    unit.step(0.0, H)
+    assert unit["stored_energy"] == 0.01 and unit["energy_harvested"] == pytest.approx(2e-3, rel=1e-12)
