@@ -36,7 +36,7 @@ def _passivity_panel(ax, columns, data, labels):
     t = data[:, 0]
     ax.plot(t, column_block(columns, data, labels[0])[:, 0], lw=1.2, label="∫ τ_h·ẋ_M dt (human work)")
     ax.axhline(result["bound_J"], color="r", ls="--", lw=1.0,
-               label=f"bound −(KE₀+spring₀+E₀) = {result['bound_J']:.3g} J")
+               label=f"bound −(KE₀+spring₀+E_L₀) = {result['bound_J']:.3g} J")
     ax.plot(t, column_block(columns, data, labels[3])[:, 0], lw=1.0, alpha=0.7,
             label=f"layer energy E_L ({labels[3]})")
     ax.set_ylabel("J")
