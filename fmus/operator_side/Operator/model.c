@@ -12,6 +12,8 @@
  * With push_multi = 1 a move of all axes to a nonzero target is a push of several axes at once;
  * the one-axis moves at the same seg_t0 right after it join it (their own targets), and the felt
  * cue opposing any of its push axes ends it.
+ * While a push pushes or holds, the hand's impedance on the axes it does not command is scaled by
+ * off_axis_scale (1: as stiff as on the push axes; < 1: the hand yields to the cues there).
  */
 #include <math.h>
 #include "fmu.h"
@@ -140,14 +142,22 @@ static void apply_segment(ModelInstance *inst, int j)
     }
 }
 
+/* An axis the current push does not command, while it pushes or holds: there the hand yields to the
+ * cues (off_axis_scale) instead of holding x_d. */
+static int yields(const ModelState *st, int i)
+{
+    return (st->stage == PUSH_PUSHING || st->stage == PUSH_HOLDING) && st->target[i] == 0.0;
+}
+
 /* The hand force for the current x_d and inputs (direct feedthrough of x_M, v_M). */
 void model_update_outputs(ModelInstance *inst)
 {
     Variables *v = &inst->v;
+    const ModelState *st = (const ModelState *)inst->model;
     double power = 0.0;
     int i;
     for (i = 0; i < N; i++) {
-        const double s = v->stiffness_scale[i];
+        const double s = yields(st, i) ? v->stiffness_scale[i] * v->off_axis_scale : v->stiffness_scale[i];
         v->tau_h[i] = s * (v->K_h[i] * (v->x_d[i] - v->x_M[i]) - v->B_h[i] * v->v_M[i]);
         power += v->tau_h[i] * v->v_M[i];
     }
@@ -289,6 +299,8 @@ fmi2Status model_initialize(ModelInstance *inst)
     }
     ok &= fmu_check(inst, v->letgo_scale >= 0 && v->letgo_scale <= 1,
                     "parameter letgo_scale = %g must be in [0, 1]", v->letgo_scale);
+    ok &= fmu_check(inst, v->off_axis_scale >= 0 && v->off_axis_scale <= 1,
+                    "parameter off_axis_scale = %g must be in [0, 1]", v->off_axis_scale);
     for (i = 0; i < N; i++) {
         ok &= fmu_check(inst, v->push_axes[i] == 0 || v->push_axes[i] == 1,
                         "parameter push_axes[%d] = %d must be 0 or 1", i + 1, v->push_axes[i]);

@@ -30,6 +30,9 @@ description: >-
   the push with their own target (0 leaves that axis out); it holds when the felt cue opposes the
   target of any push axis by cue_threshold (every axis of the push holds), then backs off each
   axis of the push to -push_back times its own target, as a one-axis push does.
+  While a push pushes or holds, the impedance on the axes it does not command (target 0) is
+  multiplied by off_axis_scale (default 1: unchanged, bit for bit): below 1 the hand keeps
+  commanding its push and yields to the cues on the other axes.
 default_step: 0.001
 default_stop: 10.0
 variables:
@@ -57,6 +60,14 @@ variables:
     start: 0.01
     unit: "1"
     description: stiffness and damping multiplier s while let go (in [0, 1])
+  - name: off_axis_scale
+    type: Real
+    causality: parameter
+    min: 0.0
+    max: 1.0
+    start: 1.0
+    unit: "1"
+    description: "stiffness and damping multiplier on the axes a push does not command, while it pushes or holds (in [0, 1]; 1: as stiff as on the push axes, the behaviour before it, bit for bit; < 1: a hand that keeps commanding the push axis and yields to the cues on the others)"
   - name: x_d0
     type: Real
     causality: parameter
