@@ -27,7 +27,7 @@ RUN_FOLDER_PATH = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_./-]{0,199}")
 # keyed alike: orchestrator/post/analysis.py ANALYSES): a list of signals in this order, or a mapping that has
 # at least these keys (signals by role, and required options).
 ANALYSIS_SIGNATURES = {
-    "passivity": ("work_human", "kinetic_energy", "spring_energy", "reservoir_energy"),
+    "passivity": ("work_human", "kinetic_energy", "spring_energy", "layer_energy"),
     "pspm": ("y", "y_bar", "scale", "reservoir_energy"),
     "shared_control": frozenset({"q_WG", "p_WG", "p_WO", "true_cam_p_G", "true_cam_p_O", "x_d", "f", "H", "p_d"}),
     "cue_terms": frozenset({"q_G", "q_C", "H_terms"}),     # issue 18: the cue cost's terms

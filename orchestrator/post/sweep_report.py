@@ -212,7 +212,11 @@ ANALYSIS_METRICS = {
                        "cue_opposes_command_fraction", "cue_largest_on_commanded_axis_fraction",
                        "samples_near_limits", "task_residual_max_deg", "image_residual_max"),
     "cue_terms": ("sigma_min", "sigma_min_time_s"),
+    "transparency": ("cue_delivered_fraction", "cue_samples", "cue_error_rms_N", "cue_rms_N", "cue_error_ratio"),
 }
+_TRANSPARENCY_OPTIONS = {"x_remote": ("position_drift_max_m", "position_drift_final_m"),
+                         "wall_stiffness": ("wall_stiffness_felt_N_per_m", "wall_stiffness_rendered_N_per_m",
+                                            "wall_stiffness_ratio", "wall_contact_samples", "wall_penetration_max_m")}
 _SHARED_CONTROL_OPTIONS = {"push_stage": ("pushes", "push_H_start_max"), "f_max": ("cue_clip_time_s", "cue_clip_fraction"),
                            "limit": ("joint_clamp_time_s",)}
 
@@ -222,6 +226,8 @@ def analysis_metrics(name: str, spec) -> list[str]:
     keys = list(ANALYSIS_METRICS.get(name, ()))
     if name == "cue_terms":
         keys += [f"distance_min_{o}_{unit}" for o in OBSTACLES for unit in ("m", "time_s")]
+    if name == "transparency" and isinstance(spec, dict):
+        keys += [k for option, added in _TRANSPARENCY_OPTIONS.items() if option in spec for k in added]
     if name == "shared_control" and isinstance(spec, dict):
         keys += [k for option, added in _SHARED_CONTROL_OPTIONS.items() if option in spec for k in added]
         letgo = spec.get("letgo") if isinstance(spec.get("letgo"), list) else []

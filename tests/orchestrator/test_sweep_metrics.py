@@ -84,8 +84,14 @@ def other_cases():
     _, sc, sd = recording({"p.y": rng.random((n, 4)), "p.y_bar": rng.random((n, 4)), "p.scale": rng.random(n),
                            "p.E": rng.random(n)}, n)
     _, cc, cd = recording({"c.q_G": np.zeros((3, 6)), "c.q_C": np.zeros((3, 6)), "k.H_terms": np.zeros((3, 4))}, 3)
+    x = np.column_stack([np.linspace(0.0, 0.05, n), np.zeros((n, 3))])      # into a wall at 0.02 on axis 1
+    _, tc, td = recording({"l.f": rng.random((n, 4)), "l.cue_rendered": rng.random((n, 4)), "m.x_M": x,
+                           "e.x": x}, n)
+    transparency = {"cue": "l.f", "cue_rendered": "l.cue_rendered", "x_M": "m.x_M", "x_remote": "e.x",
+                    "wall_stiffness": 200.0, "wall_position": 0.02, "wall_axis": 1}
     return {"passivity": (pc, pd, ["m.w", "m.k", "m.s", "p.E"]), "pspm": (sc, sd, ["p.y", "p.y_bar", "p.scale", "p.E"]),
-            "cue_terms": (cc, cd, {"q_G": "c.q_G", "q_C": "c.q_C", "H_terms": "k.H_terms"})}
+            "cue_terms": (cc, cd, {"q_G": "c.q_G", "q_C": "c.q_C", "H_terms": "k.H_terms"}),
+            "transparency": (tc, td, transparency)}
 
 
 def numbers(name, result) -> set:
