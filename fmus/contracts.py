@@ -34,7 +34,8 @@ PASSIVITY_LAYER = (
     Port("y_bar", "Real", "output", 4, "set-position of the device's spring (MasterDevice.y_bar), m"),
     Port("force", "Real", "output", 4, "additive force on the device (MasterDevice.f_layer), held over its next step, N"),
     Port("stored_energy", "Real", "output", None, "E_L >= 0: the energy the layer holds for the device, J"),
-    Port("cue_rendered", "Real", "output", 4, "the cue the device renders, K_M y_bar + force, N"),
+    Port("cue_rendered", "Real", "output", 4, "the cue the device renders: K_M y_bar for a set-point layer (its cue is "
+         "the set-point f / K_M), K_M (y_bar - x0) + force for a force layer, N"),
 )
 
 CONTRACTS = {"passivity_layer": PASSIVITY_LAYER}

@@ -339,7 +339,7 @@ def test_the_analysis_and_plot_kind_checklist_followed(scratch):
 
 
 PROPERTY_MODULE = '''\
-"""Property 7: PSPM keeps the shipped haptic loop passive at every seed of its network; off, it does not."""
+"""Property 8: PSPM keeps the shipped haptic loop passive at every seed of its network; off, it does not."""
 from __future__ import annotations
 
 from telecosim.orchestrator.campaign.case_runs import extend
@@ -361,28 +361,28 @@ def run(ctx) -> None:
     for seed in (ctx.seed, ctx.seed + 1):
         row = {"seed": seed, "margin_on_J": margin(ctx, seed, True), "margin_off_J": margin(ctx, seed, False)}
         row["passes"] = row["margin_on_J"] >= -1e-9
-        ctx.results.add("p7", row)
-        say(f"[7] seed {seed}: margin {row['margin_on_J']:.3g} J with PSPM, {row['margin_off_J']:.3g} J without")
+        ctx.results.add("p8", row)
+        say(f"[8] seed {seed}: margin {row['margin_on_J']:.3g} J with PSPM, {row['margin_off_J']:.3g} J without")
 
 
 def rows(res) -> list[dict]:
-    p7 = res.rows.get("p7", [])
-    return [{"property": "7 PSPM passive at every network seed", "cases": len(p7), "passed": sum(r["passes"] for r in p7),
+    p7 = res.rows.get("p8", [])
+    return [{"property": "8 PSPM passive at every network seed", "cases": len(p7), "passed": sum(r["passes"] for r in p7),
              "worst_margin": min(r["margin_on_J"] for r in p7), "unit": "J"}] if p7 else []
 
 
 def report(res, files) -> list[str]:
-    p7 = res.rows.get("p7", [])
-    return ["## 7. PSPM at every network seed", "",
+    p7 = res.rows.get("p8", [])
+    return ["## 8. PSPM at every network seed", "",
             md_table(p7, ["seed", "margin_on_J", "margin_off_J"], ["seed", "margin, PSPM on", "PSPM off"]), ""] if p7 else []
 
 
-PROPERTY = Property(key="7", title="PSPM passive at every network seed", part="7 network seeds", run=run, rows=rows,
+PROPERTY = Property(key="8", title="PSPM passive at every network seed", part="8 network seeds", run=run, rows=rows,
                     report=report)
 '''
 
 PROPERTY_TEST = '''\
-"""Property 7 (haptic_seeds.py) on two seeds, and its counterfactual: PSPM off violates the bound."""
+"""Property 8 (haptic_seeds.py) on two seeds, and its counterfactual: PSPM off violates the bound."""
 from telecosim.orchestrator.campaign import Context, Results
 from telecosim.orchestrator.campaign.properties import haptic_seeds
 
@@ -392,7 +392,7 @@ def test_pspm_holds_and_off_it_does_not(tmp_path):
     haptic_seeds.PROPERTY.run(ctx)
     [row] = haptic_seeds.PROPERTY.rows(ctx.results)
     assert row["cases"] == row["passed"] == 2
-    assert all(r["margin_off_J"] < -1e-3 for r in ctx.results.rows["p7"])
+    assert all(r["margin_off_J"] < -1e-3 for r in ctx.results.rows["p8"])
 '''
 
 
@@ -406,12 +406,12 @@ def test_the_stability_property_checklist_followed(scratch):
     (scratch / "tests" / "stability" / "test_stability_haptic_seeds.py").write_text(PROPERTY_TEST, encoding="utf-8")
     _pytest(run, "tests/stability/test_stability_haptic_seeds.py")
     _edit(scratch, "docs/stability.md", "\n## Figures from the full campaign",
-          "\n## 7. PSPM at every network seed\n\nThe shipped haptic loop with PSPM on at two seeds: passive; off: not.\n"
+          "\n## 8. PSPM at every network seed\n\nThe shipped haptic loop with PSPM on at two seeds: passive; off: not.\n"
           "\n## Figures from the full campaign")
     # the campaign selects it, and its row and section reach the summary and report.md
-    run("-m", "telecosim.orchestrator.campaign", "--properties", "7", "--out", "runs/campaign7")
+    run("-m", "telecosim.orchestrator.campaign", "--properties", "8", "--out", "runs/campaign8")
     report = (scratch / "runs" / "campaign7" / "report.md").read_text(encoding="utf-8")
-    assert "7 PSPM passive at every network seed" in report and "## 7. PSPM at every network seed" in report, report
+    assert "8 PSPM passive at every network seed" in report and "## 8. PSPM at every network seed" in report, report
 
 
 CUE_TERM = '''\

@@ -76,7 +76,7 @@ static void contract_outputs(Variables *v)
 {
     int i;
     for (i = 0; i < N; i++)
-        v->cue_rendered[i] = v->K_M[i] * v->y_bar[i] + v->force[i];
+        v->cue_rendered[i] = v->K_M[i] * (v->y_bar[i] - v->x0[i]) + v->force[i];   /* y_bar = x0: the force */
 }
 
 fmi2Status model_initialize(ModelInstance *inst)

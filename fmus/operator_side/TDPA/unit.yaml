@@ -31,7 +31,7 @@ variables:
     size: 4
     start: 100.0
     unit: N/m
-    description: stiffness of the device's spring (>= 0; must equal the MasterDevice's); enters cue_rendered only
+    description: stiffness of the device's spring (>= 0; must equal the MasterDevice's; the contract's)
   - name: B_M
     type: Real
     causality: parameter
@@ -125,7 +125,7 @@ variables:
     depends_on: []
     size: 4
     unit: N
-    description: the cue the device renders, K_M y_bar + force
+    description: the cue the device renders, K_M (y_bar - x0) + force (y_bar is held at x0, so the force)
   - name: cue
     type: Real
     causality: output

@@ -37,7 +37,7 @@ variables:
     size: 4
     start: 50.0
     unit: N/m
-    description: the device's spring stiffness (the contract's; the wave layer holds y_bar at x0, so it enters cue_rendered only)
+    description: the device's spring stiffness (the contract's; the wave layer holds y_bar at x0 and does not use it)
   - name: B_M
     type: Real
     causality: parameter
@@ -123,7 +123,7 @@ variables:
     depends_on: []
     size: 4
     unit: N
-    description: the cue the device renders, K_M y_bar + force
+    description: the cue the device renders, K_M (y_bar - x0) + force (y_bar is held at x0, so the force)
   - name: u
     type: Real
     causality: output

@@ -1,8 +1,10 @@
 /*
  * WaveRemote: the robot side of the wave-variable channel (see unit.yaml, docs/design.md §3.11).
  *
- *   u = (b xdot_s + F_s) / sqrt(2b),  v = (b xdot_s - F_s) / sqrt(2b)
- *   =>  xdot_s = (sqrt(2b) u - F_s) / b,  v_s = u - sqrt(2/b) F_s,  xdot_s F_s = u^2/2 - v_s^2/2.
+ *   u = (b xdot_s + F) / sqrt(2b),  v = (b xdot_s - F) / sqrt(2b),  F = F_s - cue
+ *   =>  xdot_s = (sqrt(2b) u - F) / b,  v_s = u - sqrt(2/b) F,  xdot_s F = u^2/2 - v_s^2/2.
+ * F_s is the remote's reaction, cue the force the device should feel (at rest it feels cue); with
+ * match_impedance F also holds the matching damper b xdot_s.
  */
 #include <math.h>
 #include "fmu.h"
@@ -15,16 +17,20 @@ typedef struct {
 
 const size_t model_state_size = sizeof(ModelState);
 
-/* The decoded velocity, the returning wave and the power into the remote, from the current inputs. */
+/* The decoded velocity, the returning wave and the power into the remote, from the current inputs. With
+ * match_impedance the remote is terminated by a damper of the wave impedance, F = F_s - cue + b xdot_s: an
+ * incoming wave is absorbed, not reflected back and forth between the two ends (Niemeyer & Slotine). */
 static void transform(Variables *v)
 {
     double power = 0.0;
     int i;
     for (i = 0; i < N; i++) {
-        const double b = v->b[i], u = v->u[i], force = v->F_s[i];
-        v->xdot_s[i] = (sqrt(2.0 * b) * u - force) / b;
+        const double b = v->b[i], u = v->u[i], drive = v->F_s[i] - v->cue[i];
+        const double xdot = (sqrt(2.0 * b) * u - drive) / (v->match_impedance ? 2.0 * b : b);
+        const double force = drive + (v->match_impedance ? b * xdot : 0.0);
+        v->xdot_s[i] = xdot;
         v->v_s[i] = u - sqrt(2.0 / b) * force;
-        power += v->xdot_s[i] * force;
+        power += xdot * force;
     }
     v->power = power;
 }
@@ -56,7 +62,7 @@ fmi2Status model_initialize(ModelInstance *inst)
     return fmi2OK;
 }
 
-/* v_s, xdot_s and power feed through from u and F_s. */
+/* v_s, xdot_s and power feed through from u, F_s and cue. */
 void model_update_outputs(ModelInstance *inst) { transform(&inst->v); }
 
 /* The inputs are held over the step: the channel delivers h xdot_s . F_s to the remote. */

@@ -2,7 +2,7 @@
 table and report.md. A property is one module here with a module-level ``PROPERTY`` (a
 ``base.Property``: key, title, run(ctx), rows(results), figures(results, out),
 report(results, files)); adding one is adding its module and its line below."""
-from telecosim.orchestrator.campaign.properties import (counterexample, lti, observer, passivity, robot,
+from telecosim.orchestrator.campaign.properties import (counterexample, layers, lti, observer, passivity, robot,
                                                         sampled_data, step_scaling)
 from telecosim.orchestrator.campaign.properties.base import Context, Property
 
@@ -14,6 +14,7 @@ PROPERTIES: list[Property] = [
     observer.PROPERTY,         # 4   passivity observer and energy flows (on property 1's cases)
     lti.PROPERTY,              # 5   LTI passivity, delay threshold
     robot.PROPERTY,            # 6   robot-side stability (on property 1's robot runs and the grid)
+    layers.PROPERTY,           # 7   every passivity layer on property 1's haptic cases, each check removed
 ]
 
 __all__ = ["PROPERTIES", "Context", "Property"]

@@ -74,3 +74,4 @@ plots:
 
 summary:
   passivity: [master.work_human, master.kinetic_energy, master.spring_energy, layer.stored_energy]
+  transparency: {cue: layer.f, cue_rendered: layer.cue_rendered}   # the cue as the layer received it

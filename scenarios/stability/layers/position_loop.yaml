@@ -49,7 +49,7 @@ record:
   every: 0.001
   signals: [master.x_M, master.v_M, master.kinetic_energy, master.spring_energy, master.work_human,
             master.work_layer, master.energy_dissipated, layer.f, layer.y_bar, layer.force, layer.stored_energy,
-            layer.cue_rendered, operator.tau_h, echo.tau]
+            layer.cue_rendered, operator.tau_h, echo.tau, echo.y_bar]
 
 plots:
   - {title: Device position x_M, signals: [master.x_M], file: x_M.png}
@@ -59,3 +59,4 @@ plots:
 
 summary:
   passivity: [master.work_human, master.kinetic_energy, master.spring_energy, layer.stored_energy]
+  transparency: {cue: layer.f, cue_rendered: layer.cue_rendered}   # the cue as the layer received it

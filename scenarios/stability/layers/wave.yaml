@@ -1,10 +1,10 @@
 # Variant of haptic_loop.yaml: the wave-variable channel (docs/design.md §3.11) in place of PSPM. The layer
 # (WaveVariables, a force layer: y_bar held at x0) sends the wave u over a new uplink to the robot side's
-# WaveRemote, whose force F_s is the scripted cue, applied locally; the returning wave v_s comes back over
+# WaveRemote, whose `cue` input is the scripted cue, applied locally; the returning wave v_s comes back over
 # the base's downlink (150 ms ± 20 ms, bursty loss) at the same 500 Hz as the base's cue, as the downlink's
 # first link (downlink#0): its delay and loss draws are the other variants'. The uplink: 150 ms, constant and
-# lossless, so that the loss and the jitter are the base's alone. At rest the device feels -F_s (F_s is the
-# force the remote opposes to the channel): the cue is rendered with its sign turned. The position-loop base
+# lossless, so that the loss and the jitter are the base's alone. At rest the device feels the cue, as with
+# the other layers (the channel carries F_s - cue, F_s = 0: no remote environment). The position-loop base
 # needs a file of its own (wave_position.yaml): its wiring (the echo) and its remote's rate differ.
 units:
   layer: !replace
@@ -31,7 +31,7 @@ connections:
   - {from: layer.u, to: remote.u, channel: uplink, counter: remote.packet_count}
 
 inputs:
-  - to: remote.F_s
+  - to: remote.cue
     rate: 0.002
     signal:
       type: sum
@@ -44,5 +44,8 @@ record:
   signals: [master.x_M, master.v_M, master.tau, master.kinetic_energy, master.spring_energy, master.work_human,
             master.work_layer, master.energy_dissipated, layer.f, layer.y_bar, layer.force, layer.stored_energy,
             layer.cue_rendered, layer.u, layer.v_used, layer.scale, layer.energy_harvested, layer.wave_energy,
-            remote.F_s, remote.u, remote.v_s, remote.xdot_s, remote.energy_delivered, remote.wave_energy,
+            remote.cue, remote.u, remote.v_s, remote.xdot_s, remote.energy_delivered, remote.wave_energy,
             operator.tau_h, operator.x_d]
+
+summary:   # the cue as the remote applied it: the wave's rendering lags it by the downlink's delay
+  transparency: !replace {cue: remote.cue, cue_rendered: layer.cue_rendered}

@@ -1,9 +1,9 @@
 # Variant of position_loop.yaml: the wave-variable channel (docs/design.md §3.11) in place of PSPM. The echo's
-# cue K_M x_M(t - T) is the force F_s of the robot side's WaveRemote (applied locally); the returning wave v_s
+# cue K_M x_M(t - T) is the `cue` of the robot side's WaveRemote (applied locally); the returning wave v_s
 # comes back over the base's lossy downlink at 1 kHz, as its first link (downlink#0: the other variants'
 # draws), and the layer's wave u goes out over the base's 0.3 s uplink beside the position the echo needs
-# (that one first, uplink#0, as in the base). At rest the device feels -F_s: the loop closes as a spring to
-# the origin through the echo's 0.3 s. A file apart from wave.yaml: the wiring (the echo) differs, and the
+# (that one first, uplink#0, as in the base). At rest the device feels the cue, as with the other layers: the
+# pull toward x_M(t - T) of the base. A file apart from wave.yaml: the wiring (the echo) differs, and the
 # remote runs at the echo's 1 kHz here (the downlink's rate in this base) against 500 Hz there.
 units:
   layer: !replace
@@ -25,7 +25,7 @@ connections:
   - layer.force -> master.f_layer
   - {from: master.x_M, to: echo.y_bar, channel: uplink}
   - {from: layer.u, to: remote.u, channel: uplink, counter: remote.packet_count}
-  - echo.tau -> remote.F_s
+  - echo.tau -> remote.cue
   - {from: remote.v_s, to: layer.f, channel: downlink, counter: layer.packet_count}
 
 record:
@@ -33,5 +33,8 @@ record:
   signals: [master.x_M, master.v_M, master.kinetic_energy, master.spring_energy, master.work_human,
             master.work_layer, master.energy_dissipated, layer.f, layer.y_bar, layer.force, layer.stored_energy,
             layer.cue_rendered, layer.u, layer.v_used, layer.scale, layer.energy_harvested, layer.wave_energy,
-            remote.F_s, remote.u, remote.v_s, remote.xdot_s, remote.energy_delivered, remote.wave_energy,
+            remote.cue, remote.u, remote.v_s, remote.xdot_s, remote.energy_delivered, remote.wave_energy,
             operator.tau_h, echo.tau]
+
+summary:   # the cue as the remote applied it: the wave's rendering lags it by the downlink's delay
+  transparency: !replace {cue: remote.cue, cue_rendered: layer.cue_rendered}

@@ -46,7 +46,7 @@ def test_initial_outputs(make_unit):
     unit = _tdpa(make_unit, x0=x0, E_init=0.5)
     np.testing.assert_array_equal(unit["y_bar"], x0)
     np.testing.assert_array_equal(unit["force"], np.zeros(4))
-    np.testing.assert_allclose(unit["cue_rendered"], K * np.array(x0), rtol=1e-15)
+    np.testing.assert_array_equal(unit["cue_rendered"], np.zeros(4))   # K_M (y_bar - x0) + force: the force
     assert unit["stored_energy"] == 0.5 and unit["alpha"] == 0.0 and unit["force_scale"] == 1.0
 
 

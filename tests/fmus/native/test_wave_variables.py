@@ -85,7 +85,7 @@ def test_the_remote_is_impedance_matched(unit, c_over_b):
     """A remote damper F_s = c xdot_s reflects v_s = u (b - c)/(b + c): nothing when c = b, all of it
     (v_s = u) in free space, and the power it takes is u^2/2 - v_s^2/2."""
     remote = unit("WaveRemote")
-    remote.initialize(b=B_WAVE)
+    remote.initialize(b=B_WAVE, match_impedance=False)   # the bare transformation against an outside damper
     u = np.array([0.5, -1.2, 0.8, 2.0])
     c = c_over_b * B_WAVE
     f_s = c * np.sqrt(2 * B_WAVE) * u / (B_WAVE + c)      # F_s = c xdot_s with xdot_s = (sqrt(2b) u - F_s)/b
@@ -99,6 +99,19 @@ def test_the_remote_is_impedance_matched(unit, c_over_b):
     assert remote["power"] == pytest.approx(np.sum(0.5 * u ** 2 - 0.5 * v_s ** 2), rel=1e-12)
     assert remote["energy_delivered"] == pytest.approx(remote["wave_energy"], rel=1e-12)
     assert remote["energy_delivered"] == pytest.approx(0.002 * np.sum(c * xdot ** 2), rel=1e-12)
+
+
+def test_the_matched_remote_absorbs_every_incoming_wave(unit):
+    """With match_impedance (the default) the remote is terminated by the wave impedance: whatever wave u comes
+    in, the wave going back is the cue's alone, v_s = cue / sqrt(2b) (no reflection), and the books agree."""
+    remote = unit("WaveRemote")
+    remote.initialize(b=B_WAVE)
+    cue = np.array([0.5, -1.0, 0.0, 1.5])
+    for u in (np.zeros(4), np.array([0.5, -1.2, 0.8, 2.0]), np.array([-3.0, 0.1, 2.2, -0.4])):
+        remote.set(u=u, cue=cue, packet_count=1)
+        remote.step(0.0, 0.002)
+        np.testing.assert_allclose(remote["v_s"], cue / np.sqrt(2 * B_WAVE), rtol=1e-13, atol=1e-15)
+        assert remote["power"] == pytest.approx(np.sum(0.5 * u ** 2 - 0.5 * remote["v_s"] ** 2), rel=1e-12, abs=1e-15)
 
 
 def test_the_check_keeps_the_worst_next_step_affordable(unit):
@@ -147,7 +160,7 @@ def _run(tmp_path, base, overlay, changes=None, enabled=True, signals=()):
     layer = case.setdefault("units", {}).setdefault("layer", {})
     layer.setdefault("parameters", {})["enabled"] = enabled
     case["record"] = {"every": 0.001, "signals": PASSIVITY + BOOKS + list(signals)}
-    case["plots"] = []
+    case["plots"], case["summary"] = [], Replace()      # the analyses of the file read signals not recorded here
     run = run_in_memory(load_scenario(case, origin=tmp_path / "case.yaml"))
     assert run.summary["completed"], run.summary["error"]
     return run
@@ -168,7 +181,7 @@ def _lossless(delay, remote_step=0.001, cue=None):
                "channels": {"downlink": Replace(delay=delay, loss=no_loss), "uplink": Replace(delay=delay)},
                "units": {"remote": {"step": remote_step}}}
     if cue is not None:
-        changes["inputs"] = [{"to": "remote.F_s", "rate": remote_step, "signal": cue}]
+        changes["inputs"] = [{"to": "remote.cue", "rate": remote_step, "signal": cue}]
     return changes
 
 
@@ -202,16 +215,35 @@ def test_a_passive_remote_over_a_constant_delay_keeps_the_port_passive_without_t
     assert abs(_column(run, "master.work_layer")).max() > 1e-4       # the channel did act on the device
 
 
+def test_at_rest_the_device_feels_the_cue_as_with_the_other_layers(tmp_path, project_fmus):
+    """The remote's `cue` is the force the device should feel (the f PSPM and TDPA receive): with the device held
+    by a stiff hand, lossless links and the check off, the layer's force settles on the cue, sign included."""
+    cue = [0.5, -1.0, 0.0, 1.5]
+    changes = _lossless(0.05, cue={"type": "constant", "value": cue})
+    changes["units"]["operator"] = {"parameters": {"K_h": 2000.0, "B_h": 50.0}, "script": []}
+    run = _run(tmp_path, "haptic_loop.yaml", "wave.yaml", changes, enabled=False, signals=["layer.force"])
+    force = run.data[:, [run.columns.index(f"layer.force[{k}]") for k in range(1, 5)]]
+    np.testing.assert_allclose(force[-1], cue, atol=0.02)
+
+
 @pytest.mark.parametrize("base,overlay", [("haptic_loop.yaml", "wave.yaml"),
                                           ("position_loop.yaml", "wave_position.yaml")])
-def test_the_shipped_variants_hold_the_bound_and_fail_it_without_the_check(tmp_path, project_fmus, base, overlay):
+def test_the_shipped_variants_hold_the_bound_and_the_bare_waves_do_not(tmp_path, project_fmus, base, overlay):
     """Over the bases' lossy (and, in the haptic loop, jittery) links with an active remote (the scripted cue,
-    the echo): the plain waves generate energy at the operator port, the check keeps the bound."""
+    the echo): the check keeps the bound; the bare waves (no check, no matched termination) generate energy."""
     on = _run(tmp_path, base, overlay)
-    off = _run(tmp_path, base, overlay, enabled=False)
+    bare = _run(tmp_path, base, overlay, {"units": {"remote": {"parameters": {"match_impedance": False}}}},
+                enabled=False)
     assert _margin(on) >= -1e-9, _margin(on)
-    assert _margin(off) < -1.0, _margin(off)
+    assert _margin(bare) < -0.05, _margin(bare)
 
+
+def test_without_the_check_the_matched_waves_violate_the_bound_against_the_active_cue(tmp_path, project_fmus):
+    """The check is what holds the bound in the haptic base: the matched termination alone does not (the scripted
+    cue is active). In the position base it does, up to 0.5 s: the layer's own −b ẋ damps the echo loop
+    (docs/design.md §3.11)."""
+    assert _margin(_run(tmp_path, "haptic_loop.yaml", "wave.yaml", enabled=False)) < -0.05
+    assert _margin(_run(tmp_path, "position_loop.yaml", "wave_position.yaml", enabled=False)) >= -1e-9
 
 @pytest.mark.parametrize("seed", range(12))
 def test_the_check_holds_the_bound_for_random_networks_cues_and_impedances(tmp_path, project_fmus, seed):
@@ -229,7 +261,7 @@ def test_the_check_holds_the_bound_for_random_networks_cues_and_impedances(tmp_p
                              {"t": 0.2, "axis": int(rng.integers(1, 5)), "move": float(rng.uniform(-0.06, 0.06)),
                               "duration": 0.3},
                              {"t": float(rng.uniform(0.6, 1.5)), "axis": "all", "letgo": True}]}},
-               "inputs": [{"to": "remote.F_s", "rate": rate, "signal": cue}]}
+               "inputs": [{"to": "remote.cue", "rate": rate, "signal": cue}]}
     run = _run(tmp_path, "haptic_loop.yaml", "wave.yaml", changes)
     assert _margin(run) >= -1e-9, (seed, downlink, uplink, cue, b)
     assert _column(run, "layer.stored_energy").min() >= -1e-12
