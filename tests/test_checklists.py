@@ -531,3 +531,46 @@ def test_the_cue_term_checklist_followed(scratch):
     run(*CLI, "build", "ForceCues")
     H_terms, cue = json.loads(run("-c", CUE_TERM_FMU).stdout)
     assert H_terms == [0.0, 0.0, 0.0, 0.0, pytest.approx(2.0 * 0.4 ** 2)] and cue > 0
+
+
+LAYER_SWEEP_CHECK = """\
+from pathlib import Path
+from telecosim.orchestrator.front.sweep import parse_sweep, validate_base
+spec = parse_sweep(Path("scenarios/sweeps/layers_position.yaml"))
+validate_base(spec)
+print(spec["axes"]["variant"])
+"""
+
+LAYER_WARNINGS = """\
+from telecosim.orchestrator.core.loading import load_variant
+from telecosim.orchestrator.post.stability_checks import layer_warnings
+L = "scenarios/stability/layers/"
+good = load_variant(L + "position_loop.yaml", L + "bumper.yaml")
+bad = load_variant(L + "position_loop.yaml", L + "bumper.yaml", {"units": {"layer": {"parameters": {"K_M": 60.0}}}})
+print(len(layer_warnings(good)), len(layer_warnings(bad)))
+"""
+
+
+def test_the_passivity_layer_checklist_followed_through_the_scaffold(scratch):
+    run = _in(scratch)
+    # 1-3, 5. the declaration (the contract), model.c, the variant overlay and the test, from the scaffold
+    made = run(*CLI, "new", "layer", "Bumper").stdout
+    for path in ("fmus/operator_side/Bumper/unit.yaml", "fmus/operator_side/Bumper/model.c",
+                 "scenarios/stability/layers/bumper.yaml", "tests/fmus/native/test_bumper.py"):
+        assert path in made, made
+    assert run(*CLI, "new", "layer", "Bumper", check=False).returncode == 2     # taken: nothing written
+    # 4. build and look; docs/units.md; the README row
+    run(*CLI, "build", "Bumper")
+    assert "stored_energy" in run(*CLI, "list", "Bumper").stdout
+    run("-m", "telecosim.fmus.builder.docs")
+    _edit(scratch, "README.md", "\n| `PSPM` |", "\n| `Bumper` | native C | 1 kHz | a passivity layer that holds or jumps |\n| `PSPM` |")
+    # 5. its test (the bound in both bases, the counterfactual), the shared tests that read every unit.yaml
+    _pytest(run, "tests/fmus/native/test_bumper.py", "tests/test_docs.py",
+            "tests/test_checklists.py::test_the_readme_lists_every_unit_with_its_kind_and_rate")
+    _pytest(run, "tests/fmus/native/test_native_fmi_layer.py", "-k", "Bumper")
+    # the layer-neutral checks know it as a layer: quiet when its K_M is the device's, a warning when not
+    assert run("-c", LAYER_WARNINGS).stdout.split() == ["0", "4"]
+    # 6. compared: a variant of the layers sweep, which validates with it
+    _edit(scratch, "scenarios/sweeps/layers_position.yaml", "  wave: ../stability/layers/wave_position.yaml\n",
+          "  wave: ../stability/layers/wave_position.yaml\n  bumper: ../stability/layers/bumper.yaml\n")
+    assert "bumper" in run("-c", LAYER_SWEEP_CHECK).stdout
