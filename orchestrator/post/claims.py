@@ -67,3 +67,42 @@ def guidance_violations(yielding: dict, stiff: dict, at_most: float = 0.8) -> li
             bad.append(f"push {mine['push']} (axis {mine['axis']}): H peaks at {mine['H_max']:.4g} against "
                        f"{theirs['H_max']:.4g} with the stiff hand (ratio {ratio:.3g}, not < {at_most})")
     return bad
+
+
+def every_push_violations(claims: dict, expected: int) -> list[str]:
+    """The `expected` pushes all ran, and each meets push_violations (a push that starved a later one out of
+    the run counts against it)."""
+    count = len(claims.get("phases") or [])
+    return ([] if count == expected else [f"{count} pushes, expected {expected}"]) + push_violations(claims)
+
+
+CLAIM_NAMES = ("pushes end on the cue", "image error <= 0.01", "PSPM attenuates", "passive")
+
+
+def experiment1_claims(summary: dict) -> dict[str, list[str]]:
+    """Experiment 1's claims that its tuned values (q_th, E(0), the hand) bear on, CLAIM_NAMES -> violations: its
+    four pushes end on the cue, the image error stays small, PSPM attenuates yet delivers, the port stays
+    passive."""
+    claims = summary["shared_control"]
+    return dict(zip(CLAIM_NAMES, (every_push_violations(claims, 4), image_error_violations(claims),
+                                  attenuation_violations(summary), passivity_violations(summary))))
+
+
+SENSITIVITY_AXES = {"q_th_deg": ("units.cues.parameters.q_th", lambda q: round(math.degrees(q), 1)),
+                    "E_init_J": ("units.pspm.parameters.E_init", float),
+                    "K_h_N_per_m": ("units.operator.parameters.K_h", lambda k: float(k[0]))}
+
+
+def sensitivity_map(rows: list[dict]) -> list[dict]:
+    """The claims in each run of scenarios/sweeps/sensitivity.yaml: per run (the rows of ``telecosim.sweep``, each
+    with its summary), its three swept values (q_th in degrees, E(0), the hand's stiffness) and, per claim of
+    experiment1_claims, 1 if it holds and 0 if not (a run that failed holds none)."""
+    out = []
+    for row in rows:
+        point = {name: convert(row[field]) for name, (field, convert) in SENSITIVITY_AXES.items()}
+        if row.get("completed") and row.get("summary"):
+            point.update({name: int(not bad) for name, bad in experiment1_claims(row["summary"]).items()})
+        else:
+            point.update({name: 0 for name in CLAIM_NAMES})
+        out.append(point)
+    return out
