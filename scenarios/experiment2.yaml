@@ -3,8 +3,9 @@
 # axis is felt at 8 N she holds 1 s and lets go: the device, following the cues, brings the arm
 # away from the limit (H falls); after 8 s she takes the handle again, backs off until no cue is
 # felt and re-centres. Repeated along lambda_3. (The paper does lambda_3 first: in this cell the
-# second let-go then swings the wrist, q4 from -70 to +71 deg, and the image error reaches 0.06;
-# docs/experiments.md.) Phases end on the cue (the Operator's pushes), so
+# lambda_4 push then carries the gripper out of the camera arm's reach and its markers out of view
+# before any cue; variants/experiment2_paper_order.yaml, docs/experiments.md, The operator.)
+# Phases end on the cue (the Operator's pushes), so
 # the times here are the earliest starts. Everything not written here comes from experiment1.yaml.
 extends: experiment1.yaml
 name: experiment2
