@@ -30,10 +30,10 @@ units:                      # stepped in this order every tick (Gauss-Seidel)
                  push_axes: [0, 0, 1, 1], push_multi: 1, K_cue: 200.0, cue_threshold: 5.0, cue_off: 1.0,
                  push_hold: 0.5, push_back: 1.0, push_rest: 4.0, push_timeout: 40.0}
     script:                 # pushes (axes 3, 4: one axis, nonzero target) end on the felt cue; the script's clock stops during a push
-      - {t: 32.0,  axis: 1, move: 0.02,  duration: 1.0}    # approach 16 cm and back (timed: no limit on the way, docs/experiments.md)
+      - {t: 32.0,  axis: 1, move: 0.02,  duration: 1.0}    # approach 9 cm and back (measured; timed: no limit on the way, docs/experiments.md)
       - {t: 36.0,  axis: 1, move: -0.02, duration: 1.0}
       - {t: 40.0,  axis: 1, move: 0.0,   duration: 1.0}
-      - {t: 42.0,  axis: 2, move: 0.03,  duration: 1.0}    # roll about s by ~80 deg and back (timed: joint 6 has +-360 deg)
+      - {t: 42.0,  axis: 2, move: 0.03,  duration: 1.0}    # roll about s by +47 deg and back (measured; timed: joint 6 has +-360 deg)
       - {t: 48.0,  axis: 2, move: -0.03, duration: 1.0}
       - {t: 54.0,  axis: 2, move: 0.0,   duration: 1.0}
       - {t: 56.0,  axis: 3, move: 0.03,  duration: 1.0}    # push on the sphere toward +X_G (down) until the cues resist
