@@ -17,6 +17,7 @@ from pathlib import Path
 
 
 from telecosim import paths
+from telecosim.errors import BadInput
 from telecosim.orchestrator.core.loading import load_scenario
 from telecosim.orchestrator.core.recorder import METADATA_FILE, load_signals
 from telecosim.orchestrator.post import claim_bounds as cb
@@ -241,7 +242,7 @@ def main(argv=None) -> int:
         new = sections(load_run(args.experiment1), load_run(args.experiment2))
         if args.write:
             write_sections(args.write, new)
-    except (FileNotFoundError, ValueError) as e:
+    except (FileNotFoundError, ValueError, BadInput) as e:   # a folder that is no run, a doc without markers
         print(f"claims_table: {e}", file=sys.stderr)
         return 2
     else:
