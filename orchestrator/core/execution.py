@@ -39,10 +39,21 @@ import numpy as np
 from telecosim.errors import UnitFailure
 from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core import native_loop as native_loops
-from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit, fmi_type, load_unit, safe_extract
+from telecosim.orchestrator.fmi import types as fmi_types
+from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit, load_unit, safe_extract
 from telecosim.orchestrator.core.exchange import ExchangePlan, is_due
 from telecosim.orchestrator.core.network import Link
+from telecosim.orchestrator.core.recorder import SignalSampler
 from telecosim.orchestrator.core.scenario import Port, Scenario
+
+
+class SimulationStopped(Exception):
+    """A unit asked to end the simulation (FMI 3.0 terminateSimulation, FMI 2.0 fmi2Discard + fmi2Terminated)
+    in tick ``tick``: the run ends normally once that tick is complete."""
+
+    def __init__(self, tick: int, unit: str, time: float, reason: str):
+        super().__init__(f"{unit} {reason} at t = {time}")
+        self.tick, self.unit, self.time, self.reason = tick, unit, time, reason
 
 
 @dataclass
@@ -76,9 +87,11 @@ class UnitRuntime:
     out_names: list = field(default_factory=list)
     out_index: dict = field(default_factory=dict)    # output name -> position in outputs
     real_block: object | None = None                 # Block reading the Real outputs into outputs
-    texts: list = field(default_factory=list)        # current String output values (Python str)
-    text_index: dict = field(default_factory=dict)   # String output name -> position in texts
-    text_block: object | None = None                 # StringBlock reading them
+    texts: list = field(default_factory=list)        # current String and Binary output values (str, bytes)
+    text_index: dict = field(default_factory=dict)   # String or Binary output name -> position in texts
+    text_block: object | None = None                 # StringBlock reading the Strings into texts
+    text_blocks: list = field(default_factory=list)  # (block, slice into texts): the Strings', the Binaries'
+    exact: dict = field(default_factory=dict)        # 64-bit integer output name -> (its block's view, position)
     sends: list = field(default_factory=list)        # (Link, positions)
     step_size: float = 0.0
 
@@ -129,6 +142,7 @@ class Simulation:
         self.tick = 0
         self._tmp = tempfile.TemporaryDirectory(prefix="telecosim-fmus-")
         self._scripted = []
+        self._stop: SimulationStopped | None = None    # a unit's request to end the run, raised after its tick
 
     # ------------------------------------------------------------ set-up
 
@@ -232,41 +246,53 @@ class Simulation:
         link.held = values.copy()
 
     def _prepare_outputs(self, rt):
-        """Order the numeric outputs by type (Reals first) and read each type with one call.
+        """Order the numeric outputs by get call (Reals first) and read each call's with one call.
 
-        The Real block reads straight into ``rt.outputs``; Integer (with Enumeration, read
-        by fmi2GetInteger) and Boolean values are copied in (as float64) after their read.
-        String outputs are not numbers: one StringBlock reads them into ``rt.texts``.
+        The Real block reads straight into ``rt.outputs``; the others (an Enumeration with its version's
+        integer: fmi2GetInteger, fmi3GetInt64) are copied in (as float64) after their read. A 64-bit integer
+        output is also kept exact (``rt.exact``: its block's own view) for the connections that carry it.
+        String and Binary outputs are not numbers: they are read into ``rt.texts`` (str, bytes). Clocks are
+        never read (validation refuses a used one).
         """
-        variables = [v for v in rt.loaded.md.modelVariables if v.causality == "output"]
-        by_type = [[v for v in variables if fmi_type(v.type) == type_] for type_ in ("Real", "Integer", "Boolean")]
-        texts = [v for v in variables if v.type == "String"]
-        if texts:
-            rt.text_index = {v.name: i for i, v in enumerate(texts)}
-            rt.text_block = rt.loaded.block("String", [v.valueReference for v in texts])
-            rt.texts = rt.text_block.view
-        ordered = [v for members in by_type for v in members]
+        loaded = rt.loaded
+        fmi = loaded.fmi
+        variables = [v for v in loaded.md.modelVariables if v.causality == "output" and v.type in fmi.functions]
+        by_call = [[v for v in variables if v.type not in fmi_types.HELD_IN_PYTHON and fmi.call(v.type) == call]
+                   for call in fmi.numbers]
+        held = [[v for v in variables if v.type == type_] for type_ in fmi_types.HELD_IN_PYTHON]
+        start = 0
+        for members in held:
+            if members:
+                block = loaded.block(members[0].type, [v.valueReference for v in members], variables=members)
+                rt.text_blocks.append((block, slice(start, start + len(members))))
+                rt.text_index.update((v.name, start + i) for i, v in enumerate(members))
+                start += len(members)
+        rt.texts = [""] * start
+        rt.text_block = rt.text_blocks[0][0] if rt.text_blocks else None
+        ordered = [v for members in by_call for v in members]
         rt.out_names = [v.name for v in ordered]
         rt.out_index = {v.name: i for i, v in enumerate(ordered)}
         rt.outputs = np.zeros(len(ordered))
-        reals, start = by_type[0], len(by_type[0])
-        rt.real_block = rt.loaded.block("Real", [v.valueReference for v in reals], rt.outputs) if reals else None
-        for type_, members in zip(("Integer", "Boolean"), by_type[1:]):
+        reals, start = by_call[0], len(by_call[0])
+        rt.real_block = loaded.block("Real", [v.valueReference for v in reals], rt.outputs, reals) if reals else None
+        for members in by_call[1:]:
             if members:
-                block = rt.loaded.block(type_, [v.valueReference for v in members])
+                block = loaded.block(members[0].type, [v.valueReference for v in members], variables=members)
                 rt.out_blocks.append((block, slice(start, start + len(members))))
+                rt.exact.update((v.name, (block.view, i)) for i, v in enumerate(members)
+                                if v.type in fmi_types.WIDE_INTEGERS)
                 start += len(members)
 
     def _positions(self, rt, port: Port):
         """Where a port's scalars sit in ``rt.outputs`` (``rt.texts`` for Strings): a slice when contiguous."""
-        index = rt.text_index if port.scalars[0].type == "String" else rt.out_index
+        index = rt.text_index if port.scalars[0].type in fmi_types.HELD_IN_PYTHON else rt.out_index
         positions = np.array([index[s.name] for s in port.scalars])
         if np.array_equal(positions, np.arange(positions[0], positions[0] + len(positions))):
             return slice(int(positions[0]), int(positions[0]) + len(positions))
         return positions
 
     def _block_for(self, unit: str, port: Port):
-        return self.units[unit].loaded.block(port.scalars[0].type, port.vrs)
+        return self.units[unit].loaded.block(port.scalars[0].type, port.vrs, variables=port.scalars)
 
     def _wire(self):
         """Every connection and scripted input with an end here, in listed order (the plan's link order)."""
@@ -283,12 +309,13 @@ class Simulation:
     def _wire_connection(self, i, c):
         src = self.units.get(c.source.unit)            # None: its producer is on the other side of a split run
         positions = self._positions(src, c.source) if src is not None else None
-        if c.source.scalars[0].type == "String":       # held in Python; never on a channel (pass 2)
+        if c.source.scalars[0].type in fmi_types.HELD_IN_PYTHON:   # held in Python; never on a channel (pass 2)
             self._feed(c.target, lambda o=src.texts, p=positions: o[p] if isinstance(p, slice)
                        else [o[i] for i in p], c.source.unit, ("text", None))
             return
         if c.channel is None:                          # a split keeps both ends on one side
-            self._feed(c.target, lambda o=src.outputs, p=positions: o[p], c.source.unit,
+            source = self._exact_source(src, c.source) or (lambda o=src.outputs, p=positions: o[p])
+            self._feed(c.target, _converted(source, c.source, c.target), c.source.unit,
                        ("output", (src, positions)))
             return
         spec = self.plan.connection_link[i]
@@ -301,6 +328,14 @@ class Simulation:
         else:
             self._received(spec, link)
         self._feed_link(c.target, link, c.counter, c.source.unit)
+
+    @staticmethod
+    def _exact_source(src, port: Port):
+        """For 64-bit integer outputs (float64 holds only |n| <= 2**53 exactly): their blocks' own values."""
+        if not all(s.name in src.exact for s in port.scalars):
+            return None
+        picks = [src.exact[s.name] for s in port.scalars]
+        return lambda picks=picks: np.array([view[i] for view, i in picks], dtype=picks[0][0].dtype)
 
     def _wire_input(self, i, inp):
         held = {"value": inp.signal.value(0.0, 0), "samples": 0}
@@ -323,12 +358,15 @@ class Simulation:
         self.units[port.unit].feeds.append(Feed(port, source, producer, origin))
 
     def _group_inputs(self, rt):
-        """One InputGroup per FMI call type over all of a unit's connected inputs (Enumerations with the Integers)."""
-        for type_ in ("Real", "Integer", "Boolean", "String"):
-            members = [feed for feed in rt.feeds if fmi_type(feed.port.scalars[0].type) == type_]
+        """One InputGroup per FMI set call over all of a unit's connected inputs (an Enumeration with its
+        version's integer, as _prepare_outputs reads them)."""
+        fmi = rt.loaded.fmi
+        for call in (*fmi.numbers, *fmi_types.HELD_IN_PYTHON):
+            members = [feed for feed in rt.feeds if fmi.call(feed.port.scalars[0].type) == call]
             if not members:
                 continue
-            group = InputGroup(rt.loaded.block(type_, [vr for feed in members for vr in feed.port.vrs]))
+            scalars = [s for feed in members for s in feed.port.scalars]
+            group = InputGroup(rt.loaded.block(scalars[0].type, [s.valueReference for s in scalars], variables=scalars))
             start = 0
             for feed in members:
                 group.copies.append((slice(start, start + len(feed.port.vrs)), feed.source))
@@ -369,8 +407,8 @@ class Simulation:
                 rt.real_block.read()          # straight into outputs
             for block, positions in rt.out_blocks:
                 outputs[positions] = block.read()
-            if rt.text_block is not None:
-                rt.text_block.read()          # into rt.texts
+            for block, positions in rt.text_blocks:
+                rt.texts[positions] = block.read()
         except Exception as e:  # noqa: BLE001 — FMICallException or ctypes errors
             raise UnitFailure(rt.config.name, t, f"reading outputs: {e}; {self._last_message(rt.config.name)}") from None
         if not math.isfinite(outputs.sum()) and not np.all(np.isfinite(outputs)):   # the sum: one cheap test
@@ -420,6 +458,8 @@ class Simulation:
         self._read_outputs(rt, t + rt.step_size)
         for link, positions in rt.sends:
             link.send(n, rt.outputs[positions])
+        if rt.loaded.stop_request is not None and self._stop is None:
+            self._stop = SimulationStopped(n, rt.config.name, *rt.loaded.stop_request)
 
     def step_tick(self, n):
         self.tick = n
@@ -431,9 +471,11 @@ class Simulation:
                 self._feed_inputs(rt, n)
             for rt in due:
                 self._advance(rt, n)
-            return
-        for rt in due:                             # Gauss–Seidel: fed, stepped, read, in listed order
-            self.step_unit(rt, n)
+        else:
+            for rt in due:                         # Gauss–Seidel: fed, stepped, read, in listed order
+                self.step_unit(rt, n)
+        if self._stop is not None:                 # a unit asked to stop: the tick is complete, the run ends
+            raise self._stop
 
     def channel_stats(self) -> dict:
         return {name: link.stats.as_dict(link.in_flight) for name, link in self.links.items()}
@@ -465,7 +507,7 @@ class SimulationView:
         if all(s.causality == "output" for s in port.scalars):
             outputs, positions = rt.outputs, np.array([rt.out_index[s.name] for s in port.scalars])
             return lambda: outputs[positions]
-        return rt.loaded.block(port.scalars[0].type, port.vrs).get
+        return rt.loaded.block(port.scalars[0].type, port.vrs, variables=port.scalars).get
 
     def link_names(self) -> list[str]:
         return list(self._sim.links)
@@ -478,6 +520,25 @@ class SimulationView:
 
 def _ignore(*_args):
     pass
+
+
+def _last_looks(observers, view, ticks_done: int) -> None:
+    """The observers' looks after the last tick of a run a unit ended; a recorder whose grid misses it records
+    a last row there (that time's values, whatever record.instant), as fmpy and fmusim keep the last sample."""
+    for obs in observers:
+        if is_due(ticks_done, obs.every):
+            obs.step_complete(view, ticks_done)
+        elif isinstance(obs, SignalSampler):
+            SignalSampler.step_complete(obs, view, ticks_done)
+
+
+def _converted(source, from_port: Port, to_port: Port):
+    """``source`` with its values converted to the target's types where they differ (orchestrator/fmi/types.py:
+    rounded, range-checked; validation allowed it, asked for with ``types: convert`` when lossy)."""
+    a, b = from_port.scalars[0].type, to_port.scalars[0].type     # a port's elements share their variable's type
+    if fmi_types.conversion(a, b) == "exact":
+        return source                  # the target's view takes the held values exactly (integers in range)
+    return lambda: fmi_types.convert(np.asarray(source()), a, b, from_port.label)
 
 
 def run(scenario: Scenario, observers=(), log=None, native_loop: bool = True,
@@ -530,6 +591,10 @@ def run(scenario: Scenario, observers=(), log=None, native_loop: bool = True,
                 if is_due(ticks_done, every):
                     step_complete(view, ticks_done)
         summary["completed"] = True
+    except SimulationStopped as stop:   # the unit's own request: complete up to its tick, its last sample kept
+        ticks_done = stop.tick + 1
+        _last_looks(started, view, ticks_done)
+        summary.update(completed=True, terminated={"unit": stop.unit, "time": stop.time, "reason": stop.reason})
     except UnitFailure as e:
         if interrupts.signalled():      # the signal cut into a Python unit's step: the interrupt, not the unit
             summary.update(error=interrupts.signalled())

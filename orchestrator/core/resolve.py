@@ -14,6 +14,7 @@ from pathlib import Path
 
 from telecosim.errors import BadInput
 from telecosim.fmus.spec import project_spec
+from telecosim.orchestrator.fmi import types as fmi_types
 from telecosim.orchestrator.core.scenario import ELEMENT, Connection, Port, PlotPanel, Scenario, ScriptedInput, to_ticks
 from telecosim.orchestrator.core.waveforms import parse_signal
 from telecosim.orchestrator.core.yamlsource import (Mapping, ScenarioError, check_fields, field_error, finite_number,
@@ -44,6 +45,9 @@ class Interface:
         self.by_name = {v.name: v for v in model_description.modelVariables}
         groups: dict[str, list] = {}
         for v in model_description.modelVariables:
+            if getattr(v, "array", None) is not None:     # an FMI 3.0 array's element (fmu_loader.array_elements)
+                groups.setdefault(v.array, []).append((v.element, v))
+                continue
             m = ELEMENT.match(v.name)
             if m:
                 groups.setdefault(m["base"], []).append((int(m["index"]), v))
@@ -59,7 +63,7 @@ class Interface:
         for v in self.md.modelVariables:
             if v.causality == causality:
                 m = ELEMENT.match(v.name)
-                base = m["base"] if m else v.name
+                base = getattr(v, "array", None) or (m["base"] if m else v.name)
                 if base not in out:
                     out.append(base)
         return out
@@ -173,10 +177,16 @@ def _port(scenario, text, node, key, field_name, causalities) -> Port:
     if bad:
         raise field_error(path, node, key, field_name, f"a variable with causality {' or '.join(causalities)}",
                    f"{text} is {bad[0].causality}")
+    clocked = [s for s in scalars if s.type == "Clock" or getattr(s, "clocks", None)]
+    if clocked:
+        raise field_error(path, node, key, field_name, "a variable telecosim carries (it never activates FMI 3.0 "
+                   "Clocks: Clock variables and the variables they clock are left alone, usable only unused)",
+                   f"{text} is {'a Clock' if clocked[0].type == 'Clock' else 'clocked'}")
     return Port(uname, vname, scalars)
 
 
 UNIT_CHECKS = ("check", "ignore")
+TYPE_CHECKS = ("check", "convert")
 
 
 def _check_compatible(scenario, source: Port, target: Port, node, key, field_name):
@@ -194,16 +204,20 @@ def _check_compatible(scenario, source: Port, target: Port, node, key, field_nam
     if units not in UNIT_CHECKS:
         raise field_error(scenario.path, node, "units", f"{field_name}.units",
                    "'check' (the default: units must match) or 'ignore' (pass the value as it is, unconverted)", units)
+    types = node.get("types", "check") if isinstance(node, Mapping) else "check"
+    if types not in TYPE_CHECKS:
+        raise field_error(scenario.path, node, "types", f"{field_name}.types",
+                   "'check' (the default: a connection that may change a value is refused) or 'convert' "
+                   "(round and narrow, a value out of the target's range fails the run)", types)
     for s, t in zip(source.scalars, target.scalars):
-        if s.type != t.type:
-            raise field_error(scenario.path, node, key, field_name, f"matching types ({s.name} is {s.type}, {t.name} is {t.type})")
+        _check_conversion(scenario, s, t, node, key, field_name, types)
         if s.type == "Enumeration" and _items(s) != _items(t):
             raise field_error(scenario.path, node, key, field_name,
                        f"the same enumeration items ({source.unit}.{s.name} is {_items_text(s)}, "
                        f"{target.unit}.{t.name} is {_items_text(t)})")
-        if s.type == "String" and node.get("channel") is not None:
+        if s.type in fmi_types.HELD_IN_PYTHON and node.get("channel") is not None:
             raise field_error(scenario.path, node, "channel", f"{field_name}.channel",
-                       f"no channel on a String connection (the network carries numbers; {s.name} is a String)",
+                       f"no channel on a {s.type} connection (the network carries numbers; {s.name} is a {s.type})",
                        node.get("channel"))
         su, tu = _unit_of(s), _unit_of(t)
         if su != tu and units != "ignore":
@@ -211,6 +225,23 @@ def _check_compatible(scenario, source: Port, target: Port, node, key, field_nam
                        f"matching units ({source.unit}.{s.name} {_unit_text(su)}, {target.unit}.{t.name} "
                        f"{_unit_text(tu)}); if the numbers agree as they are, say so with 'units: ignore' "
                        f"on the connection (no conversion is made)")
+
+
+def _check_conversion(scenario, s, t, node, key, field_name, types):
+    """The connection's conversion (orchestrator/fmi/types.py): none refused; a lossy one only with
+    ``types: convert``. A network channel carries float64: a 64-bit integer on one may be rounded."""
+    kind = fmi_types.conversion(s.type, t.type)
+    if kind is None:
+        raise field_error(scenario.path, node, key, field_name,
+                   f"matching types ({s.name} is {fmi_types.label(s.type)}, {t.name} is {fmi_types.label(t.type)})")
+    on_channel = isinstance(node, Mapping) and node.get("channel") is not None and s.type in fmi_types.WIDE_INTEGERS
+    if (kind == "lossy" or on_channel) and types != "convert":
+        why = (f"a channel carries float64, which holds an {fmi_types.label(s.type)} exactly only up to 2**53"
+               if kind == "exact" else f"not every {fmi_types.label(s.type)} is a {fmi_types.label(t.type)}")
+        raise field_error(scenario.path, node, key, field_name,
+                   f"types that convert without loss ({s.name} is {fmi_types.label(s.type)}, {t.name} is "
+                   f"{fmi_types.label(t.type)}: {why}); to round and narrow, say 'types: convert' on the connection "
+                   f"(a value outside the target's range then fails the run)")
 
 
 def _unit_text(unit) -> str:
@@ -274,7 +305,7 @@ def _resolve_connections(scenario, items):
             node = Mapping(source=parts[0], target=parts[1])
             node.line, node.key_lines, node.file = items.line_of(i), {}, items.file_of(i)   # the file it came from
         elif isinstance(item, Mapping):
-            check_fields(item, {"from", "to", "channel", "counter", "units"}, path, f"{where}.")
+            check_fields(item, {"from", "to", "channel", "counter", "units", "types"}, path, f"{where}.")
             node = item
             node["source"], node["target"] = item.get("from"), item.get("to")
             node.key_lines.update(source=item.line_of("from"), target=item.line_of("to"))
@@ -318,6 +349,8 @@ def _resolve_inputs(scenario, items):
 
 RECORD_INSTANTS = ("end_of_step", "as_of")
 NOT_RECORDED_STRING = "a String: the recording holds numbers only (connect it to a String input to use it)"
+NOT_RECORDED = {"String": NOT_RECORDED_STRING,
+                "Binary": "a Binary: the recording holds numbers only (connect it to a Binary input to use it)"}
 
 
 def _resolve_record(scenario, record):
@@ -345,8 +378,8 @@ def _resolve_record(scenario, record):
             for n in u.interface.names("output"):
                 scalars = u.interface.lookup(n)
                 scenario.record_skipped += [{"signal": f"{u.name}.{s.name}", "type": s.type,
-                                             "reason": NOT_RECORDED_STRING} for s in scalars if s.type == "String"]
-                numeric = [s for s in scalars if s.type != "String"]
+                                             "reason": NOT_RECORDED[s.type]} for s in scalars if s.type in NOT_RECORDED]
+                numeric = [s for s in scalars if s.type in fmi_types.NUMBERS or s.type in ("Integer", "Enumeration")]
                 if numeric:
                     scenario.record.append(Port(u.name, n, numeric))
         return
@@ -355,10 +388,11 @@ def _resolve_record(scenario, record):
     ports, seen = [], {}
     for i, text in enumerate(signals):
         port = _port(scenario, text, signals, i, f"record.signals[{i}]", ("output", "input", "parameter", "local"))
-        if any(s.type == "String" for s in port.scalars):
+        texts = [s.type for s in port.scalars if s.type in fmi_types.HELD_IN_PYTHON]
+        if texts:
             raise field_error(path, signals, i, f"record.signals[{i}]",
-                       "a numeric signal (Real, Integer, Boolean or Enumeration): the recording holds numbers only",
-                       f"{text} is a String")
+                       "a numeric signal (a float, an integer, a Boolean or an Enumeration): the recording holds "
+                       "numbers only", f"{text} is a {texts[0]}")
         twice = [c for c in port.columns if c in seen]
         if twice:
             raise field_error(path, signals, i, f"record.signals[{i}]",
@@ -447,7 +481,7 @@ def _resolve_run_folder_parameters(scenario, unit):
 
 def _in_range(scalar, value, path, node, key, where):
     """Inside the variable's declared min/max (the modelDescription's, where other FMI tools read them too)."""
-    if scalar.type not in ("Real", "Integer"):
+    if scalar.type not in fmi_types.FLOAT_SIGNIFICAND and scalar.type not in fmi_types.INTEGER_RANGES:
         return value
     low, high = (float(b) if b not in (None, "") else None for b in (scalar.min, scalar.max))
     if (low is not None and value < low) or (high is not None and value > high):
@@ -471,6 +505,13 @@ def _typed(value, type_, path, node, key, where, scalar=None):
         if not isinstance(value, str):
             raise field_error(path, node, key, where, "a text (String)", value)
         return value
+    if type_ == "Binary":
+        try:
+            return bytes.fromhex(value) if isinstance(value, str) else _not_hex()
+        except ValueError:
+            raise field_error(path, node, key, where, "bytes as hexadecimal text, e.g. '01ff' (Binary)", value) from None
+    if type_ not in fmi_types.NUMBERS:
+        raise field_error(path, node, key, where, f"a variable with a value telecosim sets ({key} is a {type_})", value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise field_error(path, node, key, where, f"a number ({type_})", value)
     if not finite_number(value):
@@ -479,7 +520,16 @@ def _typed(value, type_, path, node, key, where, scalar=None):
         if float(value) != int(value) or not INT32[0] <= int(value) <= INT32[1]:
             raise field_error(path, node, key, where, f"an integer in [{INT32[0]}, {INT32[1]}] (fmi2Integer)", value)
         return int(value)
+    if type_ in fmi_types.INTEGER_RANGES:
+        low, high = fmi_types.INTEGER_RANGES[type_]
+        if not isinstance(value, int) or not low <= value <= high:
+            raise field_error(path, node, key, where, f"an integer in [{low}, {high}] ({type_})", value)
+        return int(value)
     return float(value)
+
+
+def _not_hex():
+    raise ValueError("not a text")
 
 
 def _enumeration_value(value, scalar, path, node, key, where) -> int:

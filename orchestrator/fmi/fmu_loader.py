@@ -10,8 +10,15 @@ arguments, the type names, the platform folder, when terminate is allowed) is an
 modelDescription's ``fmiVersion`` (:func:`fmi_version`). The master speaks FMI 2.0 type
 names (Real, Integer, Boolean, String, Enumeration): :func:`normalize_types` renames an
 FMI 3.0 modelDescription's Float64 and Int32 variables once it is read (so that a Float64
-output connects to a Real input of an FMI 2.0 unit) and refuses what the master cannot
-carry (Float32, Int8..UInt64, Binary, Clock, arrays).
+output connects to a Real input of an FMI 2.0 unit) and splits each array into its elements
+(``m[1,2]``); the other FMI 3.0 types keep their names (orchestrator/fmi/types.py). Whatever
+a scenario does not use never blocks loading: validation refuses only what is used and not
+carried (a Clock).
+
+The FMI state machines of both versions are followed to the end: a unit that returned Error or
+Fatal, or never left Initialization Mode, is only freed (``close``); a unit's own request to
+stop (FMI 3.0 ``terminateSimulation``, FMI 2.0 ``fmi2Discard`` with ``fmi2Terminated``) is
+``stop_request``, not a failure.
 """
 from __future__ import annotations
 
@@ -19,7 +26,8 @@ import os
 import re
 import stat
 import weakref
-from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_int32, c_int64, c_uint32
+from ctypes import (POINTER, byref, c_bool, c_char_p, c_double, c_float, c_int, c_int8, c_int16, c_int32,
+                    c_int64, c_size_t, c_uint8, c_uint16, c_uint32, c_uint64)
 from dataclasses import dataclass
 import zipfile
 from pathlib import Path, PurePosixPath
@@ -30,6 +38,8 @@ from fmpy.fmi1 import FMICallException
 from telecosim.errors import BadInput, UnsafeArchive
 
 WARNING = 1    # statuses above it (discard, error, fatal, pending) fail the call (FMI 2.0 and 3.0)
+DISCARD, ERROR = 2, 3   # from ERROR on (error, fatal) the unit may only be freed
+FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3   # fmi2StatusKind
 STATUS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 
 
@@ -130,11 +140,20 @@ class FmiVersion:
     other_interfaces: str          # what an FMU without Co-Simulation offers (said when refusing it)
     functions: dict
     counts_values: bool            # 3.0's get/set take nValues after the values
-    terminates_in_initialization: bool   # 3.0 allows fmi3Terminate in initialization mode; 2.0 only free
+    numbers: tuple                 # the suffixes of the numeric get/set calls, in the order outputs are held
 
     def setters(self) -> tuple[str, ...]:
         """The fmiXSet suffixes in the order set_named calls them."""
         return tuple(dict.fromkeys(suffix for suffix, _ in self.functions.values()))
+
+    def call(self, type_: str) -> str:
+        """The suffix of the fmiXGet/Set functions of a variable of ``type_`` (an Enumeration: 2.0 Integer,
+        3.0 Int64): a unit's variables are read and written in blocks of one suffix."""
+        return self.functions[type_][0]
+
+    def stop_request(self, unit: "LoadedUnit", status: int, t: float, h: float):
+        """(time, reason) if the step's ``status`` and outputs say that the FMU asks to end the simulation."""
+        raise NotImplementedError
 
     def slave(self, md, extract_dir: Path, name: str):
         raise NotImplementedError
@@ -179,6 +198,20 @@ class _Fmi2(FmiVersion):
         slave.setupExperiment(startTime=start, stopTime=stop)
         slave.enterInitializationMode()
 
+    def stop_request(self, unit, status, t, h):
+        """fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated): the FMU asks to stop (the Reference FMUs' Stair);
+        the time it reached is its fmi2LastSuccessfulTime (the step's end if it does not say)."""
+        if status != DISCARD:
+            return None
+        flag, reached = c_int(), c_double()
+        query = raw_function(unit.slave, "fmi2GetBooleanStatus")
+        if query(unit.slave.component, FMI2_TERMINATED, byref(flag)) > WARNING or not flag.value:
+            return None
+        when = raw_function(unit.slave, "fmi2GetRealStatus")
+        time = reached.value if when(unit.slave.component, FMI2_LAST_SUCCESSFUL_TIME, byref(reached)) <= WARNING \
+            else t + h
+        return time, "asked to end the simulation (fmi2DoStep returned fmi2Discard, fmi2Terminated is true)"
+
 
 class _Fmi3(FmiVersion):
     def slave(self, md, extract_dir, name):
@@ -199,24 +232,33 @@ class _Fmi3(FmiVersion):
     def enter_initialization(self, slave, start, stop):
         slave.enterInitializationMode(startTime=start, stopTime=stop)   # the 3.0 call carries the experiment
 
+    def stop_request(self, unit, status, t, h):
+        """fmi3DoStep's terminateSimulation: the FMU asks to stop at the step's end (its lastSuccessfulTime)."""
+        if status > WARNING or not unit._step_out[1].value:
+            return None
+        return unit._step_out[3].value, "asked to end the simulation (fmi3DoStep set terminateSimulation)"
+
 
 #: An Enumeration is an fmi2Integer; a Boolean an fmi2Boolean, a C int.
 FMI2 = _Fmi2("2.0", "fmi2", "binaries/linux64", "guid", "Model Exchange",
              {"Real": ("Real", c_double), "Integer": ("Integer", c_int), "Enumeration": ("Integer", c_int),
               "Boolean": ("Boolean", c_int), "String": ("String", None)},
-             counts_values=False, terminates_in_initialization=False)
-#: FMI 3.0 stores an Enumeration as an Int64.
+             counts_values=False, numbers=("Real", "Integer", "Boolean"))
+#: FMI 3.0 stores an Enumeration as an Int64; Binary values are byte strings (held in Python, like Strings).
 FMI3 = _Fmi3("3.0", "fmi3", "binaries/x86_64-linux", "instantiationToken",
              "FMI 3.0 Model Exchange or Scheduled Execution",
-             {"Real": ("Float64", c_double), "Float64": ("Float64", c_double), "Integer": ("Int32", c_int32),
-              "Int32": ("Int32", c_int32), "Enumeration": ("Int64", c_int64), "Boolean": ("Boolean", c_bool),
-              "String": ("String", None)},
-             counts_values=True, terminates_in_initialization=True)
+             {"Real": ("Float64", c_double), "Float64": ("Float64", c_double), "Float32": ("Float32", c_float),
+              "Int8": ("Int8", c_int8), "UInt8": ("UInt8", c_uint8), "Int16": ("Int16", c_int16),
+              "UInt16": ("UInt16", c_uint16), "Integer": ("Int32", c_int32), "Int32": ("Int32", c_int32),
+              "UInt32": ("UInt32", c_uint32), "Int64": ("Int64", c_int64), "UInt64": ("UInt64", c_uint64),
+              "Enumeration": ("Int64", c_int64), "Boolean": ("Boolean", c_bool), "String": ("String", None),
+              "Binary": ("Binary", None)},
+             counts_values=True, numbers=("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32",
+                                          "UInt32", "Int64", "UInt64", "Boolean"))
 VERSIONS = {fmi.version: fmi for fmi in (FMI2, FMI3)}
 
 #: FMI 3.0 type -> the FMI 2.0 name the master uses (Real and Integer: already renamed; idempotent).
-AS_FMI2 = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String",
-           "Enumeration": "Enumeration", "Real": "Real", "Integer": "Integer"}
+AS_FMI2 = {"Float64": "Real", "Int32": "Integer"}
 
 
 def _status(status: int) -> str:
@@ -241,19 +283,45 @@ def check_model_description(fmu_path: Path, md) -> None:
 
 
 def normalize_types(md, fmu_path: Path | str = "") -> None:
-    """Rename the variable types of an FMI 3.0 modelDescription to the master's FMI 2.0 names,
-    in place; refuse arrays and types the master cannot carry. The independent variable
-    (``time``) stays: it has no causality the master uses."""
+    """An FMI 3.0 modelDescription in the master's terms, in place: Float64 is Real, Int32 Integer (the FMI 2.0
+    names), and each array is replaced by its elements (:func:`array_elements`). Nothing is refused here:
+    a variable the scenario does not use never matters (resolve.py refuses what is used and not carried)."""
+    variables = []
     for v in md.modelVariables:
-        if v.causality == "independent":
-            continue
-        if getattr(v, "dimensions", None):
-            raise BadFmu(f"{fmu_path}: variable '{v.name}' is an array (<Dimension>); telecosim "
-                         "loads scalar variables only (x[1] .. x[n])")
-        if v.type not in AS_FMI2:
-            raise BadFmu(f"{fmu_path}: variable '{v.name}' is {v.type}; telecosim carries "
-                         "Float64, Int32, Boolean, String and Enumeration variables only")
-        v.type = AS_FMI2[v.type]
+        v.type = AS_FMI2.get(v.type, v.type)
+        variables += array_elements(v) if getattr(v, "dimensions", None) else [v]
+    md.modelVariables[:] = variables
+
+
+def array_elements(array) -> list:
+    """The elements of an FMI 3.0 array variable as scalars named ``a[i]`` (``a[i,j]``, 1-based, row-major: the
+    order of its values in a get/set call). Each shares the array's value reference and knows its ``element``
+    (the position among the ``array_size`` values) and its ``array`` (the array's name). The shape is the
+    dimensions' start values, a structural parameter's included (telecosim never changes one: it does not
+    enter Configuration Mode)."""
+    shape = tuple(int(n) for n in array.shape)
+    starts = str(array.start).split() if array.start not in (None, "") else []
+    size = int(np.prod(shape))
+    return [ArrayElement(array, f"{array.name}[{','.join(str(i + 1) for i in index)}]", k, size,
+                         starts[k] if k < len(starts) else (starts[0] if len(starts) == 1 else None))
+            for k, index in enumerate(np.ndindex(*shape))]
+
+
+class ArrayElement:
+    """One element of an FMI 3.0 array variable: the array's attributes (type, causality, unit, value reference,
+    ...) but its own name, position (``element``) and start value."""
+
+    def __init__(self, array, name: str, element: int, array_size: int, start):
+        self._array = array
+        self.name, self.element, self.array_size, self.start = name, element, array_size, start
+        self.array, self.dimensions, self.shape = array.name, [], None
+
+    def __getattr__(self, attribute):
+        return getattr(self._array, attribute)
+
+    @property
+    def type(self):
+        return self._array.type
 
 
 def check_token(fmu_path: Path, attribute: str, value) -> None:
@@ -309,7 +377,11 @@ def load_unit(name: str, interface, extract_dir: Path, log) -> "LoadedUnit":
 
 
 class LoadedUnit:
-    """One instantiated Co-Simulation FMU (FMI 2.0 or 3.0: ``fmi``) with vectorised get/set by value reference."""
+    """One instantiated Co-Simulation FMU (FMI 2.0 or 3.0: ``fmi``) with vectorised get/set by value reference.
+
+    It follows its version's state machine: ``initialized`` once it has left Initialization Mode, ``failed`` once
+    a call returned Error or Fatal; ``close`` terminates only an initialized unit that has not failed (FMI 2.0
+    and 3.0 forbid fmiXTerminate in Initialization Mode and after Error or Fatal) and always frees it."""
 
     def __init__(self, name: str, interface, extract_dir: Path, log):
         md = interface.md
@@ -320,12 +392,27 @@ class LoadedUnit:
         self.slave = self.fmi.slave(md, extract_dir, name)
         self.instantiated = False
         self.initialized = False
+        self.failed = False
+        self.stop_request: tuple[float, str] | None = None    # (time, reason): the FMU asked to end the run
         self.messages: list[str] = []
 
     def record(self, label: str, text: str) -> None:
         """A message of this unit: kept (the failure report quotes the last) and passed on."""
         self.messages.append(f"{label}: {text}")
         self._log(self.name, label, text)
+
+    def note_status(self, status: int) -> None:
+        """A call returned ``status``: from Error on, the unit may only be freed."""
+        if status >= ERROR:
+            self.failed = True
+
+    def _guarded(self, call, *args, **kwargs):
+        """An fmpy call (which raises FMICallException above Warning), the unit's state kept."""
+        try:
+            return call(*args, **kwargs)
+        except FMICallException as e:
+            self.note_status(getattr(e, "status", ERROR))
+            raise
 
     def instantiate(self):
         self._step_tail, self._terminate_requested = self.fmi.instantiate(self)
@@ -335,46 +422,69 @@ class LoadedUnit:
 
     def begin_initialization(self, start: float, stop: float, values: dict):
         """Set up the experiment, enter initialization mode, set parameters and start values."""
-        self.fmi.enter_initialization(self.slave, start, stop)
-        self.initialized = self.fmi.terminates_in_initialization
+        self._guarded(self.fmi.enter_initialization, self.slave, start, stop)
         self.set_named(values)
 
     def end_initialization(self):
-        self.initialized = True      # close() terminates from here on (FMI 2.0 allows only fmi2FreeInstance
-        self.slave.exitInitializationMode()   # in initialization mode: a native unit logs an error for Terminate)
+        self._guarded(self.slave.exitInitializationMode)
+        self.initialized = True      # close() terminates from here on (in Initialization Mode: FreeInstance only)
 
     def set_named(self, values: dict):
-        """Parameters and start values by FMI name (Enumerations as their integer, Strings as text)."""
+        """Parameters and start values by FMI name (Enumerations as their integer, Strings as text, Binary as
+        bytes); array elements are set with their whole array (the elements not given keep their start)."""
         by_name = {v.name: v for v in self.md.modelVariables}
         groups: dict[str, tuple[list, list]] = {suffix: ([], []) for suffix in self.fmi.setters()}
+        arrays: dict[int, list] = {}
         for name, value in values.items():
             var = by_name[name]
-            vrs, vals = groups[self.fmi.functions[var.type][0]]
-            vrs.append(var.valueReference)
-            vals.append(value)
+            if getattr(var, "array", None) is None:
+                vrs, vals = groups[self.fmi.call(var.type)]
+                vrs.append(var.valueReference)
+                vals.append(value)
+                continue
+            if var.valueReference not in arrays:
+                elements = [v for v in self.md.modelVariables if getattr(v, "array", None) == var.array]
+                arrays[var.valueReference] = [var.type, [_typed_start(v) for v in elements]]
+            arrays[var.valueReference][1][var.element] = value
+        for vr, (type_, whole) in arrays.items():
+            self._guarded(getattr(self.slave, f"set{self.fmi.call(type_)}"), [vr], whole)
         for suffix, (vrs, vals) in groups.items():
             if vrs:
-                getattr(self.slave, f"set{suffix}")(vrs, vals)
+                self._guarded(getattr(self.slave, f"set{suffix}"), vrs, vals)
 
-    def block(self, type_: str, vrs: list[int], buffer: np.ndarray | None = None) -> "Block | StringBlock":
+    def block(self, type_: str, vrs: list[int], buffer: np.ndarray | None = None, variables=None):
+        """A Block of ``vrs`` (all of one get/set suffix); ``variables`` (the scalars, same order) when some are
+        array elements: the block then reads and writes their whole arrays."""
+        if variables is not None and any(getattr(v, "array", None) is not None for v in variables):
+            return ArrayBlock(self, type_, variables, buffer)
         if type_ == "String":
-            return StringBlock(self.slave, vrs, self.fmi)
-        return Block(self.slave, type_, vrs, buffer, self.fmi)
+            return StringBlock(self.slave, vrs, self.fmi, self)
+        if type_ == "Binary":
+            return BinaryBlock(self.slave, vrs, self)
+        return Block(self.slave, type_, vrs, buffer, self.fmi, self)
+
+    def block_of(self, name: str):
+        """A Block of one variable by name (a test's or an observer's look)."""
+        var = next(v for v in self.md.modelVariables if v.name == name)
+        return self.block(var.type, [var.valueReference], variables=[var])
 
     def do_step(self, t: float, h: float):
+        """One step; an FMU's own request to end the simulation is ``stop_request`` (not a failure)."""
         status = self._do_step(self._component, t, h, *self._step_tail)
+        request = self.fmi.stop_request(self, status, t, h)
+        if request is not None:
+            self.stop_request = request
+            return
         if status > WARNING:
+            self.note_status(status)
             raise FMICallException(function=f"{self.fmi.prefix}DoStep", status=status)
-        if self._terminate_requested is not None and self._terminate_requested.value:
-            raise RuntimeError(f"{self.name}: fmi3DoStep asked to terminate the simulation at "
-                               f"t = {self._step_out[3].value}")
 
     def close(self):
-        """Terminate and free, tolerating a unit that already failed."""
+        """Terminate (only where the state machine allows it) and free, tolerating a unit that already failed."""
         try:
-            if self.initialized:
+            if self.initialized and not self.failed:
                 self.slave.terminate()
-        except Exception:  # noqa: BLE001 — a failed unit may refuse terminate; free it anyway
+        except Exception:  # noqa: BLE001 — a unit may still refuse terminate; free it anyway
             pass
         try:
             if self.instantiated:
@@ -386,10 +496,18 @@ class LoadedUnit:
             del _LIVE[self.name]
 
 
-def fmi_type(type_: str) -> str:
-    """The type whose fmi2Get/Set functions read and write a variable of ``type_`` (an Enumeration:
-    Integer): the master groups a unit's variables into blocks by it, in either FMI version."""
-    return FMI2.functions[type_][0]
+def _typed_start(variable):
+    """A variable's declared start as the Python value its setter takes (0 when it declares none)."""
+    start = variable.start
+    if variable.type in ("Real", "Float32"):
+        return float(start) if start not in (None, "") else 0.0
+    if variable.type == "Boolean":
+        return str(start).lower() in ("true", "1")
+    if variable.type in ("String",):
+        return start or ""
+    if variable.type == "Binary":
+        return bytes.fromhex(start) if isinstance(start, str) else (start or b"")
+    return int(float(start)) if start not in (None, "") else 0
 
 
 class Block:
@@ -403,25 +521,33 @@ class Block:
     is read and written as an Integer; FMI 3.0: Real is Float64, Integer Int32).
     """
 
-    def __init__(self, slave, type_: str, vrs: list[int], buffer: np.ndarray | None = None, fmi: FmiVersion = FMI2):
+    def __init__(self, slave, type_: str, vrs: list[int], buffer: np.ndarray | None = None, fmi: FmiVersion = FMI2,
+                 owner: LoadedUnit | None = None, n_values: int | None = None):
         self.type, element = fmi.functions[type_]
         self.slave = slave
+        self.owner = owner                     # told of an Error or Fatal status (its state machine)
         self.n = len(vrs)
+        values = self.n if n_values is None else n_values    # more than n when arrays are read whole
         self.vr = (c_uint32 * self.n)(*vrs)
-        ctype = element * self.n
+        ctype = element * values
         self.buf = ctype() if buffer is None else ctype.from_buffer(buffer)
         self.view = np.ctypeslib.as_array(self.buf)
         self._names = (f"{fmi.prefix}Get{self.type}", f"{fmi.prefix}Set{self.type}")
         self._get = raw_function(slave, self._names[0])
         self._set = raw_function(slave, self._names[1])
         self._component = slave.component
-        self._args = (self._component, self.vr, self.n, self.buf) + ((self.n,) if fmi.counts_values else ())
+        self._args = (self._component, self.vr, self.n, self.buf) + ((values,) if fmi.counts_values else ())
+
+    def _failed(self, which: int, status: int):
+        if self.owner is not None:
+            self.owner.note_status(status)
+        raise FMICallException(function=self._names[which], status=status)
 
     def read(self) -> np.ndarray:
         """Fetch the current values into ``view`` (and return it, not a copy)."""
         status = self._get(*self._args)
         if status > WARNING:
-            raise FMICallException(function=self._names[0], status=status)
+            self._failed(0, status)
         return self.view
 
     def get(self) -> np.ndarray:
@@ -432,7 +558,43 @@ class Block:
         """Send the values held in ``view``."""
         status = self._set(*self._args)
         if status > WARNING:
-            raise FMICallException(function=self._names[1], status=status)
+            self._failed(1, status)
+
+    def set(self, values) -> None:
+        self.view[:] = values
+        self.write()
+
+
+class ArrayBlock:
+    """A Block over scalars some of which are elements of FMI 3.0 arrays: each array is read and written whole
+    (one value reference, all its values), ``view`` holds the chosen elements. Writing some elements of an
+    input array sends the others as the unit holds them (read once, before the first write)."""
+
+    def __init__(self, unit: LoadedUnit, type_: str, variables: list, buffer: np.ndarray | None = None):
+        arrays: dict[int, int] = {}                 # value reference -> values it holds, in order of first use
+        for v in variables:
+            arrays.setdefault(v.valueReference, getattr(v, "array_size", 1))
+        offsets = dict(zip(arrays, np.cumsum([0, *arrays.values()])[:-1].tolist()))
+        self.select = np.array([offsets[v.valueReference] + getattr(v, "element", 0) for v in variables])
+        self.whole = Block(unit.slave, type_, list(arrays), None, unit.fmi, unit, n_values=sum(arrays.values()))
+        self.type, self.n = self.whole.type, len(variables)
+        self.view = np.zeros(self.n, dtype=self.whole.view.dtype) if buffer is None else buffer[:self.n]
+        self._others_known = False
+
+    def read(self) -> np.ndarray:
+        self.view[:] = self.whole.read()[self.select]
+        self._others_known = True
+        return self.view
+
+    def get(self) -> np.ndarray:
+        return self.read().astype(float)
+
+    def write(self) -> None:
+        if not self._others_known:
+            self.whole.read()
+            self._others_known = True
+        self.whole.view[self.select] = self.view
+        self.whole.write()
 
     def set(self, values) -> None:
         self.view[:] = values
@@ -448,8 +610,9 @@ class StringBlock:
 
     type = "String"
 
-    def __init__(self, slave, vrs: list[int], fmi: FmiVersion = FMI2):
+    def __init__(self, slave, vrs: list[int], fmi: FmiVersion = FMI2, owner: LoadedUnit | None = None):
         self.slave = slave
+        self.owner = owner
         self.n = len(vrs)
         self.vr = (c_uint32 * self.n)(*vrs)
         self._array = c_char_p * self.n
@@ -465,7 +628,7 @@ class StringBlock:
         """Fetch the current values into ``view`` (and return it, not a copy)."""
         status = self._get(self._component, self.vr, self.n, self.buf, *self._counts)
         if status > WARNING:
-            raise FMICallException(function=self._names[0], status=status)
+            self._failed(0, status)
         self.view[:] = [(b or b"").decode("utf-8", errors="replace") for b in self.buf]
         return self.view
 
@@ -477,11 +640,53 @@ class StringBlock:
         values = self._array(*(str(v).encode("utf-8") for v in self.view))
         status = self._set(self._component, self.vr, self.n, values, *self._counts)
         if status > WARNING:
-            raise FMICallException(function=self._names[1], status=status)
+            self._failed(1, status)
+
+    _failed = Block._failed
 
     def set(self, values) -> None:
         self.view[:] = list(values)
         self.write()
+
+
+class BinaryBlock(StringBlock):
+    """Getting/setting FMI 3.0 Binary variables: ``view`` is a list of Python bytes (copied at once: the FMU's
+    pointers are valid until its next call)."""
+
+    type = "Binary"
+
+    def __init__(self, slave, vrs: list[int], owner: LoadedUnit | None = None):
+        from fmpy.fmi3 import fmi3Binary    # fmpy's pointer type, as its argtypes declare it
+        self.slave, self.owner, self.n = slave, owner, len(vrs)
+        self.vr = (c_uint32 * self.n)(*vrs)
+        self._array, self.sizes = fmi3Binary * self.n, (c_size_t * self.n)()
+        self.buf = self._array()
+        self.view: list[bytes] = [b""] * self.n
+        self._names = ("fmi3GetBinary", "fmi3SetBinary")
+        self._get, self._set = (raw_function(slave, name) for name in self._names)
+        self._component = slave.component
+
+    def read(self) -> list:
+        status = self._get(self._component, self.vr, self.n, self.sizes, self.buf, self.n)
+        if status > WARNING:
+            self._failed(0, status)
+        self.view[:] = [bytes(self.buf[k][:self.sizes[k]]) if self.sizes[k] else b"" for k in range(self.n)]
+        return self.view
+
+    def write(self) -> None:
+        data = [bytes(v) for v in self.view]
+        keep = [(c_uint8 * max(len(d), 1)).from_buffer_copy(d or b"\0") for d in data]
+        values = self._array(*(ctypes_cast(k) for k in keep))
+        sizes = (c_size_t * self.n)(*(len(d) for d in data))
+        status = self._set(self._component, self.vr, self.n, sizes, values, self.n)
+        if status > WARNING:
+            self._failed(1, status)
+
+
+def ctypes_cast(buffer):
+    """A pointer to the bytes of a ctypes array, as fmi3Binary (a pointer to fmi3Byte)."""
+    from ctypes import cast
+    return cast(buffer, POINTER(c_uint8))
 
 
 def raw_function(slave, name: str):

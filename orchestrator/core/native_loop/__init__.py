@@ -220,10 +220,16 @@ def python_inside(rt) -> bool:
     return any(root.glob("binaries/*/pythonfmu*")) or any((root / "resources").rglob("*.py"))
 
 
+#: how the project's builders (fmus/builder) sign the units they build: the only ones the C loop steps
+PROJECT_TOOL = "telecosim "
+
+
 def group_member(rt, python_units: bool = True) -> str | None:
     """None if the unit can be stepped by the native loop, else why not."""
     if type(rt.loaded) is not LoadedUnit or rt.loaded.fmi is not FMI2:
         return "not an FMI 2.0 unit"
+    if not str(getattr(rt.loaded.md, "generationTool", "") or "").startswith(PROJECT_TOOL):
+        return "a foreign FMU (its request to stop, fmi2Discard with fmi2Terminated, is handled in Python)"
     if not python_units and python_inside(rt):
         return "runs Python (native_loop_python off)"
     if rt.text_block is not None or any(g.block.type == "String" for g in rt.inputs):
