@@ -14,6 +14,7 @@ from telecosim.orchestrator.campaign.cases import haptic_case
 from telecosim.orchestrator.campaign.common import STABILITY, TOL_J, md_table, pyplot, say
 from telecosim.orchestrator.campaign.properties.base import Property
 from telecosim.orchestrator.core.loading import load_variant, run_in_memory
+from telecosim.orchestrator.core.yamlsource import Replace
 from telecosim.orchestrator.post.analysis import passivity, transparency
 
 LAYERS_DIR = STABILITY / "layers"
@@ -43,13 +44,8 @@ def layer_changes(case, layer: str, enabled: bool) -> dict:
     if not on_downlink:
         units["remote"] = {"step": cue["rate"]}   # it sends its wave at the case's cue rate: the downlink's draws
     return {"name": f"{case.name}_{layer}", "duration": over["duration"], "seed": over["seed"], "units": units,
-            "channels": {"downlink": _replaced(over["channels"]["downlink"])}, "inputs": [cue], "plots": [],
-            "summary": {}}
-
-
-def _replaced(channel: dict) -> dict:
-    from telecosim.orchestrator.core.yamlsource import Replace
-    return Replace(channel)        # the case's channel whole, as cases.compose gives it
+            "channels": {"downlink": Replace(over["channels"]["downlink"])},   # whole, as cases.compose gives it
+            "inputs": [cue], "plots": [], "summary": {}}
 
 
 def run_layer(case, layer: str, enabled: bool) -> dict:
