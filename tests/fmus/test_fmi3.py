@@ -310,12 +310,15 @@ def test_mixed_fmi2_fmi3_scenario_matches_all_fmi2(tmp_path, fmus2, fmus3, fmi3_
     assert np.nanmax(np.abs(ref.get("master.x_M"))) > 1e-3        # the device moved
 
 
-def test_loader_refuses_what_the_master_cannot_carry(tmp_path, fmus3):
+def test_loader_keeps_every_fmi3_type_and_refuses_an_fmu_without_its_binary(tmp_path, fmus3):
+    """Issue 29: a Float32 variable no longer blocks loading (normalize_types keeps it; its conversions are checked
+    where a connection uses it, tests/orchestrator/test_fmi3_import.py); an FMU without its platform's binary is
+    refused by name."""
     from telecosim.orchestrator.fmi.fmu_loader import BadFmu, check_model_description, normalize_types
     md = read_model_description(str(fmus3["PSPM"]))
     md.modelVariables[1].type = "Float32"
-    with pytest.raises(BadFmu, match="Float32"):
-        normalize_types(md, "PSPM.fmu")
+    normalize_types(md, "PSPM.fmu")
+    assert md.modelVariables[1].type == "Float32"
     broken = tmp_path / "PSPM.fmu"
     with zipfile.ZipFile(fmus3["PSPM"]) as src, zipfile.ZipFile(broken, "w") as dst:
         for info in src.infolist():
