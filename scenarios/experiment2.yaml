@@ -4,7 +4,8 @@
 # away from the limit (H falls); after 8 s she takes the handle again, backs off until no cue is
 # felt and re-centres. Repeated along lambda_3. (The paper does lambda_3 first: in this cell the
 # lambda_4 push then carries the gripper out of the camera arm's reach and its markers out of view
-# before any cue; variants/experiment2_paper_order.yaml, docs/experiments.md, The operator.)
+# before any cue, unless the camera arm's null space keeps them in view: variants/
+# experiment2_paper_order.yaml, docs/experiments.md, The operator.)
 # Phases end on the cue (the Operator's pushes), so
 # the times here are the earliest starts. Everything not written here comes from experiment1.yaml.
 extends: experiment1.yaml
