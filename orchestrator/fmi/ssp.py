@@ -64,6 +64,11 @@ FMU_MIME = "application/x-fmu-sharedlibrary"
 SSV_MIME = "application/x-ssp-parameter-set"
 CHANNEL_UNIT = "NetworkChannel"
 CHANNEL_CAPACITY = 8          # elements a NetworkChannel carries (in[1..8])
+# The name of every component's parameter set. SSP 1.0 applies every binding whatever its set is named (the name
+# is for presenting the set to a user); masters that apply one named set across the whole system (Ecos:
+# `parameterSet`) then find all bindings under one name. "initialValues" is the name Ecos's and Vico's example
+# SSPs use for the same purpose.
+PARAMETER_SET = "initialValues"
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -193,9 +198,10 @@ def _write_zip(target, entries: dict) -> None:
             zf.writestr(info, entries[name], compresslevel=9)
 
 
-def _parameter_set(name: str, comp: _Component) -> ET.Element:
+def _parameter_set(comp: _Component) -> ET.Element:
+    """The component's values as an ssv:ParameterSet named PARAMETER_SET (bare names: the binding is the component's)."""
     variables = variables_of(comp.md)
-    ps = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": name})
+    ps = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET})
     params = ET.SubElement(ps, _q("ssv", "Parameters"))
     for vname, value in comp.values.items():
         var = variables[vname]
@@ -484,7 +490,7 @@ def _write_bindings(el: ET.Element, comp: _Component, parameter_files: bool) -> 
     """The component's values as one parameter binding: inline, or as resources/<component>.ssv
     (returned as {entry: bytes})."""
     bindings = ET.SubElement(el, _q("ssd", "ParameterBindings"))
-    ps = _parameter_set(comp.name, comp)
+    ps = _parameter_set(comp)
     if parameter_files:
         source = f"resources/{comp.name}.ssv"
         ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"type": SSV_MIME, "source": source})

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
-from telecosim.orchestrator.fmi.ssp import write_ssp
+from telecosim.orchestrator.fmi.ssp import PARAMETER_SET, write_ssp
 from telecosim.orchestrator.fmi.ssp_read import read_annotation, scenario_from_ssp, scenario_yaml_from_ssp
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -119,6 +119,31 @@ def test_parameter_sets_as_ssv_files(tmp_path):
     yaml_path = scenario_yaml_from_ssp(report.path, tmp_path / "w")
     doc = yaml.safe_load(yaml_path.read_text(encoding="utf-8"))
     assert doc["units"]["master"]["parameters"]["K_lambda[2]"] == 5.0
+
+
+def ecos_parameter_sets(ssd) -> dict:
+    """The parameter sets as Ecos reads an SSP (src/ecos/ssp/ssp_loader.cpp): every component's sets grouped by
+    the set's name, {name: {(component, parameter): value}}; Ecos then applies one of them, by name."""
+    sets = {}
+    for e in ssd.system.elements:
+        for b in e.parameterBindings:
+            for ps in b.parameterValues:
+                sets.setdefault(ps.name, {}).update({(e.name, p.name): p.value for p in ps.parameters})
+    return sets
+
+
+@pytest.mark.parametrize("files", [False, True], ids=["inline", "ssv-files"])
+def test_one_named_parameter_set_holds_every_binding(tmp_path, files):
+    """A master that applies one named set across the system (Ecos) applies every component's bindings."""
+    from fmpy.ssp.ssd import read_ssd
+    report = write_ssp(load_scenario(haptic_variant(tmp_path)), tmp_path / "h.ssp", parameter_files=files)
+    ssd = read_ssd(str(report.path))
+    sets = ecos_parameter_sets(ssd)
+    assert list(sets) == [PARAMETER_SET]
+    bound = {e.name for e in ssd.system.elements if e.parameterBindings}
+    assert bound == {"master", "pspm", "operator"}
+    assert {component for component, _ in sets[PARAMETER_SET]} == bound
+    assert sets[PARAMETER_SET][("master", "K_lambda[2]")] == "5.0"
 
 
 def test_what_the_ssp_cannot_carry_is_reported(tmp_path):
