@@ -251,11 +251,14 @@ def _readme(result: ExportResult, scenario, network_fmus: bool) -> str:
               "No FMU depends on the locale: they run with an empty environment (env -i, the C",
               "locale); the Python-backed ones start their interpreter in UTF-8 mode.", ""]
     if result.ssp is not None:
+        from telecosim.orchestrator.fmi.ssp import PARAMETER_SET  # loaded already: the SSP was written
         r = result.ssp
         lines += [f"System: {r.path.name} (SSP 1.0: SystemStructure.ssd + resources/*.fmu)", "",
                   f"  scenario {scenario.name} ({scenario.path.name}), duration {scenario.duration} s",
                   f"  components, in the stepping order of telecosim's master: {', '.join(r.components)}",
-                  f"  {r.connections} connections (one per FMI scalar), parameter bindings per component", ""]
+                  f"  {r.connections} connections (one per FMI scalar), parameter bindings per component,",
+                  f"  every one's parameter set named '{PARAMETER_SET}' (a master that applies one named set",
+                  f"  across the system, e.g. Ecos, applies them all with parameterSet = '{PARAMETER_SET}')", ""]
         lines += ["What the SSP does not carry (SSP 1.0 has no element for it):",
                   "  - the per-unit communication steps and the base tick: kept in the SSD annotation",
                   "    'org.telecosim.scenario' only; a generic master steps every FMU with its one step",

@@ -85,7 +85,8 @@ def test_cli_with_scenario_and_network_fmus(tmp_path, capsys):
     assert files == ["PassivityObserver.fmu", "README.txt", "haptic_loop.ssp"]   # no channel on a unit link
     readme = (out / "README.txt").read_text(encoding="utf-8")
     for words in ("SSP 1.0", "per-unit communication steps", "exchange order", "scripted input pspm.f",
-                  "NetworkChannel", "not numpy's", "Python-backed: needs Python 3.11 with numpy, PyYAML"):
+                  "NetworkChannel", "not numpy's", "Python-backed: needs Python 3.11 with numpy, PyYAML",
+                  "parameter set named 'initialValues'"):
         assert words in readme, words
 
 
