@@ -51,6 +51,6 @@ def test_outputs_change_only_with_the_inputs_they_declare(project_fmus, name):
 def test_the_feedthrough_that_exists_is_declared(project_fmus):
     md = read_model_description(str(project_fmus["MasterDevice"]))
     declared = {o.variable.name: {d.name for d in o.dependencies} for o in md.outputs}
-    assert declared["tau[1]"] == {f"y_bar[{k}]" for k in range(1, 5)}
+    assert declared["tau[1]"] == {f"{v}[{k}]" for v in ("y_bar", "f_layer") for k in range(1, 5)}
     assert declared["power_human"] == {f"tau_h[{k}]" for k in range(1, 5)}
     assert declared["x_M[1]"] == set() and declared["work_human"] == set()

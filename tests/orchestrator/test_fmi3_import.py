@@ -56,7 +56,7 @@ def call_log(tmp_path, monkeypatch):
     path = tmp_path / "calls.log"
     monkeypatch.setenv("TELECOSIM_CALL_LOG", str(path))
     monkeypatch.delenv("TELECOSIM_FAIL", raising=False)
-    return lambda: path.read_text().splitlines() if path.exists() else []
+    return lambda: path.read_text(encoding="utf-8").splitlines() if path.exists() else []
 
 
 def scenario(tmp_path, fmus, body, name="fmi3"):

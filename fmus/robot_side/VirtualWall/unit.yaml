@@ -16,5 +16,5 @@ variables:
   - {name: x_w, type: Real, causality: parameter, start: 0.02, unit: m, description: "position of the wall on its axis; contact where x[axis] > x_w"}
   - {name: axis, type: Integer, causality: parameter, start: 1, min: 1, max: 4, description: "the axis (1..4) the wall is normal to"}
   - {name: x, type: Real, causality: input, size: 4, start: 0.0, unit: m, description: the device position as received by the robot side}
-  - {name: f, type: Real, causality: output, size: 4, unit: N, description: "contact force, -max(0, K_w p + B_w dp/dt) on the wall's axis while p > 0, else 0"}
-  - {name: penetration, type: Real, causality: output, unit: m, description: "max(0, p), p = x[axis] - x_w, at the last step"}
+  - {name: f, type: Real, causality: output, depends_on: [], size: 4, unit: N, description: "contact force, -max(0, K_w p + B_w dp/dt) on the wall's axis while p > 0, else 0"}
+  - {name: penetration, type: Real, causality: output, depends_on: [], unit: m, description: "max(0, p), p = x[axis] - x_w, at the last step"}

@@ -335,7 +335,8 @@ def test_passivity_of_device_and_layer_randomized(make_unit):
 def _with_tdpa(base, tmp_path, enabled=True, **overlay):
     """The base scenario with the tdpa.yaml overlay (and `overlay` merged on top), loaded in memory."""
     variant = tmp_path / f"{base}_tdpa.yaml"
-    variant.write_text(f"extends: {LAYERS / (base + '.yaml')}\n" + (LAYERS / "tdpa.yaml").read_text())
+    variant.write_text(f"extends: {LAYERS / (base + '.yaml')}\n" + (LAYERS / "tdpa.yaml").read_text(encoding="utf-8"),
+                       encoding="utf-8")
     mapping = {"extends": str(variant), **overlay}
     if not enabled:
         mapping["units"] = {"layer": {"parameters": {"enabled": False}}}
