@@ -51,7 +51,7 @@ def main():
         ax_push.set_ylabel(f"x_M{push_axis} [cm] (pushed)")
         ax_off.set_ylabel(f"x_M{off_axis + 1} [cm] (off axis)")
         ax_off.set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=8)
+    axes[0, 0].legend(fontsize=8, loc="center left")
     fig.suptitle("The off-axis cues steer the arm away from the limit when the hand yields to them", fontsize=11)
     fig.tight_layout()
     fig.savefig(ROOT / "docs" / "figures" / "guidance.png", dpi=110)
