@@ -33,6 +33,7 @@ Value references are assigned in declaration order over all scalars
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -238,9 +239,16 @@ def load_units() -> dict[str, dict[str, int]]:
 
 def load_spec(path: Path) -> UnitSpec:
     path = Path(path)
+    return parsed_spec(path, path.read_text(encoding="utf-8"), UNITS_FILE.read_text(encoding="utf-8"))
+
+
+@functools.lru_cache(maxsize=256)
+def parsed_spec(path: Path, text: str, units_text: str) -> UnitSpec:
+    """The declaration ``text`` of the file ``path`` (its units from the table ``units_text``), parsed and checked
+    once per process for each text: a run asks for a unit's declaration several times (its build check, its
+    run-folder parameters, the static checks), and a UnitSpec is immutable."""
     try:
-        with open(path, encoding="utf-8") as f:
-            raw = _safe_load(f)
+        raw = _safe_load(text)
     except yaml.YAMLError as e:
         raise SpecError(f"{path}: malformed YAML: {e}") from None
     if not isinstance(raw, dict):
@@ -256,7 +264,7 @@ def load_spec(path: Path) -> UnitSpec:
             _fail(path, field, "a positive number of seconds", raw.get(field))
     if not isinstance(raw.get("description"), str):
         _fail(path, "description", "a text", raw.get("description"))
-    units = load_units()
+    units = _safe_load(units_text)
     raws = raw.get("variables")
     if not isinstance(raws, list) or not raws:
         _fail(path, "variables", "a non-empty list", raws)

@@ -4,10 +4,14 @@ the native units also as FMI 3.0 into <build>/fmus3/ (``fmi_version="3.0"``).
 A unit is rebuilt when its FMU is missing or when the fingerprint of what it
 is built from changed: its declaration and sources, the shared layers, the
 build code itself, the FMI version, the units' version and (native units) the compiler.
+The fingerprint reads every input and asks the compiler its version; while the
+inputs' sizes and modification times are those of the last check, it is not
+taken again (``unchanged_since_stamped``): a run asks before it loads its units.
 """
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import subprocess
@@ -72,6 +76,47 @@ def fingerprint(spec: UnitSpec, version: str | None = None, fmi_version: str = "
     return h.hexdigest()
 
 
+def input_times(spec: UnitSpec, context: str, fmi_version: str = "2.0") -> dict:
+    """What the fingerprint of ``spec`` is taken from, as the file system tells it without reading a file: the
+    fingerprint's other terms (``context``), and the path, size and modification time of each input and of
+    the compiler's executable."""
+    cc = shutil.which(os.environ.get("CC", "cc"))
+    files = sorted(set(_inputs(spec, fmi_version)) | set(_external_inputs(spec)))
+    files += [Path(os.path.realpath(cc))] if cc else []
+    return {"context": context, "files": [[str(f), *size_and_time(f)] for f in files]}
+
+
+def size_and_time(path: Path) -> list:
+    try:
+        stat = path.stat()
+    except OSError:
+        return [None, None]
+    return [stat.st_size, stat.st_mtime_ns]
+
+
+def unchanged_since_stamped(times_file: Path, fmu: Path, digest: str, times: dict) -> bool:
+    """Whether the stamp's fingerprint ``digest`` was confirmed for the inputs as they are now (``times``:
+    :func:`input_times`) and for the FMU as it is: make's rule, which a file edited, added, removed or
+    rebuilt breaks (its size or time moves); then the fingerprint is taken again (a same one confirms anew)."""
+    try:
+        kept = json.loads(times_file.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return kept == {"digest": digest, "fmu": size_and_time(fmu), **times}
+
+
+def confirm(times_file: Path, fmu: Path, digest: str, times: dict) -> None:
+    """Keep the sizes and times under which ``digest`` is the fingerprint: ``times`` taken before the
+    fingerprint (a file edited while it was read shows a newer time next time), the FMU's now. Renamed into
+    place whole; a build folder that cannot be written keeps no times (every check then reads the inputs)."""
+    tmp = times_file.with_name(f"{times_file.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps({"digest": digest, "fmu": size_and_time(fmu), **times}) + "\n", encoding="utf-8")
+        os.replace(tmp, times_file)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+
+
 @dataclass
 class BuildResult:
     name: str
@@ -87,8 +132,15 @@ def build_unit(spec: UnitSpec, out_dir: Path = DEFAULT_OUT, force: bool = False,
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = out_dir / f"{spec.name}.fmu"
     stamp = out_dir / ".stamps" / f"{spec.name}.sha256"
+    times_file = stamp.with_suffix(".times.json")
+    context = f"{spec.name}|{spec.kind}|fmi{fmi_version}|{version}|CC={os.environ.get('CC', 'cc')}"
+    stamped = stamp.read_text(encoding="utf-8").strip() if not force and fmu.is_file() and stamp.is_file() else None
+    times = input_times(spec, context, fmi_version)
+    if stamped and unchanged_since_stamped(times_file, fmu, stamped, times):
+        return BuildResult(spec.name, fmu, False)
     digest = fingerprint(spec, version, fmi_version)
-    if not force and fmu.is_file() and stamp.is_file() and stamp.read_text(encoding="utf-8").strip() == digest:
+    if stamped == digest:
+        confirm(times_file, fmu, digest, times)
         return BuildResult(spec.name, fmu, False)
     if spec.kind == "native":
         from telecosim.fmus.builder.native import build_native   # lazy: see _inputs
@@ -101,6 +153,7 @@ def build_unit(spec: UnitSpec, out_dir: Path = DEFAULT_OUT, force: bool = False,
         build_python(spec, fmu, version, PROJECT_PACKAGES)
     stamp.parent.mkdir(exist_ok=True)
     stamp.write_text(digest + "\n", encoding="utf-8")
+    confirm(times_file, fmu, digest, times)
     return BuildResult(spec.name, fmu, True)
 
 

@@ -27,11 +27,11 @@ import platform
 import queue
 import sys
 import threading
-from importlib import metadata as _md
 from pathlib import Path
 
 import numpy as np
 
+from telecosim import paths
 from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core.observers import Observer
 
@@ -74,13 +74,7 @@ def new_run_dir(runs_root: Path, name: str, out: Path | None = None) -> Path:
 
 
 def package_versions() -> dict:
-    versions = {}
-    for pkg in PACKAGES:
-        try:
-            versions[pkg] = _md.version(pkg)
-        except _md.PackageNotFoundError:
-            versions[pkg] = None
-    return versions
+    return paths.installed_versions(PACKAGES)
 
 
 def sha256(path: Path) -> str:
@@ -216,6 +210,11 @@ class Recorder(SignalSampler):
     A failed write raises OSError from the next ``keep`` (the master stops the run cleanly)
     or is returned by ``simulation_finished`` as the run's error. ``rows_written``: the rows
     handed to the sink so far; once closed, the rows that are in the file.
+
+    An Arrow recording of at most ``LastRecording.MAX_BYTES`` is also kept (its blocks are
+    never written into again once handed over) and, the file closed whole, given to
+    ``load_signals`` as its last read (``LAST_READ``): the analyses that follow the run do
+    not decompress what the run has just compressed.
     """
 
     CHUNK = 2000
@@ -229,6 +228,7 @@ class Recorder(SignalSampler):
         self.chunk = chunk
         self.rows_written = 0
         self._sink = None
+        self._handed = None
         self._failure_reported = False
 
     @classmethod
@@ -241,6 +241,7 @@ class Recorder(SignalSampler):
         units = column_units(self.scenario, self.columns)
         sink = ArrowSink if self.format == "arrow" else CsvSink
         self._sink = sink(self.path, self.columns, units, recording_metadata(self.scenario))
+        self._handed = [] if self.format == "arrow" else None      # the blocks written, while small enough
         self._new_block()
 
     def _new_block(self):
@@ -275,7 +276,14 @@ class Recorder(SignalSampler):
                 self._filled = 0
                 raise
             self.rows_written += self._filled
+            self._keep_handed(self._block[:self._filled])
             self._new_block()                      # a fresh block: the queued one is the writer's now
+
+    def _keep_handed(self, block: np.ndarray) -> None:
+        if self._handed is not None:
+            self._handed.append(block)
+            if self.rows_written * block.shape[1] * block.itemsize > LastRecording.MAX_BYTES:
+                self._handed = None
 
     def simulation_finished(self, view, ticks_done):
         told = self._failure_reported          # raised to the master during the run: in its summary already
@@ -299,6 +307,9 @@ class Recorder(SignalSampler):
                 sink.close()
             finally:
                 self.rows_written = sink.rows
+        handed, self._handed = self._handed, None
+        if handed is not None and sum(len(b) for b in handed) == sink.rows:
+            LAST_READ.remember(self.path, self.columns, np.concatenate(handed))
 
 
 class CsvSink:
@@ -377,7 +388,7 @@ class ArrowSink:
             options = pa.ipc.IpcWriteOptions(compression=ARROW_COMPRESSION)
             self._writer = pa.ipc.new_stream(self._file, self.schema, options=options)
         columns = np.ascontiguousarray(block.T)
-        self._writer.write_batch(pa.record_batch([pa.array(c) for c in columns], schema=self.schema))
+        self._writer.write_batch(pa.record_batch([float64_array(c) for c in columns], schema=self.schema))
         self.rows += len(block)
 
     def _finish(self):
@@ -389,6 +400,13 @@ class ArrowSink:
         finally:
             if self._file is not None:
                 self._file.close()
+
+
+def float64_array(column: np.ndarray):
+    """A contiguous float64 column as an Arrow array over its own memory, with no validity bitmap: the array
+    ``pa.array(column)`` makes, without its test for a masked array, which imports numpy.ma (~30 ms)."""
+    import pyarrow as pa
+    return pa.Array.from_buffers(pa.float64(), len(column), [None, pa.py_buffer(column)])
 
 
 def arrow_schema(columns: list[str], units: dict, recording: dict):
@@ -465,7 +483,50 @@ def has_recording(run_dir: Path) -> bool:
 def load_signals(run_dir: Path) -> tuple[list[str], np.ndarray]:
     """Read a run's recording back, in either format: (column names, float64 array, one row per sample)."""
     path = recording_path(run_dir)
-    return read_arrow(path) if path.name == ARROW_FILE else read_csv(path)
+    return LAST_READ.read(path, read_arrow if path.name == ARROW_FILE else read_csv)
+
+
+class LastRecording:
+    """The last recording read, given again while its file holds the same bytes: the end of a run reads its
+    recording twice (the analyses, then the video's first question, whether the run has a robot side), which
+    for a short run is a large part of it. Comparing the bytes (a read of the file, not a parse) is exact where
+    a file's size and time are not (a rewrite within a clock tick keeps both). A reader gets its own copy of
+    the data, as a fresh read would give it (readers may write into theirs); a recording larger than
+    ``MAX_BYTES`` is not kept (the memory of a long run is worth more than its second read)."""
+
+    MAX_BYTES = 64 << 20
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._kept = None               # (path, the file's bytes, columns, data)
+
+    def read(self, path: Path, reader) -> tuple[list[str], np.ndarray]:
+        content = self._bytes(path)
+        with self._lock:
+            kept = self._kept
+        if content is not None and kept is not None and kept[0] == path.resolve() and kept[1] == content:
+            return list(kept[2]), kept[3].copy()
+        columns, data = reader(path)
+        unchanged = content is not None and data.nbytes <= self.MAX_BYTES and self._bytes(path) == content
+        with self._lock:
+            self._kept = (path.resolve(), content, list(columns), data.copy()) if unchanged else None
+        return columns, data
+
+    def remember(self, path: Path, columns: list[str], data: np.ndarray) -> None:
+        """What ``read(path, ...)`` returns while the file keeps its present bytes: ``data``, the file's rows (as
+        its writer knows them; kept, not copied)."""
+        content = self._bytes(path)
+        with self._lock:
+            self._kept = (path.resolve(), content, list(columns), data) if content is not None else None
+
+    def _bytes(self, path: Path) -> bytes | None:
+        try:
+            return path.read_bytes() if path.stat().st_size <= self.MAX_BYTES else None
+        except OSError:
+            return None
+
+
+LAST_READ = LastRecording()
 
 
 def csv_header(columns: list[str]) -> str:

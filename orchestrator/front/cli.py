@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, BadInput, BuildError, TelecosimError
@@ -57,14 +58,8 @@ def _unconnected_inputs(scenario):
 
 
 def cmd_run(args) -> int:
-    from tqdm import tqdm
-
     from telecosim.orchestrator.core.recorder import new_run_dir   # lazy: numpy after the signal handlers (module top)
     from telecosim.orchestrator.front.runner import load_scenario, run_to_folder, scenario_warnings   # lazy: the core, ~100 ms
-
-    def log(unit, level, text):     # after a signal, a unit cut short by it says so: kept in the metadata only
-        if level in ("ERROR", "FATAL", "WARNING") and not interrupts.signalled():
-            tqdm.write(f"[{unit}] {level}: {text}", file=sys.stderr)
 
     split = _split_options(args)           # bad options: exit 2 before anything is read
     scenario = load_scenario(args.scenario, log=print)
@@ -80,13 +75,11 @@ def cmd_run(args) -> int:
         _err(str(e))
         return EXIT_BAD_INPUT
     # no bar for a split run: the progress is the sides' (PROGRESS between them), the coordinator only waits
-    bar = tqdm(total=scenario.duration_ticks, unit="tick", unit_scale=True, disable=args.quiet or args.split,
-               desc=scenario.name, file=sys.stderr, mininterval=0.5)
-    last = [0]
+    bar = ProgressBar(scenario.duration_ticks, scenario.name, disable=args.quiet or args.split)
 
-    def progress(ticks):
-        bar.update(ticks - last[0])
-        last[0] = ticks
+    def log(unit, level, text):     # after a signal, a unit cut short by it says so: kept in the metadata only
+        if level in ("ERROR", "FATAL", "WARNING") and not interrupts.signalled():
+            bar.write(f"[{unit}] {level}: {text}")
 
     def note(line):
         bar.close()     # the run's bar is done once the video starts
@@ -97,7 +90,7 @@ def cmd_run(args) -> int:
         meta = run_split_to_folder(scenario, run_dir, sys.argv, plots=not args.no_plots, record_format=args.format,
                                    **split)
     else:
-        meta = run_to_folder(scenario, run_dir, sys.argv, log=log, progress=progress, realtime=args.realtime,
+        meta = run_to_folder(scenario, run_dir, sys.argv, log=log, progress=bar.update_to, realtime=args.realtime,
                              plots=not args.no_plots, video=not args.no_video, video_note=note,
                              video_progress=not args.quiet, record_format=args.format)
     bar.close()
@@ -105,6 +98,42 @@ def cmd_run(args) -> int:
     if args.split and not meta["completed"]:
         _err(f"split run failed: {meta['error']}")
     return EXIT_OK if meta["completed"] else EXIT_RUN_FAILED
+
+
+class ProgressBar:
+    """A run's progress bar on stderr (tqdm), shown once the run has lasted ``DELAY`` s, as tqdm's own ``delay``
+    does, but made only then: a short run shows none and does not import tqdm (~40 ms, which asks
+    importlib.metadata for its own version)."""
+
+    DELAY = 0.5
+
+    def __init__(self, total: int, desc: str, disable: bool = False):
+        self.total, self.desc, self.disable = total, desc, disable
+        self._bar = None
+        self._ticks = 0
+        self._start = time.monotonic()
+
+    def update_to(self, ticks: int) -> None:
+        """``ticks`` of the run done (the runner's ``progress``)."""
+        if self._bar is None and not self.disable and time.monotonic() - self._start >= self.DELAY:
+            from tqdm import tqdm
+            self._bar = tqdm(total=self.total, initial=self._ticks, unit="tick", unit_scale=True, desc=self.desc,
+                             file=sys.stderr, mininterval=0.5)
+        if self._bar is not None:
+            self._bar.update(ticks - self._ticks)
+        self._ticks = ticks
+
+    def write(self, line: str) -> None:
+        """A message on stderr, above the bar if one is shown."""
+        if self._bar is not None:
+            self._bar.write(line, file=sys.stderr)
+        else:
+            print(line, file=sys.stderr)
+
+    def close(self) -> None:
+        self.disable = True             # closed: never shown after
+        if self._bar is not None:
+            self._bar.close()
 
 
 def _split_options(args) -> dict:

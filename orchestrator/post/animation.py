@@ -35,7 +35,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
 import numpy as np
 
 from telecosim.models.poses import inverse
@@ -43,12 +42,18 @@ from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core.recorder import METADATA_FILE, load_signals
 from telecosim.orchestrator.post.analysis import column_block
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
-
 VIDEO_STEM = "animation"
 _CELL_REQUIRED = ("q_G", "q_C")
+
+
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (no display), imported when a frame is first drawn: not with this
+    module, whose first question (``missing_for_animation``) needs none of it, and which a run without a robot
+    side asks only that (matplotlib and pyplot cost ~0.4 s of a process's start)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
 
 
 class AnimationSkipped(Exception):
@@ -236,7 +241,7 @@ class _Frames:
             self.T_WO[:3, 3] = p_WO[0]
         dpi = 100
         self.animated = []       # drawn every frame over the background (blitting); the rest is drawn once
-        self.fig = fig = plt.figure(figsize=(settings.width / dpi, settings.height / dpi), dpi=dpi)
+        self.fig = fig = pyplot().figure(figsize=(settings.width / dpi, settings.height / dpi), dpi=dpi)
         fig.patch.set_facecolor("white")
         self._scene(fig.add_axes((-0.04, -0.05, 0.58, 1.08), projection="3d"))
         self.ax_img = None
@@ -263,6 +268,7 @@ class _Frames:
         for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
             axis.pane.set_alpha(0.15)
         cfg = self.geo.config
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection   # matplotlib's 3-D patches: with pyplot, when drawn
         ax.add_collection3d(Poly3DCollection(box_faces(cfg.T_world_table(), cfg.table_size), facecolor=(0.75, 0.6, 0.45, 0.5),
                                              edgecolor=(0.4, 0.3, 0.2, 0.6), lw=0.4))
         ax.add_collection3d(Poly3DCollection(box_faces(self.T_WO, (cfg.object_size,) * 3), facecolor=(0.9, 0.2, 0.1, 0.9),
@@ -445,6 +451,7 @@ def frame_samples(t: np.ndarray, settings: AnimationSettings) -> np.ndarray:
 
 def _writer(settings: AnimationSettings, run_dir: Path):
     """(writer, path): matplotlib's FFMpegWriter (MP4) or PillowWriter (GIF), fed the blitted canvas."""
+    import matplotlib
     from matplotlib import animation
 
     class BlitFFMpegWriter(animation.FFMpegWriter):
@@ -520,7 +527,7 @@ def animate_run(run_dir, settings: AnimationSettings | None = None, *, progress:
     finally:
         pool.shutdown(cancel_futures=True)
         bar.close()
-        plt.close(frames.fig)
+        pyplot().close(frames.fig)
     return {"file": path.name, "frames": int(len(samples)), "size": [settings.width, settings.height],
             "fps": settings.fps, "speed": settings.speed, "wall_time_s": round(time.perf_counter() - start, 2)}
 
@@ -591,5 +598,5 @@ def save_frame(run_dir, t: float, path, settings: AnimationSettings | None = Non
     frames.render()
     import matplotlib.image as mpimg
     mpimg.imsave(path, np.asarray(frames.fig.canvas.buffer_rgba())[:, :, :3])
-    plt.close(frames.fig)
+    pyplot().close(frames.fig)
     return float(run.t[k])
