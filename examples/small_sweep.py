@@ -1,4 +1,4 @@
-"""A small sweep from Python: the haptic loop over two downlink delays, PSPM on and off (4 runs of 2 s).
+"""A small sweep from Python: the haptic loop over two downlink delays, PSPM on and off (4 runs of 8 s: the cue link first costs energy at 7 s).
 
 ``python examples/small_sweep.py [OUT_DIR]`` writes the sweep file and the sweep (summary.csv, report.md, figures,
 one folder per run) into OUT_DIR (default: ./small_sweep), prints the table and opens one run.
@@ -12,7 +12,7 @@ from telecosim import paths
 SWEEP = """\
 scenario: {base}
 mode: grid
-duration: 2.0
+duration: 8.0
 axes:
   channels.downlink.delay: [0.0, 0.15]
   channels.downlink.jitter: [0.0]
@@ -29,7 +29,8 @@ def main():
     result = telecosim.sweep(sweep_file, out / "runs", workers=1)
     for row in result.table:
         pspm = "on" if row["units.pspm.parameters.enabled"] else "off"
-        what = (f"margin {row['summary']['passivity']['min_margin_J']:.3g} J" if row["completed"]
+        what = (f"margin {row['summary']['passivity']['min_margin_J']:.3g} J"
+                + (f", violates {', '.join(row['violates'])}" if row["violates"] else "") if row["completed"]
                 else f"failed: {row['error']}")
         print(f"delay {row['channels.downlink.delay']:.2f} s, PSPM {pspm}: {what}")
     first = result.run(0)

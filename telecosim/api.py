@@ -148,9 +148,9 @@ def open_run(folder: str | Path) -> Run:
 
 @dataclass
 class Sweep:
-    """A sweep's runs: ``table`` has one row per run (its axis values, completed, error and the metrics of its
-    summary, as ``summary.csv``); ``folder`` holds ``summary.csv``, ``report.md``, the figures and one folder per
-    run, which :meth:`run` opens."""
+    """A sweep's runs: ``table`` has one row per run (its axis values, completed, error, the metrics of its
+    summary and ``violates``, the bounds it violates, as ``summary.csv``); ``folder`` holds ``summary.csv``,
+    ``report.md``, the figures and one folder per run, which :meth:`run` opens."""
 
     table: list[dict]
     folder: Path
@@ -166,5 +166,7 @@ def sweep(path: str | Path, out: str | Path, *, workers: int = 1, log=None) -> S
     from telecosim.orchestrator.front.sweep import parse_sweep, run_sweep, validate_base
     spec = parse_sweep(Path(path))
     validate_base(spec)
+    from telecosim.orchestrator.post.sweep_report import metric_specs, unique_names, violations   # lazy, as above
     rows = run_sweep(spec, Path(out), workers=workers, log=log or (lambda *_: None))
-    return Sweep(rows, Path(out))
+    specs = unique_names(metric_specs(spec))
+    return Sweep([{**row, "violates": violations(row, specs)} for row in rows], Path(out))

@@ -148,7 +148,10 @@ def test_example_small_sweep(tmp_path, project_fmus):
     assert out.returncode == 0, out.stderr
     lines = [line for line in out.stdout.splitlines() if line.startswith("delay ")]
     assert len(lines) == 4 and all("margin" in line for line in lines), out.stdout
-    assert (tmp_path / "sweep" / "runs" / "summary.csv").is_file() and "run 0: 2001 rows" in out.stdout
+    # PSPM off over the delayed link violates the passivity bound, and the table says so
+    assert any("PSPM off" in line and "violates passivity.min_margin_J" in line for line in lines), out.stdout
+    assert not any("PSPM on" in line and "violates" in line for line in lines), out.stdout
+    assert (tmp_path / "sweep" / "runs" / "summary.csv").is_file() and "run 0: 8001 rows" in out.stdout
 
 
 def test_example_read_run(tmp_path, project_fmus):
