@@ -1,12 +1,26 @@
 """Helpers of the export tests (imported by conftest.py and the test modules)."""
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
+import sysconfig
+import venv
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 HOST_SOURCE = HERE / "host.c"
+
+
+def compile_host(out: Path, cc: str = "cc") -> Path:
+    """tests/export/host.c compiled into ``out`` as a C99 program linked with libdl only, against the FMI
+    headers of the FMUs' own front ends (fmpy's copy)."""
+    from telecosim.fmus.builder.native import fmi_include_dir
+    cmd = [cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-I", str(fmi_include_dir()),
+           str(HOST_SOURCE), "-o", str(out), "-ldl"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, encoding="utf-8")
+    assert proc.returncode == 0, proc.stderr
+    return out
 
 
 def _native_specs() -> dict:
@@ -81,3 +95,20 @@ def run_host(host: Path, unzipdir: Path, steps: int, step: float | None = None, 
     proc = subprocess.run(args, capture_output=True, text=True, env=env if env is not None else dict(os.environ),
                           timeout=timeout, encoding="utf-8")
     return HostRun(proc, names)
+
+
+def third_party_python(root: Path) -> Path:
+    """A venv under ``root`` whose site-packages points at ours without processing our .pth files: the
+    third-party packages, not this project (what a foreign tool's interpreter has). Returns its python."""
+    venv.EnvBuilder(with_pip=False).create(root / "env")
+    site = next((root / "env" / "lib").glob("python*/site-packages"))
+    lines = [sysconfig.get_paths()["purelib"]]
+    if importlib.util.find_spec("cmeel_pth") is not None:   # Pinocchio's wheels find their libraries through it
+        lines.append("import cmeel_pth")
+    (site / "third_party.pth").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    python = root / "env" / "bin" / "python"
+    probe = subprocess.run([str(python), "-c", "import importlib.util as u, numpy, fmpy, cv2, yaml; "
+                            "print(u.find_spec('models') is None and u.find_spec('orchestrator') is None)"],
+                           cwd=root, capture_output=True, text=True, encoding="utf-8")
+    assert probe.stdout.strip() == "True", (probe.stdout, probe.stderr)
+    return python

@@ -1,6 +1,7 @@
 """Run an SSP in libcosim (libcosimpy) and print the time series of the variables asked for, as JSON.
 
 usage: libcosim_driver.py SYSTEM.ssp DURATION STEP instance.variable [...]
+       libcosim_driver.py --fmu UNIT.fmu DURATION STEP      (one FMU alone: prints {"completed": ...})
 Meant for an interpreter without this project (tests/export/test_libcosim.py): only libcosim loads the FMUs.
 """
 import json
@@ -40,5 +41,17 @@ def main(ssp, duration, step, labels):
     print(json.dumps({"completed": completed, "series": series}))
 
 
+def run_fmu(fmu, duration, step):
+    """The FMU alone in an execution of libcosim's fixed-step algorithm, its inputs at their start values."""
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    log_output_level(CosimLogLevel.ERROR)
+    execution = CosimExecution.from_step_size(step_size=int(round(step * NS)))
+    execution.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="unit"))
+    print(json.dumps({"completed": bool(execution.simulate_until(int(round(duration * NS))))}))
+
+
 if __name__ == "__main__":
-    main(sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4:])
+    if sys.argv[1] == "--fmu":
+        run_fmu(sys.argv[2], float(sys.argv[3]), float(sys.argv[4]))
+    else:
+        main(sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4:])
