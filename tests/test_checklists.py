@@ -410,7 +410,7 @@ def test_the_stability_property_checklist_followed(scratch):
           "\n## Figures from the full campaign")
     # the campaign selects it, and its row and section reach the summary and report.md
     run("-m", "telecosim.orchestrator.campaign", "--properties", "8", "--out", "runs/campaign8")
-    report = (scratch / "runs" / "campaign7" / "report.md").read_text(encoding="utf-8")
+    report = (scratch / "runs" / "campaign8" / "report.md").read_text(encoding="utf-8")
     assert "8 PSPM passive at every network seed" in report and "## 8. PSPM at every network seed" in report, report
 
 

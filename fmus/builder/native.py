@@ -44,6 +44,10 @@ CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
 LDLIBS = ("-lm",)
 
 
+#: the shared C a unit's contracts (unit.yaml ``implements:``) bring into its sources/
+CONTRACT_SOURCES = {"passivity_layer": ("passivity_layer.h",)}
+
+
 @dataclass(frozen=True)
 class Layer:
     """What an FMI version changes in a native build: the C layer over fmu_core, the platform folder,
@@ -57,9 +61,11 @@ class Layer:
     cosim_attributes: dict        # the capabilities of the C layer
     build_description: bool       # sources described by sources/buildDescription.xml, not <SourceFiles>
 
-    @property
-    def common_sources(self) -> tuple[str, ...]:
-        return (self.layer, "fmu.h", "fmu_core.c", "fmu_core.h")
+    def common_sources(self, spec: UnitSpec) -> tuple[str, ...]:
+        """The shared C files in a unit's sources/: the FMI layer and the core, and the code the passivity
+        layers share for a unit that implements that contract."""
+        contracts = tuple(f for contract in spec.implements for f in CONTRACT_SOURCES.get(contract, ()))
+        return (self.layer, "fmu.h", "fmu_core.c", "fmu_core.h") + contracts
 
     @property
     def compiled_sources(self) -> tuple[str, ...]:
@@ -216,7 +222,7 @@ def native_inputs(spec: UnitSpec, layer: Layer = FMI2) -> list[Path]:
     FMI headers of fmpy (frozen by the standard).
     """
     here = Path(__file__).resolve().parent
-    files = [COMMON_DIR / f for f in layer.common_sources]
+    files = [COMMON_DIR / f for f in layer.common_sources(spec)]
     files += [spec.source_dir / "unit.yaml", spec.source_dir / "model.c"]
     files += sorted(spec.source_dir.glob("*.h"))
     files += [here / "native.py", FMUS_DIR / "spec.py", here / "modeldescription.py", here / "archive.py", UNITS_FILE]
@@ -278,7 +284,7 @@ def _compile(spec: UnitSpec, version: str, workdir: Path, layer: Layer) -> tuple
         raise BuildError(f"{spec.name}: missing {model_c}")
     src = workdir / "sources"
     src.mkdir()
-    sources = {name: (COMMON_DIR / name).read_bytes() for name in layer.common_sources}
+    sources = {name: (COMMON_DIR / name).read_bytes() for name in layer.common_sources(spec)}
     for h in sorted(spec.source_dir.glob("*.h")):
         sources[h.name] = h.read_bytes()
     sources["model.c"] = model_c.read_bytes()

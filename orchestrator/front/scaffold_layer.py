@@ -85,6 +85,7 @@ MODEL_C = """\
  * at the device's position x and pays the change of spring energy from E_L, so KE + S + E_L changes by at most
  * W_h: the contract's guarantee, whatever the network does, as long as E_L >= E_min >= 0. */
 #include "fmu.h"
+#include "passivity_layer.h"   /* what every layer shares: spring energy, budget checks */
 
 #define N SIZE_x_M
 
@@ -94,16 +95,6 @@ typedef struct {{
 }} ModelState;
 
 const size_t model_state_size = sizeof(ModelState);
-
-/* 1/2 |a - b|^2_K */
-static double spring(const double k[N], const double a[N], const double b[N])
-{{
-    double s = 0.0;
-    int i;
-    for (i = 0; i < N; i++)
-        s += 0.5 * k[i] * (a[i] - b[i]) * (a[i] - b[i]);
-    return s;
-}}
 
 static void contract_outputs(Variables *v)
 {{
@@ -121,8 +112,7 @@ fmi2Status model_initialize(ModelInstance *inst)
     int i, ok = 1;
     for (i = 0; i < N; i++)
         ok &= fmu_check(inst, v->K_M[i] > 0, "parameter K_M[%d] = %g must be > 0", i + 1, v->K_M[i]);
-    ok &= fmu_check(inst, v->E_min >= 0, "parameter E_min = %g must be >= 0", v->E_min);
-    ok &= fmu_check(inst, v->E_init >= v->E_min, "parameter E_init = %g must be >= E_min = %g", v->E_init, v->E_min);
+    ok &= layer_check_budget(inst, v->E_min, v->E_init, INFINITY);
     if (!ok)
         return fmi2Error;
     for (i = 0; i < N; i++)
@@ -148,7 +138,7 @@ fmi2Status model_do_step(ModelInstance *inst, double t, double h)
         for (i = 0; i < N; i++)
             st->y[i] = v->f[i] / v->K_M[i];
     }}
-    cost = spring(v->K_M, st->y, v->x_M) - spring(v->K_M, v->y_bar, v->x_M);
+    cost = layer_spring_energy(v->K_M, st->y, v->x_M) - layer_spring_energy(v->K_M, v->y_bar, v->x_M);
     if (!v->enabled || v->stored_energy - cost >= v->E_min) {{
         for (i = 0; i < N; i++)
             v->y_bar[i] = st->y[i];

@@ -27,6 +27,7 @@ from native_harness import unpack
 
 SPECS = {s.name: s for s in native_specs()}
 NATIVE_UNITS = tuple(SPECS)     # every native unit (the harness's list leaves out NetworkChannel)
+LAYERS = {name for name, spec in SPECS.items() if "passivity_layer" in spec.implements}   # they carry passivity_layer.h
 VERSION = "0.1.0"
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -66,7 +67,7 @@ def test_archive_layout_and_shared_sources(fmus3, fmus2, name):
             "modelDescription.xml", f"binaries/x86_64-linux/{name}.so", "documentation/index.html",
             "sources/buildDescription.xml", "sources/fmu3.c", "sources/fmu.h", "sources/fmu_core.c",
             "sources/fmu_core.h", "sources/model.c",
-            "sources/unit_variables.h"}
+            "sources/unit_variables.h"} | ({"sources/passivity_layer.h"} if name in LAYERS else set())
         assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in zf3.infolist())
         # one model, one shared header: model.c and fmu.h are the 2.0 FMU's bytes
         for shared in ("sources/model.c", "sources/fmu.h"):

@@ -76,6 +76,7 @@ def test_one_loader_class_for_both_versions():
     assert not hasattr(fmu_loader, "LoadedUnit3") and not hasattr(fmu_loader, "Block3")
     assert {v.version for v in fmu_loader.VERSIONS.values()} == {"2.0", "3.0"}
     assert fmu_loader.FMI2.setters() == ("Real", "Integer", "Boolean", "String")
-    assert fmu_loader.FMI3.setters() == ("Float64", "Int32", "Int64", "Boolean", "String")
+    assert fmu_loader.FMI3.setters() == ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+                                         "Int64", "UInt64", "Boolean", "String", "Binary")   # every type (issue 29)
     with pytest.raises(fmu_loader.BadFmu, match="fmiVersion '1.0'"):
         fmu_loader.fmi_version("x.fmu", type("MD", (), {"fmiVersion": "1.0"})())

@@ -9,6 +9,7 @@
  */
 #include <math.h>
 #include "fmu.h"
+#include "passivity_layer.h"
 
 #define N SIZE_x_M
 
@@ -18,16 +19,6 @@ typedef struct {
 } ModelState;
 
 const size_t model_state_size = sizeof(ModelState);
-
-/* 1/2 |a - b|^2_K */
-static double spring(const double k[N], const double a[N], const double b[N])
-{
-    double s = 0.0;
-    int i;
-    for (i = 0; i < N; i++)
-        s += 0.5 * k[i] * (a[i] - b[i]) * (a[i] - b[i]);
-    return s;
-}
 
 /* The contract's outputs that follow from the state (fmus/contracts.py). */
 static void contract_outputs(Variables *v)
@@ -51,11 +42,7 @@ fmi2Status model_initialize(ModelInstance *inst)
         ok &= fmu_check(inst, v->B_M[i] >= 0, "parameter B_M[%d] = %g must be >= 0", i + 1,
                         v->B_M[i]);
     }
-    ok &= fmu_check(inst, v->E_min >= 0, "parameter E_min = %g must be >= 0", v->E_min);
-    ok &= fmu_check(inst, v->E_init >= v->E_min, "parameter E_init = %g must be >= E_min = %g",
-                    v->E_init, v->E_min);
-    ok &= fmu_check(inst, v->E_max >= v->E_init, "parameter E_max = %g must be >= E_init = %g",
-                    v->E_max, v->E_init);
+    ok &= layer_check_budget(inst, v->E_min, v->E_init, v->E_max);
     if (!ok)
         return fmi2Error;
     for (i = 0; i < N; i++) {
@@ -80,16 +67,14 @@ fmi2Status model_do_step(ModelInstance *inst, double t, double h)
     Variables *v = &inst->v;
     ModelState *st = (ModelState *)inst->model;
     const double *x = v->x_M, *k = v->K_M;
-    double harvested = 0.0, before, after, energy, alpha = 1.0;
+    double harvested, before, after, energy, alpha = 1.0;
     int i;
     (void)t;
 
     /* (a) harvest a lower bound of the damping loss over the step: B dx^2 / h <= int B v^2 dt */
-    for (i = 0; i < N; i++) {
-        const double dx = x[i] - st->x_prev[i];
-        harvested += v->B_M[i] * dx * dx / h;
+    harvested = layer_harvest(v->B_M, x, st->x_prev, h);
+    for (i = 0; i < N; i++)
         st->x_prev[i] = x[i];
-    }
 
     /* (b) a new packet sets the target; otherwise the target is held */
     if (v->packet_count != st->last_count) {
@@ -100,10 +85,10 @@ fmi2Status model_do_step(ModelInstance *inst, double t, double h)
     }
 
     /* (c) the closest y_bar (K-norm) to y that keeps E >= E_min */
-    before = spring(k, v->y_bar, x);
+    before = layer_spring_energy(k, v->y_bar, x);
     if (v->enabled) {
         const double budget = v->reservoir_energy + harvested - v->E_min + before;
-        const double need = spring(k, v->y, x);
+        const double need = layer_spring_energy(k, v->y, x);
         if (need > budget)
             alpha = budget > 0 ? sqrt(budget / need) : 0.0;
     }
@@ -111,7 +96,7 @@ fmi2Status model_do_step(ModelInstance *inst, double t, double h)
         v->y_bar[i] = alpha < 1.0 ? x[i] + alpha * (v->y[i] - x[i]) : v->y[i];
 
     /* (d) the reservoir pays for the change of spring energy at x_k */
-    after = spring(k, v->y_bar, x);
+    after = layer_spring_energy(k, v->y_bar, x);
     energy = v->reservoir_energy + harvested - (after - before);
     v->reservoir_energy = energy < v->E_max ? energy : v->E_max;
     v->energy_harvested += harvested;

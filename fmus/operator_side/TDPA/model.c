@@ -9,6 +9,7 @@
  */
 #include <math.h>
 #include "fmu.h"
+#include "passivity_layer.h"
 
 #define N SIZE_x_M
 
@@ -19,16 +20,6 @@ typedef struct {
 } ModelState;
 
 const size_t model_state_size = sizeof(ModelState);
-
-/* The worst one-step loss of observed energy under the force a: sum_i h a_i^2 / (4 B_i). */
-static double worst_step_loss(const Variables *v, const double a[N], double h)
-{
-    double s = 0.0;
-    int i;
-    for (i = 0; i < N; i++)
-        s += h * a[i] * a[i] / (4.0 * v->B_M[i]);
-    return s;
-}
 
 /* The same weighted inner product, <a, b>_w with w_i = h / (4 B_i). */
 static double weighted_dot(const Variables *v, const double a[N], const double b[N], double h)
@@ -42,18 +33,18 @@ static double weighted_dot(const Variables *v, const double a[N], const double b
 
 /*
  * The passivity controller: the force F = beta (f - alpha v) closest to the cue f (alpha >= 0
- * least, beta = 1 if possible) with worst_step_loss(F) <= budget. With q(alpha) the loss of
+ * least, beta = 1 if possible) with layer_step_cost(F) <= budget. With q(alpha) the loss of
  * f - alpha v: q(alpha) = A alpha^2 - 2 P alpha + C, A = |v|_w^2, P = <f, v>_w, C = |f|_w^2.
  */
 static void control(Variables *v, const double f[N], double budget, double h)
 {
-    const double c = worst_step_loss(v, f, h);
+    const double c = layer_step_cost(f, v->B_M, h);
     double alpha = 0.0, beta = 1.0;
     int i;
     if (budget < 0.0)
         budget = 0.0;
     if (c > budget) {
-        const double a = worst_step_loss(v, v->v_M, h), p = weighted_dot(v, f, v->v_M, h);
+        const double a = layer_step_cost(v->v_M, v->B_M, h), p = weighted_dot(v, f, v->v_M, h);
         const double disc = p * p - a * (c - budget);
         if (a > 0.0 && p > 0.0 && disc >= 0.0) {
             alpha = (c - budget) / (p + sqrt(disc));   /* the smaller root of q(alpha) = budget */
@@ -62,7 +53,7 @@ static void control(Variables *v, const double f[N], double budget, double h)
             alpha = (a > 0.0 && p > 0.0) ? p / a : 0.0;   /* the least-loss damper, then scale */
             for (i = 0; i < N; i++)
                 damped[i] = f[i] - alpha * v->v_M[i];
-            q = worst_step_loss(v, damped, h);
+            q = layer_step_cost(damped, v->B_M, h);
             beta = q > 0.0 ? sqrt(budget / q) : 0.0;
         }
     }
@@ -90,11 +81,7 @@ fmi2Status model_initialize(ModelInstance *inst)
                         "parameter B_M[%d] = %g must be > 0 (the damping bounds the next step's work)",
                         i + 1, v->B_M[i]);
     }
-    ok &= fmu_check(inst, v->E_min >= 0, "parameter E_min = %g must be >= 0", v->E_min);
-    ok &= fmu_check(inst, v->E_init >= v->E_min, "parameter E_init = %g must be >= E_min = %g",
-                    v->E_init, v->E_min);
-    ok &= fmu_check(inst, v->E_max >= v->E_init, "parameter E_max = %g must be >= E_init = %g",
-                    v->E_max, v->E_init);
+    ok &= layer_check_budget(inst, v->E_min, v->E_init, v->E_max);
     if (!ok)
         return fmi2Error;
     for (i = 0; i < N; i++) {
@@ -122,11 +109,11 @@ void model_update_outputs(ModelInstance *inst) { (void)inst; }
 /* (a) the observer: book the step the device has just made under the held force. */
 static void observe(Variables *v, ModelState *st, double h)
 {
-    double harvested = 0.0, work = 0.0, withheld = 0.0, energy;
+    double harvested, work = 0.0, withheld = 0.0, energy;
     int i;
+    harvested = layer_harvest(v->B_M, v->x_M, st->x_prev, h);   /* <= the damping loss */
     for (i = 0; i < N; i++) {
         const double dx = v->x_M[i] - st->x_prev[i];
-        harvested += v->B_M[i] * dx * dx / h;   /* <= the damping loss (Cauchy-Schwarz) */
         work += v->force[i] * dx;               /* exact for the held force */
         withheld += (st->f_prev[i] - v->force[i]) * dx;
         st->x_prev[i] = v->x_M[i];

@@ -19,6 +19,7 @@
  */
 #include <math.h>
 #include "fmu.h"
+#include "passivity_layer.h"
 
 #define N SIZE_x_M
 
@@ -28,22 +29,6 @@ typedef struct {
 } ModelState;
 
 const size_t model_state_size = sizeof(ModelState);
-
-/* The worst a held force can take out of E_L over one step of length h (an axis with B = 0 and a force
- * on it: no bound). */
-static double worst_step_cost(const double force[N], const double damping[N], double h)
-{
-    double cost = 0.0;
-    int i;
-    for (i = 0; i < N; i++) {
-        if (force[i] == 0.0)
-            continue;
-        if (damping[i] <= 0.0)
-            return INFINITY;
-        cost += force[i] * force[i] * h / (4.0 * damping[i]);
-    }
-    return cost;
-}
 
 /* The largest alpha in [0, 1] with alpha^2 cost <= budget. */
 static double affordable_scale(double budget, double cost)
@@ -68,12 +53,11 @@ static void contract_outputs(Variables *v)
 /* Book the step that just ended: the held force's exact work and the harvested damping loss. */
 static void book_device_step(Variables *v, ModelState *st, double h)
 {
-    double work_on_device = 0.0, harvested = 0.0;
+    double work_on_device = 0.0, harvested;
     int i;
+    harvested = layer_harvest(v->B_M, v->x_M, st->x_prev, h);
     for (i = 0; i < N; i++) {
-        const double dx = v->x_M[i] - st->x_prev[i];
-        work_on_device += v->force[i] * dx;
-        harvested += v->B_M[i] * dx * dx / h;
+        work_on_device += v->force[i] * (v->x_M[i] - st->x_prev[i]);
         st->x_prev[i] = v->x_M[i];
     }
     v->stored_energy += harvested - work_on_device;
@@ -88,7 +72,7 @@ static void transform(Variables *v, double h)
     for (i = 0; i < N; i++)
         raw[i] = sqrt(2.0 * v->b[i]) * v->f[i] - v->b[i] * v->v_M[i];
     if (v->enabled)
-        alpha = affordable_scale(v->stored_energy - v->E_min, worst_step_cost(raw, v->B_M, h));
+        alpha = affordable_scale(v->stored_energy - v->E_min, layer_step_cost(raw, v->B_M, h));
     for (i = 0; i < N; i++) {
         const double w0 = sqrt(0.5 * v->b[i]) * v->v_M[i];
         v->v_used[i] = alpha < 1.0 ? w0 + alpha * (v->f[i] - w0) : v->f[i];
@@ -118,9 +102,7 @@ fmi2Status model_initialize(ModelInstance *inst)
         ok &= fmu_check(inst, v->B_M[i] >= 0, "parameter B_M[%d] = %g must be >= 0", i + 1, v->B_M[i]);
         ok &= fmu_check(inst, v->K_M[i] >= 0, "parameter K_M[%d] = %g must be >= 0", i + 1, v->K_M[i]);
     }
-    ok &= fmu_check(inst, v->E_min >= 0, "parameter E_min = %g must be >= 0", v->E_min);
-    ok &= fmu_check(inst, v->E_init >= v->E_min, "parameter E_init = %g must be >= E_min = %g",
-                    v->E_init, v->E_min);
+    ok &= layer_check_budget(inst, v->E_min, v->E_init, INFINITY);
     if (!ok)
         return fmi2Error;
     for (i = 0; i < N; i++)

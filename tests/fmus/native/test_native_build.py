@@ -33,7 +33,8 @@ def test_archive_layout(native_fmus, name):
         assert set(names) == {
             "modelDescription.xml", f"binaries/linux64/{name}.so", "documentation/index.html",
             "sources/fmu.c", "sources/fmu.h", "sources/fmu_core.c", "sources/fmu_core.h",
-            "sources/model.c", "sources/unit_variables.h"}
+            "sources/model.c", "sources/unit_variables.h"} | \
+            ({"sources/passivity_layer.h"} if "passivity_layer" in SPECS[name].implements else set())
         assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in zf.infolist())
         doc = zf.read("documentation/index.html").decode()
         for var in SPECS[name].variables:
