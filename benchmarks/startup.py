@@ -60,7 +60,8 @@ def child_env(tree: Path, pycache: Path) -> dict:
 
 
 def timed(argv: list[str], cwd: Path, env: dict) -> dict:
-    """{"wall", "cpu"} of one process, from its start to its exit; a failure ends the benchmark with its stderr."""
+    """{"wall", "cpu", "stdout"} of one process, from its start to its exit; a failure ends the benchmark with its
+    stderr."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, encoding="utf-8")
@@ -69,7 +70,7 @@ def timed(argv: list[str], cwd: Path, env: dict) -> dict:
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(map(str, argv))} (in {cwd}) failed (exit {proc.returncode}):\n{proc.stderr[-3000:]}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return {"wall": wall, "cpu": cpu}
+    return {"wall": wall, "cpu": cpu, "stdout": proc.stdout}
 
 
 def variants(trees: dict, tmp: Path, pycache: Path, plots: bool, ssp: tuple | None) -> dict:

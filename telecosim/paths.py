@@ -116,7 +116,28 @@ def distribution_folders() -> str:
     """A digest of sys.prefix and of the distribution metadata folders (``*.dist-info``, ``*.egg-info``) of each
     sys.path folder that holds any: what importlib.metadata finds. A folder without any adds nothing (a script's
     own folder, the current one), so that the search paths of a command, a script and a test share the key; a
-    zip archive on the path adds its size and time."""
+    zip archive on the path adds its size and time. Within a process the folders are listed again only when
+    the modification time of one of them moved (importlib.metadata's own rule for its listings)."""
+    times = _path_times()
+    if _LISTED.get("times") != times:
+        _LISTED.update(times=times, digest=_listing_digest())
+    return _LISTED["digest"]
+
+
+_LISTED: dict = {}      # the last listing's digest and the sys.path times it was taken at
+
+
+def _path_times() -> list:
+    times = [sys.prefix]
+    for entry in map(os.path.abspath, sys.path):
+        try:
+            times.append((entry, os.stat(entry).st_mtime_ns))
+        except OSError:
+            times.append((entry, None))
+    return times
+
+
+def _listing_digest() -> str:
     listing = [sys.prefix]
     for entry in map(os.path.abspath, sys.path):
         try:
