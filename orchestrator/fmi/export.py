@@ -12,6 +12,10 @@ writes into DIR (absent or empty):
   libpython and Python executable of the exporting environment, read by the FMU's
   front end when its host process has no Python (see fmus/fmi_python/python_runtime.c).
   Every FMU is checked with ``fmpy.validation.validate_fmu``.
+- ``fmi3/<Name>.fmu``: the same units as FMI 3.0 Co-Simulation: the native ones built from their model.c
+  (fmus/builder/native.py), the Python-backed ones as their FMI 2.0 FMU plus an FMI 3.0 layer over its front
+  end (fmus/fmi_python/export_shim3.c, ``python_fmi3_fmu``), except a unit with a String variable (Vision:
+  the FMI 3.0 modelDescription writer has no String).
 - ``<scenario>.ssp`` with ``--scenario``: the SSP 1.0 archive of the scenario's system
   (orchestrator/fmi/ssp.py), with ``--network-fmus`` the channel connections going
   through ``NetworkChannel`` FMUs.
@@ -35,7 +39,7 @@ from importlib import metadata
 from pathlib import Path
 
 from telecosim import paths
-from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK, BadInput
+from telecosim.errors import EXIT_BAD_INPUT, EXIT_OK, BadInput, BuildError
 from telecosim.errors import EXIT_RUN_FAILED as EXIT_FAILED
 from telecosim.fmus.builder import DEFAULT_OUT, build_all
 from telecosim.fmus.builder.archive import write_fmu_archive
@@ -250,6 +254,9 @@ def _readme(result: ExportResult, scenario, network_fmus: bool) -> str:
               "then pip install the packages above into the environment TELECOSIM_PYTHON points to.",
               "No FMU depends on the locale: they run with an empty environment (env -i, the C",
               "locale); the Python-backed ones start their interpreter in UTF-8 mode.", ""]
+    if result.fmi3:
+        lines += ["FMI 3.0 copies (fmi3/, x86_64-linux): " + ", ".join(p.stem for p, _ in result.fmi3) + ";",
+                  "  the Python-backed ones run through the same Python front end as their FMI 2.0 FMU.", ""]
     if result.ssp is not None:
         from telecosim.orchestrator.fmi.ssp import PARAMETER_SET  # loaded already: the SSP was written
         r = result.ssp
@@ -306,6 +313,78 @@ def export_fmi3(names: list[str], out_dir: Path, validate: bool = True, log=prin
     return copies
 
 
+#: <CoSimulation> of a Python unit's FMI 3.0 copy: the 2.0 build's capabilities, in FMI 3.0's names
+PYTHON_FMI3_COSIM = {"canHandleVariableCommunicationStepSize": "true", "needsExecutionTool": "true",
+                     "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "false",
+                     "canSerializeFMUState": "false", "providesDirectionalDerivatives": "false",
+                     "hasEventMode": "false"}
+
+
+def _python_fmi3_binary(spec, fmi2_guid: str, token: str) -> bytes:
+    """binaries/x86_64-linux/<Name>.so: export_shim3.c, the FMI 3.0 layer over the unit's 2.0 front end."""
+    import subprocess
+    from telecosim.fmus.builder.modeldescription import time_value_reference  # lazy: start-up cost, only here
+    from telecosim.fmus.builder.native import fmi_include_dir  # lazy: start-up cost, only for this compilation
+    layer = paths.part_dir("fmus") / "fmi_python" / "export_shim3.c"
+    with tempfile.TemporaryDirectory(prefix="telecosim-fmi3-") as tmp:
+        out = Path(tmp) / f"{spec.name}.so"
+        cmd = ["cc", "-shared", "-fPIC", "-O2", "-s", "-std=gnu11", "-fvisibility=hidden", "-Wall", "-Wextra",
+               "-Werror", f'-DTELECOSIM_TOKEN="{token}"', f'-DTELECOSIM_GUID="{fmi2_guid}"',
+               f'-DTELECOSIM_MODEL="{spec.name}"', f"-DTELECOSIM_TIME_VR={time_value_reference(spec)}",
+               "-I", str(fmi_include_dir()), str(layer), "-o", str(out), "-ldl"]
+        run = subprocess.run(cmd, capture_output=True, text=True, encoding="utf-8")
+        if run.returncode != 0:
+            raise BuildError(f"{spec.name}: compiling {layer.name} failed:\n{' '.join(cmd)}\n"
+                               f"{run.stderr}")
+        return out.read_bytes()
+
+
+def python_fmi3_fmu(spec, built: Path, target: Path) -> Path:
+    """The Python unit ``spec`` as FMI 3.0 Co-Simulation, from its built FMI 2.0 FMU: the same archive (the
+    2.0 front end and pythonfmu stay in binaries/linux64/, the bundle in resources/) plus the FMI 3.0
+    modelDescription (the same UnitSpec, modeldescription.Fmi3Writer) and export_shim3.c's library in
+    binaries/x86_64-linux/, which runs the unit through that 2.0 front end."""
+    from fmpy import read_model_description
+    from telecosim.fmus.builder.modeldescription import instantiation_token, model_description  # lazy: start-up cost
+    md2 = read_model_description(str(built), validate=False)
+    with zipfile.ZipFile(built) as zf:
+        entries = {i.filename: zf.read(i.filename) for i in zf.infolist() if not i.is_dir()}
+    entries["modelDescription.xml"] = model_description(
+        spec, md2.version, "telecosim orchestrator/fmi/export.py (fmus/fmi_python/export_shim3.c)",
+        PYTHON_FMI3_COSIM, fmi_version="3.0")
+    entries[f"binaries/x86_64-linux/{spec.name}.so"] = _python_fmi3_binary(
+        spec, md2.guid, instantiation_token(spec, md2.version))
+    entries[ENV_FILE] = python_env_text().encode()
+    return write_fmu_archive(target, entries)
+
+
+def fmi3_unsupported(spec) -> str | None:
+    """Why a Python unit has no FMI 3.0 copy (None: it has one)."""
+    strings = [s.name for s in spec.scalars if s.type == "String"]
+    if strings:
+        return (f"a String variable ({', '.join(strings)}): fmus/builder/modeldescription.py's FMI 3.0 writer "
+                f"writes Real, Integer and Boolean only")
+    return None
+
+
+def export_python_fmi3(specs: list, built: dict, out_dir: Path, validate: bool = True, log=print) -> list:
+    """The Python units also as FMI 3.0 Co-Simulation (python_fmi3_fmu), those the FMI 3.0 writer covers."""
+    copies = []
+    for spec in specs:
+        why = fmi3_unsupported(spec)
+        if why:
+            if log:
+                log(f"no FMI 3.0 copy of {spec.name}: {why}")
+            continue
+        path = python_fmi3_fmu(spec, built[spec.name], Path(out_dir) / f"{spec.name}.fmu")
+        from fmpy.validation import validate_fmu
+        problems = validate_fmu(str(path)) if validate else []
+        copies.append((path, problems))
+        if log:
+            log(f"exported {path} (FMI 3.0, {'valid' if not problems else f'{len(problems)} problem(s)'})")
+    return copies
+
+
 def export(units, out_dir, scenario_path=None, network_fmus: bool = False, parameter_files: bool = False,
            validate: bool = True, log=print) -> ExportResult:
     """Build and export ``units`` (names; default see module docstring) into ``out_dir``."""
@@ -338,6 +417,8 @@ def export(units, out_dir, scenario_path=None, network_fmus: bool = False, param
         if log:
             log(f"exported {exported.path} ({status})")
     result.fmi3 = export_fmi3([n for n in names if specs[n].kind == "native"], out_dir / "fmi3", validate, log)
+    result.fmi3 += export_python_fmi3([specs[n] for n in names if specs[n].kind == "python"], built,
+                                      out_dir / "fmi3", validate, log)
     if scenario is not None:
         from telecosim.orchestrator.fmi.ssp import write_ssp  # lazy: the SSP writer (numpy, xml: ~90 ms) only with a scenario
         exported_paths = {f.name: f.path for f in result.fmus}
@@ -393,13 +474,10 @@ def main(argv=None) -> int:
     except Exception as e:  # noqa: BLE001 — build or packaging failure: say what, exit 1
         _err(f"{type(e).__name__}: {e}")
         return EXIT_FAILED
-    bad = [f for f in result.fmus if f.problems]
-    for path, problems in result.fmi3:
-        if problems:
-            _err(f"{path.name} (FMI 3.0): " + "; ".join(map(str, problems)))
-            bad.append(path)
-    for f in bad:
-        _err(f"{f.path.name}: " + "; ".join(map(str, f.problems)))
+    bad = [(f.path.name, f.problems) for f in result.fmus if f.problems]
+    bad += [(f"{path.name} (FMI 3.0)", problems) for path, problems in result.fmi3 if problems]
+    for name, problems in bad:
+        _err(f"{name}: " + "; ".join(map(str, problems)))
     print(f"wrote {result.readme}")
     return EXIT_FAILED if bad else EXIT_OK
 

@@ -115,9 +115,12 @@ def _libcosim(python: Path, args: list, work: Path) -> str:
     return PASS if json.loads(lines[-1])["completed"] else failed("simulate_until did not complete")
 
 
-def fmpy_ssp(ssp: Path, duration: float) -> str:
-    """fmpy.ssp.simulate_ssp in a child process (ssp_driver below): Jacobi, one step for every FMU."""
-    proc = subprocess.run([sys.executable, str(Path(__file__)), "--fmpy-ssp", str(ssp), repr(duration)],
+def fmpy_ssp(ssp: Path, duration: float, exchange_initial_outputs: bool = False) -> str:
+    """fmpy.ssp.simulate_ssp in a child process (_fmpy_ssp_child): Jacobi, one step for every FMU.
+    ``exchange_initial_outputs``: its loop with one exchange of the outputs of initialization mode before its
+    first step (what libcosim does), to tell that exchange from the rest of fmpy's master."""
+    extra = ["--exchange-initial-outputs"] if exchange_initial_outputs else []
+    proc = subprocess.run([sys.executable, str(Path(__file__)), "--fmpy-ssp", str(ssp), repr(duration), *extra],
                           capture_output=True, text=True, encoding="utf-8", timeout=900)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("SSP ")]
     if not lines:
@@ -129,18 +132,33 @@ def fmpy_ssp(ssp: Path, duration: float) -> str:
     return failed(f"{r['where']}: {why}" if r["where"] else why)
 
 
-def _fmpy_ssp_child(ssp: str, duration: float) -> None:
+def _fmpy_ssp_child(ssp: str, duration: float, exchange_initial_outputs: bool) -> None:
     """In the child: run the SSP, say where it failed (the component and time of the failing step)."""
     import numpy as np
     from fmpy.ssp import simulation
-    current = {}
-    step = simulation.do_step
+    current, components, connections = {}, [], []
+    instantiate, step, connect = simulation.instantiate_fmu, simulation.do_step, simulation.get_connections
+
+    def instantiate_fmu(component, *args, **kwargs):
+        instantiate(component, *args, **kwargs)
+        components.append(component)
+
+    def get_connections(system):
+        connections.extend(connect(system))
+        return connections
 
     def do_step(component, time, step_size):
+        if exchange_initial_outputs and not current:   # before the first step: outputs -> connected inputs
+            for c in components:
+                for connector in (k for k in c.connectors if k.kind == "output"):
+                    connector.value = simulation.get_value(c, connector.name)
+            for start, end in connections:
+                end.value = start.value
         current.update(component=component.name, time=time)
         step(component, time, step_size)
 
-    simulation.do_step = do_step
+    simulation.instantiate_fmu, simulation.do_step, simulation.get_connections = \
+        instantiate_fmu, do_step, get_connections
     try:
         rows = simulation.simulate_ssp(ssp, stop_time=duration, step_size=SYSTEM_STEP)
         finite = all(np.isfinite(rows[n]).all() for n in rows.dtype.names if rows[n].dtype.kind == "f")
@@ -311,9 +329,10 @@ def main(argv=None) -> int:
     p.add_argument("--write", action="store_true", help=f"write the tables into {DOC.relative_to(ROOT)}")
     p.add_argument("--work", type=Path, help="folder for the runs (default: a temporary one)")
     p.add_argument("--fmpy-ssp", nargs=2, metavar=("SSP", "DURATION"), help=argparse.SUPPRESS)
+    p.add_argument("--exchange-initial-outputs", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.fmpy_ssp:
-        _fmpy_ssp_child(args.fmpy_ssp[0], float(args.fmpy_ssp[1]))
+        _fmpy_ssp_child(args.fmpy_ssp[0], float(args.fmpy_ssp[1]), args.exchange_initial_outputs)
         return 0
     import tempfile
     with tempfile.TemporaryDirectory(prefix="telecosim-compat-") as tmp:

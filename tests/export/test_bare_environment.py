@@ -23,6 +23,7 @@ import pytest
 
 from export_helpers import HERE, extract, model_description, run_host
 from telecosim.fmus.spec import all_specs
+from telecosim.orchestrator.fmi.export import fmi3_unsupported
 
 #: what `env -i` leaves a program: nothing (so the C locale)
 EMPTY_ENV: dict = {}
@@ -30,7 +31,8 @@ EMPTY_ENV: dict = {}
 ASCII_PYTHON_ENV = {"PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
 STEPS = 10
 SPECS = {s.name: s for s in all_specs()}
-FMUS = [(name, "2.0") for name in SPECS] + [(name, "3.0") for name, s in SPECS.items() if s.kind == "native"]
+FMUS = [(name, "2.0") for name in SPECS] + [(name, "3.0") for name, s in SPECS.items()
+                                             if s.kind == "native" or fmi3_unsupported(s) is None]
 
 
 def _fmu(exported, name, version):

@@ -10,11 +10,28 @@ import pytest
 import compat_matrix as cm
 
 
-def test_the_committed_matrix_is_what_a_run_gives(tmp_path):
-    body = cm.tables(tmp_path)
+@pytest.fixture(scope="module")
+def matrix_run(tmp_path_factory):
+    """The matrix, run once: (its folder, its tables)."""
+    work = tmp_path_factory.mktemp("matrix")
+    return work, cm.tables(work)
+
+
+def test_the_committed_matrix_is_what_a_run_gives(matrix_run):
+    _, body = matrix_run
     assert "✗" in body and body.count("✓") > 20, "the matrix ran tools that pass and one that fails"
     committed = cm.committed(cm.DOC.read_text(encoding="utf-8"))
     assert committed == body, "docs/export.md's matrix is stale: python tests/export/compat_matrix.py --write"
+
+
+def test_fmpy_ssp_fails_experiment1_only_by_its_zero_inputs_before_the_first_exchange(matrix_run):
+    """fmpy.ssp feeds 0.0 to every input at its first step: Vision gets a zero quaternion at t = 0. The same
+    loop with one exchange of the initial outputs first (what libcosim and our master do) runs it through."""
+    work, _ = matrix_run
+    ssp = work / "experiment1" / "experiment1.ssp"
+    plain = cm.fmpy_ssp(ssp, cm.SYSTEMS["experiment1"])
+    assert plain.startswith("✗ vision at t = 0 s: ValueError") and "got array([0., 0., 0., 0.])" in plain, plain
+    assert cm.fmpy_ssp(ssp, cm.SYSTEMS["experiment1"], exchange_initial_outputs=True) == cm.PASS
 
 
 @pytest.fixture

@@ -82,7 +82,8 @@ def test_cli_with_scenario_and_network_fmus(tmp_path, capsys):
     code = export_mod.main(["PassivityObserver", "--out", str(out), "--scenario", scenario, "--network-fmus"])
     assert code == 0, capsys.readouterr().err
     files = sorted(p.name for p in out.iterdir())
-    assert files == ["PassivityObserver.fmu", "README.txt", "haptic_loop.ssp"]   # no channel on a unit link
+    assert files == ["PassivityObserver.fmu", "README.txt", "fmi3", "haptic_loop.ssp"]   # no channel on a unit link
+    assert [p.name for p in (out / "fmi3").iterdir()] == ["PassivityObserver.fmu"]
     readme = (out / "README.txt").read_text(encoding="utf-8")
     for words in ("SSP 1.0", "per-unit communication steps", "exchange order", "scripted input pspm.f",
                   "NetworkChannel", "not numpy's", "Python-backed: needs Python 3.11 with numpy, PyYAML",
@@ -144,10 +145,12 @@ def test_cli_refuses_an_out_that_is_a_file(tmp_path, capsys):
 
 
 def test_native_units_are_exported_as_fmi3_too(exported):
-    """The same unit.yaml and model.c, also as FMI 3.0 Co-Simulation (issue 14.7), validated with fmpy."""
+    """The same unit.yaml and model.c, also as FMI 3.0 Co-Simulation (issue 14.7), validated with fmpy; and the
+    Python-backed ones the FMI 3.0 writer covers (issue 29: tests/export/test_python_fmi3.py)."""
     copies = exported["result"].fmi3
     native = sorted(s.name for s in all_specs() if s.kind == "native")
-    assert sorted(p.stem for p, _ in copies) == native
+    python = sorted(s.name for s in all_specs() if s.kind == "python" and export_mod.fmi3_unsupported(s) is None)
+    assert sorted(p.stem for p, _ in copies) == sorted(native + python)
     for path, problems in copies:
         assert problems == [] and path.parent == exported["dir"] / "fmi3"
         assert read_model_description(str(path)).fmiVersion == "3.0"
