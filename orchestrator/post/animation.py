@@ -56,6 +56,12 @@ def pyplot():
     return plt
 
 
+def __getattr__(name):          # ``animation.plt``, as when pyplot was imported with the module (PEP 562)
+    if name == "plt":
+        return pyplot()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 class AnimationSkipped(Exception):
     """The run cannot be animated (no robot side, a needed signal not recorded); the message says why."""
 
