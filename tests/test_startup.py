@@ -239,3 +239,15 @@ def test_a_short_run_shows_no_bar_and_a_long_one_does(capsys, monkeypatch):
     bar.close()
     err = capsys.readouterr().err
     assert "long" in err and "100%" in err and "1.00k/1.00k" in err
+
+
+def test_a_recorder_closed_before_its_first_rows_leaves_a_stream_of_no_rows(tmp_path):
+    """Nothing handed over (a run stopped at once): closing keeps nothing, the file reads back as no rows."""
+    from types import SimpleNamespace
+    (tmp_path / "run").mkdir()
+    rec = recorder.Recorder(tmp_path / "run", SimpleNamespace(record=[], record_ticks=1))
+    rec.columns = ["time", "a.x"]
+    rec.begin()
+    rec.close()
+    columns, data = recorder.load_signals(tmp_path / "run")
+    assert columns == ["time", "a.x"] and data.shape == (0, 2) and rec.rows_written == 0

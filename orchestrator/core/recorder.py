@@ -308,7 +308,7 @@ class Recorder(SignalSampler):
             finally:
                 self.rows_written = sink.rows
         handed, self._handed = self._handed, None
-        if handed is not None and sum(len(b) for b in handed) == sink.rows:
+        if handed and sum(len(b) for b in handed) == sink.rows:
             LAST_READ.remember(self.path, self.columns, np.concatenate(handed))
 
 
