@@ -49,6 +49,7 @@ import numpy as np
 
 from telecosim.orchestrator.split import protocol as P
 from telecosim.orchestrator.core import interrupts
+from telecosim.orchestrator.fmi.fmu_loader import FMI2
 from telecosim.orchestrator.split.options import seconds
 
 STATE_LINK, FORCE_LINK = 0, 1
@@ -168,6 +169,11 @@ class DeviceUnit:
                       "force_limit_N": self.force_limit.tolist()}
         self.warnings: list[str] = []
         self._keeping = None            # (thread, stop event) between initialization and the first step
+        # what the master reads of every unit (fmu_loader.LoadedUnit's): the device stands for the FMI 2.0
+        # MasterDevice whose description it has, and never asks to stop
+        self.fmi = FMI2
+        self.instantiated = self.initialized = False
+        self.stop_request = None
 
     def record(self, label, text):
         self.messages.append(f"{label}: {text}")
@@ -183,6 +189,7 @@ class DeviceUnit:
         local = self.address[0] in ("127.0.0.1", "localhost")
         self.transport = P.Transport("127.0.0.1" if local else "0.0.0.0", 0, token=None)   # None until the handshake
         self.transport.connect(*self.address)
+        self.instantiated = True
 
     def begin_initialization(self, start, stop, values):
         by_name = {v.name: v for v in self.md.modelVariables}
@@ -206,6 +213,7 @@ class DeviceUnit:
         thread = threading.Thread(target=self._keep_session, args=(stop,), daemon=True)
         self._keeping = (thread, stop)
         thread.start()
+        self.initialized = True
 
     def _keep_session(self, stop):
         """Until the first step (the peer may take minutes to load): zero force, which keeps the session
@@ -304,7 +312,8 @@ class DeviceUnit:
     def _stored(self):
         return float(self._get("kinetic_energy")[0] + self._get("spring_energy")[0] + self._get("energy_dissipated")[0])
 
-    def block(self, type_, vrs, buffer=None):
+    def block(self, type_, vrs, buffer=None, variables=None):
+        """The master's view of some of the device's variables (all Real scalars: ``variables`` has no arrays)."""
         return _Block(self.table, vrs, buffer)
 
     def report(self) -> dict:
