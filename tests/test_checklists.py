@@ -110,6 +110,8 @@ def test_the_unit_checklist_followed_through_the_scaffold(scratch):
     # the Python skeleton too: built, and its generated test
     run(*cli, "new", "unit", "PyLag", "--python")
     run(*cli, "build", "PyLag")
+    readme.write_text(readme.read_text(encoding="utf-8").replace(          # its README row too (step 6)
+        "\n| `PSPM` |", "\n| `PyLag` | Python | 1 kHz | a first-order lag |\n| `PSPM` |", 1), encoding="utf-8")
     out = run(*pytest, "tests/fmus/python/test_py_lag.py").stdout
     assert "failed" not in out and "2 passed" in out, out
     # 7. in a scenario: validated, then run
