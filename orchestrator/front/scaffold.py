@@ -70,7 +70,12 @@ def new_unit(name: str, kind: str, role: str = "robot_side", root: Path | None =
     (the test last). ``root``: the checkout (default: the one this telecosim runs from)."""
     root = Path(root) if root is not None else checkout()
     check_name(name, kind, role, root)
-    files = unit_files(name, kind, role, root)
+    return write_files(unit_files(name, kind, role, root))
+
+
+def write_files(files: dict[Path, str]) -> list[Path]:
+    """Write a scaffold's files (path -> text, all computed and checked before: none or all are written);
+    returns their paths in order."""
     for path, text in files.items():
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text, encoding="utf-8")

@@ -28,7 +28,7 @@ import keyword
 import re
 from pathlib import Path
 
-from telecosim.orchestrator.front.scaffold import ScaffoldError, checkout
+from telecosim.orchestrator.front.scaffold import ScaffoldError, checkout, write_files
 
 #: a loss model's name is a scenario key, snake_case as the catalogue's (and LOSS_<NAME> in C)
 NAME_RULE = re.compile(r"[a-z][a-z0-9_]*\Z")
@@ -142,11 +142,7 @@ def new_channel_model(name: str, root: Path | None = None) -> list[Path]:
     if missing:
         raise ScaffoldError(f"telecosim new channel-model edits {', '.join(missing)}: not in {root}")
     check_name(name, root)
-    files = channel_model_files(name, root)
-    for path, text in files.items():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8")
-    return list(files)
+    return write_files(channel_model_files(name, root))
 
 
 NETWORK_KIND = """\

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from telecosim.orchestrator.front.scaffold import ScaffoldError, check_name, checkout, snake, test_path
+from telecosim.orchestrator.front.scaffold import ScaffoldError, check_name, checkout, snake, test_path, write_files
 
 ROLE = "operator_side"
 
@@ -42,11 +42,7 @@ def new_layer(name: str, root: Path | None = None) -> list[Path]:
     check_name(name, "native", ROLE, root)
     if variant_path(name, root).exists():
         raise ScaffoldError(f"layer name {name!r}: its variant {variant_path(name, root)} exists")
-    files = layer_files(name, root)
-    for path, text in files.items():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8")
-    return list(files)
+    return write_files(layer_files(name, root))
 
 
 UNIT_YAML = """\
