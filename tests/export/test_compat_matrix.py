@@ -19,18 +19,18 @@ def matrix_run(tmp_path_factory):
 
 def test_the_committed_matrix_is_what_a_run_gives(matrix_run):
     _, body = matrix_run
-    assert "✗" in body and body.count("✓") > 20, "the matrix ran tools that pass and one that fails"
+    assert "✗" in body and body.count("✓") > 20, "the matrix ran tools that pass and one that fails (libcosim on FMI 3.0)"
     committed = cm.committed(cm.DOC.read_text(encoding="utf-8"))
     assert committed == body, "docs/export.md's matrix is stale: python tests/export/compat_matrix.py --write"
 
 
-def test_fmpy_ssp_fails_experiment1_only_by_its_zero_inputs_before_the_first_exchange(matrix_run):
-    """fmpy.ssp feeds 0.0 to every input at its first step: Vision gets a zero quaternion at t = 0. The same
-    loop with one exchange of the initial outputs first (what libcosim and our master do) runs it through."""
+def test_fmpy_ssp_runs_experiment1_though_it_feeds_zeros_before_the_first_exchange(matrix_run):
+    """fmpy.ssp feeds 0.0 to every input at its first step (no exchange of the initial outputs first): the
+    Vision unit and the controllers then hold, as they do in initialization, and the system runs through; with
+    one initial exchange (what libcosim and our master do) it runs too."""
     work, _ = matrix_run
     ssp = work / "experiment1" / "experiment1.ssp"
-    plain = cm.fmpy_ssp(ssp, cm.SYSTEMS["experiment1"])
-    assert plain.startswith("✗ vision at t = 0 s: ValueError") and "got array([0., 0., 0., 0.])" in plain, plain
+    assert cm.fmpy_ssp(ssp, cm.SYSTEMS["experiment1"]) == cm.PASS
     assert cm.fmpy_ssp(ssp, cm.SYSTEMS["experiment1"], exchange_initial_outputs=True) == cm.PASS
 
 

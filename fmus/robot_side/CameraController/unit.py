@@ -27,11 +27,18 @@ class CameraController(PyUnit):
         self._arm = ArmKinematics()
         self._q_rest = self.q_C.copy()   # the configuration the cell starts in
         self._estimates = None           # the bytes of the pose estimates that _pose_terms was computed from
-        if not (is_orientation(self.cam_q_G) and self.cam_p_O[2] > 0 and self.cam_p_G[2] > 0):
-            self.qd_C[:], self.v_C[:], self.w_C[:] = 0.0, 0.0, 0.0   # nothing seen yet (a master initializing
-            self.holding = True                                     # with zeros): command nothing
+        if not self._measured():
+            self._hold()            # nothing seen yet (a master initializing with zeros): command nothing
             return
         self.step(0.0, 0.0)
+
+    def _measured(self) -> bool:
+        """Pose estimates that name a scene in front of the camera: not a master's zeros before its first exchange."""
+        return is_orientation(self.cam_q_G) and self.cam_p_O[2] > 0 and self.cam_p_G[2] > 0
+
+    def _hold(self):
+        self.qd_C[:], self.v_C[:], self.w_C[:] = 0.0, 0.0, 0.0
+        self.holding = True
 
     def _pose_terms(self):
         """p, L, L^+, ^C R_G, the projector onto ker L, |p_d - p| (and the visual-quality index): functions
@@ -41,6 +48,10 @@ class CameraController(PyUnit):
         if self.null_objective == 1:
             estimates += self.cam_q_O.tobytes()
         if estimates != self._estimates:
+            self._estimates = estimates
+            if not self._measured():
+                self._terms = None
+                return None
             p_O, Z_O = project_point(self.cam_p_O)
             p_G, Z_G = project_point(self.cam_p_G)
             p = np.concatenate([p_O, p_G])
@@ -50,11 +61,14 @@ class CameraController(PyUnit):
             projector = image_null_projector(L, L_pinv) if self.null_objective != 1 and self.k_rest > 0 else None
             quality = self._visual_quality() if self.null_objective == 1 else None
             self._terms = (p, cR_G, L, L_pinv, projector, norm(self.p_d - p), quality)
-            self._estimates = estimates
         return self._terms
 
     def step(self, t, h):
-        p, cR_G, L, L_pinv, projector, image_error, quality = self._pose_terms()
+        terms = self._pose_terms()
+        if terms is None:           # no measurement (a master that steps before its first exchange)
+            self._hold()
+            return
+        p, cR_G, L, L_pinv, projector, image_error, quality = terms
         c_v_G = cR_G @ self.v_G       # ^C v_G = ^C R_G v_G
         J_C = self._arm.jacobian_local(self.q_C, "camera_optical")
         law = camera_twist_from if self.compensate_gripper else camera_twist_printed_from

@@ -19,10 +19,14 @@ class GripperController(PyUnit):
             raise ParameterError("qd_limit", "must be > 0")
         self._arm = ArmKinematics()
         self._estimates = None   # the bytes of the pose estimates that _pose_terms was computed from
-        if not (is_orientation(self.cam_q_G) and np.any(self.cam_p_O != self.cam_p_G)):
+        if not self._measured():
             self._hold()            # no measurement yet (a master initializing with zeros): command nothing
             return
         self.step(0.0, 0.0)
+
+    def _measured(self) -> bool:
+        """Pose estimates that name a scene: not the zeros of a master before its first exchange."""
+        return is_orientation(self.cam_q_G) and bool(np.any(self.cam_p_O != self.cam_p_G))
 
     def _hold(self):
         self.qd_G[:], self.v_G[:], self.w_G[:] = 0.0, 0.0, 0.0
@@ -33,15 +37,22 @@ class GripperController(PyUnit):
         which change at the camera's rate; computed again only when their bits change."""
         estimates = self.cam_q_G.tobytes() + self.cam_p_G.tobytes() + self.cam_p_O.tobytes()
         if estimates != self._estimates:
+            self._estimates = estimates
+            if not self._measured():
+                self._terms = None
+                return None
             gP_O = relative_position(matrix_from_quat(self.cam_q_G), self.cam_p_G, self.cam_p_O)  # gR_O: not needed
             s, d = direction_and_distance(gP_O)
             self._terms = (s, d, direction_error(s, self.s_d), gripper_primary_twist(s, d, self.s_d, self.k_G),
                            null_space_basis(s, d))
-            self._estimates = estimates
         return self._terms
 
     def step(self, t, h):
-        s, d, task_error, primary, N = self._pose_terms()
+        terms = self._pose_terms()
+        if terms is None:           # no measurement (a master that steps before its first exchange)
+            self._hold()
+            return
+        s, d, task_error, primary, N = terms
         twist = gripper_twist_from(primary, N, getattr(self, "lambda"))   # 'lambda' is a Python keyword
         qd = joint_velocities(self._arm.jacobian_local(self.q_G, "gripper_tcp"), twist)
         scale = uniform_speed_scale(qd, self.qd_limit)

@@ -241,10 +241,19 @@ class Vision(PyUnit):
             raise ParameterError("worker", "must be " + ", ".join(f"{k} ({v})" for k, v in WORKERS.items())
                                  + f", got {self.worker}")
 
+    def _hold(self, h):
+        """No valid scene: nothing measured, the outputs held and marked invalid, older by the step."""
+        self.valid_G = self.valid_O = False
+        self.age_G += h
+        self.age_O += h
+
     def _true_poses(self):
         return _camera_poses(*(getattr(self, name) for name in _POSE_INPUTS))
 
     def step(self, t, h):
+        if not all(map(is_orientation, (self.q_WC, self.q_WG, self.q_WO))):
+            self._hold(h)           # no scene yet: a master that steps before its first exchange feeds zeros
+            return
         if self.latency_frames:
             self._step_delayed(t)
         else:

@@ -151,3 +151,29 @@ def test_initialization_takes_the_zeros_a_master_may_give(project_fmus, tmp_path
         assert not commanded, commanded
     finally:
         unit.close()
+
+
+@pytest.mark.parametrize("name", ("Vision", "GripperController", "CameraController"))
+def test_a_step_before_the_first_exchange_holds(project_fmus, tmp_path, name):
+    """fmpy.ssp (issue 29) steps every unit once before it exchanges any value: the units that read pose
+    estimates get zeros in their first step too. They hold (nothing measured, nothing commanded) and step on
+    without an error, and their outputs stay finite."""
+    unit = FmuDriver(project_fmus[name], tmp_path / name, instance_name=name)
+    try:
+        unit.fmu.setupExperiment(startTime=0.0)
+        unit.fmu.enterInitializationMode()
+        inputs = [v.valueReference for v in unit.md.modelVariables if v.causality == "input" and v.type == "Real"]
+        unit.fmu.setReal(inputs, [0.0] * len(inputs))
+        unit.fmu.exitInitializationMode()
+        for k in range(3):
+            unit.fmu.doStep(k * 0.002, 0.002)
+        outputs = [v for v in unit.md.modelVariables if v.causality == "output" and v.type in ("Real", "Boolean")]
+        values = {v.name: (unit.fmu.getReal if v.type == "Real" else unit.fmu.getBoolean)([v.valueReference])[0]
+                  for v in outputs}
+        assert not unit.errors() and all(math.isfinite(float(x)) for x in values.values())
+        commanded = [n for n, x in values.items() if n.startswith(("qd_", "v_", "w_")) and x != 0.0]
+        assert not commanded, commanded
+        held = {n: x for n, x in values.items() if n in ("holding", "valid_G", "valid_O")}
+        assert held and all(bool(x) == (n == "holding") for n, x in held.items()), held
+    finally:
+        unit.close()
