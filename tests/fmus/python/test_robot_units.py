@@ -133,16 +133,21 @@ def test_vision_measures_the_start_scene_in_both_modes(project_fmus, tmp_path, m
         vision.close()
 
 
+def _zeros_in_initialization(unit):
+    """Into initialization mode with every Real input at 0, as a master may leave them."""
+    unit.fmu.setupExperiment(startTime=0.0)
+    unit.fmu.enterInitializationMode()
+    inputs = [v.valueReference for v in unit.md.modelVariables if v.causality == "input" and v.type == "Real"]
+    unit.fmu.setReal(inputs, [0.0] * len(inputs))
+
+
 @pytest.mark.parametrize("name", ROBOT_UNITS + ("PassivityObserver",))
 def test_initialization_takes_the_zeros_a_master_may_give(project_fmus, tmp_path, name):
     """A master may set every input to 0 and read the outputs before any value has propagated (libcosim does):
     the unit initializes and its outputs are finite; nothing is commanded (issue 14.2)."""
     unit = FmuDriver(project_fmus[name], tmp_path / name, instance_name=name)
     try:
-        unit.fmu.setupExperiment(startTime=0.0)
-        unit.fmu.enterInitializationMode()
-        inputs = [v.valueReference for v in unit.md.modelVariables if v.causality == "input" and v.type == "Real"]
-        unit.fmu.setReal(inputs, [0.0] * len(inputs))
+        _zeros_in_initialization(unit)
         outputs = [v for v in unit.md.modelVariables if v.causality == "output" and v.type == "Real"]
         values = unit.fmu.getReal([v.valueReference for v in outputs])
         unit.fmu.exitInitializationMode()
@@ -160,10 +165,7 @@ def test_a_step_before_the_first_exchange_holds(project_fmus, tmp_path, name):
     without an error, and their outputs stay finite."""
     unit = FmuDriver(project_fmus[name], tmp_path / name, instance_name=name)
     try:
-        unit.fmu.setupExperiment(startTime=0.0)
-        unit.fmu.enterInitializationMode()
-        inputs = [v.valueReference for v in unit.md.modelVariables if v.causality == "input" and v.type == "Real"]
-        unit.fmu.setReal(inputs, [0.0] * len(inputs))
+        _zeros_in_initialization(unit)
         unit.fmu.exitInitializationMode()
         for k in range(3):
             unit.fmu.doStep(k * 0.002, 0.002)
