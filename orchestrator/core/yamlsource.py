@@ -82,7 +82,12 @@ def plain(node):
     return node
 
 
-class _LineLoader(yaml.SafeLoader):
+# libyaml's parser where PyYAML has it (15× faster on a scenario: ~1 ms against ~19 ms for experiment1.yaml, which
+# every run and sweep point pays), PyYAML's own otherwise: both keep every node's line and refuse control characters.
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _LineLoader(_SAFE_LOADER):
     source_file = None
 
 
