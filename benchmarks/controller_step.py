@@ -33,6 +33,7 @@ from harness import ROOT, print_table, rotation, source_at
 
 GOLDEN = ROOT / "tests" / "fixtures" / "golden"
 UNITS = {"cell": "SlaveCell", "gripper": "GripperController", "camera": "CameraController", "cues": "ForceCues"}
+UNIT_FOLDER = "fmus/robot_side"    # where the units live (before issue 25: fmus/python)
 MODEL_FILES = ("shared_control.py", "kinematics.py", "poses.py", "cell.py", "cost_terms.py")   # the units' maths
 
 # unit input <- recorded column (without [i])
@@ -85,7 +86,15 @@ def _load_unit_classes(tag: str, unit_dirs: dict[str, Path]) -> dict[str, type]:
 
 
 def working_tree_classes() -> dict[str, type]:
-    return _load_unit_classes("new", {u: ROOT / "fmus" / "python" / c for u, c in UNITS.items()})
+    return _load_unit_classes("new", {u: ROOT / UNIT_FOLDER / c for u, c in UNITS.items()})
+
+
+def _unit_source(show, cls_name: str, name: str) -> str:
+    """A unit's file at a revision, from today's folder or the one before issue 25."""
+    try:
+        return show(f"{UNIT_FOLDER}/{cls_name}/{name}")
+    except Exception:
+        return show(f"fmus/python/{cls_name}/{name}")
 
 
 def revision_classes(rev: str, folder: Path) -> dict[str, type]:
@@ -103,10 +112,10 @@ def revision_classes(rev: str, folder: Path) -> dict[str, type]:
         (folder / "models" / f).write_text(show(f"models/{f}"), encoding="utf-8")
     unit_dirs = {}
     for unit, cls_name in UNITS.items():
-        d = unit_dirs[unit] = folder / "fmus" / "python" / cls_name
+        d = unit_dirs[unit] = folder / UNIT_FOLDER / cls_name
         d.mkdir(parents=True)
         for f in ("unit.py", "unit.yaml"):
-            (d / f).write_text(show(f"fmus/python/{cls_name}/{f}"), encoding="utf-8")
+            (d / f).write_text(_unit_source(show, cls_name, f), encoding="utf-8")
 
     saved = {k: sys.modules.pop(k) for k in list(sys.modules) if k == "models" or k.startswith("models.")}
     try:
