@@ -117,15 +117,22 @@ def revision_classes(rev: str, folder: Path) -> dict[str, type]:
         for f in ("unit.py", "unit.yaml"):
             (d / f).write_text(_unit_source(show, cls_name, f), encoding="utf-8")
 
-    saved = {k: sys.modules.pop(k) for k in list(sys.modules) if k == "models" or k.startswith("models.")}
+    import telecosim
+
+    def ours(k: str) -> bool:
+        return k == "telecosim.models" or k.startswith("telecosim.models.")
+
+    saved = {k: sys.modules.pop(k) for k in list(sys.modules) if ours(k)}
     try:
         import telecosim.models as models
         models.__path__.insert(0, str(folder / "models"))
         classes = _load_unit_classes(rev.replace("/", "_"), unit_dirs)
     finally:
-        for k in [k for k in sys.modules if k == "models" or k.startswith("models.")]:
+        for k in [k for k in sys.modules if ours(k)]:
             del sys.modules[k]
         sys.modules.update(saved)
+        if "telecosim.models" in saved:          # the fresh import rebound the attribute
+            telecosim.models = saved["telecosim.models"]
     return classes
 
 
