@@ -119,7 +119,7 @@ def load_base(rev: str):
     (folder / "__init__.py").write_text("", encoding="utf-8")
     for name in _VISION_MODULES:
         src = source_at(rev, f"models/{name}.py")
-        src = re.sub(r"\bmodels\.(" + "|".join(_VISION_MODULES) + r")\b", pkg + r".\1", src)
+        src = re.sub(r"\b(?:telecosim\.)?models\.(" + "|".join(_VISION_MODULES) + r")\b", pkg + r".\1", src)
         (folder / f"{name}.py").write_text(src, encoding="utf-8")
     spec = importlib.util.spec_from_file_location(pkg, folder / "__init__.py", submodule_search_locations=[str(folder)])
     package = importlib.util.module_from_spec(spec)
@@ -158,48 +158,134 @@ def differences(va, vb, ma, mb) -> list[str]:
     return out
 
 
-def side_by_side(frames: int, rev: str) -> None:
-    """Old (``rev``) and current code on the same frames of the speed scene, alternately first, each
-    frame checked for bitwise equality (frame, raw and refined corners, measurements)."""
+UNIT_SETTINGS = dict(roi_tracking=True, render_regions=True)
+"""The Vision unit's defaults that RenderedMarkerVision's differ from (``--unit``)."""
+
+PARTS = ("draw", "blur", "noise", "render, other", "aruco", "edge fit", "detect, other", "estimate", "total")
+
+
+class _Timed:
+    """Sums the time spent in ``detectMarkers`` of a wrapped ``cv2.aruco.ArucoDetector``."""
+
+    def __init__(self, detector, clock: dict):
+        self._detector, self._clock = detector, clock
+
+    def detectMarkers(self, img):
+        t0 = time.perf_counter()
+        try:
+            return self._detector.detectMarkers(img)
+        finally:
+            self._clock["aruco"] += time.perf_counter() - t0
+
+    def setDetectorParameters(self, p):
+        self._detector.setDetectorParameters(p)
+
+
+def instrument(vision, module) -> dict:
+    """Time the parts of ``vision``'s frames (a RenderedMarkerVision of ``module``, this tree's or a base's):
+    ArUco (its detectors wrapped) and the edge fit (``module.refine_corners`` wrapped). Returns the clock
+    that :func:`frame_parts` reads (and resets) after each frame."""
+    clock = {"aruco": 0.0, "edge fit": 0.0}
+    det = vision.detector
+    det._detector = _Timed(det._detector, clock)
+    if hasattr(det, "_lean_detector"):     # the lean ArucoDetector, wrapped as it is built
+        build = det._lean_detector
+
+        def lean_detector(lean):
+            p, d = build(lean)
+            if not isinstance(d, _Timed):
+                d = _Timed(d, clock)
+                det._lean[lean] = (p, d)
+            return p, d
+        det._lean_detector = lean_detector
+    refine = module.refine_corners
+    if not hasattr(refine, "timed"):
+        def timed(*args, **kw):
+            t0 = time.perf_counter()
+            try:
+                return refine(*args, **kw)
+            finally:
+                timed.clock["edge fit"] += time.perf_counter() - t0
+        timed.timed = True
+        module.refine_corners = timed
+    module.refine_corners.clock = clock   # the caller sets its vision's clock before each frame
+    return clock
+
+
+def frame_parts(vision, clock: dict) -> dict:
+    """The last frame's parts [s] (:data:`PARTS`) from its timings and ``clock``, which is reset."""
+    lt, rt = vision.last_timing, vision.renderer.last_timing
+    out = {"draw": rt["draw"], "blur": rt["blur"], "noise": rt["noise"], "render, other": lt["render"] - rt["total"],
+           "aruco": clock["aruco"], "edge fit": clock["edge fit"],
+           "detect, other": lt["detect"] - clock["aruco"] - clock["edge fit"], "estimate": lt["estimate"],
+           "total": lt["total"]}
+    clock["aruco"] = clock["edge fit"] = 0.0
+    return out
+
+
+def side_by_side(frames: int, rev: str, kwargs: dict, lean: bool = False) -> None:
+    """Old (``rev``) and current code on the same frames of the speed scene, in turn (which goes first
+    rotating), with ``kwargs`` (e.g. :data:`UNIT_SETTINGS`); each frame of the current code checked for bitwise
+    equality with the old (frame, raw and refined corners, measurements). ``lean``: a third column, the
+    current code with ``lean_tracking`` (not compared). Medians per part, over all frames and over the
+    tracked frames (searched in regions) alone."""
+    import telecosim.models.marker_detection as current
+
     base = load_base(rev)
     Tg0, To0 = cell_scene()
-    vis = {"before": base.RenderedMarkerVision(seed=0), "after": RenderedMarkerVision(seed=0)}
-    for v in vis.values():
+    vis = {"before": (base.RenderedMarkerVision(seed=0, **kwargs), base),
+           "after": (RenderedMarkerVision(seed=0, **kwargs), current)}
+    if lean:
+        vis["after, lean"] = (RenderedMarkerVision(seed=0, lean_tracking=True, **kwargs), current)
+    clocks = {}
+    for w, (v, module) in vis.items():
         v.prime(Tg0, To0, 0.0)
+        clocks[w] = instrument(v, module)
     rng = np.random.default_rng(1)
-    keys = ("render", "detect", "estimate", "total")
-    times = {w: {k: [] for k in keys} for w in vis}
+    times = {w: [] for w in vis}
     n_diff = 0
     for k in range(frames + 10):
         t = (k + 1) / 30.0
         Tg, To = perturbed(Tg0, k, rng, 0.0), perturbed(To0, k, rng, 1.0)
-        order = rotation(["before", "after"], k)
-        m = {w: vis[w].measure(Tg, To, t) for w in order}
-        diff = differences(vis["before"], vis["after"], m["before"], m["after"])
+        m = {}
+        for w in rotation(list(vis), k):
+            v, module = vis[w]
+            module.refine_corners.clock = clocks[w]
+            m[w] = v.measure(Tg, To, t)
+            parts = frame_parts(v, clocks[w])
+            if k >= 10:
+                times[w].append((parts, getattr(v.last_detections, "rois", None) != [(0, 0, 640, 480)]))
+        diff = differences(vis["before"][0], vis["after"][0], m["before"], m["after"])
         if diff:
             n_diff += 1
             if n_diff <= 5:
                 print(f"  frame {k}: DIFFERENT {', '.join(diff)}")
-        if k >= 10:
-            for w in vis:
-                for key in keys:
-                    times[w][key].append(vis[w].last_timing[key])
-    print(f"rendered vision, {frames} frames of the cell scene, before = {rev}, after = working tree, alternating, "
-          f"{cv2.getNumThreads()} OpenCV threads")
-    print(f"  {'median ms/frame':16s} {'before':>8s} {'after':>8s} {'after/before':>13s}")
-    for key in keys:
-        b, a = (1e3 * statistics.median(times[w][key]) for w in ("before", "after"))
-        print(f"  {key:16s} {b:8.2f} {a:8.2f} {a / b:13.2f}")
-    print(f"  bitwise equal (frame, raw + refined corners, poses): {frames + 10 - n_diff}/{frames + 10} frames"
-          + ("" if n_diff == 0 else "   <-- DIFFERENT"))
+    print(f"rendered vision, {frames} frames of the cell scene {kwargs or ''}, before = {rev}, after = working "
+          f"tree, in turn, {cv2.getNumThreads()} OpenCV threads; median ms per frame (all frames | tracked only)")
+    names = list(vis)
+    print(f"  {'part':14s} " + " ".join(f"{w:>22s}" for w in names) + "   after/before")
+    for part in PARTS:
+        cells, meds = [], {}
+        for w in names:
+            every = [p[part] for p, _ in times[w]]
+            tracked = [p[part] for p, tr in times[w] if tr] or [math.nan]
+            meds[w] = 1e3 * statistics.median(every)
+            cells.append(f"{meds[w]:9.3f} | {1e3 * statistics.median(tracked):9.3f}")
+        ratio = "   ".join(f"{meds[w] / meds['before']:.2f}" for w in names[1:]) if meds["before"] > 0 else ""
+        print(f"  {part:14s} " + " ".join(f"{c:>22s}" for c in cells) + f"   {ratio}")
+    p95 = "  ".join(f"{w} {1e3 * np.percentile([p['total'] for p, _ in times[w]], 95):.2f}" for w in names)
+    print(f"  p95 total: {p95}")
+    print(f"  bitwise equal, before and after (frame, raw + refined corners, poses): {frames + 10 - n_diff}/"
+          f"{frames + 10} frames" + ("" if n_diff == 0 else "   <-- DIFFERENT"))
 
 
-def check_random(n: int, rev: str, seed: int = 11) -> int:
+def check_random(n: int, rev: str, seed: int = 11, kwargs: dict | None = None) -> int:
     """Bitwise equality of old and current code over n random scenes: both bodies at random facing poses
     (some partly outside the image or close to the camera), alone or together, fresh and primed
     estimators; returns the number of differing frames."""
     base = load_base(rev)
-    vb, va = base.RenderedMarkerVision(seed=seed), RenderedMarkerVision(seed=seed)
+    kwargs = kwargs or {}
+    vb, va = base.RenderedMarkerVision(seed=seed, **kwargs), RenderedMarkerVision(seed=seed, **kwargs)
     rng = np.random.default_rng(seed)
     intr = va.intrinsics
     n_diff = n_markers = n_valid = 0
@@ -227,7 +313,7 @@ def check_random(n: int, rev: str, seed: int = 11) -> int:
         if k % 7 == 6:
             for v in (va, vb):
                 v.reset()
-    print(f"random scenes vs {rev}: {n - n_diff}/{n} bitwise equal ({n_markers} markers detected, {n_valid} valid "
+    print(f"random scenes vs {rev} {kwargs or ''}: {n - n_diff}/{n} bitwise equal ({n_markers} markers detected, {n_valid} valid "
           f"poses; {time.perf_counter() - t0:.1f} s)")
     return n_diff
 
@@ -396,15 +482,19 @@ def main(argv=None) -> None:
     ap.add_argument("--check", type=int, metavar="N", help="with --base: bitwise equality over N random scenes")
     ap.add_argument("--threads", type=int, metavar="N", help="cv2.setNumThreads(N) (less sensitive to a busy machine)")
     ap.add_argument("--refine", action="store_true", help="with --base: the edge fit alone on --frames tracked frames")
+    ap.add_argument("--unit", action="store_true", help="with --base: the Vision unit's settings (tracked, regions "
+                                                        "rendered) instead of RenderedMarkerVision's defaults")
+    ap.add_argument("--lean", action="store_true", help="with --base: a third column, lean_tracking on")
     a = ap.parse_args(argv)
     if a.threads:
         cv2.setNumThreads(a.threads)
+    kwargs = UNIT_SETTINGS if a.unit else {}
     if a.base and a.check:
-        sys.exit(1 if check_random(a.check, a.base) else 0)
+        sys.exit(1 if check_random(a.check, a.base, kwargs=kwargs) else 0)
     elif a.base and a.refine:
         sys.exit(1 if refine_side_by_side(a.frames, a.base) else 0)
     elif a.base:
-        side_by_side(a.frames, a.base)
+        side_by_side(a.frames, a.base, kwargs, a.lean)
     elif a.accuracy:
         accuracy(a.accuracy)
     elif a.sweep:

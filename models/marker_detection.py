@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -285,6 +286,48 @@ class Detections:
     n_rejected: int = 0
 
 
+@dataclass(frozen=True)
+class LeanTracking:
+    """What a tracked frame (searched only in the regions predicted from the last estimates) is spared with
+    ``RenderedMarkerVision(lean_tracking=...)``; frames searched whole are computed in full. Each field's
+    value here is the lean one; the full frame's is in brackets."""
+
+    supersample: int = 1
+    """The bodies' anti-aliasing buffer (2, ``RenderConfig.supersample``): 1 draws them at frame resolution."""
+    threshold_windows: tuple[int, ...] = (5, 15)
+    """ArUco's adaptive-threshold windows [px] ((5, 15, 25)): one thresholding and contour pass each."""
+    subpix: bool = False
+    """ArUco's ``cornerSubPix`` step (True): the edge fit starts from ArUco's contour corners instead."""
+    max_passes: int = 4
+    """Edge-fit passes at most (4)."""
+
+    def __post_init__(self):
+        w = tuple(int(x) for x in self.threshold_windows)
+        if not w or any(x < 3 or x % 2 == 0 for x in w) or len(set(np.diff(w))) > 1 or (len(w) > 1 and w[1] <= w[0]):
+            raise ValueError(f"threshold_windows must be odd sizes >= 3 px, ascending in equal steps, got "
+                             f"{self.threshold_windows!r}")
+        if int(self.supersample) < 1 or int(self.max_passes) < 1:
+            raise ValueError(f"supersample and max_passes must be >= 1, got {self.supersample}, {self.max_passes}")
+
+    def detector_parameters(self, base) -> "cv2.aruco.DetectorParameters":
+        """``base`` (DetectorParameters) with this thresholding and corner step."""
+        p = _copy_parameters(base)
+        w = [int(x) for x in self.threshold_windows]
+        p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax = w[0], w[-1]
+        p.adaptiveThreshWinSizeStep = w[1] - w[0] if len(w) > 1 else 1
+        if not self.subpix:
+            p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
+        return p
+
+
+def _copy_parameters(p) -> "cv2.aruco.DetectorParameters":
+    out = cv2.aruco.DetectorParameters()
+    for name in dir(p):
+        if not name.startswith("_") and not callable(getattr(p, name)):
+            setattr(out, name, getattr(p, name))
+    return out
+
+
 class MarkerDetector:
     """``cv2.aruco.ArucoDetector`` (DICT_4X4_50) + :func:`refine_corners`, optionally inside ROIs."""
 
@@ -293,25 +336,28 @@ class MarkerDetector:
         self.refine = refine
         self.refine_options = dict(refine_options or {})
         self._detector = cv2.aruco.ArucoDetector(aruco_dictionary(), self.parameters)
-        self._min_perimeter_px = None
+        self._lean: dict = {}   # LeanTracking -> (its parameters, its ArucoDetector)
 
-    def detect(self, frame: np.ndarray, rois=None) -> Detections:
-        """Markers in ``frame`` (uint8), in the whole frame or in ``rois`` [(x, y, w, h)]."""
+    def detect(self, frame: np.ndarray, rois=None, lean: LeanTracking | None = None) -> Detections:
+        """Markers in ``frame`` (uint8), in the whole frame or in ``rois`` [(x, y, w, h)]; ``lean``: detected
+        and refined as it says (with ``rois`` only: the whole frame is searched in full)."""
         H, W = frame.shape[:2]
+        lean = lean if rois else None
         rois = [(0, 0, W, H)] if not rois else list(rois)
+        params, detector = (self.parameters, self._detector) if lean is None else self._lean_detector(lean)
         out = Detections(rois=rois)
         for x, y, w, h in rois:
             sub = frame if (w, h) == (W, H) else frame[y:y + h, x:x + w]
             if (w, h) != (W, H):  # keep the minimum marker perimeter in pixels of the full frame
-                p = self.parameters
+                p = params
                 rate = p.minMarkerPerimeterRate
                 p.minMarkerPerimeterRate = min(1.0, rate * max(W, H) / max(w, h))
-                self._detector.setDetectorParameters(p)
-                corners, ids, rejected = self._detector.detectMarkers(sub)
+                detector.setDetectorParameters(p)
+                corners, ids, rejected = detector.detectMarkers(sub)
                 p.minMarkerPerimeterRate = rate
-                self._detector.setDetectorParameters(p)
+                detector.setDetectorParameters(p)
             else:
-                corners, ids, rejected = self._detector.detectMarkers(sub)
+                corners, ids, rejected = detector.detectMarkers(sub)
             out.n_rejected += len(rejected)
             if ids is None:
                 continue
@@ -323,13 +369,21 @@ class MarkerDetector:
                 out.raw_corners[i] = c
         ids = list(out.raw_corners)
         if self.refine and ids:
-            rc, ok = refine_corners(frame, np.array([out.raw_corners[i] for i in ids]), **self.refine_options)
+            options = self.refine_options if lean is None else {**self.refine_options, "max_passes": lean.max_passes}
+            rc, ok = refine_corners(frame, np.array([out.raw_corners[i] for i in ids]), **options)
             for k, i in enumerate(ids):
                 out.corners[i], out.refined[i] = rc[k], bool(ok[k])
         else:
             for i in ids:
                 out.corners[i], out.refined[i] = out.raw_corners[i], False
         return out
+
+    def _lean_detector(self, lean: LeanTracking):
+        found = self._lean.get(lean)
+        if found is None:
+            p = lean.detector_parameters(self.parameters)
+            found = self._lean[lean] = (p, cv2.aruco.ArucoDetector(aruco_dictionary(), p))
+        return found
 
 
 # ------------------------------------------------------------------------------------------ vision
@@ -339,8 +393,7 @@ def marker_roi(intrinsics: CameraIntrinsics, layout: MarkerLayout, T_cam_body, m
     """(x, y, w, h) bounding rectangle of the body's marker corners projected with T_cam_body, grown by
     margin_px + 25 % of its size and clipped to the image; None if a corner is not in front or the
     rectangle is (nearly) outside the image."""
-    pts = np.vstack([m.corners_body for m in layout.markers])
-    uv, Z = project(intrinsics.K, T_cam_body, pts)
+    uv, Z = project(intrinsics.K, T_cam_body, _layout_corners(layout))
     if np.any(Z <= 0.02):
         return None
     lo, hi = uv.min(axis=0), uv.max(axis=0)
@@ -352,6 +405,18 @@ def marker_roi(intrinsics: CameraIntrinsics, layout: MarkerLayout, T_cam_body, m
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
     return int(x0), int(y0), int(x1 - x0), int(y1 - y0)
+
+
+_LAYOUT_CORNERS: "weakref.WeakKeyDictionary[MarkerLayout, np.ndarray]" = weakref.WeakKeyDictionary()
+
+
+def _layout_corners(layout: MarkerLayout) -> np.ndarray:
+    """All the layout's marker corners (body frame), stacked (read-only, once per layout)."""
+    pts = _LAYOUT_CORNERS.get(layout)
+    if pts is None:
+        pts = _LAYOUT_CORNERS[layout] = np.vstack([m.corners_body for m in layout.markers])
+        pts.setflags(write=False)
+    return pts
 
 
 def _merge_rois(rois):
@@ -385,7 +450,9 @@ class RenderedMarkerVision:
     are replaced by ``blur_px`` / ``noise_std``), ``detector_parameters`` (default
     :func:`default_detector_parameters`), ``refine_corners`` (the edge fit, on), ``roi_tracking``,
     ``roi_margin_px``, ``roi_max_age`` and ``full_search_every`` (tracking, see the module doc), ``render_regions`` and
-    ``render_margin_px`` (render only the searched regions, see the module doc), ``estimator_config``, ``min_cell_px`` (drop markers whose cells are smaller, while the body
+    ``render_margin_px`` (render only the searched regions, see the module doc), ``lean_tracking`` (a
+    :class:`LeanTracking`, or True for its defaults: the cheaper frames searched in regions, see the module
+    doc), ``estimator_config``, ``min_cell_px`` (drop markers whose cells are smaller, while the body
     keeps another; 0 = off) and ``drop_unrefined`` (drop markers whose edge fit failed, likewise; on).
     Use :meth:`prime` with the initial poses, as a scenario does with ``set_estimate``, so that a body
     seen through one marker is not ``"ambiguous"``.
@@ -411,6 +478,7 @@ class RenderedMarkerVision:
         drop_unrefined: bool = True,
         render_regions: bool = False,
         render_margin_px: int = 6,
+        lean_tracking: LeanTracking | bool | None = None,
     ):
         self.min_cell_px, self.drop_unrefined = float(min_cell_px), bool(drop_unrefined)
         self.intrinsics = intrinsics or CameraIntrinsics()
@@ -437,6 +505,7 @@ class RenderedMarkerVision:
         if self.full_search_every < 0:
             raise ValueError(f"full_search_every must be >= 0 frames (0 = only on loss), got {full_search_every}")
         self._frames_since_full = 0
+        self.lean_tracking = LeanTracking() if lean_tracking is True else (lean_tracking or None)
 
     def reset(self, seed: int | None = None) -> None:
         """Forget both estimates and restart the noise stream (from ``seed``, or the constructor's)."""
@@ -475,7 +544,12 @@ class RenderedMarkerVision:
         return _merge_rois(rois) or None
 
     def detect(self, frame: np.ndarray, t: float = math.inf) -> Detections:
-        return self.detector.detect(frame, self._search_regions(t))
+        rois = self._search_regions(t)
+        return self.detector.detect(frame, rois, self._lean(rois))
+
+    def _lean(self, rois) -> LeanTracking | None:
+        """What this frame is spared: ``lean_tracking`` on a frame searched in regions, else nothing."""
+        return None if rois is None else self.lean_tracking
 
     def _search_regions(self, t: float):
         """:meth:`_rois`, restarting the count to the next full search when it is the whole image (None)."""
@@ -499,8 +573,9 @@ class RenderedMarkerVision:
         out = []
         for layout in (self.gripper_layout, self.object_layout):
             d = {i: c for i, c in detections.corners.items() if i in layout}
-            good = {i: c for i, c in d.items()
-                    if marker_cell_px(c) >= self.min_cell_px and (detections.refined[i] or not self.drop_unrefined)}
+            good = {i: c for i, c in d.items()   # (the cells of finite corners are >= 0 px: no test at min 0)
+                    if (detections.refined[i] or not self.drop_unrefined)
+                    and (self.min_cell_px <= 0 or marker_cell_px(c) >= self.min_cell_px)}
             out.append(good if good else d)
         return out[0], out[1]
 
@@ -510,10 +585,12 @@ class RenderedMarkerVision:
         t0 = time.perf_counter()
         rois = self._search_regions(t)  # from the last estimates only: the same before or after rendering
         regions = self._render_regions(rois, whole_frame)
-        frame = self.renderer.render(T_cam_gripper_true, T_cam_object_true, regions=regions)
+        lean = self._lean(rois)
+        frame = self.renderer.render(T_cam_gripper_true, T_cam_object_true, regions=regions,
+                                     supersample=None if lean is None else lean.supersample)
         self.last_rendered_regions = regions
         t1 = time.perf_counter()
-        det = self.detector.detect(frame, rois)
+        det = self.detector.detect(frame, rois, lean)
         t2 = time.perf_counter()
         g, o = self.split(det)
         result = self.gripper_estimator.estimate(g, t), self.object_estimator.estimate(o, t)

@@ -178,11 +178,12 @@ def occlusion_order(T_cam_a, half_a, T_cam_b, half_b) -> int:
     cb, Rb = _box_axes_in_cam(T_cam_b)
     ha, hb = np.asarray(half_a, dtype=float), np.asarray(half_b, dtype=float)
     A, B = Ra.T, Rb.T  # rows: box axes
-    cross = np.empty((9, 3))  # a_i x b_j
-    for i in range(3):
-        a = A[i]
-        cross[3 * i:3 * i + 3] = np.column_stack([a[1] * B[:, 2] - a[2] * B[:, 1], a[2] * B[:, 0] - a[0] * B[:, 2],
-                                                  a[0] * B[:, 1] - a[1] * B[:, 0]])
+    cross = np.empty((3, 3, 3))  # [i, j] = a_i x b_j
+    a, b = A[:, None, :], B[None, :, :]
+    cross[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    cross[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    cross[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    cross = cross.reshape(9, 3)
     norms = np.linalg.norm(cross, axis=1)
     axes = np.vstack([A, B, cross[norms > 1e-9] / norms[norms > 1e-9, None]])
     pa, pb = axes @ ca, axes @ cb
@@ -398,6 +399,7 @@ class MarkerSceneRenderer:
         self.background = self._make_background()
         self._noise_buf = np.empty_like(self.background)
         self._blurred_bg: dict = {}  # blur sigma -> blurred background; ("uint8", sigma) -> it rounded
+        self._texel_px: dict = {}    # (id(quad), supersample) -> texel size [buffer px at 1 m] per level
         self._seed = seed
         self.rng = np.random.default_rng(seed)
         self.last_timing: dict[str, float] = {}
@@ -427,13 +429,16 @@ class MarkerSceneRenderer:
 
     # -- drawing
 
-    def _level(self, quad: _Quad, Z_min: float) -> int:
-        """Finest texture level whose texels are >= ``texel_subpx`` buffer pixels at depth Z_min."""
-        s = self.config.supersample
-        f = min(self.intrinsics.px, self.intrinsics.py) * s
-        level = 0
-        for k in range(quad.pyramid.max_level + 1):
-            if f * quad.texel_m(k) / Z_min >= self.config.texel_subpx:
+    def _level(self, quad: _Quad, Z_min: float, s: int) -> int:
+        """Finest texture level whose texels are >= ``texel_subpx`` buffer pixels at depth Z_min (``s``: the
+        buffer's supersampling)."""
+        sizes = self._texel_px.get((id(quad), s))
+        if sizes is None:  # f * texel_m(k), per level: the same products as computed per call before
+            f = min(self.intrinsics.px, self.intrinsics.py) * s
+            sizes = self._texel_px[(id(quad), s)] = [f * quad.texel_m(k) for k in range(quad.pyramid.max_level + 1)]
+        level, smallest = 0, self.config.texel_subpx
+        for k, size in enumerate(sizes):
+            if size / Z_min >= smallest:
                 level = k
             else:
                 break
@@ -470,9 +475,9 @@ class MarkerSceneRenderer:
                 add(s, self._shade(n_cam))
         return ops
 
-    def _draw_quad(self, buf: np.ndarray, S: np.ndarray, op) -> bool:
-        """Warp one textured rectangle into the supersampled buffer ``buf`` (float32, in place); ``S`` maps
-        frame pixels to buffer pixels. False if nothing was drawn."""
+    def _draw_quad(self, buf: np.ndarray, S: np.ndarray, op, s: int) -> bool:
+        """Warp one textured rectangle into the buffer ``buf`` (float32, in place) supersampled ``s`` times;
+        ``S`` maps frame pixels to buffer pixels. False if nothing was drawn."""
         quad, R, t, shade, uv, clipped, Z_min = op
         Hb, Wb = buf.shape
         xy = uv * S[0, 0] + S[:2, 2]
@@ -483,7 +488,7 @@ class MarkerSceneRenderer:
         y1 = min(Hb - 1, int(math.ceil(ymax)) + 1)
         if x1 < x0 or y1 < y0:
             return False
-        tex = quad.pyramid.get(self._level(quad, Z_min))
+        tex = quad.pyramid.get(self._level(quad, Z_min, s))
         n2, n1 = tex.shape[:2]
         t1, t2 = 2.0 * quad.h1 / n1, 2.0 * quad.h2 / n2
         # texel (a, b) -> quad coordinates (x, y) -> camera point c + x e1 + y e2 -> frame pixel -> buffer
@@ -553,10 +558,11 @@ class MarkerSceneRenderer:
             frame[band[0]:band[0] + len(band[1])] = band[1]
         return frame
 
-    def _draw_band(self, poses):
+    def _draw_band(self, poses, supersample: int | None = None):
         """The rows of :meth:`draw`'s frame in which it differs from the background: ``(r0, rows)`` with
         ``rows`` = frame[r0:r1] (float32, full width), or None if no body is drawn. Full-width rows, so
-        that every OpenCV call sees its data with the frame's layout (row stride) as before."""
+        that every OpenCV call sees its data with the frame's layout (row stride) as before.
+        ``supersample``: the buffer's (None: the config's)."""
         items = [(b, np.asarray(T, float)) for b, T in zip(self.bodies, poses, strict=True) if T is not None]
         self.last_drawn = {b.name: [] for b in self.bodies}
         ops = []
@@ -585,7 +591,7 @@ class MarkerSceneRenderer:
             return None
         r0, r1 = min(g[0][1] for g in groups), max(g[0][3] for g in groups)
         frame = self.background[r0:r1].copy()  # frame rows r0 .. r1 - 1
-        s = int(self.config.supersample)
+        s = int(self.config.supersample if supersample is None else supersample)
         for (u0, v0, u1, v1), names in groups:
             w, h = u1 - u0, v1 - v0
             # frame pixel (u, v) -> buffer pixel (s (u - u0) + (s - 1) / 2, ...): pixel centres to sub-pixel centres
@@ -593,7 +599,7 @@ class MarkerSceneRenderer:
             bg = frame[v0 - r0:v1 - r0, u0:u1]
             buf = cv2.resize(bg, (w * s, h * s), interpolation=cv2.INTER_LINEAR) if s > 1 else bg.copy()
             for name, op in ops:  # painter's order
-                if name in names and self._draw_quad(buf, S, op) and op[0].marker_id is not None:
+                if name in names and self._draw_quad(buf, S, op, s) and op[0].marker_id is not None:
                     self.last_drawn[name].append(op[0].marker_id)
             frame[v0 - r0:v1 - r0, u0:u1] = cv2.resize(buf, (w, h), interpolation=cv2.INTER_AREA) if s > 1 else buf
         return r0, frame
@@ -605,7 +611,8 @@ class MarkerSceneRenderer:
         return out
 
     def render_bodies(self, poses, blur_px: float | None = None, noise_std: float | None = None,
-                      rng: np.random.Generator | None = None, regions=None) -> np.ndarray:
+                      rng: np.random.Generator | None = None, regions=None,
+                      supersample: int | None = None) -> np.ndarray:
         """uint8 frame with ``bodies[k]`` at ``poses[k]`` (4x4 T_cam_body, or None: not drawn).
 
         Computed as the blur of :meth:`draw`'s frame plus noise, but only the rows near the drawn bodies
@@ -616,13 +623,14 @@ class MarkerSceneRenderer:
 
         ``regions`` [(x, y, w, h)]: blur, add noise to and round only these rectangles (see
         :meth:`_render_regions`); every other pixel is the noise-free blurred background. None: the whole
-        frame."""
+        frame. ``supersample``: the config's replaced for this frame (1: the bodies drawn at frame
+        resolution, without the anti-aliasing buffer)."""
         t0 = time.perf_counter()
         cfg = self.config
         blur = float(cfg.blur_px if blur_px is None else blur_px)
         noise = float(cfg.noise_std if noise_std is None else noise_std)
         rng = self.rng if rng is None else rng
-        band = self._draw_band(poses)
+        band = self._draw_band(poses, supersample)
         t1 = time.perf_counter()
         if regions is not None:
             out, t2 = self._render_regions(band, blur, noise, rng, regions)

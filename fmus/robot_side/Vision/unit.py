@@ -35,14 +35,15 @@ class VisionFrames:
 
     def __init__(self, mode, blur_px, noise_std, noise_px, seed, track, full_search_every, occlusion,
                  save_every, frames_dir, latency_frames, render_regions=False, cv_threads=0,
-                 polish_steps=EstimatorConfig.polish_steps):
+                 polish_steps=EstimatorConfig.polish_steps, lean_tracking=False):
         if mode == 1 and cv_threads > 0:   # the process computing the frames (the worker's with worker 2)
             cv2.setNumThreads(cv_threads)
         estimator = EstimatorConfig(polish_steps=polish_steps)
         if mode == 1:
             self.vision = RenderedMarkerVision(blur_px=blur_px, noise_std=noise_std, seed=seed,
                                                roi_tracking=track, full_search_every=full_search_every,
-                                               render_regions=render_regions, estimator_config=estimator)
+                                               render_regions=render_regions, estimator_config=estimator,
+                                               lean_tracking=bool(lean_tracking))
         else:
             self.vision = ProjectedCornerVision(noise_px=noise_px, seed=seed, occlusion=occlusion,
                                                 estimator_config=estimator)
@@ -119,7 +120,7 @@ class Vision(PyUnit):
                         seed=self.seed, track=self.track, full_search_every=self.full_search_every,
                         render_regions=self.render_regions, cv_threads=self.cv_threads, occlusion=self.occlusion,
                         save_every=self.save_every, frames_dir=self.frames_dir, latency_frames=self.latency_frames,
-                        polish_steps=self.polish_steps)
+                        polish_steps=self.polish_steps, lean_tracking=self.lean_tracking)
         if self.latency_frames and worker == 2:
             self._frames = None
             self._pipeline = self._start_process(settings)
