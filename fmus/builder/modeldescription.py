@@ -4,8 +4,10 @@ One :class:`telecosim.fmus.spec.UnitSpec` gives both versions' descriptions; wha
 differently is the :class:`Fmi3Writer` over the :class:`Fmi2Writer`:
 
 * types: Real -> ``<Float64>``, Integer -> ``<Int32>``, Boolean -> ``<Boolean>`` (the C layer
-  stores Integer as a C int, 32 bits on every platform the units are built for), the type's
-  attributes on the variable's element (2.0: a ``<ScalarVariable>`` holding a type element);
+  stores Integer as a C int, 32 bits on every platform the units are built for), String ->
+  ``<String>``; the type's attributes on the variable's element (2.0: a ``<ScalarVariable>``
+  holding a type element), except a String's start: a ``<Start value="..."/>`` child (3.0 has no
+  ``start`` attribute on ``<String>``: its start may be an array's several values);
 * vectors stay **scalar-expanded** in both: ``x_M[1]`` .. ``x_M[n]``, each its own variable with
   the same value reference (no ``<Dimension>`` arrays). Both FMUs of a unit then have the same
   names and value references, so a scenario, its connections, the SSP export and the recorder
@@ -21,6 +23,7 @@ differently is the :class:`Fmi3Writer` over the :class:`Fmi2Writer`:
 from __future__ import annotations
 
 import hashlib
+import re
 import xml.etree.ElementTree as ET
 
 from telecosim.fmus.spec import UnitSpec, load_units
@@ -29,7 +32,9 @@ PROJECT = "telecosim"
 AUTHOR = "telecosim developers"
 LICENSE = "BSD-3-Clause"
 TIME_NAME = "time"
-FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+#: the characters XML 1.0 has no way to write (not even escaped): the C0 controls but tab, LF, CR
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ufffe\uffff]")
 
 
 def _fmt(value, type_):
@@ -38,7 +43,7 @@ def _fmt(value, type_):
     if type_ == "Real":
         return repr(float(value))
     if type_ == "String":
-        return str(value)
+        return str(value)   # ElementTree escapes it (& < > " and tab, LF, CR as character references)
     return str(int(value))
 
 
@@ -104,7 +109,11 @@ class Fmi2Writer:
     cosim_base = {"canHandleVariableCommunicationStepSize": "true", "canNotUseMemoryManagementFunctions": "true"}
 
     def check(self, spec: UnitSpec) -> None:
-        pass
+        for s in spec.scalars:
+            bad = _NOT_XML.search(str(s.start)) if s.type == "String" and s.start is not None else None
+            if bad:
+                raise ValueError(f"{spec.name}: variable {s.name}: start {s.start!r} holds {bad.group()!r}, "
+                                 "a control character XML 1.0 cannot write (not even escaped)")
 
     def identity(self, spec: UnitSpec, version: str) -> dict:
         return {"guid": guid(spec, version)}
@@ -145,8 +154,9 @@ class Fmi3Writer(Fmi2Writer):
     cosim_base: dict = {}
 
     def check(self, spec):
+        super().check(spec)
         if any(s.type not in FMI3_TYPE for s in spec.scalars):
-            raise ValueError(f"{spec.name}: FMI 3.0 export covers Real, Integer and Boolean variables")
+            raise ValueError(f"{spec.name}: FMI 3.0 export covers {', '.join(FMI3_TYPE)} variables")
         if any(s.name == TIME_NAME for s in spec.scalars):
             raise ValueError(f"{spec.name}: a variable named '{TIME_NAME}' clashes with FMI 3.0's "
                              "independent variable")
@@ -170,7 +180,11 @@ class Fmi3Writer(Fmi2Writer):
             "description": "simulation time", "causality": "independent", "variability": "continuous",
             "unit": "s"})
         for s in spec.scalars:
-            ET.SubElement(parent, FMI3_TYPE[s.type], {**_variable_attributes(s), **_type_attributes(s)})
+            attrs = {**_variable_attributes(s), **_type_attributes(s)}
+            start = attrs.pop("start", None) if s.type == "String" else None
+            element = ET.SubElement(parent, FMI3_TYPE[s.type], attrs)
+            if start is not None:
+                ET.SubElement(element, "Start", {"value": start})
 
     def structure(self, structure, spec, outputs, calculated):
         by_vr = {s.vr: s.vr for s in spec.scalars}

@@ -14,7 +14,9 @@
  *                                and the resource path as a file:// URI (percent-encoded);
  *   fmi3EnterInitializationMode  fmi2SetupExperiment + fmi2EnterInitializationMode;
  *   Float64 / Int32 / Boolean / String   fmi2 Real / Integer / Boolean / String (Boolean converted
- *                                element by element: fmi3Boolean is a bool, fmi2Boolean an int);
+ *                                element by element: fmi3Boolean is a bool, fmi2Boolean an int;
+ *                                the strings fmi3GetString returns are this layer's copies, valid
+ *                                until the instance's next fmi3GetString or fmi3FreeInstance);
  *                                the independent variable `time` (TELECOSIM_TIME_VR, after the
  *                                unit's own value references) is answered here: the current
  *                                communication point;
@@ -111,9 +113,13 @@ typedef struct {
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback log_message;
     char* name;
+    char** strings;                        /* the last fmi3GetString's values (drop_strings) */
+    size_t n_strings;
     double time;                           /* the current communication point */
     double start;
 } Instance;
+
+static void drop_strings(Instance* inst);
 
 static const char* category_of(fmi3Status status) {
     static const char* names[] = {"logStatusOK", "logStatusWarning", "logStatusDiscard",
@@ -231,6 +237,7 @@ void fmi3FreeInstance(fmi3Instance instance) {
     Instance* inst = checked(instance);
     if (!inst) return;
     fmi2.FreeInstance(inst->inner);
+    drop_strings(inst);
     free(inst->name);
     free(inst);
 }
@@ -347,17 +354,58 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
     return (fmi3Status)s;
 }
 
+/* The strings of the last fmi3GetString, the layer's own copies: valid until the instance's next
+ * fmi3GetString or fmi3FreeInstance (FMI asks: until its next call of any function), whatever the
+ * 2.0 front end and pythonfmu do with the buffers they returned. */
+static void drop_strings(Instance* inst) {
+    for (size_t i = 0; i < inst->n_strings; ++i) free(inst->strings[i]);
+    free(inst->strings);
+    inst->strings = NULL;
+    inst->n_strings = 0;
+}
+
+static char** copy_strings(const fmi2String got[], size_t n) {
+    char** copies = calloc(n ? n : 1, sizeof *copies);
+    for (size_t i = 0; copies && i < n; ++i)
+        if (!(copies[i] = strdup(got[i] ? got[i] : ""))) {
+            while (i--) free(copies[i]);
+            free(copies);
+            return NULL;
+        }
+    return copies;
+}
+
 fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, fmi3String values[], size_t nValues) {
     Instance* inst = checked(instance);
     if (!inst || !counts_agree(inst, "fmi3GetString", nValueReferences, nValues)) return fmi3Error;
-    return (fmi3Status)fmi2.GetString(inst->inner, valueReferences, nValueReferences, values);
+    fmi2String* got = calloc(nValueReferences ? nValueReferences : 1, sizeof *got);
+    if (!got) return fmi3Error;
+    fmi2Status s = fmi2.GetString(inst->inner, valueReferences, nValueReferences, got);
+    char** copies = s <= fmi2Warning ? copy_strings(got, nValueReferences) : NULL;
+    free(got);
+    if (s > fmi2Warning) return (fmi3Status)s;
+    if (!copies) {
+        say(inst, fmi3Error, "%s: fmi3GetString: out of memory copying the strings", inst->name);
+        return fmi3Error;
+    }
+    drop_strings(inst);
+    inst->strings = copies;
+    inst->n_strings = nValueReferences;
+    for (size_t i = 0; i < nValueReferences; ++i) values[i] = copies[i];
+    return (fmi3Status)s;
 }
 
 fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, const fmi3String values[], size_t nValues) {
     Instance* inst = checked(instance);
     if (!inst || !counts_agree(inst, "fmi3SetString", nValueReferences, nValues)) return fmi3Error;
+    for (size_t i = 0; i < nValueReferences; ++i)
+        if (!values[i]) {                   /* pythonfmu would read a NULL as a C string */
+            say(inst, fmi3Error, "%s: fmi3SetString: values[%zu] (value reference %u) is NULL, not a string",
+                inst->name, i, (unsigned)valueReferences[i]);
+            return fmi3Error;
+        }
     return (fmi3Status)fmi2.SetString(inst->inner, valueReferences, nValueReferences, values);
 }
 

@@ -13,9 +13,8 @@ writes into DIR (absent or empty):
   front end when its host process has no Python (see fmus/fmi_python/python_runtime.c).
   Every FMU is checked with ``fmpy.validation.validate_fmu``.
 - ``fmi3/<Name>.fmu``: the same units as FMI 3.0 Co-Simulation: the native ones built from their model.c
-  (fmus/builder/native.py), the Python-backed ones as their FMI 2.0 FMU plus an FMI 3.0 layer over its front
-  end (fmus/fmi_python/export_shim3.c, ``python_fmi3_fmu``), except a unit with a String variable (Vision:
-  the FMI 3.0 modelDescription writer has no String).
+  (fmus/builder/native.py), the Python-backed ones (Vision included) as their FMI 2.0 FMU plus an FMI 3.0
+  layer over its front end (fmus/fmi_python/export_shim3.c, ``python_fmi3_fmu``).
 - ``<scenario>.ssp`` with ``--scenario``: the SSP 1.0 archive of the scenario's system
   (orchestrator/fmi/ssp.py), with ``--network-fmus`` the channel connections going
   through ``NetworkChannel`` FMUs.
@@ -358,26 +357,12 @@ def python_fmi3_fmu(spec, built: Path, target: Path) -> Path:
     return write_fmu_archive(target, entries)
 
 
-def fmi3_unsupported(spec) -> str | None:
-    """Why a Python unit has no FMI 3.0 copy (None: it has one)."""
-    strings = [s.name for s in spec.scalars if s.type == "String"]
-    if strings:
-        return (f"a String variable ({', '.join(strings)}): fmus/builder/modeldescription.py's FMI 3.0 writer "
-                f"writes Real, Integer and Boolean only")
-    return None
-
-
 def export_python_fmi3(specs: list, built: dict, out_dir: Path, validate: bool = True, log=print) -> list:
-    """The Python units also as FMI 3.0 Co-Simulation (python_fmi3_fmu), those the FMI 3.0 writer covers."""
+    """The Python units also as FMI 3.0 Co-Simulation (python_fmi3_fmu)."""
+    from fmpy.validation import validate_fmu
     copies = []
     for spec in specs:
-        why = fmi3_unsupported(spec)
-        if why:
-            if log:
-                log(f"no FMI 3.0 copy of {spec.name}: {why}")
-            continue
         path = python_fmi3_fmu(spec, built[spec.name], Path(out_dir) / f"{spec.name}.fmu")
-        from fmpy.validation import validate_fmu
         problems = validate_fmu(str(path)) if validate else []
         copies.append((path, problems))
         if log:

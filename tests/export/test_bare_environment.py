@@ -7,7 +7,7 @@ and every file the units read names its encoding (tests/test_text_encoding.py), 
 also run in a Python host whose default encoding is ASCII. CameraController's unit.yaml
 holds a '§': before, it failed to instantiate in both with UnicodeDecodeError('ascii').
 
-Every unit of the export, FMI 2.0 and (the native ones) FMI 3.0, is instantiated and
+Every unit of the export, FMI 2.0 and FMI 3.0, is instantiated and
 stepped in the C host (host.c) with an empty environment; and checked as an FMU checker
 does (fmpy's validation, then a simulation: bare_checker.py), in one Python process with
 no environment but PYTHONUTF8=0 (UTF-8 mode off, so ASCII as Python's default encoding).
@@ -23,7 +23,6 @@ import pytest
 
 from export_helpers import HERE, extract, model_description, run_host
 from telecosim.fmus.spec import all_specs
-from telecosim.orchestrator.fmi.export import fmi3_unsupported
 
 #: what `env -i` leaves a program: nothing (so the C locale)
 EMPTY_ENV: dict = {}
@@ -31,8 +30,7 @@ EMPTY_ENV: dict = {}
 ASCII_PYTHON_ENV = {"PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
 STEPS = 10
 SPECS = {s.name: s for s in all_specs()}
-FMUS = [(name, "2.0") for name in SPECS] + [(name, "3.0") for name, s in SPECS.items()
-                                             if s.kind == "native" or fmi3_unsupported(s) is None]
+FMUS = [(name, version) for version in ("2.0", "3.0") for name in SPECS]   # every unit in both versions
 
 
 def _fmu(exported, name, version):

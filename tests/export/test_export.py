@@ -144,13 +144,11 @@ def test_cli_refuses_an_out_that_is_a_file(tmp_path, capsys):
     assert target.read_text(encoding="utf-8") == "x"
 
 
-def test_native_units_are_exported_as_fmi3_too(exported):
-    """The same unit.yaml and model.c, also as FMI 3.0 Co-Simulation (issue 14.7), validated with fmpy; and the
-    Python-backed ones the FMI 3.0 writer covers (issue 29: tests/export/test_python_fmi3.py)."""
+def test_every_unit_is_exported_as_fmi3_too(exported):
+    """The same unit.yaml and model.c, also as FMI 3.0 Co-Simulation (issue 14.7), validated with fmpy; and
+    every Python-backed one, Vision included (issue 29: tests/export/test_python_fmi3.py)."""
     copies = exported["result"].fmi3
-    native = sorted(s.name for s in all_specs() if s.kind == "native")
-    python = sorted(s.name for s in all_specs() if s.kind == "python" and export_mod.fmi3_unsupported(s) is None)
-    assert sorted(p.stem for p, _ in copies) == sorted(native + python)
+    assert sorted(p.stem for p, _ in copies) == sorted(s.name for s in all_specs())
     for path, problems in copies:
         assert problems == [] and path.parent == exported["dir"] / "fmi3"
         assert read_model_description(str(path)).fmiVersion == "3.0"
