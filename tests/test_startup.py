@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from telecosim import paths
 from telecosim.fmus import builder
@@ -251,3 +252,246 @@ def test_a_recorder_closed_before_its_first_rows_leaves_a_stream_of_no_rows(tmp_
     rec.close()
     columns, data = recorder.load_signals(tmp_path / "run")
     assert columns == ["time", "a.x"] and data.shape == (0, 2) and rec.rows_written == 0
+
+
+# ------------------------------------------------------------------------------------- the FMU caches
+
+from telecosim.orchestrator.fmi import fmu_cache, fmu_loader   # noqa: E402
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """Both FMU caches in a folder of this test's own, on; the archive reads and extractions counted."""
+    root = tmp_path / "cache"
+    monkeypatch.setattr(fmu_cache, "cache_root", lambda: root)
+    monkeypatch.delenv(fmu_cache.ENV, raising=False)
+    counts = {"read": 0, "extract": 0}
+    import fmpy
+    read, extract = fmpy.read_model_description, fmu_loader.safe_extract
+
+    def counted_read(*args, **kwargs):
+        counts["read"] += 1
+        return read(*args, **kwargs)
+
+    def counted_extract(*args, **kwargs):
+        counts["extract"] += 1
+        return extract(*args, **kwargs)
+    monkeypatch.setattr(fmpy, "read_model_description", counted_read)
+    monkeypatch.setattr(fmu_loader, "safe_extract", counted_extract)
+    return type("Cache", (), {"root": root, "counts": counts})
+
+
+def _haptic_run():
+    from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
+    return run_in_memory(load_scenario({"extends": str(HAPTIC), "duration": 2.0}, origin=HAPTIC.with_name("x.yaml")))
+
+
+def test_a_second_run_reads_and_extracts_no_fmu_and_the_results_are_the_same(cache, monkeypatch):
+    first = _haptic_run()
+    assert cache.counts == {"read": 3, "extract": 3}
+    entries = sorted(p.name for p in (cache.root / fmu_cache.EXTRACTED).iterdir())
+    assert len(entries) == 3 and all(name.endswith("-0") for name in entries)
+    second = _haptic_run()
+    assert cache.counts == {"read": 3, "extract": 3}, "the second run takes the checked descriptions and folders"
+    monkeypatch.setenv(fmu_cache.ENV, "0")
+    off = _haptic_run()
+    assert cache.counts == {"read": 6, "extract": 6}, "TELECOSIM_FMU_CACHE=0: read and extracted as before"
+    for run in (second, off):
+        assert run.columns == first.columns and np.array_equal(run.data.view(np.uint64), first.data.view(np.uint64))
+        assert run.summary["channels"] == first.summary["channels"]
+
+
+def test_every_project_unit_s_description_from_the_cache_is_the_one_read(cache, project_fmus):
+    from telecosim.orchestrator.core.resolve import read_interface
+    for name, path in project_fmus.items():
+        if Path(path).suffix != ".fmu":
+            continue
+        read = read_interface(path)
+        cached = read_interface(path)
+        assert cached.md is not read.md and cached.digest == read.digest == recorder.sha256(path)
+        assert fmu_cache.encode(cached.md) == fmu_cache.encode(read.md), name
+        assert [(v.name, v.valueReference, v.type, v.causality, v.start) for v in cached.md.modelVariables] == \
+            [(v.name, v.valueReference, v.type, v.causality, v.start) for v in read.md.modelVariables]
+    assert cache.counts["read"] == len([p for p in project_fmus.values() if Path(p).suffix == ".fmu"])
+
+
+def test_an_fmi3_description_with_arrays_comes_back_whole(cache, tmp_path):
+    sys.path.insert(0, str(ROOT / "tests" / "orchestrator"))
+    try:
+        from test_fmi3_import import UNITS, _fmu
+    finally:
+        sys.path.pop(0)
+    from telecosim.orchestrator.core.resolve import read_interface
+    fmu = _fmu(tmp_path, "Foreign3", [UNITS / "Foreign3" / "foreign3.c", UNITS / "Foreign3" / "stubs3.c"],
+               UNITS / "Foreign3" / "modelDescription.xml", "x86_64-linux")
+    read, cached = read_interface(fmu), read_interface(fmu)
+    assert cache.counts["read"] == 1
+    elements = [v for v in cached.md.modelVariables if getattr(v, "array", None) is not None]
+    assert elements and all(isinstance(v, fmu_loader.ArrayElement) for v in elements)
+    assert fmu_cache.encode(cached.md) == fmu_cache.encode(read.md)
+    assert cached.vectors.keys() == read.vectors.keys()
+    assert [(v.name, v.element, v.array_size, v.type, v.valueReference) for v in elements] == \
+        [(v.name, v.element, v.array_size, v.type, v.valueReference)
+         for v in read.md.modelVariables if getattr(v, "array", None) is not None]
+
+
+def _pspm_copy(tmp_path, project_fmus) -> Path:
+    fmu = tmp_path / "PSPM.fmu"
+    fmu.write_bytes(Path(project_fmus["PSPM"]).read_bytes())
+    return fmu
+
+
+def _rezip(fmu: Path, change) -> None:
+    """The archive rewritten with ``change(name, data) -> data`` applied to each entry, its times kept."""
+    import zipfile
+    times = fmu.stat()
+    with zipfile.ZipFile(fmu) as zf:
+        entries = [(info, zf.read(info)) for info in zf.infolist()]
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        for info, data in entries:
+            zf.writestr(info, change(info.filename, data))
+    os.utime(fmu, ns=(times.st_atime_ns, times.st_mtime_ns))
+
+
+def test_a_changed_fmu_is_read_and_extracted_again(cache, tmp_path, project_fmus):
+    from telecosim.orchestrator.core.resolve import read_interface
+    fmu = _pspm_copy(tmp_path, project_fmus)
+    first = read_interface(fmu)
+    read_interface(fmu)
+    assert cache.counts["read"] == 1
+    _rezip(fmu, lambda name, data: data.replace(b"Passive", b"PASSIVE") if name == "modelDescription.xml" else data)
+    changed = read_interface(fmu)                 # the same name and time, another content
+    assert cache.counts["read"] == 2 and changed.digest != first.digest
+    assert changed.md.description != first.md.description and "PASSIVE" in changed.md.description
+    folders = fmu_cache.UnitFolders()
+    path = folders.folder(fmu, changed.digest, "pspm")
+    assert b"PASSIVE" in (path / "modelDescription.xml").read_bytes()
+    folders.close()
+    with pytest.raises(fmu_loader.BadFmu, match="changed since the scenario was checked"):
+        fmu_cache.UnitFolders().folder(fmu, first.digest, "pspm")    # checked as one content, now another
+
+
+def test_a_tampered_folder_is_extracted_again_and_one_in_use_is_left_alone(cache, tmp_path, project_fmus):
+    fmu = _pspm_copy(tmp_path, project_fmus)
+    digest = fmu_cache.archive_digest(fmu)[0]
+    lease = fmu_cache.lease_folder(fmu, digest)
+    binary = next((lease.path / "binaries" / "linux64").iterdir())
+    original = binary.read_bytes()
+    lease.release()
+    assert cache.counts["extract"] == 1
+    for tamper in (lambda: binary.write_bytes(original[:-1] + b"\0"),          # a changed byte
+                   lambda: (binary.parent / "extra.so").write_bytes(b"x"),    # a file added
+                   lambda: os.symlink("/etc/passwd", binary.parent / "link")):
+        os.chmod(binary.parent, 0o755)
+        if binary.exists():
+            os.chmod(binary, 0o644)
+        tamper()
+        assert not fmu_cache.verify(lease.path.parent, digest)
+        before = cache.counts["extract"]
+        lease = fmu_cache.lease_folder(fmu, digest)
+        assert cache.counts["extract"] == before + 1, "a changed folder is never loaded: extracted again"
+        assert binary.read_bytes() == original and sorted(p.name for p in binary.parent.iterdir()) == [binary.name]
+        lease.release()
+    holder = fmu_cache.lease_folder(fmu, digest)      # in use: a changed copy there is not removed under it
+    os.chmod(binary.parent, 0o755)
+    (binary.parent / "extra.so").write_bytes(b"x")
+    import subprocess as sp
+    child = sp.run([sys.executable, "-c", _LEASE_CHILD, str(cache.root), str(fmu), digest, "0"],
+                   capture_output=True, text=True, timeout=120)
+    assert child.returncode == 0, child.stderr
+    assert json.loads(child.stdout)["lease"] is None, "another process leaves the held folder and extracts privately"
+    assert (binary.parent / "extra.so").exists()
+    holder.release()
+
+
+def test_a_tampered_description_is_not_taken(cache, tmp_path, project_fmus):
+    from telecosim.orchestrator.core.resolve import read_interface
+    fmu = _pspm_copy(tmp_path, project_fmus)
+    read_interface(fmu)
+    (stored,) = (cache.root / fmu_cache.DESCRIPTIONS).glob("*.json")
+    document = json.loads(stored.read_text(encoding="utf-8"))
+    document["objects"][0][0] = "builtins.eval"            # a class that is not fmpy's
+    stored.write_text(json.dumps(document), encoding="utf-8")
+    assert read_interface(fmu).md.coSimulation.modelIdentifier == "PSPM" and cache.counts["read"] == 2
+    os.chmod(stored, 0o666)                               # writable by others: not trusted
+    assert read_interface(fmu) and cache.counts["read"] == 3
+
+
+def test_a_cache_others_can_write_is_not_used(cache, tmp_path, project_fmus):
+    fmu = _pspm_copy(tmp_path, project_fmus)
+    (cache.root / fmu_cache.EXTRACTED).mkdir(parents=True)
+    os.chmod(cache.root / fmu_cache.EXTRACTED, 0o777)
+    assert fmu_cache.lease_folder(fmu, None) is None
+    folders = fmu_cache.UnitFolders()
+    path = folders.folder(fmu, None, "pspm")
+    assert cache.root not in path.parents and (path / "modelDescription.xml").is_file()
+    folders.close()
+    assert not path.exists()
+
+
+def test_two_instances_of_one_fmu_get_two_copies(cache, tmp_path, project_fmus):
+    fmu = _pspm_copy(tmp_path, project_fmus)
+    folders = fmu_cache.UnitFolders()
+    a, b = folders.folder(fmu, None, "a"), folders.folder(fmu, None, "b")
+    assert a != b and a.parent.name.endswith("-0") and b.parent.name.endswith("-1")
+    folders.close()
+    again = fmu_cache.UnitFolders()
+    assert again.folder(fmu, None, "a") == a and cache.counts["extract"] == 2
+    again.close()
+
+
+_LEASE_CHILD = r"""
+import json, os, sys, time
+from pathlib import Path
+from telecosim.orchestrator.fmi import fmu_cache, fmu_loader
+root, fmu, digest, wait = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3], sys.argv[4] == "1"
+fmu_cache.cache_root = lambda: root
+extract, extracted = fmu_loader.safe_extract, []
+def slow(*args, **kwargs):                 # both processes inside their extraction at once
+    out = extract(*args, **kwargs)
+    extracted.append(1)
+    time.sleep(1.0 if wait else 0.0)
+    return out
+fmu_loader.safe_extract = slow
+if wait:
+    while not (root.parent / "go").exists():
+        time.sleep(0.005)
+lease = fmu_cache.lease_folder(fmu, digest)
+print(json.dumps({"lease": None if lease is None else str(lease.path), "extracted": len(extracted),
+                  "verified": lease is not None and fmu_cache.verify(lease.path.parent, digest)}))
+"""
+
+
+def test_two_processes_extracting_at_once_end_with_one_whole_folder(cache, tmp_path, project_fmus):
+    fmu = _pspm_copy(tmp_path, project_fmus)
+    digest = fmu_cache.archive_digest(fmu)[0]
+    children = [subprocess.Popen([sys.executable, "-c", _LEASE_CHILD, str(cache.root), str(fmu), digest, "1"],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    (tmp_path / "go").write_text("", encoding="utf-8")
+    results = []
+    for child in children:
+        out, err = child.communicate(timeout=120)
+        assert child.returncode == 0, err
+        results.append(json.loads(out))
+    assert [r["extracted"] for r in results] == [1, 1], "both extracted, one rename won"
+    assert results[0]["lease"] == results[1]["lease"] and all(r["verified"] for r in results)
+    assert sorted(p.name for p in (cache.root / fmu_cache.EXTRACTED).iterdir()) == [f"{digest}-0"]
+
+
+def test_a_sweep_run_keeps_the_fingerprint_of_what_it_ran_without_parsing_it_again(tmp_path, monkeypatch):
+    from telecosim.orchestrator.front import sweep
+    point_sweep = sweep.parse_sweep(ROOT / "scenarios" / "sweeps" / "haptic_variants.yaml")
+    point_sweep["duration"] = 0.5
+    point = sweep.run_points(point_sweep)[1]
+    text, mapping, layers = (sweep.run_document(point_sweep, point, 1), sweep.run_mapping(point_sweep, point, 1),
+                             sweep.run_layers(point_sweep, point))
+    assert layers, "a point of a sweep over variants: its scenario extends a layer in its folder"
+    parsed = []
+    tree = sweep.load_scenario_tree
+    monkeypatch.setattr(sweep, "load_scenario_tree", lambda *a, **k: parsed.append(a) or tree(*a, **k))
+    result = sweep.execute_run(text, str(tmp_path / "run"), mapping, layers)
+    assert result["completed"], result["error"]
+    assert parsed == [], "the run's tree is the one it loaded"
+    kept = json.loads((tmp_path / "run" / "metadata.json").read_text(encoding="utf-8"))["sweep_fingerprint"]
+    monkeypatch.undo()
+    assert kept == sweep.fingerprint(tmp_path / "run" / "scenario.yaml")   # what a resumed sweep compares

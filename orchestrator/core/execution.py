@@ -29,10 +29,8 @@ from __future__ import annotations
 
 import gc
 import math
-import tempfile
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -40,7 +38,8 @@ from telecosim.errors import UnitFailure
 from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core import native_loop as native_loops
 from telecosim.orchestrator.fmi import types as fmi_types
-from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit, load_unit, safe_extract
+from telecosim.orchestrator.fmi.fmu_cache import UnitFolders
+from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit, load_unit
 from telecosim.orchestrator.core.exchange import ExchangePlan, is_due
 from telecosim.orchestrator.core.network import Link
 from telecosim.orchestrator.core.recorder import SignalSampler
@@ -140,7 +139,7 @@ class Simulation:
         self.units: dict[str, UnitRuntime] = {}
         self.links: dict[str, Link] = {}
         self.tick = 0
-        self._tmp = tempfile.TemporaryDirectory(prefix="telecosim-fmus-")
+        self._folders = UnitFolders()                 # the units' extracted FMUs (fmu_cache)
         self._scripted = []
         self._stop: SimulationStopped | None = None    # a unit's request to end the run, raised after its tick
 
@@ -219,7 +218,7 @@ class Simulation:
 
     def _open(self, name, cfg):
         """The unit's FMU, extracted and loaded (FMI 2.0 or 3.0); a split side may put a device in its place."""
-        extract_dir = safe_extract(cfg.fmu_path, Path(self._tmp.name) / name)
+        extract_dir = self._folders.folder(cfg.fmu_path, getattr(cfg.interface, "digest", None), name)
         return load_unit(name, cfg.interface, extract_dir, self.log)
 
     def _here(self, unit: str) -> bool:
@@ -483,7 +482,7 @@ class Simulation:
     def close(self):
         for rt in self.units.values():
             rt.loaded.close()
-        self._tmp.cleanup()
+        self._folders.close()
 
 
 class SimulationView:

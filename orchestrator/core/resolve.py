@@ -70,20 +70,30 @@ class Interface:
 
 
 def read_interface(fmu_path: Path) -> Interface:
-    """The FMU's variables, after the archive checks of ``fmu_loader`` (raises BadFmu, UnsafeArchive)."""
-    from fmpy import read_model_description
+    """The FMU's variables, after the archive checks of ``fmu_loader`` (raises BadFmu, UnsafeArchive); the checked
+    description is kept per archive content (orchestrator/fmi/fmu_cache.py), ``digest`` is that content's SHA-256."""
+    from telecosim.orchestrator.fmi import fmu_cache
 
-    # lazy, like fmpy above: the FMU loader (fmpy, ctypes: ~30 ms) loads only when an FMU is read
-    from telecosim.orchestrator.fmi.fmu_loader import BadFmu, check_model_description, inspect_archive, normalize_types
-    inspect_archive(fmu_path)
-    try:
-        md = read_model_description(str(fmu_path), validate=False)
-    except Exception as e:  # noqa: BLE001 — fmpy raises plain exceptions for malformed XML
-        raise BadFmu(f"{fmu_path}: malformed modelDescription.xml ({type(e).__name__}: {e})") from None
-    check_model_description(fmu_path, md)
-    if md.fmiVersion == "3.0":   # Float64/Int32 under the master's FMI 2.0 names (orchestrator/fmi/fmu_loader.py)
-        normalize_types(md, fmu_path)
-    return Interface(md, fmu_path)
+    def read(path):
+        from fmpy import read_model_description
+        # lazy, like fmpy: the FMU loader (fmpy, ctypes: ~30 ms) loads only when an FMU is read
+        from telecosim.orchestrator.fmi.fmu_loader import BadFmu, check_model_description, inspect_archive, \
+            normalize_types
+        inspect_archive(path)
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as e:  # noqa: BLE001 — fmpy raises plain exceptions for malformed XML
+            raise BadFmu(f"{path}: malformed modelDescription.xml ({type(e).__name__}: {e})") from None
+        check_model_description(path, md)
+        if md.fmiVersion == "3.0":   # Float64/Int32 under the master's FMI 2.0 names (orchestrator/fmi/fmu_loader.py)
+            normalize_types(md, path)
+        return md
+
+    md, digest = fmu_cache.model_description(fmu_path, read, (Path(__file__), Path(fmu_cache.__file__).with_name(
+        "fmu_loader.py")))
+    interface = Interface(md, fmu_path)
+    interface.digest = digest
+    return interface
 
 
 def resolve_scenario(scenario: Scenario, interfaces: dict | None = None) -> Scenario:

@@ -22,6 +22,7 @@ stop (FMI 3.0 ``terminateSimulation``, FMI 2.0 ``fmi2Discard`` with ``fmi2Termin
 """
 from __future__ import annotations
 
+import io
 import os
 import re
 import stat
@@ -69,11 +70,13 @@ def _check_entry(fmu_path: Path, info: zipfile.ZipInfo, root: Path, links_below_
         raise UnsafeArchive(f"{fmu_path}: entry '{name}' escapes the extraction folder")
 
 
-def _open_archive(fmu_path: Path) -> zipfile.ZipFile:
-    if not zipfile.is_zipfile(fmu_path):
+def _open_archive(fmu_path: Path, data: bytes | None = None) -> zipfile.ZipFile:
+    """The archive at ``fmu_path``, or in ``data`` (its bytes, read once: what was hashed is what is opened)."""
+    source = fmu_path if data is None else io.BytesIO(data)
+    if not zipfile.is_zipfile(source):
         raise BadFmu(f"{fmu_path}: not a zip archive (an FMU is one), or truncated")
     try:
-        return zipfile.ZipFile(fmu_path)
+        return zipfile.ZipFile(source)
     except (zipfile.BadZipFile, OSError) as e:
         raise BadFmu(f"{fmu_path}: a damaged zip archive ({e})") from None
 
@@ -349,16 +352,16 @@ def check_binary(fmu_path: Path, ident, platform_dir: str) -> None:
         raise BadFmu(f"{fmu_path}: {binary} is not an ELF shared library")
 
 
-def safe_extract(fmu_path: Path, target: Path) -> Path:
-    """Extract `fmu_path` into `target` (should be empty or absent), refusing traversal. Into a folder that
-    holds files already, every entry's destination is resolved on disk (a file there may be a link out);
-    into an empty one the checks by name suffice, which saves ~5 ms of a Python FMU's ~80 entries."""
+def safe_extract(fmu_path: Path, target: Path, data: bytes | None = None) -> Path:
+    """Extract `fmu_path` (or its bytes, ``data``) into `target` (should be empty or absent), refusing traversal.
+    Into a folder that holds files already, every entry's destination is resolved on disk (a file there may be a
+    link out); into an empty one the checks by name suffice, which saves ~5 ms of a Python FMU's ~80 entries."""
     target = Path(target)
     target.mkdir(parents=True, exist_ok=True)
     root = target.resolve()
     with os.scandir(root) as entries:
         links_below_root = any(True for _ in entries)
-    with _open_archive(fmu_path) as zf:
+    with _open_archive(fmu_path, data) as zf:
         for info in zf.infolist():
             _check_entry(fmu_path, info, root, links_below_root)
         zf.extractall(root)

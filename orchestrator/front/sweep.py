@@ -198,7 +198,11 @@ def run_layers(sweep: dict, point: dict) -> dict:
 
 def fingerprint(scenario_path: Path) -> str:
     """What a run runs: its scenario merged over its bases, as they read now."""
-    root, _ = load_scenario_tree(scenario_path)
+    return tree_fingerprint(load_scenario_tree(scenario_path)[0])
+
+
+def tree_fingerprint(root) -> str:
+    """The fingerprint of a merged scenario tree (a run's: ``Scenario.raw``, not parsed again)."""
     return hashlib.sha256(json.dumps(plain(root), sort_keys=True, default=repr).encode()).hexdigest()
 
 
@@ -222,7 +226,7 @@ def execute_run(text: str, out_dir: str, mapping: dict | None = None, layers: di
         path.write_text(text, encoding="utf-8")
         scenario = load_scenario(mapping, origin=path) if mapping is not None else load_scenario(path)
         meta = run_to_folder(scenario, out, ["sweep", str(path)], plots=False,
-                             metadata={"sweep_fingerprint": fingerprint(path)})
+                             metadata={"sweep_fingerprint": tree_fingerprint(scenario.raw)})
         return {"completed": bool(meta["completed"]), "error": meta["error"],
                 "summary": meta.get("summary", {}), "wall_s": time.perf_counter() - t0}
     except Exception as e:  # noqa: BLE001 — a failed run is a result, not the sweep's end
