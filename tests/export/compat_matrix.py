@@ -211,7 +211,7 @@ class Row:
 
 
 def our_fmus(work: Path) -> list[tuple[str, Path]]:
-    """(label, path) of every exported FMU: the FMI 2.0 ones, then the native units' FMI 3.0 copies."""
+    """(label, path) of every exported FMU: the FMI 2.0 ones, then every unit's FMI 3.0 copy."""
     from telecosim.orchestrator.fmi.export import export
     result = export([], work / "fmus", log=None)
     return ([(f"{f.name}", f.path) for f in result.fmus]

@@ -120,6 +120,28 @@ def test_cli_scenario_units_by_default(tmp_path, capsys, monkeypatch):
     assert "net_downlink_pspm_f" in (out / "README.txt").read_text(encoding="utf-8")
 
 
+def test_telecosim_export_of_experiment1_writes_every_units_fmi3_copy_vision_included(tmp_path, capsys):
+    """The `telecosim export` command (orchestrator/front/cli.py hands it to export.main) with experiment 1: the
+    scenario's eight units in both versions, Vision's FMI 3.0 copy valid with the others; the SSP carries the
+    FMI 2.0 FMUs (fmpy.ssp, the SSP master tested here, runs FMI 1.0/2.0 only)."""
+    from telecosim.orchestrator.front.cli import main
+    out = tmp_path / "out"
+    assert main(["export", "--out", str(out), "--scenario", str(ROOT / "scenarios" / "experiment1.yaml")]) == 0, \
+        capsys.readouterr().err
+    units = ["CameraController", "ForceCues", "GripperController", "MasterDevice", "Operator", "PSPM",
+             "SlaveCell", "Vision"]
+    assert sorted(p.stem for p in (out / "fmi3").iterdir()) == units
+    assert sorted(p.stem for p in out.glob("*.fmu")) == units
+    assert validate_fmu(str(out / "fmi3" / "Vision.fmu")) == []
+    assert read_model_description(str(out / "fmi3" / "Vision.fmu")).fmiVersion == "3.0"
+    readme = (out / "README.txt").read_text(encoding="utf-8")
+    [line] = [ln for ln in readme.splitlines() if ln.startswith("FMI 3.0 copies (fmi3/, x86_64-linux): ")]
+    assert sorted(line.partition(": ")[2].rstrip(";").split(", ")) == units
+    with zipfile.ZipFile(out / "experiment1.ssp") as zf:
+        vision = zf.read("resources/Vision.fmu")
+    assert vision == (out / "Vision.fmu").read_bytes()
+
+
 @pytest.mark.parametrize("argv, words", [
     (["NoSuchUnit"], "unknown unit"),
     (["--scenario", "no/such/file.yaml"], "file"),
