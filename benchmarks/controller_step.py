@@ -1,6 +1,6 @@
 """Cost of one step() of each robot unit, called directly (no FMI), on realistic inputs.
 
-    .venv/bin/python benchmarks/controller_step.py [--base REV] [--rounds 7] [--check]
+    .venv/bin/python benchmarks/controller_step.py [--base REV | --native] [--rounds 7] [--check]
 
 The inputs are the 301 recorded rows of the golden scenario
 (tests/fixtures/golden/experiment1_short.csv.gz: vision poses, joint angles, lambda, the gripper's v_G,
@@ -15,6 +15,10 @@ alternation with the working tree (rounds interleaved: the machines here are sha
 ratios measured in one invocation mean much). ``--check`` then also verifies that both versions give
 bit-identical outputs on every recorded row and on random joint configurations (some singular), and
 the cell on random commands (some past the speed bounds, into the scenario's joint limits and back).
+
+With ``--native`` the working tree's controllers are timed with ``native_maths`` false ("python") and true
+("native", models/native) side by side; ``--check`` then prints the largest |native - python| of each output
+on the same inputs (the declared tolerance: models/native TOLERANCE).
 """
 from __future__ import annotations
 
@@ -136,6 +140,18 @@ def revision_classes(rev: str, folder: Path) -> dict[str, type]:
     return classes
 
 
+#: the units that have the switch, and its values per version of --native
+NATIVE_UNITS = ("gripper", "camera")
+NATIVE_VERSIONS = {"python": False, "native": True}
+
+
+def version_parameters(params: dict, tag: str) -> dict:
+    """The scenario's parameters, with ``native_maths`` set for the --native versions."""
+    if tag not in NATIVE_VERSIONS:
+        return params
+    return {u: {**p, "native_maths": NATIVE_VERSIONS[tag]} if u in NATIVE_UNITS else p for u, p in params.items()}
+
+
 def make_unit(cls, parameters: dict, first_inputs: dict):
     """An initialized instance: parameters and the first inputs set, setup() run (as the FMU does)."""
     unit = cls(instance_name=cls.__name__)
@@ -192,27 +208,33 @@ def outputs(unit, kind) -> bytes:
     return b"".join(np.asarray(getattr(unit, n), dtype=float).tobytes() for n in OUTPUTS[kind])
 
 
+def check_cases(unit: str, rows) -> list[dict]:
+    """The recorded rows of ``unit`` and 300 random variations of them (singular, past the limits, holding)."""
+    rng = np.random.default_rng(1)
+    cases = list(rows[unit])
+    for k in range(300):
+        values = dict(rows[unit][k % len(rows[unit])])
+        if unit == "cell":                                    # commands held for 0.1 s, up to 1.5x
+            segment = np.random.default_rng(k // 50)          # the speed bounds: into the limits
+            values = {name: segment.choice([-1.0, 1.0], 6) * segment.uniform(0.5, 6.0, 6) for name in values}
+        for q in ("q_G", "q_C"):
+            if q in values:
+                values[q] = values[q] + rng.normal(0.0, 0.3, 6)
+                if k % 3 == 0:
+                    values[q][4] = rng.normal(0.0, 1e-3)     # wrist (near-)singular: damping active
+                if k % 5 == 0 and unit == "cues":
+                    values[q] = values[q] + rng.normal(0.0, 0.5, 6)   # past the thresholds
+        if k % 7 == 0 and "age_G" in values:
+            values["age_G"] = 1.0                             # holding
+        cases.append(values)
+    return cases
+
+
 def check(versions: dict[str, dict], params, rows) -> bool:
     """Both versions' outputs bit for bit, on the recorded rows and on random (also singular) inputs."""
-    rng = np.random.default_rng(1)
     ok = True
     for unit in UNITS:
-        cases = list(rows[unit])
-        for k in range(300):
-            values = dict(rows[unit][k % len(rows[unit])])
-            if unit == "cell":                                    # commands held for 0.1 s, up to 1.5x
-                segment = np.random.default_rng(k // 50)          # the speed bounds: into the limits
-                values = {name: segment.choice([-1.0, 1.0], 6) * segment.uniform(0.5, 6.0, 6) for name in values}
-            for q in ("q_G", "q_C"):
-                if q in values:
-                    values[q] = values[q] + rng.normal(0.0, 0.3, 6)
-                    if k % 3 == 0:
-                        values[q][4] = rng.normal(0.0, 1e-3)     # wrist (near-)singular: damping active
-                    if k % 5 == 0 and unit == "cues":
-                        values[q] = values[q] + rng.normal(0.0, 0.5, 6)   # past the thresholds
-            if k % 7 == 0 and "age_G" in values:
-                values["age_G"] = 1.0                             # holding
-            cases.append(values)
+        cases = check_cases(unit, rows)
         instances = {tag: make_unit(classes[unit], params[unit], rows[unit][0]) for tag, classes in versions.items()}
         bad = limited = 0
         for n, values in enumerate(cases):
@@ -231,11 +253,35 @@ def check(versions: dict[str, dict], params, rows) -> bool:
     return ok
 
 
+def native_differences(classes: dict, params, rows) -> dict[str, dict[str, float]]:
+    """Per controller with the switch, the largest |native - python| of each output over the check's cases."""
+    worst = {}
+    for unit in NATIVE_UNITS:
+        pair = [make_unit(classes[unit], version_parameters(params, tag)[unit], rows[unit][0]) for tag in NATIVE_VERSIONS]
+        if pair[1]._native is None:
+            raise SystemExit(f"{UNITS[unit]}: the native maths are unavailable (see its warning): telecosim build")
+        worst[unit] = dict.fromkeys(OUTPUTS[unit], 0.0)
+        for n, values in enumerate(check_cases(unit, rows)):
+            for inst in pair:
+                for name, value in values.items():
+                    setattr(inst, name, value)
+                inst.step(n * 0.002, 0.002)
+            for name in OUTPUTS[unit]:
+                a, b = (np.asarray(getattr(inst, name), dtype=float) for inst in pair)
+                worst[unit][name] = max(worst[unit][name], float(np.abs(a - b).max()))
+        print(f"  check {UNITS[unit]:<18} {n + 1} steps, max |native - python|: "
+              + ", ".join(f"{name} {d:.2g}" for name, d in worst[unit].items()))
+    return worst
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--base", metavar="REV", help="also time the units as of this git revision, side by side")
     p.add_argument("--rounds", type=int, default=7, help="passes over the 301 recorded rows per version")
-    p.add_argument("--check", action="store_true", help="with --base: verify bit-identical outputs first")
+    p.add_argument("--native", action="store_true",
+                   help="time the controllers with native_maths false and true, side by side")
+    p.add_argument("--check", action="store_true", help="with --base: verify bit-identical outputs first; "
+                   "with --native: print the largest differences")
     p.add_argument("--substeps", type=int, default=1, metavar="K",
                    help="time K steps per recorded 10 ms row (5: a run's 2 ms steps, the estimates held; see substeps)")
     args = p.parse_args(argv)
@@ -245,10 +291,15 @@ def main(argv=None) -> int:
         versions = {}
         if args.base:
             versions[args.base] = revision_classes(args.base, Path(tmp))
-        versions["working tree"] = working_tree_classes()
+        if args.native:
+            versions = dict.fromkeys(NATIVE_VERSIONS, working_tree_classes())
+        else:
+            versions["working tree"] = working_tree_classes()
         if args.check and args.base and not check(versions, params, rows):
             return 1
-        units = {tag: {u: make_unit(classes[u], params[u], rows[u][0]) for u in UNITS}
+        if args.check and args.native:
+            native_differences(versions["native"], params, rows)
+        units = {tag: {u: make_unit(classes[u], version_parameters(params, tag)[u], rows[u][0]) for u in UNITS}
                  for tag, classes in versions.items()}
         times = {tag: {u: [] for u in UNITS} for tag in versions}
         for r in range(args.rounds):               # alternate versions within every round, in turn first

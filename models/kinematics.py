@@ -64,3 +64,14 @@ class ArmKinematics:
         Pinocchio's getFrameJacobian places the frame itself (oMi of its joint times the frame's placement)."""
         self._update(q)
         return pin.getFrameJacobian(self.model, self.data, self.frame_id(frame), pin.LOCAL)
+
+    def joint_table(self, frame: str) -> tuple[list[str], list[int], np.ndarray, int, np.ndarray]:
+        """What builds the same model elsewhere (models/native): per joint its type (Pinocchio's shortname),
+        parent joint and placement in the parent ``[R row by row, p]`` (12 values), then ``frame``'s parent
+        joint and placement in it (12 values). Universe (joint 0) excluded."""
+        def flat(M) -> np.ndarray:
+            return np.concatenate([M.rotation.ravel(), M.translation])
+        joints = range(1, self.model.njoints)
+        f = self.model.frames[self.frame_id(frame)]
+        return ([self.model.joints[i].shortname() for i in joints], [int(self.model.parents[i]) for i in joints],
+                np.array([flat(self.model.jointPlacements[i]) for i in joints]), int(f.parentJoint), flat(f.placement))

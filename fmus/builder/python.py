@@ -17,6 +17,9 @@ non-deterministic zip)::
                                            fmus/{spec.py, contracts.py, units.yaml, fmi_python/pyunit.py}, the unit's
                                            fmus/<role>/<Name>/ (unit.py, unit.yaml, any other files there)
                                            and each of ``project_packages`` (e.g. models/)
+                                           with models/native/libtelecosim_robot_maths.so, the controllers'
+                                           native maths (fmus/builder/native_maths.py; the host's pinocchio
+                                           serves its libpinocchio_default.so)
     resources/pythonfmu/                 pythonfmu's Python package (matches the binary)
     resources/**/__pycache__/<m>.<tag>.pyc byte-code of every bundled .py (see BYTE-CODE below)
 
@@ -79,6 +82,7 @@ from telecosim.fmus.builder.modeldescription import guid as model_guid
 from telecosim.fmus.builder.modeldescription import model_description
 from telecosim.fmus.builder.archive import write_fmu_archive
 from telecosim.fmus.builder.native import fmi_include_dir
+from telecosim.fmus.builder import native_maths
 from telecosim.errors import BuildError
 from telecosim.fmus.spec import FMUS_DIR, UnitSpec
 
@@ -181,8 +185,9 @@ def python_inputs(spec: UnitSpec, project_packages=None) -> list[Path]:
 
 def python_external_inputs() -> list[Path]:
     """The files outside the project that are copied into every Python FMU:
-    pythonfmu's Python package and export library (site-packages)."""
-    return sorted(_pythonfmu_files() + [PYTHONFMU_BINARY])
+    pythonfmu's Python package and export library (site-packages), and the native maths library
+    (<build>/native/, built here first if it is not current)."""
+    return sorted(_pythonfmu_files() + [PYTHONFMU_BINARY, native_maths.current_library()])
 
 
 # ----------------------------------------------------------------- the zip
@@ -456,6 +461,9 @@ def _entries(spec: UnitSpec, version: str, packages: list[Path]) -> dict[str, by
         resources[f"pythonfmu/{f.name}"] = f.read_bytes()
     for pkg in packages:            # the project's models inside telecosim, another package under its own name
         add_tree(pkg, _bundled_name(pkg))
+    if TELECOSIM_MODELS in packages:   # the compiled models/native, beside its binding (models/native/__init__.py)
+        library = native_maths.current_library()
+        resources[f"telecosim/models/native/{library.name}"] = library.read_bytes()
     tops = ("telecosim", "pythonfmu") + tuple(_bundled_name(p) for p in packages if p != TELECOSIM_MODELS)
     module = f"telecosim.fmus.{role}.{spec.name}.unit"
     bootstrap = BOOTSTRAP.format(unit=spec.name, module=module, packages=tops, manifest=MANIFEST).encode()

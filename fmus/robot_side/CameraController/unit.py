@@ -4,10 +4,12 @@ import numpy as np
 from telecosim.fmus.fmi_python.pyunit import ParameterError, PyUnit
 from telecosim.models.camera import project_point
 from telecosim.models.kinematics import ArmKinematics
+from telecosim.models.native import CameraStep, NativeArm, NativeMathsUnavailable
 from telecosim.models.poses import homogeneous, is_orientation, matrix_from_quat, norm
 from telecosim.models.shared_control import (camera_interaction_matrix, camera_quality_twist, camera_rest_twist,
                                              camera_twist_from, camera_twist_printed_from, image_null_projector,
-                                             joint_velocities, pseudo_inverse, uniform_speed_scale)
+                                             joint_velocities, pseudo_inverse, uniform_speed_scale, MU_MAX,
+                                             SINGULAR_EPS)
 from telecosim.models.visual_quality import VisualQualityParams, visual_quality
 
 QUALITY = VisualQualityParams()   # the index of models/visual_quality.py with its defaults
@@ -26,11 +28,24 @@ class CameraController(PyUnit):
             raise ParameterError("k_quality", f"must be >= 0, got {self.k_quality}")
         self._arm = ArmKinematics()
         self._q_rest = self.q_C.copy()   # the configuration the cell starts in
+        # the per-step maths natively: the joint-centring objective only (null_objective 1 runs in Python)
+        self._native = self._native_step() if self.native_maths and self.null_objective == 0 else None
         self._estimates = None           # the bytes of the pose estimates that _pose_terms was computed from
         if not self._measured():
             self._hold()            # nothing seen yet (a master initializing with zeros): command nothing
             return
         self.step(0.0, 0.0)
+
+    def _native_step(self) -> CameraStep | None:
+        """The per-step maths in one native call (models/native) on this unit's arrays; None where the library
+        is unavailable (said in a warning: the Python path runs)."""
+        try:
+            arm = NativeArm(self._arm, "camera_optical", MU_MAX, SINGULAR_EPS)
+        except NativeMathsUnavailable as e:
+            self.log_warning(f"native_maths: {e}; the Python path runs")
+            return None
+        return CameraStep(arm, self.q_C, self.v_G, self.p_d, self._q_rest, self.qd_limit, self.k_C, self.k_rest,
+                          self.compensate_gripper, self.qd_C, self.v_C, self.w_C)
 
     def _measured(self) -> bool:
         """Pose estimates that name a scene in front of the camera: not a master's zeros before its first exchange."""
@@ -61,6 +76,8 @@ class CameraController(PyUnit):
             projector = image_null_projector(L, L_pinv) if self.null_objective != 1 and self.k_rest > 0 else None
             quality = self._visual_quality() if self.null_objective == 1 else None
             self._terms = (p, cR_G, L, L_pinv, projector, norm(self.p_d - p), quality)
+            if self._native is not None:
+                self._native.set_terms(cR_G, L, p, L_pinv, projector)
         return self._terms
 
     def step(self, t, h):
@@ -69,6 +86,17 @@ class CameraController(PyUnit):
             self._hold()
             return
         p, cR_G, L, L_pinv, projector, image_error, quality = terms
+        if self._native is not None:
+            self._native()                  # writes qd_C, v_C, w_C
+        else:
+            self._python_step(p, cR_G, L, L_pinv, projector, quality)
+        self.p[:] = p
+        self.image_error = image_error
+        self.holding = max(self.age_G, self.age_O) > self.max_age
+        if self.holding:
+            self.qd_C[:], self.v_C[:], self.w_C[:] = 0.0, 0.0, 0.0
+
+    def _python_step(self, p, cR_G, L, L_pinv, projector, quality):
         c_v_G = cR_G @ self.v_G       # ^C v_G = ^C R_G v_G
         J_C = self._arm.jacobian_local(self.q_C, "camera_optical")
         law = camera_twist_from if self.compensate_gripper else camera_twist_printed_from
@@ -85,11 +113,6 @@ class CameraController(PyUnit):
         # outputs: vectors are written into their fixed arrays (what `self.qd_C = ...` does, less overhead)
         self.qd_C[:] = qd
         self.v_C[:], self.w_C[:] = twist[:3], twist[3:]
-        self.p[:] = p
-        self.image_error = image_error
-        self.holding = max(self.age_G, self.age_O) > self.max_age
-        if self.holding:
-            self.qd_C[:], self.v_C[:], self.w_C[:] = 0.0, 0.0, 0.0
 
     def _visual_quality(self):
         """Footnote 4's index of the measured poses (its value and gradient in the camera's coordinates)."""

@@ -3,10 +3,11 @@ import numpy as np
 
 from telecosim.fmus.fmi_python.pyunit import ParameterError, PyUnit
 from telecosim.models.kinematics import ArmKinematics
+from telecosim.models.native import GripperStep, NativeArm, NativeMathsUnavailable
 from telecosim.models.poses import is_orientation, matrix_from_quat
 from telecosim.models.shared_control import (direction_and_distance, direction_error, gripper_primary_twist,
                                              gripper_twist_from, joint_velocities, null_space_basis,
-                                             relative_position, uniform_speed_scale)
+                                             relative_position, uniform_speed_scale, MU_MAX, SINGULAR_EPS)
 
 
 class GripperController(PyUnit):
@@ -18,11 +19,22 @@ class GripperController(PyUnit):
         if not np.all(self.qd_limit > 0):
             raise ParameterError("qd_limit", "must be > 0")
         self._arm = ArmKinematics()
+        self._native = self._native_step() if self.native_maths else None
         self._estimates = None   # the bytes of the pose estimates that _pose_terms was computed from
         if not self._measured():
             self._hold()            # no measurement yet (a master initializing with zeros): command nothing
             return
         self.step(0.0, 0.0)
+
+    def _native_step(self) -> GripperStep | None:
+        """The per-step maths in one native call (models/native) on this unit's arrays; None where the library
+        is unavailable (said in a warning: the Python path runs)."""
+        try:
+            arm = NativeArm(self._arm, "gripper_tcp", MU_MAX, SINGULAR_EPS)
+        except NativeMathsUnavailable as e:
+            self.log_warning(f"native_maths: {e}; the Python path runs")
+            return None
+        return GripperStep(arm, self.q_G, getattr(self, "lambda"), self.qd_limit, self.qd_G, self.v_G, self.w_G)
 
     def _measured(self) -> bool:
         """Pose estimates that name a scene: not the zeros of a master before its first exchange."""
@@ -45,6 +57,8 @@ class GripperController(PyUnit):
             s, d = direction_and_distance(gP_O)
             self._terms = (s, d, direction_error(s, self.s_d), gripper_primary_twist(s, d, self.s_d, self.k_G),
                            null_space_basis(s, d))
+            if self._native is not None:
+                self._native.set_terms(*self._terms[3:])
         return self._terms
 
     def step(self, t, h):
@@ -53,14 +67,17 @@ class GripperController(PyUnit):
             self._hold()
             return
         s, d, task_error, primary, N = terms
-        twist = gripper_twist_from(primary, N, getattr(self, "lambda"))   # 'lambda' is a Python keyword
-        qd = joint_velocities(self._arm.jacobian_local(self.q_G, "gripper_tcp"), twist)
-        scale = uniform_speed_scale(qd, self.qd_limit)
-        if scale != 1.0:
-            qd, twist = scale * qd, scale * twist
-        # outputs: vectors are written into their fixed arrays (what `self.qd_G = ...` does, less overhead)
-        self.qd_G[:] = qd
-        self.v_G[:], self.w_G[:] = twist[:3], twist[3:]
+        if self._native is not None:
+            scale = self._native()          # writes qd_G, v_G, w_G
+        else:
+            twist = gripper_twist_from(primary, N, getattr(self, "lambda"))   # 'lambda' is a Python keyword
+            qd = joint_velocities(self._arm.jacobian_local(self.q_G, "gripper_tcp"), twist)
+            scale = uniform_speed_scale(qd, self.qd_limit)
+            if scale != 1.0:
+                qd, twist = scale * qd, scale * twist
+            # outputs: vectors are written into their fixed arrays (what `self.qd_G = ...` does, less overhead)
+            self.qd_G[:] = qd
+            self.v_G[:], self.w_G[:] = twist[:3], twist[3:]
         self.s[:], self.d, self.speed_scale = s, d, scale
         self.task_error = task_error
         self.holding = max(self.age_G, self.age_O) > self.max_age
