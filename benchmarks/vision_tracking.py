@@ -6,7 +6,8 @@ cost side by side, re-acquisition after a loss, and the Vision step's cost to it
                                                                      # only the regions rendered, rotating order
     .venv/bin/python benchmarks/vision_tracking.py --reacquire 40   # hide 1 s, reveal at a random pose
     .venv/bin/python benchmarks/vision_tracking.py --step 120       # Vision.step() in the caller: latency 0 / worker thread
-    .venv/bin/python benchmarks/vision_tracking.py --whole-run 5    # experiment 1, 10 s, three Vision settings, alternating
+    .venv/bin/python benchmarks/vision_tracking.py --whole-run 5    # experiment 1, 10 s, the Vision settings in turn
+    .venv/bin/python benchmarks/vision_tracking.py --whole-run 3 --short 3   # ... and the worker's CPU per simulated s
 
 Accuracy: the same random poses as ``vision_frame.py --accuracy`` (seed 7, each body alone, 0.5-1.5 m, >= 2
 markers visible). Tracking needs a last estimate, so each pose is measured one frame after an estimate of
@@ -50,9 +51,11 @@ def accuracy(n: int, seed: int = 7) -> None:
     cases = {"full frame, fresh": dict(prior=False, track=False),
              "full frame, prior": dict(prior=True, track=False),
              "tracked, prior": dict(prior=True, track=True),
-             "tracked, regions": dict(prior=True, track=True, render_regions=True)}
+             "tracked, regions": dict(prior=True, track=True, render_regions=True),
+             "tracked, regions, lean": dict(prior=True, track=True, render_regions=True, lean_tracking=True)}
     visions = {name: RenderedMarkerVision(seed=seed, roi_tracking=c["track"],
-                                          render_regions=c.get("render_regions", False))
+                                          render_regions=c.get("render_regions", False),
+                                          lean_tracking=c.get("lean_tracking"))
                for name, c in cases.items()}
     print(f"{n} random poses per body (seed {seed}), each alone; prior = an estimate 3 mm / 1 deg off, one frame old")
     for which in ("gripper", "object"):
@@ -82,8 +85,8 @@ def accuracy(n: int, seed: int = 7) -> None:
                     searched.append(sum(w * h for _, _, w, h in vis.last_detections.rois) / (640 * 480))
         print(f"{which}: tracked frames searched {100 * np.median(searched):.0f} % of the image (median)")
         for name, (E, E2, status) in res.items():
-            print(f"  {name:18s} >= 2 markers ({len(E2):3d}): {_stats(E2)}")
-            print(f"  {'':18s} all valid   ({len(E):3d}): {_stats(E)}   statuses {dict(sorted(status.items()))}")
+            print(f"  {name:22s} >= 2 markers ({len(E2):3d}): {_stats(E2)}")
+            print(f"  {'':22s} all valid   ({len(E):3d}): {_stats(E)}   statuses {dict(sorted(status.items()))}")
 
 
 def speed(frames: int) -> None:
@@ -91,7 +94,9 @@ def speed(frames: int) -> None:
     alternating; medians."""
     Tg0, To0 = cell_scene()
     visions = {"full frame": RenderedMarkerVision(seed=0), "tracked": RenderedMarkerVision(seed=0, roi_tracking=True),
-               "tracked, regions": RenderedMarkerVision(seed=0, roi_tracking=True, render_regions=True)}
+               "tracked, regions": RenderedMarkerVision(seed=0, roi_tracking=True, render_regions=True),
+               "tracked, regions, lean": RenderedMarkerVision(seed=0, roi_tracking=True, render_regions=True,
+                                                              lean_tracking=True)}
     for v in visions.values():
         v.prime(Tg0, To0, 0.0)
     rng = np.random.default_rng(1)
@@ -107,7 +112,7 @@ def speed(frames: int) -> None:
         order = order[1:] + order[:1]
     print(f"{frames} frames of the cell scene, alternating, {cv2.getNumThreads()} OpenCV threads (medians, ms)")
     for name, t in times.items():
-        print(f"  {name:16s}: render {1e3 * statistics.median(t['render']):.2f}  detect {1e3 * statistics.median(t['detect']):.2f}  frame {1e3 * statistics.median(t['total']):.2f}"
+        print(f"  {name:22s}: render {1e3 * statistics.median(t['render']):.2f}  detect {1e3 * statistics.median(t['detect']):.2f}  frame {1e3 * statistics.median(t['total']):.2f}"
               f"  (p95 frame {1e3 * np.percentile(t['total'], 95):.2f})")
 
 
@@ -118,7 +123,8 @@ def reacquire(n: int, hidden_s: float = 1.0, within: int = 3) -> None:
     or not valid?"""
     variants = {"old rule (prior_max_age inf)": dict(estimator_config=V.EstimatorConfig(prior_max_age=math.inf)),
                 "new rule, full frame": {}, "new rule, tracked": dict(roi_tracking=True),
-                "new rule, tracked, regions": dict(roi_tracking=True, render_regions=True)}
+                "new rule, tracked, regions": dict(roi_tracking=True, render_regions=True),
+                "new rule, tracked, regions, lean": dict(roi_tracking=True, render_regions=True, lean_tracking=True)}
     Tg0, To0 = cell_scene()
     rng = np.random.default_rng(5)
     reveals = [random_facing_pose(rng, V.gripper_layout(), min_visible=2) for _ in range(n)]
@@ -142,7 +148,7 @@ def reacquire(n: int, hidden_s: float = 1.0, within: int = 3) -> None:
                 counts["valid, coarse" if dp < 0.01 and dr < math.radians(5.0) else "valid but wrong"] += 1
             else:
                 counts["not valid"] += 1
-        print(f"  {name:30s} {counts}")
+        print(f"  {name:34s} {counts}")
 
 
 def step_cost(frames: int) -> None:
@@ -176,9 +182,10 @@ def step_cost(frames: int) -> None:
           + ", ".join(f"latency {n}: {1e3 * statistics.median(t[5:]):.2f} ms" for n, t in times.items()))
 
 
-WHOLE_RUN_SETTINGS = {"before (render_regions false, cv_threads 0)": "render_regions: false, cv_threads: 0",
-                      "render_regions, cv_threads 0": "render_regions: true, cv_threads: 0",
-                      "as shipped (render_regions, cv_threads 1)": ""}
+WHOLE_RUN_SETTINGS = {"render_regions false, cv_threads 0": "render_regions: false, cv_threads: 0",
+                      "as shipped (render_regions, cv_threads 1)": "",
+                      "lean_tracking": "lean_tracking: true",
+                      "lean_tracking, full_search_every 30": "lean_tracking: true, full_search_every: 30"}
 
 
 def one_run(seconds: float, vision_parameters: str) -> None:
@@ -213,24 +220,35 @@ def one_run(seconds: float, vision_parameters: str) -> None:
     print(f"{wall:.3f} {loading['s']:.3f} {cpu:.3f} {children.ru_utime + children.ru_stime:.3f}")
 
 
-def whole_run(repeats: int, seconds: float = 10.0) -> None:
-    """Each setting in a fresh process, the settings in turn, ``repeats`` rounds; medians."""
+def whole_run(repeats: int, seconds: float = 10.0, short: float | None = None) -> None:
+    """Each setting in a fresh process, the settings in turn, ``repeats`` rounds; medians. ``short``: each round
+    also runs ``short`` simulated seconds, and the worker's CPU per simulated second is the difference of the
+    two runs' (its start-up and the set-up's first frame cancel)."""
     import subprocess
 
-    def run(parameters: str) -> list[float]:
-        out = subprocess.run([sys.executable, __file__, "--one-run", str(seconds), parameters], check=True,
+    def run(parameters: str, s: float) -> list[float]:
+        out = subprocess.run([sys.executable, __file__, "--one-run", str(s), parameters], check=True,
                              capture_output=True, text=True, cwd=ROOT, encoding="utf-8").stdout.split()
         return [float(x) for x in out[-4:]]
 
-    figures = alternate({name: (lambda _, p=parameters: run(p)) for name, parameters in WHOLE_RUN_SETTINGS.items()},
+    def both(parameters: str) -> list[float]:
+        long = run(parameters, seconds)
+        return long + (run(parameters, short) if short is not None else [])
+
+    figures = alternate({name: (lambda _, p=parameters: both(p)) for name, parameters in WHOLE_RUN_SETTINGS.items()},
                         repeats)
     rows = []
     for name, runs in figures.items():
         wall, loading, cpu, child = (median(runs, k) for k in range(4))
-        rows.append([name, f"{wall:.2f}", f"{seconds / wall:.2f}x", f"{loading:.2f}", f"{cpu:.2f}", f"{child:.2f}",
-                     ", ".join(f"{r[0]:.2f}" for r in runs)])
-    print_table(["Vision setting", "wall", "real time", "loading", "master CPU", "worker CPU", "walls"], rows,
-                f"experiment 1, {seconds} s simulated, worker 2, {repeats} rounds alternating (medians; s)")
+        row = [name, f"{wall:.2f}", f"{seconds / wall:.2f}x", f"{loading:.2f}", f"{cpu:.2f}", f"{child:.2f}"]
+        if short is not None:
+            per_s = statistics.median((r[3] - r[7]) / (seconds - short) for r in runs)
+            row += [f"{1e3 * per_s:.0f}", f"{1e3 * per_s * DT:.2f}"]
+        rows.append(row + [", ".join(f"{r[0]:.2f}" for r in runs)])
+    extra = ["worker ms / sim. s", "ms / frame"] if short is not None else []
+    print_table(["Vision setting", "wall", "real time", "loading", "master CPU", "worker CPU", *extra, "walls"], rows,
+                f"experiment 1, {seconds} s simulated, worker 2, {repeats} rounds alternating (medians; s)"
+                + (f"; per simulated second: the {seconds} s run minus a {short} s one" if short is not None else ""))
 
 
 def main(argv=None) -> None:
@@ -239,14 +257,16 @@ def main(argv=None) -> None:
     ap.add_argument("--speed", type=int, metavar="N")
     ap.add_argument("--reacquire", type=int, metavar="N")
     ap.add_argument("--step", type=int, metavar="N")
-    ap.add_argument("--whole-run", type=int, metavar="N", help="experiment 1, N rounds of the three settings")
+    ap.add_argument("--whole-run", type=int, metavar="N", help="experiment 1, N rounds of the settings")
+    ap.add_argument("--short", type=float, metavar="S", help="with --whole-run: also runs of S simulated seconds, "
+                                                             "for the worker's CPU per simulated second")
     ap.add_argument("--seconds", type=float, default=10.0, help="with --whole-run: simulated seconds")
     ap.add_argument("--one-run", nargs=2, metavar=("SECONDS", "PARAMETERS"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.one_run:
         return one_run(float(a.one_run[0]), a.one_run[1])
     if a.whole_run:
-        return whole_run(a.whole_run, a.seconds)
+        return whole_run(a.whole_run, a.seconds, a.short)
     if not any((a.accuracy, a.speed, a.reacquire, a.step)):
         ap.error("choose --accuracy, --speed, --reacquire, --step or --whole-run")
     for flag, fn in ((a.accuracy, accuracy), (a.speed, speed), (a.reacquire, reacquire), (a.step, step_cost)):

@@ -1,5 +1,7 @@
 """telecosim.models.render: the whole frame's noise and rounding in one pass, and rendering only the searched regions
-(``render_regions`` of RenderedMarkerVision): the pixels, the detections, the noise stream, re-acquisition."""
+(``render_regions`` of RenderedMarkerVision): the pixels, the detections, the noise stream, re-acquisition; and
+the cheaper tracked frames of ``lean_tracking`` (bodies drawn at frame resolution, fewer ArUco thresholds, no
+cornerSubPix step) and what stays as it was (frames searched whole, the noise stream)."""
 
 import math
 
@@ -9,9 +11,10 @@ import pytest
 
 from telecosim.models import vision as V
 from telecosim.models.cell import CellConfig, initial_state
-from telecosim.models.marker_detection import RenderedMarkerVision, marker_roi, random_facing_pose
+from telecosim.models.marker_detection import (LeanTracking, MarkerDetector, RenderedMarkerVision,
+                                              default_detector_parameters, marker_roi, random_facing_pose)
 from telecosim.models.poses import inverse
-from telecosim.models.render import MarkerSceneRenderer, aligned_regions
+from telecosim.models.render import MarkerSceneRenderer, RenderConfig, aligned_regions
 
 INTR = V.CameraIntrinsics()
 GRIPPER, OBJECT = V.gripper_layout(), V.object_layout()
@@ -211,3 +214,85 @@ def test_the_frames_and_poses_do_not_depend_on_opencvs_thread_count():
                 np.testing.assert_array_equal(d1.corners[i], d2.corners[i])
             for a, b in zip(m1, m2):
                 np.testing.assert_array_equal(a.T_cam_body, b.T_cam_body)
+
+
+# ------------------------------------------------------------------------------------------ lean_tracking
+
+def test_a_frame_drawn_with_supersample_1_is_that_of_a_renderer_configured_so():
+    """The per-frame override is the config's value everywhere it matters (texture levels, buffer mapping);
+    the noise stream advances by frames, whatever their drawing."""
+    lean = MarkerSceneRenderer(INTR, seed=0)
+    plain = MarkerSceneRenderer(INTR, seed=0, config=RenderConfig(supersample=1))
+    for Tg, To in random_scenes(5, seed=9):
+        once = lean.render(Tg, To, supersample=1)
+        np.testing.assert_array_equal(once, plain.render(Tg, To))
+        assert (lean.render(Tg, To) != plain.render(Tg, To, supersample=2)).sum() == 0
+        fine, coarse = (lean.render(Tg, To, noise_std=0.0, supersample=s) for s in (2, 1))
+        assert (fine != coarse).sum() > 50                       # another drawing than the default's
+
+
+def test_frames_searched_whole_are_computed_in_full_and_the_tracked_ones_leanly():
+    """Whole-image frames (the prime's, every full_search_every-th) get the same pixels and ArUco corners as
+    without the switch (the noise stream advances as before); the tracked frames are other drawings."""
+    runs = [moving_run(RenderedMarkerVision(seed=2, roi_tracking=True, render_regions=True, full_search_every=5,
+                                            lean_tracking=lean), frames=16) for lean in (None, True)]
+    whole = tracked = 0
+    for (f0, reg0, d0, _), (f1, reg1, d1, _) in zip(*runs):
+        assert (reg0 is None) == (reg1 is None)
+        if reg0 is None:
+            whole += 1
+            np.testing.assert_array_equal(f0, f1)
+            assert list(d0.raw_corners) == list(d1.raw_corners)
+            for i in d0.raw_corners:
+                np.testing.assert_array_equal(d0.raw_corners[i], d1.raw_corners[i])
+        else:
+            tracked += 1
+            assert not np.array_equal(f0, f1)
+    assert whole >= 3 and tracked >= 10
+
+
+def test_lean_tracked_frames_stay_accurate():
+    """Over the moving cell scene (bodies seen through 1-2 markers) every frame is valid, the median errors
+    are within docs/vision.md's bounds with a wide margin and at most 1.5 times those without the switch."""
+    medians = {}
+    for lean in (None, True):
+        Tg0, To0 = cell_poses()
+        vision = RenderedMarkerVision(seed=0, roi_tracking=True, render_regions=True, lean_tracking=lean)
+        vision.prime(Tg0, To0, 0.0)
+        errors, lean_frames = [], 0
+        for k in range(30):
+            truth = slid(Tg0, k), slid(To0, -k)
+            for m, T in zip(vision.measure(*truth, (k + 1) / 30), truth):
+                assert m.valid, (k, m.status)
+                errors.append(V.pose_error(m.T_cam_body, T))
+            lean_frames += vision.last_rendered_regions is not None
+        assert lean_frames >= 25
+        E = np.array(errors)
+        assert E[:, 0].max() < 5e-3 and math.degrees(E[:, 1].max()) < 1.0, E.max(axis=0)
+        medians[lean] = np.median(E, axis=0)
+    assert medians[True][0] < 1e-3 and math.degrees(medians[True][1]) < 0.3, medians
+    assert np.all(medians[True] <= 1.5 * medians[None]), medians
+
+
+def test_the_lean_detector_thresholds_and_steps_as_configured():
+    """The ArUco parameters of a tracked frame: the windows and corner step of LeanTracking, the rest as set."""
+    base = default_detector_parameters()
+    for lean, windows, method in ((LeanTracking(), (5, 15, 10), cv2.aruco.CORNER_REFINE_NONE),
+                                  (LeanTracking(threshold_windows=(7,), subpix=True), (7, 7, 1),
+                                   cv2.aruco.CORNER_REFINE_SUBPIX)):
+        p, _ = MarkerDetector(base)._lean_detector(lean)
+        assert (p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax, p.adaptiveThreshWinSizeStep) == windows
+        assert p.cornerRefinementMethod == method
+        assert p.minMarkerPerimeterRate == base.minMarkerPerimeterRate
+        assert p.cornerRefinementWinSize == base.cornerRefinementWinSize
+    assert base.adaptiveThreshWinSizeMax == 25 and base.cornerRefinementMethod == cv2.aruco.CORNER_REFINE_SUBPIX
+
+
+@pytest.mark.parametrize("fields, message", [(dict(threshold_windows=(4, 15)), "threshold_windows"),
+                                             (dict(threshold_windows=(5, 15, 35)), "threshold_windows"),
+                                             (dict(threshold_windows=()), "threshold_windows"),
+                                             (dict(supersample=0), "supersample"),
+                                             (dict(max_passes=0), "max_passes")])
+def test_bad_lean_settings_are_refused_naming_the_field(fields, message):
+    with pytest.raises(ValueError, match=message):
+        LeanTracking(**fields)
