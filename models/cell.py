@@ -367,12 +367,20 @@ class PerArm(NamedTuple):
     camera: bool
 
 
+_NO_LIMIT = PerArm(False, False)
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _isometry(T) -> "dart.math.Isometry3":  # noqa: F821 (dartpy imported lazily)
     import dartpy as dart
 
     iso = dart.math.Isometry3()
     iso.set_matrix(np.asarray(T, dtype=float))
     return iso
+
+
+FREE_HORIZON = 20
+"""DART steps that :meth:`_Arm.free_for` checks at once (0.1 rad of travel at 250 deg/s and 1 ms)."""
 
 
 class _Arm:
@@ -400,15 +408,79 @@ class _Arm:
             raise CellSetupError("unexpected DOF order in the Viper850 skeleton")
         self.skel = skel
         self.tool = skel.getBodyNode(tool_frame)
+        # the tool's pose, read fast (pose_rows): a frame on the tool at the identity
+        self._tool_frame = dart.dynamics.SimpleFrame(self.tool, f"{tool_frame}_reader")
         self.limit_joints = np.zeros(6, dtype=bool)
         self.speed_joints = np.zeros(6, dtype=bool)
+        self.flagged = False        # whether limit_joints or speed_joints may hold a True
+        self.free_steps = 0         # DART steps ahead that free_for has found free of the limits
+        self._speed_list = self.speed.tolist()
+        self._lowest_speed = min(self._speed_list)
         self._free_bounds = {}      # (DART steps, dt) -> the bounds of free_of_limits, as lists
+
+    def pose_rows(self) -> list:
+        """The rows of the tool's world transform, as lists: ``tool.getWorldTransform().matrix().tolist()``.
+
+        Read through a SimpleFrame on the tool at the identity, whose world transform DART composes as the
+        tool's times the identity: every nonzero entry comes out as it is (x * 1 plus zeros), and dartpy
+        returns it in 0.4 µs where a BodyNode's Frame methods take ~6 µs (pybind11 casts ``self`` through
+        the BodyNode's virtual bases). A zero there may be the tool's -0.0: then the tool is asked."""
+        rows = self._tool_frame.getWorldTransform().matrix().tolist()
+        if 0.0 in rows[0] or 0.0 in rows[1] or 0.0 in rows[2]:
+            rows = self.tool.getWorldTransform().matrix().tolist()
+        return rows
+
+    def restart(self, q: np.ndarray) -> None:
+        """At rest at ``q``: no command, no clamp flag, nothing known of the limits ahead."""
+        self.skel.setPositions(q)
+        self.skel.setVelocities(np.zeros(6))
+        self.skel.resetCommands()
+        self.limit_joints[:] = False
+        self.speed_joints[:] = False
+        self.flagged = False
+        self.free_steps = 0
+
+    def clear_flags(self) -> None:
+        """No joint clamped (the flags describe the last step only)."""
+        if self.flagged:
+            self.limit_joints[:] = False
+            self.speed_joints[:] = False
+            self.flagged = False
+
+    def within_speed(self, qd) -> bool:
+        """Whether ``qd`` is a float64 6-vector within the speed bound (so finite, and :meth:`clamp_speed`
+        would return its values, bit for bit): the commands of a run, checked on Python floats."""
+        if type(qd) is not np.ndarray or qd.dtype is not _FLOAT64 or qd.shape != (6,):
+            return False
+        values = qd.tolist()
+        if max(map(abs, values)) <= self._lowest_speed and math.isfinite(sum(values)):   # most commands
+            return True
+        for value, bound in zip(values, self._speed_list):
+            if not -bound <= value <= bound:
+                return False
+        return True
 
     def clamp_speed(self, qd_cmd: np.ndarray) -> np.ndarray:
         """The speed bound |qd| <= speed (the same for every DART step of a held command)."""
         qd = np.minimum(np.maximum(qd_cmd, self._neg_speed), self.speed)
         self.speed_joints |= qd != qd_cmd
+        self.flagged = True
         return qd
+
+    def free_for(self, n: int, dt: float) -> bool:
+        """:meth:`free_of_limits` for the next ``n`` DART steps from the current positions. A check over
+        ``FREE_HORIZON`` steps covers every hold that ends within them (at any commands within the speed
+        bound: the travel it allows is spent ``n`` steps at a time), so it is made once per horizon, and
+        the positions are not even read in between; short of it, the ``n`` steps are checked."""
+        if self.free_steps >= n:
+            self.free_steps -= n
+            return True
+        q = self.skel.getPositions()
+        if n < FREE_HORIZON and self.free_of_limits(q, FREE_HORIZON, dt):
+            self.free_steps = FREE_HORIZON - n
+            return True
+        self.free_steps = 0
+        return self.free_of_limits(q, n, dt)
 
     def free_of_limits(self, q: np.ndarray, n: int, dt: float) -> bool:
         """Whether ``n`` DART steps of ``dt`` from ``q``, at any command within the speed bound, keep every
@@ -432,6 +504,7 @@ class _Arm:
         """The position bound q_min <= q + qd dt <= q_max on a speed-bounded command, for one DART step."""
         qd_lim = np.minimum(np.maximum(qd, (self.q_min - q) / dt), (self.q_max - q) / dt)
         self.limit_joints |= qd_lim != qd
+        self.flagged = True
         return qd_lim
 
     def settle(self) -> np.ndarray:
@@ -465,7 +538,7 @@ class SlaveCellWorld:
     ``step(qd_G_cmd, qd_C_cmd, duration)`` holds the commands for ``duration`` (zero-order hold) over
     ``round(duration / physics_dt)`` DART steps. Before each DART step the command of each arm is clamped to
     ``|qd| <= speed limit`` and then to ``q_min <= q + qd dt <= q_max``, so a joint driven into a limit stops
-    exactly on it (an arm that :meth:`_Arm.free_of_limits` finds far from its limits for the whole hold skips
+    exactly on it (an arm that :meth:`_Arm.free_for` finds far from its limits for the whole hold skips
     the position clamp, which could change nothing there). ``limit_active`` / ``speed_clamped`` tell, per arm,
     whether that clamp changed the command in any DART step of the last ``step`` call (``limit_joints_*`` /
     ``speed_joints_*``: per joint).
@@ -497,6 +570,7 @@ class SlaveCellWorld:
                     arm.skel.getBodyNode(i).setCollidable(False)
         self.world = world
         self._steps = 0
+        self._dart_steps = {}        # duration -> DART steps, for the durations step() was given
         self.reset()
 
     # --- state
@@ -510,12 +584,8 @@ class SlaveCellWorld:
             q = np.array(q, dtype=float)
             if q.shape != (6,) or np.any(q < arm.q_min) or np.any(q > arm.q_max):
                 raise ValueError(f"{arm.skel.getName()}: q = {q} is not a 6-vector inside the joint limits")
-            arm.skel.setPositions(q)
-            arm.skel.setVelocities(np.zeros(6))
-            arm.skel.resetCommands()
-            arm.limit_joints[:] = False
-            arm.speed_joints[:] = False
-        self._limit_active = PerArm(False, False)
+            arm.restart(q)
+        self._limit_active = _NO_LIMIT
 
     @property
     def time(self) -> float:
@@ -579,8 +649,11 @@ class SlaveCellWorld:
     def pose_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         """:func:`telecosim.models.poses.pose_vector` (position, quaternion w x y z) of F_G and of F_C: what the cell
         publishes after every step (DART computes each pose once per step, when it is asked for)."""
-        return (poses.pose_vector(self._gripper.tool.getWorldTransform().matrix()),
-                poses.pose_vector(self._camera.tool.getWorldTransform().matrix()))
+        return tuple(np.array(v) for v in self.pose_values())
+
+    def pose_values(self) -> tuple[list, list]:
+        """:meth:`pose_vectors` as two lists of 7 floats (for a caller that copies them anyway)."""
+        return poses.pose_values(self._gripper.pose_rows()), poses.pose_values(self._camera.pose_rows())
 
     # --- poses (world frame, 4x4)
     def T_world_gripper(self) -> np.ndarray:
@@ -601,36 +674,56 @@ class SlaveCellWorld:
 
         ``duration`` must be a whole number of ``physics_dt`` (within 1e-6 of a step), so time never drifts.
         """
-        qd_G_cmd = self._command(qd_G_cmd, "qd_G_cmd")
-        qd_C_cmd = self._command(qd_C_cmd, "qd_C_cmd")
+        g, c = self._gripper, self._camera
+        bounded_G, bounded_C = g.within_speed(qd_G_cmd), c.within_speed(qd_C_cmd)   # then used as they are
+        if not bounded_G:
+            qd_G_cmd = self._command(qd_G_cmd, "qd_G_cmd")
+        if not bounded_C:
+            qd_C_cmd = self._command(qd_C_cmd, "qd_C_cmd")
+        n = self._dart_steps.get(duration) if type(duration) is float else None
+        if n is None:
+            n = self._dart_steps_of(duration)
+        g.clear_flags()
+        c.clear_flags()
+        self._limit_active = _NO_LIMIT
+        if n == 0:
+            return 0
+        qd_G = qd_G_cmd if bounded_G else g.clamp_speed(qd_G_cmd)
+        qd_C = qd_C_cmd if bounded_C else c.clamp_speed(qd_C_cmd)
+        gs, cs, dt, step = g.skel, c.skel, self.dt, self.world.step
+        # an arm far from its limits for the whole hold needs neither the position clamp nor settle
+        # (free_of_limits: they would change nothing); near them, both run at every DART step
+        free_G, free_C = g.free_for(n, dt), c.free_for(n, dt)
+        if free_G and free_C:
+            gs.setCommands(qd_G)
+            cs.setCommands(qd_C)
+            for _ in range(n - 1):
+                step(False)    # DART keeps the commands (and the joint forces, which VELOCITY joints never read)
+            step()             # and resets them after the last
+        else:
+            q_G, q_C = gs.getPositions(), cs.getPositions()
+            for _ in range(n):
+                gs.setCommands(qd_G if free_G else g.clamp_position(qd_G, q_G, dt))
+                cs.setCommands(qd_C if free_C else c.clamp_position(qd_C, q_C, dt))
+                step()
+                if not free_G:
+                    q_G = g.settle()
+                if not free_C:
+                    q_C = c.settle()
+            # an arm that skipped the clamp has no flag set
+            self._limit_active = PerArm(not free_G and bool(g.limit_joints.any()),
+                                        not free_C and bool(c.limit_joints.any()))
+        self._steps += n
+        return n
+
+    def _dart_steps_of(self, duration) -> int:
+        """The DART steps of a hold of ``duration`` s, checked (and remembered per duration)."""
         ratio = float(duration) / self.dt
         n = int(round(ratio))
         if n < 0 or abs(ratio - n) > 1e-6:
             raise ValueError(f"duration {duration!r} s is not a non-negative multiple of physics_dt {self.dt}")
-        g, c = self._gripper, self._camera
-        for arm in (g, c):
-            arm.limit_joints[:] = False
-            arm.speed_joints[:] = False
-        self._limit_active = PerArm(False, False)
-        if n == 0:
-            return 0
-        q_G, q_C, dt, step = g.skel.getPositions(), c.skel.getPositions(), self.dt, self.world.step
-        qd_G, qd_C = g.clamp_speed(qd_G_cmd), c.clamp_speed(qd_C_cmd)
-        # an arm far from its limits for the whole hold needs neither the position clamp nor settle
-        # (free_of_limits: they would change nothing); near them, both run at every DART step
-        free_G, free_C = g.free_of_limits(q_G, n, dt), c.free_of_limits(q_C, n, dt)
-        for _ in range(n):
-            g.skel.setCommands(qd_G if free_G else g.clamp_position(qd_G, q_G, dt))  # DART resets commands
-            c.skel.setCommands(qd_C if free_C else c.clamp_position(qd_C, q_C, dt))  # after each step
-            step()
-            if not free_G:
-                q_G = g.settle()
-            if not free_C:
-                q_C = c.settle()
-        self._steps += n
-        if not (free_G and free_C):      # an arm that skipped the clamp has no flag set
-            self._limit_active = PerArm(not free_G and bool(g.limit_joints.any()),
-                                        not free_C and bool(c.limit_joints.any()))
+        if type(duration) is float and len(self._dart_steps) < 64:
+            self._dart_steps[duration] = n
         return n
 
     @staticmethod

@@ -32,12 +32,16 @@ SIGN_TOLERANCE = 1e-9
 def _canonical(q) -> list[float]:
     """The unit quaternion of the 4 floats ``q`` (w, x, y, z) with the canonical sign, as a list: exactly
     ``q / norm(q)``, then ``-q`` if the first component of magnitude above ``SIGN_TOLERANCE`` is negative.
-    The norm is numpy's (``norm``: a dot product, whose rounding is BLAS's); the divisions and
-    negations are IEEE operations on Python floats, the same as numpy's element-wise ones."""
-    n = norm(np.array(q, dtype=float))
-    q = [c / n for c in q]
-    leading = next((c for c in q if abs(c) > SIGN_TOLERANCE), 0.0)   # |q| = 1: one is >= 0.5
-    return [-c for c in q] if leading < 0.0 else q
+    The norm is numpy's (``norm``: a dot product, whose rounding is BLAS's: ``ndarray.dot`` of a contiguous
+    vector calls the same ddot as ``@``, with less overhead); the divisions and negations are IEEE
+    operations on Python floats, the same as numpy's element-wise ones."""
+    a = np.array(q, dtype=float)
+    n = math.sqrt(a.dot(a))
+    w, x, y, z = q
+    w, x, y, z = w / n, x / n, y / n, z / n
+    t = SIGN_TOLERANCE
+    leading = w if abs(w) > t else x if abs(x) > t else y if abs(y) > t else z if abs(z) > t else 0.0
+    return [-w, -x, -y, -z] if leading < 0.0 else [w, x, y, z]   # |q| = 1: one is >= 0.5
 
 
 def quat_from_matrix(R) -> np.ndarray:
@@ -54,11 +58,26 @@ def quat_from_matrix(R) -> np.ndarray:
 def _quat_from_rows(rows) -> list[float]:
     """:func:`quat_from_matrix` of the rotation whose rows start ``rows`` (3 rows of at least 3 floats:
     the rows of a 4x4 pose will do), as a list."""
-    (m00, m01, m02, *_), (m10, m11, m12, *_), (m20, m21, m22, *_) = rows[:3]
+    r0, r1, r2 = rows[0], rows[1], rows[2]
+    m00, m01, m02 = r0[0], r0[1], r0[2]
+    m10, m11, m12 = r1[0], r1[1], r1[2]
+    m20, m21, m22 = r2[0], r2[1], r2[2]
     trace = m00 + m11 + m22
-    candidates = [trace, m00, m11, m22]
-    k = candidates.index(max(candidates))   # the first largest, as np.argmax
-    square = (1.0 + trace, 1.0 + m00 - m11 - m22, 1.0 + m11 - m00 - m22, 1.0 + m22 - m00 - m11)[k]
+    k, largest = 0, trace            # the first largest of trace, m00, m11, m22 (as np.argmax; a NaN first wins)
+    if m00 > largest:
+        k, largest = 1, m00
+    if m11 > largest:
+        k, largest = 2, m11
+    if m22 > largest:
+        k = 3
+    if k == 0:
+        square = 1.0 + trace
+    elif k == 1:
+        square = 1.0 + m00 - m11 - m22
+    elif k == 2:
+        square = 1.0 + m11 - m00 - m22
+    else:
+        square = 1.0 + m22 - m00 - m11
     if not square > 0.0:
         raise ValueError(f"expected a rotation matrix, got {[list(r[:3]) for r in rows[:3]]!r}")
     r = math.sqrt(square) * 2.0  # r = 4 times the largest component
@@ -102,8 +121,13 @@ def pose_vector(T) -> np.ndarray:
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4):
         raise ValueError(f"expected a 4x4 pose, got shape {T.shape}")
-    rows = T.tolist()
-    return np.array([rows[0][3], rows[1][3], rows[2][3], *_quat_from_rows(rows)])
+    return np.array(pose_values(T.tolist()))
+
+
+def pose_values(rows) -> list[float]:
+    """:func:`pose_vector` of the pose whose rows start ``rows`` (3 rows of 4 floats, e.g. ``T.tolist()``),
+    as a list of 7 floats: for a caller that has the rows already (no array is made)."""
+    return [rows[0][3], rows[1][3], rows[2][3], *_quat_from_rows(rows)]
 
 
 def transform_from_pose(p, quat) -> np.ndarray:

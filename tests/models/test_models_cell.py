@@ -326,6 +326,11 @@ def test_step_rejects_bad_input(cell):
         cell.step(np.full(6, np.nan), np.zeros(6), 0.001)
     with pytest.raises(ValueError):
         cell.step(np.zeros(5), np.zeros(6), 0.001)
+    for bad in (np.nan, np.inf):                  # one joint of a float64 6-vector, past the first
+        cmd = np.zeros(6)
+        cmd[3] = bad
+        with pytest.raises(ValueError, match="qd_C_cmd"):
+            cell.step(np.zeros(6), cmd, 0.001)
     assert cell.step(np.zeros(6), np.zeros(6), 0.0) == 0
     assert cell.step(np.zeros(6), np.zeros(6), 0.002 + 1e-12) == 2
 
@@ -383,3 +388,49 @@ def test_skipping_the_position_clamp_far_from_the_limits_changes_no_bit():
                 bool(j.any()) for j in (fast.limit_joints_G, fast.limit_joints_C))
             limited += any(fast.limit_active)
     assert limited > 100 and sum(taken) > 100 and taken.count(False) > 100
+
+
+def test_tool_poses_are_read_bit_for_bit(cell):
+    """The cell reads F_G and F_C through a frame on each tool at the identity (cheaper to reach): the rows
+    and the pose vectors are the tool BodyNodes' own, bit for bit, at random configurations, at ones whose
+    transforms hold exact zeros, after resets and after steps (the frame follows the tool)."""
+    rng = np.random.default_rng(12)
+    zeros = 0
+    for k in range(300):
+        for arm in (cell._gripper, cell._camera):
+            if k % 2:
+                q = rng.uniform(arm.q_min, arm.q_max)
+            else:                                  # quarter turns: exact zeros in the rotations
+                q = np.clip(rng.choice([0.0, -0.0, np.pi / 2, -np.pi / 2, np.pi], 6), arm.q_min, arm.q_max)
+            arm.skel.setPositions(q)
+            truth = arm.tool.getWorldTransform().matrix()
+            assert np.array(arm.pose_rows()).tobytes() == truth.tobytes()
+            zeros += bool((truth[:3] == 0.0).any())
+        G, C = cell.pose_vectors()
+        assert G.tobytes() == poses.pose_vector(cell.T_world_gripper()).tobytes()
+        assert C.tobytes() == poses.pose_vector(cell.T_world_camera()).tobytes()
+    assert zeros > 10
+    cell.reset()
+    for k in range(20):
+        cell.step(rng.uniform(-3.0, 3.0, 6), rng.uniform(-3.0, 3.0, 6), 0.002)
+        G, C = cell.pose_values()
+        assert np.array(G).tobytes() == poses.pose_vector(cell.T_world_gripper()).tobytes()
+        assert np.array(C).tobytes() == poses.pose_vector(cell.T_world_camera()).tobytes()
+    cell.reset()
+
+
+def test_reset_forgets_what_was_known_free_of_the_limits(cell):
+    """A hold far from the limits lets the next ones skip the check (free_for: a horizon of DART steps);
+    a reset to a configuration next to a limit must check again: the joint stops on its limit."""
+    q_min, q_max = cell.joint_limits_G
+    cell.reset()
+    cell.step(np.zeros(6), np.zeros(6), 0.002)             # far from the limits: the horizon is known free
+    assert cell._gripper.free_steps > 0
+    q = cell.initial.q_G.copy()
+    q[4] = q_max[4] - 1e-3
+    cell.reset(q_G=q)
+    cmd = np.zeros(6)
+    cmd[4] = 1.0                                           # 2 mrad in 2 ms: past the limit
+    cell.step(cmd, np.zeros(6), 0.002)
+    assert cell.q_G[4] == q_max[4] and cell.limit_active == (True, False)
+    cell.reset()

@@ -35,8 +35,16 @@ class SlaveCell(PyUnit):
 
     def _publish(self):
         w = self._world
-        self.q_G[:], self.qd_G[:], self.q_C[:], self.qd_C[:] = w.joint_states()   # written into the arrays
-        pose_G, pose_C = w.pose_vectors()
-        self.p_WG[:], self.q_WG[:] = pose_G[:3], pose_G[3:]
-        self.p_WC[:], self.q_WC[:] = pose_C[:3], pose_C[3:]
-        self.limit_G, self.limit_C = w.limit_active
+        q_G, qd_G, q_C, qd_C = w.joint_states()
+        self.q_G[...] = q_G           # into the unit's arrays (the FMI getters are bound to them)
+        self.qd_G[...] = qd_G
+        self.q_C[...] = q_C
+        self.qd_C[...] = qd_C
+        G, C = w.pose_values()        # 7 floats each, set one by one (cheaper than from slices)
+        p, o = self.p_WG, self.q_WG
+        p[0], p[1], p[2], o[0], o[1], o[2], o[3] = G
+        p, o = self.p_WC, self.q_WC
+        p[0], p[1], p[2], o[0], o[1], o[2], o[3] = C
+        limit = w.limit_active
+        if limit != (self.limit_G, self.limit_C):
+            self.limit_G, self.limit_C = limit
