@@ -9,11 +9,13 @@
   cut, and ``split/plan.py`` takes the links (ids, lookaheads) from it.
 The rules themselves, each written once: ``is_due`` (tick 0 and every multiple of a period),
 ``network.delay_ticks`` (a delay in seconds as whole ticks) and the link names (``link_name``).
+A unit's FMI 3.0 periodic Clocks tick at the times ``ClockSchedule`` gives (the Python loop runs them).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 
@@ -114,3 +116,43 @@ class ExchangePlan:
     def periods(self) -> list[list[int]]:
         """The units due at each tick of the rates' common period (None when longer than MAX_SCHEDULE)."""
         return None if self._table is None else [np.flatnonzero(row).tolist() for row in self._table]
+
+
+def exact(seconds: float) -> Fraction:
+    """A time in seconds as the decimal it is written as (its shortest repr): 0.3 is 3/10, not the double's 0.29999..."""
+    return Fraction(repr(float(seconds)))
+
+
+class ClockSchedule:
+    """The ticks of a unit's periodic Clocks: clock c ticks at shift_c + k interval_c, k = 0, 1, ...
+
+    Every tick time is computed from k in exact rational arithmetic (the decimal interval and shift, the
+    scenario's base step), never accumulated, so an hour of ticks has no drift: a tick that is a whole
+    number m of base steps is at the master's own float for that communication point, m * base_step (the
+    step ends there exactly), any other at the float nearest to the exact time (the step is split there)."""
+
+    def __init__(self, intervals: list[Fraction], shifts: list[Fraction], base: Fraction):
+        self.intervals, self.shifts, self.base = intervals, shifts, base
+        self.base_step = float(base)
+        self._next = [0] * len(intervals)            # each clock's next tick index k
+
+    def _time(self, c: int, k: int) -> Fraction:
+        return self.shifts[c] + k * self.intervals[c]
+
+    def seconds(self, exact_time: Fraction) -> float:
+        """The float of a tick time: the master's m * base_step on its grid, else the nearest double."""
+        ticks = exact_time / self.base
+        return ticks.numerator * self.base_step if ticks.denominator == 1 else float(exact_time)
+
+    def take(self, end: Fraction, after: Fraction | None = None) -> list[tuple[float, list[int]]]:
+        """The ticks not taken yet at times <= ``end`` (all > ``after``), in time order, as (time, clocks
+        ticking then); a tick at or before ``after`` would be one missed: ValueError."""
+        due: dict[Fraction, list[int]] = {}
+        for c in range(len(self.intervals)):
+            while self._time(c, self._next[c]) <= end:
+                t = self._time(c, self._next[c])
+                if after is not None and t <= after:
+                    raise ValueError(f"clock tick at {float(t)} s lies before the step from {float(after)} s")
+                due.setdefault(t, []).append(c)
+                self._next[c] += 1
+        return [(self.seconds(t), due[t]) for t in sorted(due)]

@@ -12,6 +12,9 @@ the same tick (no added latency); a unit listed before its source sees the
 value of the source's previous step (a latency of one source period). Inputs are held between a
 unit's steps (sample and hold). docs/orchestrator.md states this in full.
 
+A unit whose FMI 3.0 Clocks the scenario uses runs in Event Mode (``Clocking``): its steps end at
+every tick of its periodic input Clocks (a step is split there), where it is given an event.
+
 With ``exchange: jacobi`` in the scenario, every unit due at tick n is fed first from
 the values held before the tick, then all are stepped and read (the parallel order of
 libcosim and other masters): no unit sees another's output of the same tick.
@@ -31,6 +34,7 @@ import gc
 import math
 import time
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
@@ -40,7 +44,7 @@ from telecosim.orchestrator.core import native_loop as native_loops
 from telecosim.orchestrator.fmi import types as fmi_types
 from telecosim.orchestrator.fmi.fmu_cache import UnitFolders
 from telecosim.orchestrator.fmi.fmu_loader import LoadedUnit, load_unit
-from telecosim.orchestrator.core.exchange import ExchangePlan, is_due
+from telecosim.orchestrator.core.exchange import ClockSchedule, ExchangePlan, exact, is_due
 from telecosim.orchestrator.core.network import Link
 from telecosim.orchestrator.core.recorder import SignalSampler
 from telecosim.orchestrator.core.scenario import Port, Scenario
@@ -76,6 +80,20 @@ class InputGroup:
 
 
 @dataclass
+class Clocking:
+    """A unit's FMI 3.0 periodic input Clocks as the master activates them (docs/orchestrator.md, Clocks)."""
+
+    clocks: list                                   # the Clock variables that tick, in the schedule's order
+    schedule: ClockSchedule | None = None          # made in Initialization Mode, once the intervals are known
+    outputs: list = field(default_factory=list)    # per clock: (Block, positions in outputs) of what it clocks
+    inputs: list = field(default_factory=list)     # (clock positions, InputGroup): set when one of them ticks
+
+
+#: fmi3UpdateDiscreteStates calls an event may take before the unit is deemed stuck
+MAX_EVENT_ITERATIONS = 1000
+
+
+@dataclass
 class UnitRuntime:
     config: object
     loaded: LoadedUnit
@@ -93,6 +111,7 @@ class UnitRuntime:
     exact: dict = field(default_factory=dict)        # 64-bit integer output name -> (its block's view, position)
     sends: list = field(default_factory=list)        # (Link, positions)
     step_size: float = 0.0
+    clocking: Clocking | None = None                 # its used Clocks (None: no Event Mode)
 
 
 class ScriptedSamples:
@@ -191,6 +210,10 @@ class Simulation:
         sc = self.scenario
         loaded = self._open(name, cfg)
         rt = self.units[name] = UnitRuntime(cfg, loaded, step_size=cfg.step_ticks * sc.base_step)
+        if getattr(cfg, "uses_clocks", False):
+            rt.clocking = Clocking([v for v in loaded.md.modelVariables if v.type == "Clock" and
+                                    fmi_types.clock_refusal(v, True) is None])
+            loaded.event_mode = True
         try:
             loaded.instantiate()
         except Exception as e:  # noqa: BLE001 — fmpy raises plain Exception here
@@ -198,8 +221,34 @@ class Simulation:
         self._prepare_outputs(rt)
         try:
             loaded.begin_initialization(0.0, sc.duration, cfg.values)
+            if rt.clocking is not None:
+                rt.clocking.schedule = self._clock_schedule(rt)
         except Exception as e:  # noqa: BLE001
             raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
+
+    def _clock_schedule(self, rt) -> ClockSchedule:
+        """The ticks of the unit's clocks, in Initialization Mode: a fixed Clock's interval set from the scenario
+        (fmi3SetIntervalDecimal) or read from the FMU (fmi3GetIntervalDecimal), a constant one's declared."""
+        clocks, loaded, given = rt.clocking.clocks, rt.loaded, rt.config.clock_intervals
+        fixed = [c for c in clocks if c.intervalVariability == "fixed"]
+        setting = [c for c in fixed if c.name in given]
+        if setting:
+            loaded.set_intervals([c.valueReference for c in setting], [given[c.name] for c in setting])
+        asking = [c for c in fixed if c.name not in given]
+        read = dict(zip((c.name for c in asking), loaded.get_intervals([c.valueReference for c in asking])
+                        if asking else []))
+        intervals = []
+        for c in clocks:
+            if c.name in given:
+                intervals.append(exact(given[c.name]))
+                continue
+            interval, qualifier = read.get(c.name, (c.intervalDecimal, 1))
+            if qualifier == 0 or not math.isfinite(interval) or interval <= 0:
+                raise ValueError(f"clock {c.name}: the FMU gives no positive interval (fmi3GetIntervalDecimal: "
+                                 f"{interval}, qualifier {qualifier}); set one under units.{rt.config.name}.clocks")
+            intervals.append(exact(interval))
+        base = getattr(self.scenario, "_base_fraction", None) or exact(self.scenario.base_step)
+        return ClockSchedule(intervals, [exact(c.shiftDecimal or 0.0) for c in clocks], base)
 
     def _finish_unit(self, name, rt, ready):
         """Set the inputs fed by units initialized before, exit initialization mode, read the outputs."""
@@ -207,7 +256,12 @@ class Simulation:
             for feed in rt.feeds:
                 if feed.producer is None or feed.producer in ready:   # port by port
                     self._block_for(name, feed.port).set(feed.source())
+            clocking = rt.clocking
+            if clocking is not None:         # the clocked outputs before the first tick, then the event at t = 0
+                self._read_clocked(rt, range(len(clocking.clocks)))
             rt.loaded.end_initialization()
+            if clocking is not None:
+                self._event(rt, 0.0, [c for _, due in clocking.schedule.take(Fraction(0)) for c in due], False)
         except Exception as e:  # noqa: BLE001
             raise UnitFailure(name, 0.0, f"initialization: {e}; {self._last_message(name)}") from None
         self._read_outputs(rt, 0.0)
@@ -251,11 +305,13 @@ class Simulation:
         integer: fmi2GetInteger, fmi3GetInt64) are copied in (as float64) after their read. A 64-bit integer
         output is also kept exact (``rt.exact``: its block's own view) for the connections that carry it.
         String and Binary outputs are not numbers: they are read into ``rt.texts`` (str, bytes). Clocks are
-        never read (validation refuses a used one).
+        never read; the outputs they clock are read at their ticks only, into the end of ``rt.outputs``
+        (``_prepare_clocked_outputs``), by a unit that uses its clocks (by no other: unused).
         """
         loaded = rt.loaded
         fmi = loaded.fmi
-        variables = [v for v in loaded.md.modelVariables if v.causality == "output" and v.type in fmi.functions]
+        variables = [v for v in loaded.md.modelVariables if v.causality == "output" and v.type in fmi.functions
+                     and not fmi_types.clocks_of(v)]
         by_call = [[v for v in variables if v.type not in fmi_types.HELD_IN_PYTHON and fmi.call(v.type) == call]
                    for call in fmi.numbers]
         held = [[v for v in variables if v.type == type_] for type_ in fmi_types.HELD_IN_PYTHON]
@@ -271,7 +327,8 @@ class Simulation:
         ordered = [v for members in by_call for v in members]
         rt.out_names = [v.name for v in ordered]
         rt.out_index = {v.name: i for i, v in enumerate(ordered)}
-        rt.outputs = np.zeros(len(ordered))
+        clocked = self._clocked_outputs(rt)
+        rt.outputs = np.zeros(len(ordered) + len(clocked))
         reals, start = by_call[0], len(by_call[0])
         rt.real_block = loaded.block("Real", [v.valueReference for v in reals], rt.outputs, reals) if reals else None
         for members in by_call[1:]:
@@ -281,6 +338,35 @@ class Simulation:
                 rt.exact.update((v.name, (block.view, i)) for i, v in enumerate(members)
                                 if v.type in fmi_types.WIDE_INTEGERS)
                 start += len(members)
+        if clocked:
+            self._prepare_clocked_outputs(rt, clocked, len(ordered))
+
+    @staticmethod
+    def _clocked_outputs(rt) -> list:
+        """The numeric outputs the unit's ticking clocks clock (none without Event Mode)."""
+        if rt.clocking is None:
+            return []
+        fmi, ticking = rt.loaded.fmi, {id(c) for c in rt.clocking.clocks}
+        return [v for v in rt.loaded.md.modelVariables if v.causality == "output" and v.type in fmi.functions
+                and v.type not in fmi_types.HELD_IN_PYTHON and any(id(c) in ticking for c in fmi_types.clocks_of(v))]
+
+    def _prepare_clocked_outputs(self, rt, clocked: list, start: int) -> None:
+        """Per clock, one Block per get call over the outputs it clocks, read at its ticks into their places in
+        ``rt.outputs`` (from ``start``), where they are held between ticks."""
+        loaded, fmi = rt.loaded, rt.loaded.fmi
+        rt.out_names += [v.name for v in clocked]
+        rt.out_index.update((v.name, start + i) for i, v in enumerate(clocked))
+        for clock in rt.clocking.clocks:
+            blocks = []
+            for call in fmi.numbers:
+                members = [v for v in clocked if fmi.call(v.type) == call and
+                           any(c is clock for c in fmi_types.clocks_of(v))]
+                if members:
+                    block = loaded.block(members[0].type, [v.valueReference for v in members], variables=members)
+                    blocks.append((block, np.array([rt.out_index[v.name] for v in members])))
+                    rt.exact.update((v.name, (block.view, i)) for i, v in enumerate(members)
+                                    if v.type in fmi_types.WIDE_INTEGERS)
+            rt.clocking.outputs.append(blocks)
 
     def _positions(self, rt, port: Port):
         """Where a port's scalars sit in ``rt.outputs`` (``rt.texts`` for Strings): a slice when contiguous."""
@@ -360,18 +446,40 @@ class Simulation:
         """One InputGroup per FMI set call over all of a unit's connected inputs (an Enumeration with its
         version's integer, as _prepare_outputs reads them)."""
         fmi = rt.loaded.fmi
+        plain = [feed for feed in rt.feeds if not fmi_types.clocks_of(feed.port.scalars[0])]
         for call in (*fmi.numbers, *fmi_types.HELD_IN_PYTHON):
-            members = [feed for feed in rt.feeds if fmi.call(feed.port.scalars[0].type) == call]
-            if not members:
-                continue
-            scalars = [s for feed in members for s in feed.port.scalars]
-            group = InputGroup(rt.loaded.block(scalars[0].type, [s.valueReference for s in scalars], variables=scalars))
-            start = 0
-            for feed in members:
-                group.copies.append((slice(start, start + len(feed.port.vrs)), feed.source))
-                group.feeds.append(feed)
-                start += len(feed.port.vrs)
-            rt.inputs.append(group)
+            group = self._input_group(rt, [feed for feed in plain if fmi.call(feed.port.scalars[0].type) == call])
+            if group is not None:
+                rt.inputs.append(group)
+        if rt.clocking is not None:
+            self._group_clocked_inputs(rt)
+
+    @staticmethod
+    def _input_group(rt, members: list) -> InputGroup | None:
+        if not members:
+            return None
+        scalars = [s for feed in members for s in feed.port.scalars]
+        group = InputGroup(rt.loaded.block(scalars[0].type, [s.valueReference for s in scalars], variables=scalars))
+        start = 0
+        for feed in members:
+            group.copies.append((slice(start, start + len(feed.port.vrs)), feed.source))
+            group.feeds.append(feed)
+            start += len(feed.port.vrs)
+        return group
+
+    def _group_clocked_inputs(self, rt) -> None:
+        """The clocked inputs, one InputGroup per set call and set of clocks: filled when the unit is fed (the
+        values held over its step, as its other inputs), written at a tick of one of their clocks."""
+        fmi, clocks = rt.loaded.fmi, rt.clocking.clocks
+        clocked = [feed for feed in rt.feeds if fmi_types.clocks_of(feed.port.scalars[0])]
+        keys = [frozenset(i for i, c in enumerate(clocks) for k in fmi_types.clocks_of(feed.port.scalars[0]) if k is c)
+                for feed in clocked]
+        for key in dict.fromkeys(keys):
+            for call in fmi.numbers:
+                group = self._input_group(rt, [f for f, k in zip(clocked, keys) if k == key and
+                                               fmi.call(f.port.scalars[0].type) == call])
+                if group is not None:
+                    rt.clocking.inputs.append((key, group))
 
     def _link(self, spec, initial):
         link = self.link_class(spec.name, self.scenario.channels[spec.channel], self.scenario.base_step,
@@ -442,6 +550,11 @@ class Simulation:
                 for dest, source in group.copies:
                     view[dest] = source()
                 group.block.write()
+            if rt.clocking is not None:       # the clocked inputs: held here, set at their clocks' ticks
+                for _, group in rt.clocking.inputs:
+                    view = group.block.view
+                    for dest, source in group.copies:
+                        view[dest] = source()
         except Exception as e:  # noqa: BLE001 — FMICallException: error/fatal status
             t = n * self.scenario.base_step
             raise UnitFailure(rt.config.name, t, f"setting inputs: {e}; {self._last_message(rt.config.name)}") \
@@ -451,7 +564,12 @@ class Simulation:
         """Step one unit from t_n and read its outputs (sending them on its links)."""
         t = n * self.scenario.base_step
         try:
-            rt.loaded.do_step(t, rt.step_size)
+            if rt.clocking is None:
+                rt.loaded.do_step(t, rt.step_size)
+            else:
+                self._step_clocked(rt, n, t)
+        except UnitFailure:
+            raise
         except Exception as e:  # noqa: BLE001 — FMICallException: error/fatal status
             raise UnitFailure(rt.config.name, t, f"doStep: {e}; {self._last_message(rt.config.name)}") from None
         self._read_outputs(rt, t + rt.step_size)
@@ -459,6 +577,65 @@ class Simulation:
             link.send(n, rt.outputs[positions])
         if rt.loaded.stop_request is not None and self._stop is None:
             self._stop = SimulationStopped(n, rt.config.name, *rt.loaded.stop_request)
+
+    def _step_clocked(self, rt, n: int, t: float) -> None:
+        """Step a unit in Event Mode from tick n to its next step: the step ends at each tick of its clocks in
+        between (and at its end), where the unit is given the event; an event the FMU asks for
+        (eventHandlingNeeded) is given at the end of the step that asked."""
+        loaded, schedule = rt.loaded, rt.clocking.schedule
+        if loaded.stop_request is not None:    # asked in the event at t = 0: never stepped
+            return
+        end_n = n + rt.config.step_ticks
+        t_end = end_n * self.scenario.base_step
+        now = t
+        ticks = schedule.take(end_n * schedule.base, n * schedule.base)
+        if not ticks or ticks[-1][0] != t_end:
+            ticks.append((t_end, None))            # the step's end, no tick there
+        for when, due in ticks:
+            loaded.do_step(now, when - now)
+            now = when
+            if loaded.stop_request is not None:
+                return
+            if due is not None or loaded.event_needed():
+                try:
+                    self._event(rt, when, due or [])
+                except Exception as e:  # noqa: BLE001 — FMICallException: error/fatal status
+                    raise UnitFailure(rt.config.name, when, f"event: {e}; {self._last_message(rt.config.name)}") \
+                        from None
+                if loaded.stop_request is not None:
+                    return
+
+    def _event(self, rt, when: float, due: list, enter: bool = True) -> None:
+        """An event at ``when`` (in Event Mode already unless ``enter``): the ``due`` clocks activated, the inputs
+        they clock set, the discrete states updated until settled, the outputs they clock read; then Step Mode,
+        or the FMU's request to stop (terminateSimulation: the run ends, as after its doStep's)."""
+        loaded, clocking = rt.loaded, rt.clocking
+        if enter:
+            loaded.enter_event_mode()
+        if due:
+            loaded.set_clocks([clocking.clocks[c].valueReference for c in due])
+            ticking = set(due)
+            for key, group in clocking.inputs:
+                if key & ticking:
+                    group.block.write()
+        for _ in range(MAX_EVENT_ITERATIONS):
+            again, stop = loaded.update_discrete_states()
+            if stop or not again:
+                break
+        else:
+            raise RuntimeError(f"fmi3UpdateDiscreteStates still asks for an update after {MAX_EVENT_ITERATIONS} calls")
+        self._read_clocked(rt, due)
+        if stop:
+            loaded.stop_request = (when, "asked to end the simulation (fmi3UpdateDiscreteStates set terminateSimulation)")
+        else:
+            loaded.enter_step_mode()
+
+    @staticmethod
+    def _read_clocked(rt, clocks) -> None:
+        """The outputs the clocks clock, into their held places in ``rt.outputs``."""
+        for c in clocks:
+            for block, positions in rt.clocking.outputs[c]:
+                rt.outputs[positions] = block.read()
 
     def step_tick(self, n):
         self.tick = n

@@ -107,6 +107,7 @@ def resolve_scenario(scenario: Scenario, interfaces: dict | None = None) -> Scen
         if u.interface.md.coSimulation is None:
             raise ScenarioError(path, u.line, f"units.{u.name}.fmu", "an FMU with a Co-Simulation interface", u.fmu)
         _resolve_values(scenario, u)
+        _resolve_clocks(scenario, u)
     root = scenario.raw
     _resolve_connections(scenario, sequence_field(root, "connections", path, "connections"))
     _resolve_inputs(scenario, sequence_field(root, "inputs", path, "inputs"))
@@ -183,16 +184,71 @@ def _port(scenario, text, node, key, field_name, causalities) -> Port:
     scalars = unit.interface.lookup(vname)
     if scalars is None:
         raise field_error(path, node, key, field_name, f"a variable of {unit.fmu}", vname)
+    _check_clocked(scenario, unit, text, scalars, node, key, field_name, causalities)
     bad = [s for s in scalars if s.causality not in causalities]
     if bad:
         raise field_error(path, node, key, field_name, f"a variable with causality {' or '.join(causalities)}",
                    f"{text} is {bad[0].causality}")
-    clocked = [s for s in scalars if s.type == "Clock" or getattr(s, "clocks", None)]
-    if clocked:
-        raise field_error(path, node, key, field_name, "a variable telecosim carries (it never activates FMI 3.0 "
-                   "Clocks: Clock variables and the variables they clock are left alone, usable only unused)",
-                   f"{text} is {'a Clock' if clocked[0].type == 'Clock' else 'clocked'}")
     return Port(uname, vname, scalars)
+
+
+def _check_clocked(scenario, unit, text, scalars, node, key, field_name, causalities) -> None:
+    """A port's FMI 3.0 Clocks (orchestrator/fmi/types.py): a Clock is refused (it has no value); a clocked
+    variable is used where telecosim activates each of its clocks, as an output (held between ticks) or as
+    what a connection or a scripted input sets (at the ticks). Its unit then runs in Event Mode."""
+    path = scenario.path
+    for s in scalars:
+        if s.type == "Clock":
+            raise field_error(path, node, key, field_name, "a variable with a value (a Clock has none: telecosim "
+                              "activates a periodic input Clock at its ticks; connect or record the variables it "
+                              "clocks, and set a fixed Clock's interval under the unit's clocks:)",
+                              _Quoted(f"{text} is a Clock"))
+        clocks = fmi_types.clocks_of(s)
+        if not clocks:
+            continue
+        for clock in clocks:
+            why = fmi_types.clock_refusal(clock, _has_event_mode(unit))
+            if why:
+                raise field_error(path, node, key, field_name, "a variable clocked by Clocks telecosim activates "
+                                  f"(periodic input Clocks of an FMU with Event Mode)",
+                                  _Quoted(f"{text} is clocked by {clock.name}: {why}"))
+        if s.type in fmi_types.HELD_IN_PYTHON:
+            raise field_error(path, node, key, field_name, "a numeric clocked variable (telecosim holds clocked "
+                              "numbers between ticks)", _Quoted(f"{text} is a clocked {s.type}"))
+        if s.causality not in ("input", "output") or (s.causality == "input" and causalities != ("input",)):
+            raise field_error(path, node, key, field_name, "a clocked output, or a clocked input as what a "
+                              "connection or a scripted input sets (a clocked input is set at its clock's ticks and "
+                              "never read: record the output it drives, or its source)",
+                              _Quoted(f"{text} is a clocked {s.causality}"))
+        unit.uses_clocks = True
+
+
+def _has_event_mode(unit) -> bool:
+    return bool(getattr(unit.interface.md.coSimulation, "hasEventMode", False))
+
+
+def _resolve_clocks(scenario, unit) -> None:
+    """``units.<name>.clocks``: the interval (s) of each fixed Clock the scenario sets (fmi3SetIntervalDecimal in
+    Initialization Mode; without it the FMU's own is read). Naming one makes the unit use its clocks."""
+    node = unit.clocks or {}
+    for key, value in node.items():
+        where = f"units.{unit.name}.clocks.{key}"
+        found = unit.interface.lookup(str(key))
+        if not found or found[0].type != "Clock":
+            raise field_error(scenario.path, node, key, where, f"a Clock of {unit.fmu}", key)
+        clock = found[0]
+        why = fmi_types.clock_refusal(clock, _has_event_mode(unit))
+        if why is None and clock.intervalVariability != "fixed":
+            why = (f"{key} has intervalVariability {clock.intervalVariability!r}: its interval is the FMU's "
+                   f"intervalDecimal, {clock.intervalDecimal} s")
+        if why:
+            raise field_error(scenario.path, node, key, where, "a periodic input Clock whose intervalVariability is "
+                              "fixed (its interval is set in Initialization Mode)", _Quoted(why))
+        if isinstance(value, bool) or not finite_number(value) or value <= 0:
+            raise field_error(scenario.path, node, key, where, "the clock's interval: a positive number of seconds",
+                              value)
+        unit.clock_intervals[clock.name] = float(value)
+        unit.uses_clocks = True
 
 
 UNIT_CHECKS = ("check", "ignore")
@@ -390,6 +446,7 @@ def _resolve_record(scenario, record):
                 scenario.record_skipped += [{"signal": f"{u.name}.{s.name}", "type": s.type,
                                              "reason": NOT_RECORDED[s.type]} for s in scalars if s.type in NOT_RECORDED]
                 numeric = [s for s in scalars if s.type in fmi_types.NUMBERS or s.type in ("Integer", "Enumeration")]
+                numeric = _recordable_by_default(scenario, u, numeric)
                 if numeric:
                     scenario.record.append(Port(u.name, n, numeric))
         return
@@ -410,6 +467,22 @@ def _resolve_record(scenario, record):
         seen.update((c, i) for c in port.columns)
         ports.append(port)
     scenario.record = ports
+
+
+def _recordable_by_default(scenario, unit, scalars) -> list:
+    """Of a default recording's outputs, the clocked ones only where telecosim activates their clocks (the unit
+    then uses its clocks); the others are left out and listed in ``scenario.record_skipped``."""
+    kept = []
+    for s in scalars:
+        refused = [why for c in fmi_types.clocks_of(s) for why in [fmi_types.clock_refusal(c, _has_event_mode(unit))]
+                   if why]
+        if refused:
+            scenario.record_skipped.append({"signal": f"{unit.name}.{s.name}", "type": s.type,
+                                            "reason": f"clocked by a Clock telecosim does not activate: {refused[0]}"})
+            continue
+        unit.uses_clocks = unit.uses_clocks or bool(fmi_types.clocks_of(s))
+        kept.append(s)
+    return kept
 
 
 def _resolve_plots(scenario, items):

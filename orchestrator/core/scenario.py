@@ -31,7 +31,7 @@ EXCHANGES = ("gauss-seidel", "jacobi")
 TOP_FIELDS = {"extends", "name", "description", "duration", "base_step", "seed", "exchange", "native_loop",
               "network_seeding", "units",
               "connections", "channels", "inputs", "record", "plots", "summary", "sides"}   # sides: orchestrator/split/plan.py
-UNIT_FIELDS = {"fmu", "step", "rate", "parameters", "start", "script"}
+UNIT_FIELDS = {"fmu", "step", "rate", "parameters", "start", "script", "clocks"}
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")   # unit and channel names: they head CSV columns
 MIN_STEP, MAX_STEP = Fraction(1, 10**9), Fraction(10**6)   # the tick grid: 1 ns .. ~11.6 days
 MAX_TICKS = 10**11          # base ticks in a run (about 3 years at 1 kHz)
@@ -56,6 +56,9 @@ class UnitConfig:
     interface: object = None      # telecosim.orchestrator.core.resolve.Interface, set by pass 2
     values: dict = field(default_factory=dict)    # FMI scalar name -> start/parameter value
     run_folder_parameters: tuple = ()             # String parameters naming a folder inside the run folder
+    clocks: Mapping | None = None                 # FMI 3.0 fixed Clock name -> its interval in s (as written)
+    clock_intervals: dict = field(default_factory=dict)   # the same, checked by pass 2 (Clock name -> float)
+    uses_clocks: bool = False                     # pass 2: the scenario uses a clocked variable (Event Mode)
 
 
 @dataclass
@@ -240,7 +243,8 @@ def _parse_units(scenario, units):
             name=uname, fmu=fmu, fmu_path=fmu_path, project_unit=project_unit, step=float(step), line=u.line,
             step_fraction=step,
             parameters=mapping_field(u, "parameters", path, f"{where}.parameters"),
-            start=mapping_field(u, "start", path, f"{where}.start"), script=script)
+            start=mapping_field(u, "start", path, f"{where}.start"), script=script,
+            clocks=mapping_field(u, "clocks", path, f"{where}.clocks"))
 
 
 def _unit_step(u, path, where) -> Fraction:

@@ -13,7 +13,9 @@ FMI 3.0 modelDescription's Float64 and Int32 variables once it is read (so that 
 output connects to a Real input of an FMI 2.0 unit) and splits each array into its elements
 (``m[1,2]``); the other FMI 3.0 types keep their names (orchestrator/fmi/types.py). Whatever
 a scenario does not use never blocks loading: validation refuses only what is used and not
-carried (a Clock).
+carried (a Clock itself, a variable of a clock telecosim does not activate). A unit whose periodic
+Clocks the scenario uses is instantiated with ``eventModeUsed`` (``event_mode``) and given its events
+through the Event Mode calls below (the master's ``execution.Simulation._event``).
 
 The FMI state machines of both versions are followed to the end: a unit that returned Error or
 Fatal, or never left Initialization Mode, is only freed (``close``); a unit's own request to
@@ -225,7 +227,7 @@ class _Fmi3(FmiVersion):
     def instantiate(self, unit):
         def log_message(environment, status, category, message):   # plain text, one callback per instance
             unit.record(_status(status), message.decode("utf-8", errors="replace") if message else "")
-        unit.slave.instantiate(loggingOn=False, eventModeUsed=False, earlyReturnAllowed=False,
+        unit.slave.instantiate(loggingOn=False, eventModeUsed=unit.event_mode, earlyReturnAllowed=False,
                                logMessage=log_message)
         # eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime
         out = (c_bool(), c_bool(), c_bool(), c_double())
@@ -288,12 +290,41 @@ def check_model_description(fmu_path: Path, md) -> None:
 def normalize_types(md, fmu_path: Path | str = "") -> None:
     """An FMI 3.0 modelDescription in the master's terms, in place: Float64 is Real, Int32 Integer (the FMI 2.0
     names), and each array is replaced by its elements (:func:`array_elements`). Nothing is refused here:
-    a variable the scenario does not use never matters (resolve.py refuses what is used and not carried)."""
+    a variable the scenario does not use never matters (resolve.py refuses what is used and not carried).
+    Clocks get the intervalDecimal and shiftDecimal fmpy leaves unread (:func:`clock_attributes`)."""
     variables = []
     for v in md.modelVariables:
         v.type = AS_FMI2.get(v.type, v.type)
         variables += array_elements(v) if getattr(v, "dimensions", None) else [v]
     md.modelVariables[:] = variables
+    clocks = [v for v in variables if v.type == "Clock"]
+    if clocks and Path(fmu_path).is_file():
+        declared = clock_attributes(Path(fmu_path))
+        for v in clocks:
+            v.intervalDecimal, v.shiftDecimal = declared.get(v.valueReference, (None, None))
+
+
+def clock_attributes(fmu_path: Path) -> dict:
+    """valueReference -> (intervalDecimal, shiftDecimal) of each Clock in the archive's modelDescription.xml
+    (floats; None where not declared), read by expat (no DTD: inspect_archive refused one)."""
+    from xml.parsers import expat
+
+    found = {}
+
+    def start(name, attributes):
+        if name == "Clock" and "valueReference" in attributes:
+            try:
+                found[int(attributes["valueReference"])] = tuple(
+                    float(attributes[key]) if key in attributes else None for key in ("intervalDecimal", "shiftDecimal"))
+            except ValueError:
+                raise BadFmu(f"{fmu_path}: Clock {attributes.get('name')!r} has a malformed valueReference, "
+                             f"intervalDecimal or shiftDecimal (numbers expected)") from None
+
+    parser = expat.ParserCreate()
+    parser.StartElementHandler = start
+    with _open_archive(fmu_path) as zf:
+        parser.Parse(zf.read("modelDescription.xml"), True)
+    return found
 
 
 def array_elements(array) -> list:
@@ -398,6 +429,7 @@ class LoadedUnit:
         self.failed = False
         self.stop_request: tuple[float, str] | None = None    # (time, reason): the FMU asked to end the run
         self.messages: list[str] = []
+        self.event_mode = False      # FMI 3.0 eventModeUsed: the scenario uses its clocks (set before instantiate)
 
     def record(self, label: str, text: str) -> None:
         """A message of this unit: kept (the failure report quotes the last) and passed on."""
@@ -481,6 +513,46 @@ class LoadedUnit:
         if status > WARNING:
             self.note_status(status)
             raise FMICallException(function=f"{self.fmi.prefix}DoStep", status=status)
+
+    # ------------------------------------------------------------ FMI 3.0 Event Mode and Clocks
+
+    def _checked(self, function: str, *args) -> None:
+        status = raw_function(self.slave, function)(self._component, *args)
+        if status > WARNING:
+            self.note_status(status)
+            raise FMICallException(function=function, status=status)
+
+    def event_needed(self) -> bool:
+        """The last fmi3DoStep's eventHandlingNeeded."""
+        return bool(self._step_out[0].value)
+
+    def enter_event_mode(self) -> None:
+        self._checked("fmi3EnterEventMode")
+
+    def enter_step_mode(self) -> None:
+        self._checked("fmi3EnterStepMode")
+
+    def set_clocks(self, vrs: list[int]) -> None:
+        """Activate the input Clocks ``vrs`` (in Event Mode)."""
+        self._checked("fmi3SetClock", (c_uint32 * len(vrs))(*vrs), len(vrs), (c_bool * len(vrs))(*[True] * len(vrs)))
+
+    def update_discrete_states(self) -> tuple[bool, bool]:
+        """One fmi3UpdateDiscreteStates: (discreteStatesNeedUpdate, terminateSimulation)."""
+        flags = [c_bool() for _ in range(5)]
+        next_time = c_double()
+        self._checked("fmi3UpdateDiscreteStates", *(byref(f) for f in flags), byref(next_time))
+        return flags[0].value, flags[1].value
+
+    def set_intervals(self, vrs: list[int], intervals: list[float]) -> None:
+        """fmi3SetIntervalDecimal (fixed clocks, in Initialization Mode)."""
+        self._checked("fmi3SetIntervalDecimal", (c_uint32 * len(vrs))(*vrs), len(vrs),
+                      (c_double * len(vrs))(*intervals))
+
+    def get_intervals(self, vrs: list[int]) -> list[tuple[float, int]]:
+        """fmi3GetIntervalDecimal: (interval, qualifier) per clock (qualifier 0: not yet known)."""
+        intervals, qualifiers = (c_double * len(vrs))(), (c_int * len(vrs))()
+        self._checked("fmi3GetIntervalDecimal", (c_uint32 * len(vrs))(*vrs), len(vrs), intervals, qualifiers)
+        return list(zip(intervals, qualifiers))
 
     def close(self):
         """Terminate (only where the state machine allows it) and free, tolerating a unit that already failed."""

@@ -13,6 +13,16 @@ A connection from type S to type T is
   rounds to the nearest float32; a number to a Boolean is ``value != 0``). A scenario asks for it with
   ``types: convert`` on the connection;
 - impossible otherwise (a text and a number, two different enumerations, a Clock): always refused.
+
+FMI 3.0 Clocks (``clock_refusal``). A Clock carries no value: it is never connected, recorded or set (a
+connection from or to a Clock is refused). The variables it clocks (``clocks="vr"``) carry their type's values
+by the rules above, changing only at the clock's ticks: a clocked output is a value held between ticks (to
+a plain input, to a clocked one, recorded: all allowed), a clocked input is set at its clock's ticks (from a
+plain or a clocked output, or a scripted signal) and is never read. telecosim activates only time-based
+periodic input Clocks, so a clocked variable is used only when its FMU has Event Mode (``hasEventMode``) and
+each of its clocks is an input Clock of ``intervalVariability`` constant (with an ``intervalDecimal``) or
+fixed (the interval the scenario sets, else the FMU's); an aperiodic (changing, countdown), triggered or
+tunable clock, or an output clock, is refused where a variable it clocks is used.
 """
 from __future__ import annotations
 
@@ -80,3 +90,26 @@ def convert(values: np.ndarray, source: str, target: str, what: str) -> np.ndarr
                          if isinstance(outside[0], float) else
                          f"{what} = {outside[0]} is outside {label(target)}'s range [{low}, {high}]")
     return np.asarray(integral).astype(NUMPY[target])
+
+
+#: the Clocks' intervalVariability that telecosim activates (time-based, periodic, interval known at the start)
+PERIODIC = ("constant", "fixed")
+
+
+def clock_refusal(clock, has_event_mode: bool) -> str | None:
+    """Why telecosim cannot activate ``clock`` (a Clock variable) at its ticks, or None when it can."""
+    if not has_event_mode:
+        return "its FMU has no Event Mode (hasEventMode is not true): its clocks never tick in Co-Simulation"
+    if clock.causality != "input":
+        return f"{clock.name} is an {clock.causality} Clock (telecosim activates input Clocks at their ticks)"
+    if clock.intervalVariability not in PERIODIC:
+        return (f"{clock.name} has intervalVariability {clock.intervalVariability!r} (telecosim activates periodic "
+                f"clocks: {' or '.join(PERIODIC)})")
+    if clock.intervalVariability == "constant" and not (clock.intervalDecimal or 0) > 0:
+        return f"{clock.name} is a constant Clock without a positive intervalDecimal"
+    return None
+
+
+def clocks_of(variable) -> list:
+    """The Clock variables that clock ``variable`` (its ``clocks`` attribute; none for a plain variable)."""
+    return list(getattr(variable, "clocks", None) or ())
