@@ -1,6 +1,7 @@
 """Start-up: a short run as a whole process against a bare interpreter's start and against libcosim (issue 30).
 
     .venv/bin/python benchmarks/startup.py [--baseline REV] [--repeats 9] [--plots] [--phases] [--no-libcosim]
+                                           [--cache-off]
 
 Each figure is the median over fresh processes, timed from the parent (wall clock from the start to the exit;
 CPU: the child's user + system time), the variants alternating run by run (harness.alternate):
@@ -13,7 +14,10 @@ CPU: the child's user + system time), the variants alternating run by run (harne
   system (``telecosim export``'s, network channels as FMUs) for 20 s, observing the signals the scenario
   records (if libcosimpy is installed);
 - with ``--plots``: ``telecosim run`` drawing the scenario's plots too (matplotlib: a cost of the plots, not of
-  the start).
+  the start);
+- with ``--cache-off``: this tree's run and validate with ``TELECOSIM_FMU_CACHE=0`` (every FMU's description read
+  and checked, every FMU extracted into a temporary folder, as by a first run: docs/orchestrator.md, "Caches"),
+  in the phases too.
 
 The targets (issue 30): the run in at most 3x the bare start, and no slower than libcosim.
 ``--phases`` adds, for both trees, the phases of one run in the process (medians: the imports, the scenario
@@ -23,7 +27,7 @@ loaded, the units loaded, the simulation, the results) and the costliest top-lev
 Byte-code: a user's interpreter keeps the compiled modules (__pycache__); a shell with
 PYTHONDONTWRITEBYTECODE set, as some here are, compiles every module edited since from source on every start.
 The children therefore run with their byte-code cached under one temporary PYTHONPYCACHEPREFIX, warmed by a
-first run of each variant that is not counted. Machines here are shared: only figures of one invocation compare.
+first run of each variant that is not counted (which also fills each tree's FMU caches, as a user's first run). Machines here are shared: only figures of one invocation compare.
 """
 from __future__ import annotations
 
@@ -73,15 +77,28 @@ def timed(argv: list[str], cwd: Path, env: dict) -> dict:
     return {"wall": wall, "cpu": cpu, "stdout": proc.stdout}
 
 
-def variants(trees: dict, tmp: Path, pycache: Path, plots: bool, ssp: tuple | None) -> dict:
+CACHE_OFF = {"TELECOSIM_FMU_CACHE": "0"}
+OFF = "after, cache off"
+
+
+def configurations(trees: dict, cache_off: bool) -> dict:
+    """{label: (tree, extra environment)}: each tree as it is, and with ``cache_off`` this one without FMU caches."""
+    out = {label: (tree, {}) for label, tree in trees.items()}
+    if cache_off:
+        out[OFF] = (trees["after"], CACHE_OFF)
+    return out
+
+
+def variants(configs: dict, tmp: Path, pycache: Path, plots: bool, ssp: tuple | None) -> dict:
     """{label: function of the round}: each starts one process (a run into a fresh folder each time)."""
     out, fresh = {}, itertools.count()
+    after = configs["after"][0]
 
     def bare(k):
-        return timed([sys.executable, "-c", "import numpy"], tmp, child_env(trees["after"], pycache))
+        return timed([sys.executable, "-c", "import numpy"], tmp, child_env(after, pycache))
     out["bare: python -c 'import numpy'"] = bare
-    for label, tree in trees.items():
-        env = child_env(tree, pycache)
+    for label, (tree, extra) in configs.items():
+        env = {**child_env(tree, pycache), **extra}
 
         def run(k, tree=tree, env=env, label=label, extra=("--no-plots",), kind="run"):
             folder = tmp / f"{kind}-{label}-{next(fresh)}"
@@ -96,7 +113,7 @@ def variants(trees: dict, tmp: Path, pycache: Path, plots: bool, ssp: tuple | No
         path, labels = ssp
         out["libcosim (the exported SSP)"] = (lambda k: timed(
             [sys.executable, str(DRIVER), str(path), str(SECONDS), str(STEP), *labels], tmp,
-            child_env(trees["after"], pycache)))
+            child_env(after, pycache)))
     return out
 
 
@@ -145,6 +162,21 @@ def before(owner, name, label):
         mark(label)
         return original(*args, **kwargs)
     setattr(owner, name, wrapper)
+spent = {}
+def inside(owner, name, label):
+    original = getattr(owner, name)
+    def wrapper(*args, **kwargs):
+        t, c = time.perf_counter(), time.process_time()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            total = spent.setdefault(label, [0.0, 0.0])
+            total[0] += time.perf_counter() - t
+            total[1] += time.process_time() - c
+    setattr(owner, name, wrapper)
+from telecosim.orchestrator.core import resolve
+inside(resolve, "read_interface", "  of which: the FMUs' descriptions (read_interface)")
+inside(execution.Simulation, "_open", "  of which: the FMUs extracted and opened (Simulation._open)")
 after(runner, "base_metadata", "metadata started (versions, FMU hashes)")
 after(execution.Simulation, "load", "units loaded (extracted, instantiated)")
 before(runner, "write_results", "simulated (recorder started, stepped, closed)")
@@ -159,23 +191,31 @@ for label, t, c in marks:
     phases[label] = [t - last[0], c - last[1]]
     last = (t, c)
 phases["total in the process"] = [last[0] - t_start, last[1] - c_start]
-print(json.dumps(phases))
+within = {"scenario loaded": "descriptions", "units loaded": "extracted"}   # each phase followed by its parts
+ordered = {}
+for label, value in phases.items():
+    ordered[label] = value
+    ordered.update((k, v) for k, v in spent.items() if within.get(label.split(" (")[0], "-") in k)
+print(json.dumps(ordered))
 """
 
 
-def phase_table(trees: dict, tmp: Path, pycache: Path, repeats: int) -> None:
-    runs = alternate({label: (lambda k, label=label, tree=tree: run_python(
-        tree, PHASE_PROBE, ROOT / SCENARIO, tmp / f"phases-{label}-{k}", env=child_env(tree, pycache)))
-        for label, tree in trees.items()}, repeats)
+def phase_table(configs: dict, tmp: Path, pycache: Path, repeats: int) -> None:
+    runs = alternate({label: (lambda k, label=label, tree=tree, extra=extra: run_python(
+        tree, PHASE_PROBE, ROOT / SCENARIO, tmp / f"phases-{label}-{k}".replace(" ", "_").replace(",", ""),
+        env={**child_env(tree, pycache), **extra}))
+        for label, (tree, extra) in configs.items()}, repeats)
     names = list(runs["after"][0])
     rows = []
     for name in names:
         wall = medians(runs, lambda r, name=name: r.get(name, [0.0, 0.0])[0])
         cpu = medians(runs, lambda r, name=name: r.get(name, [0.0, 0.0])[1])
-        rows.append([name] + [f"{1000 * wall[label]:.0f} / {1000 * cpu[label]:.0f} ms" for label in trees])
-    print_table(["phase (wall / CPU)", *trees], rows,
+        rows.append([name] + [f"{1000 * wall[label]:.0f} / {1000 * cpu[label]:.0f} ms" for label in configs])
+    print_table(["phase (wall / CPU)", *configs], rows,
                 f"\nthe phases of one run in its process ({SCENARIO}, --no-plots), medians of {repeats}")
-    for label, tree in trees.items():
+    for label, (tree, extra) in configs.items():
+        if extra:
+            continue
         print(f"\ncostliest top-level imports of the run ({label}, python -X importtime, one run):")
         for name, us in top_imports(tree, tmp / f"importtime-{label}", pycache):
             print(f"  {name:<48} {us / 1000:6.1f} ms")
@@ -206,6 +246,8 @@ def main(argv=None) -> int:
     p.add_argument("--plots", action="store_true", help="also time the run that draws its plots")
     p.add_argument("--phases", action="store_true", help="also the phases in the process and the costliest imports")
     p.add_argument("--no-libcosim", action="store_true", help="leave libcosim out")
+    p.add_argument("--cache-off", action="store_true",
+                   help="also this tree without its FMU caches (TELECOSIM_FMU_CACHE=0), in the phases too")
     args = p.parse_args(argv)
     print(f"checking out and building {args.baseline} and {args.current or 'the working tree'} ...", flush=True)
     with (tempfile.TemporaryDirectory(prefix="telecosim-startup-") as tmp,
@@ -213,7 +255,8 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         pycache = tmp / "pycache"
         ssp = None if args.no_libcosim else exported_system(tmp)
-        timers = variants(trees, tmp, pycache, args.plots, ssp)
+        configs = configurations(trees, args.cache_off)
+        timers = variants(configs, tmp, pycache, args.plots, ssp)
         alternate(timers, 1)                                    # warm-up: byte-code compiled, files cached
         runs = alternate(timers, args.repeats, log=lambda label, k, r: print(
             f"  {k + 1}/{args.repeats} {label:<34} {r['wall']:6.3f} s wall {r['cpu']:6.3f} s CPU", flush=True))
@@ -231,7 +274,7 @@ def main(argv=None) -> int:
             cosim = wall["libcosim (the exported SSP)"]
             print(f"  target: no slower than libcosim ({cosim:.3f} s): {'met' if after <= cosim else 'NOT met'}")
         if args.phases:
-            phase_table(trees, tmp, pycache, max(3, args.repeats // 3))
+            phase_table(configs, tmp, pycache, max(3, args.repeats // 3))
     return 0
 
 

@@ -175,8 +175,8 @@ def _load_description(path: Path):
         md = decode(document["objects"])
         os.utime(path)
         return md
-    except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError):
-        return None                              # missing, unreadable or not ours: read the FMU
+    except Exception:  # noqa: BLE001 — missing, unreadable, not ours or not a description: read the FMU
+        return None
 
 
 def _store_description(folder: Path, path: Path, md, digest: str) -> None:
@@ -339,8 +339,11 @@ class _Lease:
     def __init__(self, entry: Path, fd: int, digest: str, copy: int):
         self.path, self._fd, self._key = entry / FILES, fd, (digest, copy)
 
+    def __del__(self):                              # a simulation never closed: its lease ends with it
+        self.release()
+
     def release(self) -> None:
-        if self._fd is not None:
+        if getattr(self, "_fd", None) is not None:
             os.close(self._fd)                      # ends the shared lock
             self._fd = None
             with _IN_USE_LOCK:
