@@ -84,6 +84,7 @@ class Clocking:
     """A unit's FMI 3.0 periodic input Clocks as the master activates them (docs/orchestrator.md, Clocks)."""
 
     clocks: list                                   # the Clock variables that tick, in the schedule's order
+    raised: list = field(default_factory=list)     # the positions of its output Clocks (the FMU raises them)
     schedule: ClockSchedule | None = None          # made in Initialization Mode, once the intervals are known
     outputs: list = field(default_factory=list)    # per clock: (Block, positions in outputs) of what it clocks
     inputs: list = field(default_factory=list)     # (clock positions, InputGroup): set when one of them ticks
@@ -211,8 +212,8 @@ class Simulation:
         loaded = self._open(name, cfg)
         rt = self.units[name] = UnitRuntime(cfg, loaded, step_size=cfg.step_ticks * sc.base_step)
         if getattr(cfg, "uses_clocks", False):
-            rt.clocking = Clocking([v for v in loaded.md.modelVariables if v.type == "Clock" and
-                                    fmi_types.clock_refusal(v, True) is None])
+            clocks = [v for v in loaded.md.modelVariables if v.type == "Clock" and fmi_types.clock_refusal(v, True) is None]
+            rt.clocking = Clocking(clocks, [i for i, c in enumerate(clocks) if c.causality == "output"])
             loaded.event_mode = True
         try:
             loaded.instantiate()
@@ -606,14 +607,20 @@ class Simulation:
                     return
 
     def _event(self, rt, when: float, due: list, enter: bool = True) -> None:
-        """An event at ``when`` (in Event Mode already unless ``enter``): the ``due`` clocks activated, the inputs
-        they clock set, the discrete states updated until settled, the outputs they clock read; then Step Mode,
-        or the FMU's request to stop (terminateSimulation: the run ends, as after its doStep's)."""
+        """An event at ``when`` (in Event Mode already unless ``enter``): the ``due`` input clocks activated, the
+        output clocks the FMU raised read (fmi3GetClock), the inputs the ticking clocks clock set, the discrete
+        states updated until settled, the outputs they clock read; then Step Mode, or the FMU's request to stop
+        (terminateSimulation: the run ends, as after its doStep's)."""
         loaded, clocking = rt.loaded, rt.clocking
         if enter:
             loaded.enter_event_mode()
+        if clocking.raised:
+            raised = loaded.active_clocks([clocking.clocks[c].valueReference for c in clocking.raised])
+            due = [c for c in due if c not in clocking.raised] + [c for c, on in zip(clocking.raised, raised) if on]
+        activate = [c for c in due if c not in clocking.raised]
+        if activate:
+            loaded.set_clocks([clocking.clocks[c].valueReference for c in activate])
         if due:
-            loaded.set_clocks([clocking.clocks[c].valueReference for c in due])
             ticking = set(due)
             for key, group in clocking.inputs:
                 if key & ticking:

@@ -238,6 +238,8 @@ def _resolve_clocks(scenario, unit) -> None:
             raise field_error(scenario.path, node, key, where, f"a Clock of {unit.fmu}", key)
         clock = found[0]
         why = fmi_types.clock_refusal(clock, _has_event_mode(unit))
+        if why is None and clock.causality != "input":
+            why = f"{key} is an output Clock: its interval is the FMU's"
         if why is None and clock.intervalVariability != "fixed":
             why = (f"{key} has intervalVariability {clock.intervalVariability!r}: its interval is the FMU's "
                    f"intervalDecimal, {clock.intervalDecimal} s")

@@ -536,6 +536,12 @@ class LoadedUnit:
         """Activate the input Clocks ``vrs`` (in Event Mode)."""
         self._checked("fmi3SetClock", (c_uint32 * len(vrs))(*vrs), len(vrs), (c_bool * len(vrs))(*[True] * len(vrs)))
 
+    def active_clocks(self, vrs: list[int]) -> list[bool]:
+        """fmi3GetClock (in Event Mode): which of the output Clocks ``vrs`` the FMU raised."""
+        values = (c_bool * len(vrs))()
+        self._checked("fmi3GetClock", (c_uint32 * len(vrs))(*vrs), len(vrs), values)
+        return list(values)
+
     def update_discrete_states(self) -> tuple[bool, bool]:
         """One fmi3UpdateDiscreteStates: (discreteStatesNeedUpdate, terminateSimulation)."""
         flags = [c_bool() for _ in range(5)]

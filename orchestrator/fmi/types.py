@@ -18,11 +18,12 @@ FMI 3.0 Clocks (``clock_refusal``). A Clock carries no value: it is never connec
 connection from or to a Clock is refused). The variables it clocks (``clocks="vr"``) carry their type's values
 by the rules above, changing only at the clock's ticks: a clocked output is a value held between ticks (to
 a plain input, to a clocked one, recorded: all allowed), a clocked input is set at its clock's ticks (from a
-plain or a clocked output, or a scripted signal) and is never read. telecosim activates only time-based
-periodic input Clocks, so a clocked variable is used only when its FMU has Event Mode (``hasEventMode``) and
-each of its clocks is an input Clock of ``intervalVariability`` constant (with an ``intervalDecimal``) or
-fixed (the interval the scenario sets, else the FMU's); an aperiodic (changing, countdown), triggered or
-tunable clock, or an output clock, is refused where a variable it clocks is used.
+plain or a clocked output, or a scripted signal) and is never read. telecosim handles time-based periodic
+Clocks only, so a clocked variable is used only when its FMU has Event Mode (``hasEventMode``) and each of its
+clocks has ``intervalVariability`` constant (with an ``intervalDecimal``) or fixed (an input Clock's interval
+the scenario's, else the FMU's): telecosim activates an input Clock at its ticks, an output Clock is the
+FMU's (raised at its ticks, read with fmi3GetClock). An aperiodic (changing, countdown), triggered or tunable
+clock is refused where a variable it clocks is used.
 """
 from __future__ import annotations
 
@@ -100,8 +101,8 @@ def clock_refusal(clock, has_event_mode: bool) -> str | None:
     """Why telecosim cannot activate ``clock`` (a Clock variable) at its ticks, or None when it can."""
     if not has_event_mode:
         return "its FMU has no Event Mode (hasEventMode is not true): its clocks never tick in Co-Simulation"
-    if clock.causality != "input":
-        return f"{clock.name} is an {clock.causality} Clock (telecosim activates input Clocks at their ticks)"
+    if clock.causality not in ("input", "output"):
+        return f"{clock.name} is a {clock.causality} Clock (telecosim handles input and output Clocks)"
     if clock.intervalVariability not in PERIODIC:
         return (f"{clock.name} has intervalVariability {clock.intervalVariability!r} (telecosim activates periodic "
                 f"clocks: {' or '.join(PERIODIC)})")

@@ -3,8 +3,9 @@ steps end at every tick, each tick is an event (fmi3SetClock, the clocked inputs
 settled, the clocked outputs), and its clocked variables are recorded and connected as values held between ticks.
 
 The FMU is hand-written in C (tests/fixtures/units/Clocked3), standing for a sampled-data controller from another
-tool: a constant clock ``fast`` (0.1 + 0.3 k s), a fixed clock ``slow`` (its interval the scenario's, else the
-FMU's parameter slow_period), a triggered clock ``lazy`` telecosim never activates, and continuous outputs. It
+tool: a constant input clock ``fast`` (0.1 + 0.3 k s), a fixed input clock ``slow`` (its interval the scenario's,
+else the FMU's parameter slow_period), a triggered input clock ``lazy`` telecosim never activates, an output
+clock ``alarm`` the FMU raises itself (0.2 + 0.5 k s), and continuous outputs. It
 logs every call (``TELECOSIM_CALL_LOG``) and flags as ILLEGAL what its state machine forbids, including a clock
 activated off its tick, a tick stepped over and a clocked value exchanged outside its tick.
 
@@ -35,6 +36,7 @@ _helpers = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_helpers)
 scenario = _helpers.scenario         # the scenario text with the FMUs' paths in place of their upper-case names
 FAST_SHIFT, FAST_INTERVAL = Fraction(1, 10), Fraction(3, 10)
+ALARM_SHIFT, ALARM_INTERVAL = Fraction(2, 10), Fraction(5, 10)
 U_SLOPE = 10.0                       # the scripted input u = 10 t
 
 
@@ -73,8 +75,12 @@ def col(result, label: str) -> np.ndarray:
     return result.get(label)[:, 0]
 
 
+def ticks_until(t_end: Fraction, shift: Fraction, interval: Fraction) -> list[Fraction]:
+    return [shift + k * interval for k in range(int((t_end - shift) / interval) + 1)] if t_end >= shift else []
+
+
 def fast_ticks(t_end: Fraction) -> list[Fraction]:
-    return [FAST_SHIFT + k * FAST_INTERVAL for k in range(int((t_end - FAST_SHIFT) / FAST_INTERVAL) + 1)]
+    return ticks_until(t_end, FAST_SHIFT, FAST_INTERVAL)
 
 
 def last_tick(ticks: list[Fraction], t: Fraction):
@@ -106,13 +112,14 @@ def test_periodic_clocks_tick_at_their_times_and_their_outputs_hold_between(tmp_
         units:
           c: {fmu: CLOCKED3, step: 0.1, parameters: {slow_period: 0.4}, start: {k_in: 3}}
         record: {signals: [c.u, c.ramp, c.integral, c.fast_count, c.fast_held, c.fast_time, c.settled, c.k_sum,
-                           c.slow_count, c.slow_time]}
+                           c.slow_count, c.slow_time, c.alarm_count, c.alarm_time]}
         """, ramp=True)
     t = col(r, "time")
     assert len(t) == 31 and np.allclose(t, np.arange(31) * 0.1, rtol=0, atol=1e-12)
     u = U_SLOPE * t                                            # fed at the start of each step
     assert np.allclose(col(r, "c.u")[1:], u[:-1], rtol=1e-12)   # a row shows the input of the step that ended there
-    ticks = fast_ticks(Fraction(3))
+    ticks, slow = fast_ticks(Fraction(3)), ticks_until(Fraction(3), Fraction(0), Fraction(4, 10))
+    alarms = ticks_until(Fraction(3), ALARM_SHIFT, ALARM_INTERVAL)
     for row in range(31):
         now = Fraction(row, 10)
         count, tick = last_tick(ticks, now)
@@ -121,9 +128,12 @@ def test_periodic_clocks_tick_at_their_times_and_their_outputs_hold_between(tmp_
         assert col(r, "c.fast_time")[row] == pytest.approx(float(tick or 0), abs=1e-12), row
         # the value of u the unit was fed at the start of the step that ended at the tick (held over that step)
         assert col(r, "c.fast_held")[row] == pytest.approx(fed_u(tick, Fraction(1, 10)) if tick else 0.0, rel=1e-12), row
-        slow_count, slow_tick = last_tick([Fraction(4, 10) * k for k in range(8)], now)
+        slow_count, slow_tick = last_tick(slow, now)
         assert col(r, "c.slow_count")[row] == slow_count and col(r, "c.slow_time")[row] == pytest.approx(
             float(slow_tick), abs=1e-12), row
+        alarm_count, alarm_tick = last_tick(alarms, now)
+        assert col(r, "c.alarm_count")[row] == alarm_count and col(r, "c.alarm_time")[row] == pytest.approx(
+            float(alarm_tick or 0), abs=1e-12), row
     assert np.allclose(col(r, "c.ramp"), t, rtol=0, atol=1e-12)
     assert np.allclose(col(r, "c.integral"), np.concatenate([[0], np.cumsum(u[:-1] * 0.1)]), rtol=1e-12, atol=1e-12)
     log = call_log()
@@ -131,29 +141,35 @@ def test_periodic_clocks_tick_at_their_times_and_their_outputs_hold_between(tmp_
     calls = [line.split()[1] for line in log]
     assert calls[0] == "fmi3InstantiateCoSimulation(eventModeUsed)"
     assert "fmi3GetIntervalDecimal" in calls and "fmi3SetIntervalDecimal" not in calls
-    # fast: 0.1 .. 2.8, slow: 0 .. 2.8, together at 0.4, 1.6 and 2.8: one event (one fmi3SetClock) per time
-    assert calls.count("fmi3SetClock") == 10 + 8 - 3 == calls.count("fmi3EnterStepMode")
-    assert calls.count("fmi3EnterEventMode") == 14            # not at t = 0 (Event Mode after initialization)
+    # one event per time at which clocks tick (several together: 0.4, 0.7, 1.2, 1.6, 2.2, 2.8): activating the
+    # input clocks due (one fmi3SetClock), asking which output clocks the FMU raised (one fmi3GetClock)
+    inputs, events = set(ticks) | set(slow), set(ticks) | set(slow) | set(alarms)
+    assert len(events) == 18 and calls.count("fmi3SetClock") == len(inputs) == 15
+    assert calls.count("fmi3EnterStepMode") == calls.count("fmi3GetClock") == len(events)
+    assert calls.count("fmi3EnterEventMode") == len(events) - 1   # not at t = 0 (Event Mode after initialization)
     assert calls.count("fmi3DoStep") == 30                    # every tick on a communication point: no split
-    first = calls.index("fmi3EnterEventMode")
-    assert calls[first:first + 5] == ["fmi3EnterEventMode", "fmi3SetClock", "fmi3UpdateDiscreteStates",
+    first = calls.index("fmi3EnterEventMode")                 # t = 0.1: fast alone
+    assert calls[first:first + 6] == ["fmi3EnterEventMode", "fmi3GetClock", "fmi3SetClock", "fmi3UpdateDiscreteStates",
                                       "fmi3UpdateDiscreteStates", "fmi3GetFloat64"]
     assert calls[-2:] == ["fmi3Terminate", "fmi3FreeInstance"]
 
 
 def test_a_step_ends_at_each_tick_between_its_communication_points(tmp_path, fmus, call_log):
-    """Steps of 0.25 s: fast ticks at 0.1, 0.4, 0.7 ... and slow every 0.6 s (set with fmi3SetIntervalDecimal) fall
-    inside steps, which are split there; the rows at the communication points hold the last tick's values."""
+    """Steps of 0.25 s: fast ticks at 0.1, 0.4, 0.7 ..., slow every 0.6 s (set with fmi3SetIntervalDecimal) and the
+    FMU's alarm at 0.2, 0.7, ... fall inside steps, which are split there; the rows at the communication points
+    hold the last tick's values."""
     r = run(tmp_path, fmus, """\
         duration: 2.5
         units:
           c: {fmu: CLOCKED3, step: 0.25, clocks: {slow: 0.6}}
-        record: {signals: [c.u, c.integral, c.fast_count, c.fast_held, c.fast_time, c.slow_count, c.slow_time]}
+        record: {signals: [c.u, c.integral, c.fast_count, c.fast_held, c.fast_time, c.slow_count, c.slow_time,
+                           c.alarm_count]}
         """, ramp=True)
     t = col(r, "time")
     assert np.allclose(t, np.arange(11) * 0.25, rtol=0, atol=1e-12)
     ticks = fast_ticks(Fraction(5, 2))
     slow = [Fraction(6, 10) * k for k in range(5)]
+    alarms = ticks_until(Fraction(5, 2), ALARM_SHIFT, ALARM_INTERVAL)
     for row in range(11):
         count, tick = last_tick(ticks, Fraction(row, 4))
         assert col(r, "c.fast_count")[row] == count, row
@@ -162,13 +178,14 @@ def test_a_step_ends_at_each_tick_between_its_communication_points(tmp_path, fmu
         slow_count, slow_tick = last_tick(slow, Fraction(row, 4))
         assert col(r, "c.slow_count")[row] == slow_count, row
         assert col(r, "c.slow_time")[row] == pytest.approx(float(slow_tick), abs=1e-12), row
+        assert col(r, "c.alarm_count")[row] == last_tick(alarms, Fraction(row, 4))[0], row
     # u is held over a whole step whatever its parts: the integral is the sum over the communication steps
     u = U_SLOPE * t
     assert np.allclose(col(r, "c.integral"), np.concatenate([[0], np.cumsum(u[:-1] * 0.25)]), rtol=1e-12, atol=1e-12)
     log = call_log()
     no_illegal(log)
     calls = [line.split()[1] for line in log]
-    inside = [x for x in ticks + slow[1:] if x * 4 != int(x * 4)]       # ticks off the 0.25 s grid
+    inside = [x for x in ticks + slow[1:] + alarms if x * 4 != int(x * 4)]    # ticks off the 0.25 s grid
     assert calls.count("fmi3DoStep") == 10 + len(set(inside))
     assert calls.index("fmi3SetIntervalDecimal") < calls.index("fmi3ExitInitializationMode")
     assert "fmi3GetIntervalDecimal" not in calls
@@ -201,8 +218,8 @@ def test_clocked_outputs_connect_to_plain_and_to_clocked_inputs(tmp_path, fmus, 
     no_illegal(log)
     b_calls = [line.split()[1] for line in log if line.startswith("b ")]
     first = b_calls.index("fmi3EnterEventMode")
-    assert b_calls[first:first + 4] == ["fmi3EnterEventMode", "fmi3SetClock", "fmi3SetInt32",   # k_in at its tick
-                                        "fmi3UpdateDiscreteStates"]
+    assert b_calls[first:first + 5] == ["fmi3EnterEventMode", "fmi3GetClock", "fmi3SetClock",
+                                        "fmi3SetInt32", "fmi3UpdateDiscreteStates"]       # k_in at its tick
 
 
 def test_the_fmus_request_to_stop_in_an_event_ends_the_run(tmp_path, fmus, call_log):
@@ -265,6 +282,7 @@ def test_a_default_recording_uses_the_clocks_telecosim_activates_and_skips_the_o
     ("units: {c: {fmu: CLOCKED3, step: 0.1, clocks: {fast: 0.5}}}", "units.c.clocks.fast", "intervalDecimal, 0.3"),
     ("units: {c: {fmu: CLOCKED3, step: 0.1, clocks: {slow: -1}}}", "units.c.clocks.slow", "a positive number"),
     ("units: {c: {fmu: CLOCKED3, step: 0.1, clocks: {ramp: 1}}}", "units.c.clocks.ramp", "a Clock of"),
+    ("units: {c: {fmu: CLOCKED3, step: 0.1, clocks: {alarm: 1}}}", "units.c.clocks.alarm", "an output Clock"),
 ])
 def test_a_clock_telecosim_does_not_carry_is_refused_at_validate(tmp_path, fmus, capsys, body, field, expected):
     units = "" if body.startswith("units") else """\
