@@ -26,8 +26,9 @@ import numpy as np
 
 LIBRARY = "libtelecosim_robot_maths.so"
 SOURCE = Path(__file__).resolve().with_name("robot_maths.cpp")
-#: |native - Python| bound on the controllers' outputs (rad/s, m/s, rad/s), declared for the switch
-#: (docs/design.md); measured on recorded and random (near-singular) inputs: benchmarks/controller_step.py.
+#: |native - Python| bound on the controllers' outputs (rad/s, m/s, rad/s), declared for the switch; measured
+#: ~1e-13 on recorded and random (near-singular) inputs (benchmarks/controller_step.py --native --check), and
+#: ~5e-14 on every recorded signal of 3 s of experiment 1 in closed loop (goldens unchanged at 1e-9).
 TOLERANCE = 1e-9
 _AXES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
 

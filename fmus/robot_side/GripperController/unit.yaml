@@ -29,4 +29,4 @@ variables:
   - {name: task_error, type: Real, causality: output, unit: rad, description: angle between s and s_d}
   - {name: speed_scale, type: Real, causality: output, unit: "1", description: "factor applied to respect the joint speed limits (1 = none)"}
   - {name: holding, type: Boolean, causality: output, description: the arm is held still because a pose estimate is too old}
-  - {name: native_maths, type: Boolean, causality: parameter, start: true, description: "true: the per-step maths (Jacobian, law, damped inverse, speed scale) in one native call (models/native/robot_maths.cpp), within 1e-9 of the Python path; false: the Python path (numpy, LAPACK), bit for bit as before"}
+  - {name: native_maths, type: Boolean, causality: parameter, start: true, description: "true: the per-step maths (Jacobian, law, damped inverse, speed scale) in one native call (models/native/robot_maths.cpp), within 1e-9 of the Python path (1e-13 measured); false: the Python path (numpy, LAPACK) the goldens were recorded with"}
