@@ -43,10 +43,14 @@ def _default_stop(ssp_path):
     return None
 
 
+FLOATS = ("Real", "Float64", "Float32")                       # FMI 2.0 and 3.0 names
+INTEGERS = ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+
+
 def _typed(value: str, type_: str):
-    if type_ == "Real":
+    if type_ in FLOATS:
         return float(value)
-    if type_ == "Integer":
+    if type_ in INTEGERS:
         return int(value)
     if type_ == "Boolean":
         if value in ("true", "1"):

@@ -325,3 +325,22 @@ def test_experiment1_system_with_network_fmus_matches(tmp_path, channel_fmu):
     worst, where, n = max_difference(ref, got)
     assert n > 150
     assert worst == 0.0, where
+
+
+def test_an_ssp_of_fmi3_components_reads_back_and_runs(tmp_path, exported):
+    """The haptic loop's three units as their FMI 3.0 copies: the SSP's bindings read back under FMI 3.0 type
+    names (Float64, Int32, ...), and the run from the SSP equals the scenario's, bit for bit."""
+    from telecosim.orchestrator.fmi.fmu_loader import plain_fmi_version
+    scenario = load_scenario(haptic_variant(tmp_path, start_f=[1.5, 0.0, -0.5, 0.0]))
+    ref = run_scenario(scenario, tmp_path / "ref")
+    fmi3 = {path.stem: path for path, _ in exported["result"].fmi3}
+    sources = {name: fmi3[unit.fmu_path.stem] for name, unit in scenario.units.items()}
+    report = write_ssp(scenario, tmp_path / "h3.ssp", sources)
+    with zipfile.ZipFile(report.path) as zf:
+        versions = {plain_fmi_version(Path(n), zipfile.ZipFile(zf.open(n)).read("modelDescription.xml"))
+                    for n in zf.namelist() if n.endswith(".fmu")}
+    assert versions == {"3.0"}
+    from_ssp = scenario_from_ssp(report.path, workdir=tmp_path / "w")
+    got = run_scenario(from_ssp, tmp_path / "ssp")
+    worst, where, n = max_difference(ref, got)
+    assert n == len(ref[0]) - 1 and worst == 0.0, where
