@@ -381,7 +381,8 @@ def test_a_tampered_folder_is_extracted_again_and_one_in_use_is_left_alone(cache
     assert cache.counts["extract"] == 1
     for tamper in (lambda: binary.write_bytes(original[:-1] + b"\0"),          # a changed byte
                    lambda: (binary.parent / "extra.so").write_bytes(b"x"),    # a file added
-                   lambda: os.symlink("/etc/passwd", binary.parent / "link")):
+                   lambda: os.symlink("/etc/passwd", binary.parent / "link"),      # a link
+                   lambda: os.symlink(tmp_path, binary.parent / "folder")):     # a link to a folder
         os.chmod(binary.parent, 0o755)
         if binary.exists():
             os.chmod(binary, 0o644)

@@ -114,9 +114,10 @@ def _remove_tree(path: Path) -> None:
             path.unlink()
             return
         os.chmod(path, 0o700)
-        for folder, dirs, _ in os.walk(path):
+        for folder, dirs, _ in os.walk(path):           # a link is listed, not followed: rmtree unlinks it
             for d in dirs:
-                os.chmod(os.path.join(folder, d), 0o700, follow_symlinks=False)
+                if not os.path.islink(os.path.join(folder, d)):
+                    os.chmod(os.path.join(folder, d), 0o700)
         shutil.rmtree(path, ignore_errors=True)
     except OSError:
         pass
@@ -434,8 +435,8 @@ def _extract_entry(fmu_path: Path, digest: str, data: bytes | None, root: Path, 
 
 def _read_only(folder: Path) -> None:
     for path, dirs, files in os.walk(folder, topdown=False):
-        for name in files:
-            os.chmod(os.path.join(path, name), 0o444, follow_symlinks=False)
+        for name in files:                              # plain files: safe_extract writes no links
+            os.chmod(os.path.join(path, name), 0o444)
         os.chmod(path, 0o555)
 
 
