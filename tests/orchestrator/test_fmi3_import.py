@@ -256,6 +256,7 @@ def test_a_structural_parameter_is_not_a_parameter_to_set(tmp_path, fmus, capsys
 
 
 def test_a_clock_is_refused_only_when_used(tmp_path, fmus, capsys):
+    """A Clock has no value to record (its clocked variables do: tests/orchestrator/test_fmi3_clocks.py)."""
     path = scenario(tmp_path, fmus, """\
         duration: 0.3
         units:
@@ -264,7 +265,7 @@ def test_a_clock_is_refused_only_when_used(tmp_path, fmus, capsys):
         """)
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err
-    assert "record.signals[1]" in err and "Clock" in err
+    assert "record.signals[1]" in err and "a.tick is a Clock" in err and "a Clock has none" in err
 
 
 # ---------------------------------------------------------------- the FMU asks to stop
