@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -454,7 +455,8 @@ def slow(*args, **kwargs):                 # both processes inside their extract
     time.sleep(1.0 if wait else 0.0)
     return out
 fmu_loader.safe_extract = slow
-if wait:
+if wait:                                   # both ready (imported), then both at once
+    (root.parent / f"ready-{os.getpid()}").write_text("", encoding="utf-8")
     while not (root.parent / "go").exists():
         time.sleep(0.005)
 lease = fmu_cache.lease_folder(fmu, digest)
@@ -468,6 +470,9 @@ def test_two_processes_extracting_at_once_end_with_one_whole_folder(cache, tmp_p
     digest = fmu_cache.archive_digest(fmu)[0]
     children = [subprocess.Popen([sys.executable, "-c", _LEASE_CHILD, str(cache.root), str(fmu), digest, "1"],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    deadline = time.monotonic() + 120
+    while len(list(tmp_path.glob("ready-*"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.01)
     (tmp_path / "go").write_text("", encoding="utf-8")
     results = []
     for child in children:
