@@ -43,6 +43,11 @@ whole frame bit for bit, so the detections are too; with noise, the noise of the
 draw (OpenCV's RNG seeded once per frame as before, so the whole frames, searched everywhere, get the same
 noise as without the switch). ``measure(..., whole_frame=True)`` renders the whole frame anyway (a frame to
 be saved).
+
+Lean tracked frames (``lean_tracking``: a :class:`LeanTracking`, or True for its defaults; off by default,
+and in the Vision unit): a frame searched only in the regions has its bodies drawn at frame resolution (no
+anti-aliasing buffer) and ArUco thresholding with fewer windows; frames searched whole are computed in full,
+bit for bit as without it. Cheaper frames, other results, within the accuracy bounds (docs/vision.md).
 """
 
 from __future__ import annotations
@@ -296,8 +301,10 @@ class LeanTracking:
     """The bodies' anti-aliasing buffer (2, ``RenderConfig.supersample``): 1 draws them at frame resolution."""
     threshold_windows: tuple[int, ...] = (5, 15)
     """ArUco's adaptive-threshold windows [px] ((5, 15, 25)): one thresholding and contour pass each."""
-    subpix: bool = False
-    """ArUco's ``cornerSubPix`` step (True): the edge fit starts from ArUco's contour corners instead."""
+    subpix: bool = True
+    """ArUco's ``cornerSubPix`` step (True). False starts the edge fit from the contour corners (0.6 px inside):
+    cheaper, but a marker whose fit then fails keeps those, and a lone one can give a pose centimetres off
+    (a 39 mm, 7 deg gripper frame in 5100 of experiment 1's)."""
     max_passes: int = 4
     """Edge-fit passes at most (4)."""
 

@@ -1,7 +1,7 @@
 """telecosim.models.render: the whole frame's noise and rounding in one pass, and rendering only the searched regions
 (``render_regions`` of RenderedMarkerVision): the pixels, the detections, the noise stream, re-acquisition; and
-the cheaper tracked frames of ``lean_tracking`` (bodies drawn at frame resolution, fewer ArUco thresholds, no
-cornerSubPix step) and what stays as it was (frames searched whole, the noise stream)."""
+the cheaper tracked frames of ``lean_tracking`` (bodies drawn at frame resolution, fewer ArUco thresholds)
+and what stays as it was (frames searched whole, the noise stream)."""
 
 import math
 
@@ -277,9 +277,9 @@ def test_lean_tracked_frames_stay_accurate():
 def test_the_lean_detector_thresholds_and_steps_as_configured():
     """The ArUco parameters of a tracked frame: the windows and corner step of LeanTracking, the rest as set."""
     base = default_detector_parameters()
-    for lean, windows, method in ((LeanTracking(), (5, 15, 10), cv2.aruco.CORNER_REFINE_NONE),
-                                  (LeanTracking(threshold_windows=(7,), subpix=True), (7, 7, 1),
-                                   cv2.aruco.CORNER_REFINE_SUBPIX)):
+    for lean, windows, method in ((LeanTracking(), (5, 15, 10), cv2.aruco.CORNER_REFINE_SUBPIX),
+                                  (LeanTracking(threshold_windows=(7,), subpix=False), (7, 7, 1),
+                                   cv2.aruco.CORNER_REFINE_NONE)):
         p, _ = MarkerDetector(base)._lean_detector(lean)
         assert (p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax, p.adaptiveThreshWinSizeStep) == windows
         assert p.cornerRefinementMethod == method
