@@ -4,7 +4,12 @@
 // term, and the uniform speed scale. The Python equations (models/shared_control.py) are the reference;
 // this file has one implementation of each of them and the C interface models/native/__init__.py binds.
 // The Pinocchio model is built here from the joint placements of the Python model (no URDF parser).
+#if __has_include(<pinocchio/multibody/model.hpp>)   // Pinocchio 3's layout
+#include <pinocchio/multibody/model.hpp>
+#include <pinocchio/multibody/data.hpp>
+#else                                                 // Pinocchio 4's
 #include <pinocchio/multibody.hpp>
+#endif
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 
@@ -14,6 +19,7 @@
 
 #include <cmath>
 #include <exception>
+#include <stdexcept>
 #include <string>
 
 namespace {
@@ -46,6 +52,8 @@ Mat6 jacobian_local(Arm &arm, const double *q) {
 // factorization succeeds), and then the result is J^-1 twist (LU). Where the test's rounding may decide
 // either way (sigma_min ~ eps), mu^2 ~ 0 and both give J^-1 twist.
 Vec6 joint_velocities(const Mat6 &J, const Vec6 &twist, double damping, double eps) {
+    if (!J.allFinite() || !twist.allFinite())       // the Python path's SVD fails on these too
+        throw std::domain_error("a joint angle, pose estimate or operator command is not finite");
     if ((J.transpose() * J - eps * eps * Mat6::Identity()).llt().info() == Eigen::Success)
         return J.partialPivLu().solve(twist);
     const Eigen::JacobiSVD<Mat6> svd(J, Eigen::ComputeFullU | Eigen::ComputeFullV);

@@ -30,4 +30,4 @@ variables:
   - {name: w_C, type: Real, causality: output, size: 3, unit: rad/s, description: commanded camera angular velocity in the camera frame}
   - {name: holding, type: Boolean, causality: output, description: the arm is held still because a pose estimate is too old}
   - {name: quality_H, type: Real, causality: output, unit: J, description: "the visual-quality index of the measured poses (null_objective = 1; 0 otherwise, not computed)"}
-  - {name: native_maths, type: Boolean, causality: parameter, start: true, description: "true: the per-step maths (Jacobian, law, damped inverse, speed scale) in one native call (models/native/robot_maths.cpp), within 1e-9 of the Python path (1e-13 measured); false: the Python path (numpy, LAPACK) the goldens were recorded with"}
+  - {name: native_maths, type: Boolean, causality: parameter, start: true, description: "true (with null_objective = 0; 1 runs the Python path): the per-step maths (Jacobian, law, damped inverse, speed scale) in one native call (models/native/robot_maths.cpp), within 1e-9 of the Python path (1e-13 measured); false: the Python path (numpy, LAPACK) the goldens were recorded with"}

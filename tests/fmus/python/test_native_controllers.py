@@ -199,3 +199,14 @@ def test_a_library_that_cannot_be_used_leaves_the_python_path_with_a_warning(pro
                 setattr(unit, key, value)
             unit.step(k * 0.002, 0.002)
         assert fallen.qd_G.tobytes() == python.qd_G.tobytes()
+
+
+@pytest.mark.parametrize("name", JOINTS)
+def test_a_non_finite_input_fails_the_step_on_both_paths(project_fmus, name):
+    first, _ = steps(name, n=1)
+    for on in (True, False):
+        unit = make(name, {"native_maths": on}, first)
+        getattr(unit, JOINTS[name])[2] = np.nan
+        with pytest.raises((RuntimeError, np.linalg.LinAlgError), match="not finite|did not converge"), \
+                np.errstate(invalid="ignore"):
+            unit.step(0.0, 0.002)
