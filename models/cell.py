@@ -692,7 +692,7 @@ class SlaveCellWorld:
         qd_C = qd_C_cmd if bounded_C else c.clamp_speed(qd_C_cmd)
         gs, cs, dt, step = g.skel, c.skel, self.dt, self.world.step
         # an arm far from its limits for the whole hold needs neither the position clamp nor settle
-        # (free_of_limits: they would change nothing); near them, both run at every DART step
+        # (free_for: they would change nothing); near them, both run at every DART step
         free_G, free_C = g.free_for(n, dt), c.free_for(n, dt)
         if free_G and free_C:
             gs.setCommands(qd_G)
@@ -705,7 +705,7 @@ class SlaveCellWorld:
             for _ in range(n):
                 gs.setCommands(qd_G if free_G else g.clamp_position(qd_G, q_G, dt))
                 cs.setCommands(qd_C if free_C else c.clamp_position(qd_C, q_C, dt))
-                step()
+                step()         # (which resets the commands)
                 if not free_G:
                     q_G = g.settle()
                 if not free_C:
