@@ -14,7 +14,8 @@ also loaded as they were at git revision REV, side by side in the same process, 
 alternation with the working tree (rounds interleaved: the machines here are shared and noisy, so only
 ratios measured in one invocation mean much). ``--check`` then also verifies that both versions give
 bit-identical outputs on every recorded row and on random joint configurations (some singular), and
-the cell on random commands (some past the speed bounds, into the scenario's joint limits and back).
+the cell on random commands (some past the speed bounds, into the scenario's joint limits and back); the
+working tree's controllers are checked with ``native_maths`` false (their Python path).
 
 With ``--native`` the working tree's controllers are timed with ``native_maths`` false ("python") and true
 ("native", models/native) side by side; ``--check`` then prints the largest |native - python| of each output
@@ -276,9 +277,10 @@ def native_differences(classes: dict, params, rows) -> dict[str, dict[str, float
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--base", metavar="REV", help="also time the units as of this git revision, side by side")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--base", metavar="REV", help="also time the units as of this git revision, side by side")
     p.add_argument("--rounds", type=int, default=7, help="passes over the 301 recorded rows per version")
-    p.add_argument("--native", action="store_true",
+    which.add_argument("--native", action="store_true",
                    help="time the controllers with native_maths false and true, side by side")
     p.add_argument("--check", action="store_true", help="with --base: verify bit-identical outputs first; "
                    "with --native: print the largest differences")
@@ -295,7 +297,8 @@ def main(argv=None) -> int:
             versions = dict.fromkeys(NATIVE_VERSIONS, working_tree_classes())
         else:
             versions["working tree"] = working_tree_classes()
-        if args.check and args.base and not check(versions, params, rows):
+        # bit for bit: the Python path (an older revision's units take the switch as a plain attribute)
+        if args.check and args.base and not check(versions, version_parameters(params, "python"), rows):
             return 1
         if args.check and args.native:
             native_differences(versions["native"], params, rows)
