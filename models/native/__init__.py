@@ -78,9 +78,10 @@ def library() -> ctypes.CDLL:
         lib = ctypes.CDLL(str(found[0]))
     except OSError as e:
         raise NativeMathsUnavailable(f"{found[0]} does not load: {e}") from None
-    lib.tc_source_digest.restype = ctypes.c_char_p
-    built_from = lib.tc_source_digest().decode()
-    if built_from != source_digest():
+    digest = getattr(lib, "tc_source_digest", None)       # None: not this library at all
+    if digest is not None:
+        digest.restype = ctypes.c_char_p
+    if digest is None or digest().decode() != source_digest():
         raise NativeMathsUnavailable(f"{found[0]} was built from another {SOURCE.name} (stale): run `telecosim build`")
     lib.tc_last_error.restype = ctypes.c_char_p
     lib.tc_arm_new.restype = _p
