@@ -128,7 +128,7 @@ def _remove_tree(path: Path) -> None:
 def model_description(fmu_path: Path, read, code: tuple[Path, ...]):
     """(``read(fmu_path)``'s model description, the archive's SHA-256), from the cache when this content was read
     and checked before by the same ``code`` (the files whose checks ``read`` makes) and fmpy."""
-    digest, data = archive_digest(fmu_path)
+    digest = archive_digest(fmu_path)[0]
     folder = _cache_folder(DESCRIPTIONS) if enabled() else None
     if folder is None:
         return read(fmu_path), digest
@@ -341,7 +341,10 @@ class _Lease:
         self.path, self._fd, self._key = entry / FILES, fd, (digest, copy)
 
     def __del__(self):                              # a simulation never closed: its lease ends with it
-        self.release()
+        try:
+            self.release()
+        except Exception:  # noqa: BLE001 — at the interpreter's exit the lock may be gone: the fd closes anyway
+            pass
 
     def release(self) -> None:
         if getattr(self, "_fd", None) is not None:
