@@ -45,9 +45,10 @@ noise as without the switch). ``measure(..., whole_frame=True)`` renders the who
 be saved).
 
 Lean tracked frames (``lean_tracking``: a :class:`LeanTracking`, or True for its defaults; off by default,
-and in the Vision unit): a frame searched only in the regions has its bodies drawn at frame resolution (no
-anti-aliasing buffer) and ArUco thresholding with fewer windows; frames searched whole are computed in full,
-bit for bit as without it. Cheaper frames, other results, within the accuracy bounds (docs/vision.md).
+and in the Vision unit): a frame searched only in the regions is thresholded by ArUco with fewer windows
+(and, optionally, its bodies drawn at frame resolution, without cornerSubPix, with fewer edge-fit passes);
+frames searched whole are computed in full, bit for bit as without it. Cheaper frames, other results,
+within the accuracy bounds (docs/vision.md).
 """
 
 from __future__ import annotations
@@ -295,10 +296,13 @@ class Detections:
 class LeanTracking:
     """What a tracked frame (searched only in the regions predicted from the last estimates) is spared with
     ``RenderedMarkerVision(lean_tracking=...)``; frames searched whole are computed in full. Each field's
-    value here is the lean one; the full frame's is in brackets."""
+    default is the lean one (only ``threshold_windows`` differs from a full frame); the full frame's value
+    is in brackets."""
 
-    supersample: int = 1
-    """The bodies' anti-aliasing buffer (2, ``RenderConfig.supersample``): 1 draws them at frame resolution."""
+    supersample: int = 2
+    """The bodies' anti-aliasing buffer (2, ``RenderConfig.supersample``). 1 draws them at frame resolution:
+    about 0.4 ms cheaper, but the gripper's orientation is noisier (experiment 2's task angle p95 0.125 deg,
+    above its claim's bound of 0.085)."""
     threshold_windows: tuple[int, ...] = (5, 15)
     """ArUco's adaptive-threshold windows [px] ((5, 15, 25)): one thresholding and contour pass each."""
     subpix: bool = True

@@ -1,7 +1,7 @@
 """telecosim.models.render: the whole frame's noise and rounding in one pass, and rendering only the searched regions
 (``render_regions`` of RenderedMarkerVision): the pixels, the detections, the noise stream, re-acquisition; and
-the cheaper tracked frames of ``lean_tracking`` (bodies drawn at frame resolution, fewer ArUco thresholds)
-and what stays as it was (frames searched whole, the noise stream)."""
+the cheaper tracked frames of ``lean_tracking`` (fewer ArUco thresholds; optionally the bodies drawn at frame
+resolution) and what stays as it was (frames searched whole, the noise stream)."""
 
 import math
 
@@ -235,7 +235,8 @@ def test_frames_searched_whole_are_computed_in_full_and_the_tracked_ones_leanly(
     """Whole-image frames (the prime's, every full_search_every-th) get the same pixels and ArUco corners as
     without the switch (the noise stream advances as before); the tracked frames are other drawings."""
     runs = [moving_run(RenderedMarkerVision(seed=2, roi_tracking=True, render_regions=True, full_search_every=5,
-                                            lean_tracking=lean), frames=16) for lean in (None, True)]
+                                            lean_tracking=lean), frames=16)
+            for lean in (None, LeanTracking(supersample=1))]
     whole = tracked = 0
     for (f0, reg0, d0, _), (f1, reg1, d1, _) in zip(*runs):
         assert (reg0 is None) == (reg1 is None)
@@ -255,7 +256,7 @@ def test_lean_tracked_frames_stay_accurate():
     """Over the moving cell scene (bodies seen through 1-2 markers) every frame is valid, the median errors
     are within docs/vision.md's bounds with a wide margin and at most 1.5 times those without the switch."""
     medians = {}
-    for lean in (None, True):
+    for lean in (None, True, LeanTracking(supersample=1)):
         Tg0, To0 = cell_poses()
         vision = RenderedMarkerVision(seed=0, roi_tracking=True, render_regions=True, lean_tracking=lean)
         vision.prime(Tg0, To0, 0.0)
@@ -270,13 +271,15 @@ def test_lean_tracked_frames_stay_accurate():
         E = np.array(errors)
         assert E[:, 0].max() < 5e-3 and math.degrees(E[:, 1].max()) < 1.0, E.max(axis=0)
         medians[lean] = np.median(E, axis=0)
-    assert medians[True][0] < 1e-3 and math.degrees(medians[True][1]) < 0.3, medians
-    assert np.all(medians[True] <= 1.5 * medians[None]), medians
+    for lean in (True, LeanTracking(supersample=1)):
+        assert medians[lean][0] < 1e-3 and math.degrees(medians[lean][1]) < 0.3, medians
+        assert np.all(medians[lean] <= 1.5 * medians[None]), medians
 
 
 def test_the_lean_detector_thresholds_and_steps_as_configured():
     """The ArUco parameters of a tracked frame: the windows and corner step of LeanTracking, the rest as set."""
     base = default_detector_parameters()
+    assert (LeanTracking().supersample, LeanTracking().max_passes) == (2, 4)   # the defaults: only the thresholds
     for lean, windows, method in ((LeanTracking(), (5, 15, 10), cv2.aruco.CORNER_REFINE_SUBPIX),
                                   (LeanTracking(threshold_windows=(7,), subpix=False), (7, 7, 1),
                                    cv2.aruco.CORNER_REFINE_NONE)):
