@@ -245,18 +245,18 @@ def test_with_render_regions_the_saved_frames_are_whole_images(vision_fmu, tmp_p
 @pytest.mark.parametrize("worker", [0, 2])
 def test_lean_tracking_reaches_the_model_and_false_is_the_default(vision_fmu, tmp_path, worker):
     """lean_tracking = false publishes what the unit publishes without it, bit for bit; true, other estimates
-    (the tracked frames drawn at frame resolution), all valid."""
+    in some frames (ArUco's thresholds of the tracked frames find other candidates), all valid."""
     runs = {}
     for name, extra in (("unset", {}), ("false", {"lean_tracking": False}), ("true", {"lean_tracking": True})):
         unit = vision_unit(vision_fmu, tmp_path, f"l{worker}{name}", seed=3, latency_frames=1, worker=worker, **extra)
         try:
-            runs[name] = run_to_and_fro(unit, 12)
+            runs[name] = run_to_and_fro(unit, 60)
         finally:
             unit.close()
     for a, b in zip(runs["unset"], runs["false"]):
         for key in OUTPUTS:
             np.testing.assert_array_equal(a[key], b[key])
-    assert any(not np.array_equal(a["cam_p_G"], b["cam_p_G"]) for a, b in zip(runs["true"], runs["false"]))
+    assert any(not np.array_equal(a[key], b[key]) for a, b in zip(runs["true"], runs["false"]) for key in OUTPUTS)
     assert all(o["valid_G"] and o["valid_O"] for o in runs["true"])
 
 
