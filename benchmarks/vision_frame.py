@@ -5,6 +5,10 @@
                                                                      # checking frames/corners/poses are equal
     .venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --check 100   # equality only, random poses
     .venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --threads 1   # OpenCV single-threaded
+    .venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --unit --lean --threads 1   # the Vision unit's
+                                             # settings, part by part, with a third column: lean_tracking
+    .venv/bin/python benchmarks/vision_frame.py --base 3f900f3 --unit --lean --experiment 25   # ... on experiment
+                                             # 1's own poses (a 25 s closed-loop run in memory first)
     .venv/bin/python benchmarks/vision_frame.py --base a13115c --refine      # the edge fit alone, side by side
     .venv/bin/python benchmarks/vision_frame.py --roi            # ... with ROI-restricted detection
     .venv/bin/python benchmarks/vision_frame.py --accuracy 300   # accuracy over 300 random poses per body
@@ -223,30 +227,37 @@ def frame_parts(vision, clock: dict) -> dict:
     return out
 
 
-def side_by_side(frames: int, rev: str, kwargs: dict, lean: bool = False) -> None:
+def side_by_side(frames: int, rev: str, kwargs: dict, lean: bool = False, scene: list | None = None) -> None:
     """Old (``rev``) and current code on the same frames of the speed scene, in turn (which goes first
     rotating), with ``kwargs`` (e.g. :data:`UNIT_SETTINGS`); each frame of the current code checked for bitwise
     equality with the old (frame, raw and refined corners, measurements). ``lean``: a third column, the
     current code with ``lean_tracking`` (not compared). Medians per part, over all frames and over the
-    tracked frames (searched in regions) alone."""
+    tracked frames (searched in regions) alone. ``scene``: [(t, ᶜT_G, ᶜT_O)] to measure instead (the estimators
+    primed with its first poses; :func:`experiment_poses`)."""
     import telecosim.models.marker_detection as current
 
     base = load_base(rev)
-    Tg0, To0 = cell_scene()
+    Tg0, To0 = cell_scene() if scene is None else scene[0][1:]
+    t_prime = 0.0 if scene is None else scene[0][0]
+    if scene is not None:
+        frames = len(scene) - 10
     vis = {"before": (base.RenderedMarkerVision(seed=0, **kwargs), base),
            "after": (RenderedMarkerVision(seed=0, **kwargs), current)}
     if lean:
         vis["after, lean"] = (RenderedMarkerVision(seed=0, lean_tracking=True, **kwargs), current)
     clocks = {}
     for w, (v, module) in vis.items():
-        v.prime(Tg0, To0, 0.0)
+        v.prime(Tg0, To0, t_prime)
         clocks[w] = instrument(v, module)
     rng = np.random.default_rng(1)
     times = {w: [] for w in vis}
     n_diff = 0
     for k in range(frames + 10):
-        t = (k + 1) / 30.0
-        Tg, To = perturbed(Tg0, k, rng, 0.0), perturbed(To0, k, rng, 1.0)
+        if scene is None:
+            t = (k + 1) / 30.0
+            Tg, To = perturbed(Tg0, k, rng, 0.0), perturbed(To0, k, rng, 1.0)
+        else:
+            t, Tg, To = scene[k]
         m = {}
         for w in rotation(list(vis), k):
             v, module = vis[w]
@@ -260,7 +271,8 @@ def side_by_side(frames: int, rev: str, kwargs: dict, lean: bool = False) -> Non
             n_diff += 1
             if n_diff <= 5:
                 print(f"  frame {k}: DIFFERENT {', '.join(diff)}")
-    print(f"rendered vision, {frames} frames of the cell scene {kwargs or ''}, before = {rev}, after = working "
+    where = "the cell scene" if scene is None else "experiment 1's poses"
+    print(f"rendered vision, {frames} frames of {where} {kwargs or ''}, before = {rev}, after = working "
           f"tree, in turn, {cv2.getNumThreads()} OpenCV threads; median ms per frame (all frames | tracked only)")
     names = list(vis)
     print(f"  {'part':14s} " + " ".join(f"{w:>22s}" for w in names) + "   after/before")
@@ -277,6 +289,33 @@ def side_by_side(frames: int, rev: str, kwargs: dict, lean: bool = False) -> Non
     print(f"  p95 total: {p95}")
     print(f"  bitwise equal, before and after (frame, raw + refined corners, poses): {frames + 10 - n_diff}/"
           f"{frames + 10} frames" + ("" if n_diff == 0 else "   <-- DIFFERENT"))
+
+
+def experiment_poses(seconds: float, skip: float = 0.0) -> list:
+    """(t, ᶜT_G, ᶜT_O) at 30 Hz of experiment 1 as shipped (closed loop, rendered vision, its frames not saved),
+    run in memory for ``seconds`` with the true poses recorded; the frames from ``skip`` on."""
+    import yaml
+
+    from harness import SCENARIOS
+    from telecosim.models.poses import inverse, transform_from_pose
+    from telecosim.orchestrator.front.runner import load_scenario, run_in_memory
+
+    record = yaml.safe_load((SCENARIOS / "experiment1.yaml").read_text(encoding="utf-8"))["record"]
+    names = [f"cell.{pq}_W{b}" for b in "CGO" for pq in "pq"]
+    record["signals"] = list(record["signals"]) + [n for n in names if n not in record["signals"]]
+    doc = {"extends": "experiment1.yaml", "name": "vision_frames", "duration": float(seconds),
+           "units": {"vision": {"parameters": {"save_every": 0}}}, "record": record}
+    result = run_in_memory(load_scenario(doc, origin=SCENARIOS / "vision_frames.yaml"))
+    assert result.summary["completed"], result.summary["error"]
+    cols, data = list(result.columns), result.data
+    block = {n: data[:, [i for i, c in enumerate(cols) if c.startswith(n + "[")]] for n in names}
+    out = []
+    for k in range(int(round(skip * 30)), int(seconds * 30)):
+        i = int(np.searchsorted(data[:, 0], k / 30 - 1e-9))
+        T = {b: transform_from_pose(block[f"cell.p_W{b}"][i], block[f"cell.q_W{b}"][i]) for b in "CGO"}
+        T_CW = inverse(T["C"])
+        out.append((k / 30, T_CW @ T["G"], T_CW @ T["O"]))
+    return out
 
 
 def check_random(n: int, rev: str, seed: int = 11, kwargs: dict | None = None) -> int:
@@ -485,6 +524,8 @@ def main(argv=None) -> None:
     ap.add_argument("--unit", action="store_true", help="with --base: the Vision unit's settings (tracked, regions "
                                                         "rendered) instead of RenderedMarkerVision's defaults")
     ap.add_argument("--lean", action="store_true", help="with --base: a third column, lean_tracking on")
+    ap.add_argument("--experiment", type=float, metavar="SECONDS", help="with --base: experiment 1's own poses "
+                    "(a closed-loop run of SECONDS in memory, its first 5 s skipped) instead of the cell scene")
     a = ap.parse_args(argv)
     if a.threads:
         cv2.setNumThreads(a.threads)
@@ -494,7 +535,8 @@ def main(argv=None) -> None:
     elif a.base and a.refine:
         sys.exit(1 if refine_side_by_side(a.frames, a.base) else 0)
     elif a.base:
-        side_by_side(a.frames, a.base, kwargs, a.lean)
+        scene = experiment_poses(a.experiment, skip=5.0) if a.experiment else None
+        side_by_side(a.frames, a.base, kwargs, a.lean, scene)
     elif a.accuracy:
         accuracy(a.accuracy)
     elif a.sweep:
