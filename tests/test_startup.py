@@ -26,19 +26,27 @@ HAPTIC = ROOT / "scenarios" / "haptic_loop.yaml"
 # the packages a run imports only where it uses them (the video and the plots, the robot's models, the sweep)
 HEAVY = ("matplotlib", "pyarrow", "cv2", "dartpy", "pinocchio", "dask", "distributed", "tqdm", "PIL", "pandas")
 
-# Runs telecosim's command line in this process, then prints which of HEAVY (and importlib.metadata) it imported.
+# the project's modules that only a run loading its units needs (validate loads none), and the video's
+RUN_ONLY = ("telecosim.orchestrator.core.execution", "telecosim.orchestrator.core.native_loop",
+            "telecosim.orchestrator.fmi.fmu_loader", "telecosim.fmus.builder.native", "telecosim.fmus.builder.python")
+VIDEO = ("telecosim.orchestrator.post.animation", "telecosim.models.poses")
+
+# Runs telecosim's command line in this process, then prints which of HEAVY (and importlib.metadata) it imported,
+# and which of the modules named (RUN_ONLY, VIDEO).
 COMMAND = r"""
 import json, sys
 from telecosim.orchestrator.front.cli import main
 code = main(sys.argv[2:])
 heavy = set(json.loads(sys.argv[1]))
 print(json.dumps({"exit": code, "heavy": sorted({m.split(".")[0] for m in sys.modules} & heavy),
+                  "modules": sorted(set(sys.modules) & set(json.loads(sys.argv[1]))),
                   "metadata": "importlib.metadata" in sys.modules}))
 """
 
 
 def command_imports(tmp_path, *argv) -> dict:
-    proc = subprocess.run([sys.executable, "-c", COMMAND, json.dumps(HEAVY), *map(str, argv)], cwd=tmp_path,
+    asked = list(HEAVY + RUN_ONLY + VIDEO)
+    proc = subprocess.run([sys.executable, "-c", COMMAND, json.dumps(asked), *map(str, argv)], cwd=tmp_path,
                           capture_output=True, text=True, encoding="utf-8", timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -51,6 +59,13 @@ def test_a_haptic_run_without_plots_imports_only_the_recording_s_pyarrow(tmp_pat
     assert found["heavy"] == ["pyarrow"], "a haptic run needs no video, plots, robot models, Dask or bar"
     assert not found["metadata"], "the installed versions come from the cache (paths.installed_versions)"
     assert (tmp_path / "run" / "signals.arrows").is_file()
+    assert not set(VIDEO) & set(found["modules"]), "no robot side: no video, told without the animation's module"
+    assert set(RUN_ONLY[:3]) <= set(found["modules"]), "the check above sees the run's own modules"
+    assert not set(RUN_ONLY[3:]) & set(found["modules"]), "current FMUs: no builder imported"
+    meta = json.loads((tmp_path / "run" / recorder.METADATA_FILE).read_text(encoding="utf-8"))
+    assert meta["video_skipped"] == "no robot side: no SlaveCell unit"
+    assert {name: recorder.sha256(Path(u["fmu"])) for name, u in meta["fmus"].items()} == \
+        {name: u["sha256"] for name, u in meta["fmus"].items()}, "the FMUs' digests are their archives'"
 
 
 def test_a_haptic_run_recorded_as_csv_imports_none_of_them(tmp_path):
@@ -59,9 +74,12 @@ def test_a_haptic_run_recorded_as_csv_imports_none_of_them(tmp_path):
     assert found["exit"] == 0 and found["heavy"] == []
 
 
-def test_validate_imports_none_of_them(tmp_path):
+def test_validate_imports_none_of_them_nor_the_run_s_machinery(tmp_path):
+    """validate loads no unit: neither the master, the native loop, the FMU loader nor a builder (fmpy's own
+    C interface comes with its package: ``import fmpy.model_description`` runs fmpy/__init__.py)."""
     found = command_imports(tmp_path, "validate", HAPTIC)
     assert found["exit"] == 0 and found["heavy"] == []
+    assert found["modules"] == [], "validate imports only the loading and the checks"
 
 
 def test_plots_import_matplotlib(tmp_path):
@@ -146,6 +164,70 @@ def test_a_current_unit_is_known_by_its_files_times_and_a_moved_time_takes_the_f
     assert build() == (False, 0)
     (out / f"{spec.name}.fmu").write_bytes(b"not the unit")
     assert build() == (False, 1), "an FMU replaced is checked by its fingerprint again (as before: the stamp)"
+
+
+def _unit_copy(tmp_path, name: str, monkeypatch):
+    """A copy of the project unit ``name``'s folder (its role's folder name kept), outside the repository:
+    the fingerprint names its inputs from the file system's root."""
+    monkeypatch.setattr(builder, "PROJECT_ROOT", Path("/"))
+    source = project_spec(name).source_dir
+    folder = tmp_path / "units" / source.parent.name / name
+    folder.mkdir(parents=True)
+    for f in source.iterdir():
+        if f.is_file():
+            (folder / f.name).write_bytes(f.read_bytes())
+    return folder
+
+
+def test_a_current_fmu_is_known_by_its_stamp_without_its_declaration_and_an_edit_is_seen(tmp_path, monkeypatch):
+    """``build_project_unit``: a current unit's declaration is not parsed (nor is its builder imported); an
+    edited declaration or model.c, a header added beside them, another project version or $CC rebuilds."""
+    folder, out = _unit_copy(tmp_path, "PSPM", monkeypatch), tmp_path / "fmus"
+    parsed = []
+    monkeypatch.setattr(builder, "project_spec", lambda name: parsed.append(name) or load_spec(folder / "unit.yaml"))
+
+    def build():
+        count = len(parsed)
+        return builder.build_project_unit("PSPM", out).rebuilt, len(parsed) - count
+
+    assert build() == (True, 1)                     # no FMU yet
+    assert build() == (False, 0)                    # current by the stamp alone: nothing parsed
+    for edit in (lambda: (folder / "unit.yaml").write_text((folder / "unit.yaml").read_text(encoding="utf-8")
+                                                           .replace("\ndescription: >-\n", "\ndescription: >-\n  EDITED\n", 1),
+                                                           encoding="utf-8"),
+                 lambda: (folder / "model.c").write_bytes((folder / "model.c").read_bytes() + b"\n/* edited */\n"),
+                 lambda: (folder / "extra.h").write_text("/* a header added */\n", encoding="utf-8")):
+        edit()
+        assert not builder.stamped_current("PSPM", out)
+        assert build() == (True, 1), "an edited input: parsed and rebuilt"
+        assert build() == (False, 0)
+    os.utime(folder / "model.c", ns=(0, (folder / "model.c").stat().st_mtime_ns + 10**9))
+    assert build() == (False, 1), "touched without an edit: parsed, the same fingerprint, not rebuilt"
+    assert build() == (False, 0)
+    monkeypatch.setattr(builder, "project_version", lambda: "0.0.0+another")
+    assert build() == (True, 1), "another project version"
+    monkeypatch.setenv("CC", "gcc")
+    assert not builder.stamped_current("PSPM", out), "another $CC"
+    (out / "PSPM.fmu").write_bytes(b"not the unit")
+    assert not builder.stamped_current("PSPM", out), "an FMU replaced"
+
+
+def test_a_python_unit_s_stamp_sees_its_unit_py_and_a_file_added_to_its_tree(tmp_path, monkeypatch):
+    folder, out = _unit_copy(tmp_path, "PassivityObserver", monkeypatch), tmp_path / "fmus"
+    spec = load_spec(folder / "unit.yaml")
+    monkeypatch.setattr(builder, "project_spec", lambda name: load_spec(folder / "unit.yaml"))
+    assert builder.build_unit(spec, out).rebuilt and builder.stamped_current("PassivityObserver", out)
+    source = folder / "unit.py"
+    source.write_text(source.read_text(encoding="utf-8") + "\n# edited\n", encoding="utf-8")
+    assert not builder.stamped_current("PassivityObserver", out), "an edited unit.py"
+    assert builder.build_project_unit("PassivityObserver", out).rebuilt
+    assert builder.stamped_current("PassivityObserver", out)
+    (folder / "data").mkdir()                        # a folder of the unit's tree: bundled with it
+    assert not builder.stamped_current("PassivityObserver", out)
+    assert not builder.build_project_unit("PassivityObserver", out).rebuilt   # an empty folder bundles nothing
+    (folder / "data" / "table.txt").write_text("1 2 3\n", encoding="utf-8")
+    assert not builder.stamped_current("PassivityObserver", out), "a file added to the unit's tree"
+    assert builder.build_project_unit("PassivityObserver", out).rebuilt
 
 
 # ------------------------------------------------------------------------------------- declarations

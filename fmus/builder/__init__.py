@@ -6,7 +6,9 @@ is built from changed: its declaration and sources, the shared layers, the
 build code itself, the FMI version, the units' version and (native units) the compiler.
 The fingerprint reads every input and asks the compiler its version; while the
 inputs' sizes and modification times are those of the last check, it is not
-taken again (``unchanged_since_stamped``): a run asks before it loads its units.
+taken again (``unchanged_since_stamped``). The record of that check names its inputs and the folders whose
+listings chose them, so that a run asks ``build_project_unit`` before it loads its units and, while nothing
+moved, parses no declaration and imports no builder (``stamped_current``).
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ from pathlib import Path
 
 from telecosim import paths
 from telecosim.errors import BuildError
-from telecosim.fmus.spec import FMUS_DIR, UnitSpec, all_specs
+from telecosim.fmus.spec import FMUS_DIR, ROLES, UnitSpec, all_specs, project_spec
 
 BUILDER_DIR = Path(__file__).resolve().parent
 PROJECT_ROOT = FMUS_DIR.parent      # the checkout, or the installed telecosim package: it holds every input
@@ -76,14 +78,36 @@ def fingerprint(spec: UnitSpec, version: str | None = None, fmi_version: str = "
     return h.hexdigest()
 
 
+def _listings(spec: UnitSpec) -> list[Path]:
+    """The folders whose entries choose the inputs (a file added there may be one): the roles' folders, where a
+    unit is found by its name, and the unit's own (its headers; a Python unit's trees, pythonfmu's package)."""
+    roles = [FMUS_DIR / role for role in ROLES]
+    if spec.kind == "native":
+        return roles + [spec.source_dir]
+    from telecosim.fmus.builder import python as python_build   # lazy: it imports pythonfmu
+    return roles + python_build.python_listings(spec, PROJECT_PACKAGES)
+
+
 def input_times(spec: UnitSpec, context: str, fmi_version: str = "2.0") -> dict:
     """What the fingerprint of ``spec`` is taken from, as the file system tells it without reading a file: the
-    fingerprint's other terms (``context``), and the path, size and modification time of each input and of
-    the compiler's executable."""
-    cc = shutil.which(os.environ.get("CC", "cc"))
+    fingerprint's other terms (``context``, the unit's kind), the path, size and modification time of each
+    input and of the compiler's executable, and the modification time of each folder of :func:`_listings`."""
     files = sorted(set(_inputs(spec, fmi_version)) | set(_external_inputs(spec)))
-    files += [Path(os.path.realpath(cc))] if cc else []
-    return {"context": context, "files": [[str(f), *size_and_time(f)] for f in files]}
+    return {"context": context, "kind": spec.kind, "compiler": compiler_times(),
+            "files": [[str(f), *size_and_time(f)] for f in files],
+            "listings": [[str(d), size_and_time(d)[1]] for d in sorted(set(_listings(spec)))]}
+
+
+def compiler_times() -> list:
+    """The C compiler's executable ($CC found on PATH, links followed): its path, size and time."""
+    cc = shutil.which(os.environ.get("CC", "cc"))
+    path = os.path.realpath(cc) if cc else None
+    return [path, *size_and_time(Path(path))] if path else [None, None, None]
+
+
+def build_context(name: str, kind: str, fmi_version: str, version: str) -> str:
+    """The fingerprint's terms other than the files (the compiler's version: its executable's times)."""
+    return f"{name}|{kind}|fmi{fmi_version}|{version}|CC={os.environ.get('CC', 'cc')}"
 
 
 def size_and_time(path: Path) -> list:
@@ -103,6 +127,38 @@ def unchanged_since_stamped(times_file: Path, fmu: Path, digest: str, times: dic
     except (OSError, ValueError):
         return False
     return kept == {"digest": digest, "fmu": size_and_time(fmu), **times}
+
+
+def stamped_current(name: str, out_dir: Path = DEFAULT_OUT, fmi_version: str = "2.0") -> bool:
+    """Whether the FMU ``out_dir/<name>.fmu`` is current by its stamp alone: its record of times
+    (:func:`input_times`) is that of the files it names as they are now, no declaration parsed and no builder
+    imported. The inputs' paths are the record's: the unit's declaration and builder that chose them are
+    among them, and a file added beside them moves a folder of the record's listings. A Python unit's native
+    maths library is brought up to date first, as its build check does (``native_maths.current_library``)."""
+    out_dir = Path(out_dir)
+    fmu, stamp = out_dir / f"{name}.fmu", out_dir / ".stamps" / f"{name}.sha256"
+    times_file = stamp.with_suffix(".times.json")
+    try:
+        digest = stamp.read_text(encoding="utf-8").strip()
+        kept = json.loads(times_file.read_text(encoding="utf-8"))
+        kind, files, folders = kept["kind"], [Path(f[0]) for f in kept["files"]], [Path(d[0]) for d in kept["listings"]]
+    except (OSError, ValueError, KeyError, TypeError, IndexError):
+        return False
+    if kind == "python":
+        from telecosim.fmus.builder import native_maths   # lazy: the robot's C++ maths, Python units only
+        native_maths.current_library()
+    times = {"context": build_context(name, kind, fmi_version, project_version()), "kind": kind,
+             "compiler": compiler_times(), "files": [[str(f), *size_and_time(f)] for f in files],
+             "listings": [[str(d), size_and_time(d)[1]] for d in folders]}
+    return unchanged_since_stamped(times_file, fmu, digest, times)
+
+
+def build_project_unit(name: str, out_dir: Path = DEFAULT_OUT) -> BuildResult:
+    """:func:`build_unit` of the project unit ``name`` (FMI 2.0), its declaration parsed only when the stamp
+    does not show the FMU current (:func:`stamped_current`)."""
+    if stamped_current(name, out_dir):
+        return BuildResult(name, Path(out_dir) / f"{name}.fmu", False)
+    return build_unit(project_spec(name), out_dir)
 
 
 def confirm(times_file: Path, fmu: Path, digest: str, times: dict) -> None:
@@ -133,7 +189,7 @@ def build_unit(spec: UnitSpec, out_dir: Path = DEFAULT_OUT, force: bool = False,
     fmu = out_dir / f"{spec.name}.fmu"
     stamp = out_dir / ".stamps" / f"{spec.name}.sha256"
     times_file = stamp.with_suffix(".times.json")
-    context = f"{spec.name}|{spec.kind}|fmi{fmi_version}|{version}|CC={os.environ.get('CC', 'cc')}"
+    context = build_context(spec.name, spec.kind, fmi_version, version)
     stamped = stamp.read_text(encoding="utf-8").strip() if not force and fmu.is_file() and stamp.is_file() else None
     times = input_times(spec, context, fmi_version)
     if stamped and unchanged_since_stamped(times_file, fmu, stamped, times):

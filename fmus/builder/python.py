@@ -129,11 +129,17 @@ _SKIP_SUFFIXES = (".pyc", ".pyo", ".swp", "~", ".tmp")
 
 
 # ------------------------------------------------------------------- inputs
+def _walk(directory: Path):
+    """os.walk of a source tree to bundle, its caches and hidden folders left out."""
+    for root, dirs, names in os.walk(directory):
+        dirs[:] = sorted(d for d in dirs if d not in _SKIP_DIRS and not d.startswith("."))
+        yield root, names
+
+
 def _package_files(directory: Path) -> list[Path]:
     """Files of a source tree to bundle: everything but caches, hidden and editor files."""
     files = []
-    for root, dirs, names in os.walk(directory):
-        dirs[:] = sorted(d for d in dirs if d not in _SKIP_DIRS and not d.startswith("."))
+    for root, names in _walk(directory):
         for name in sorted(names):
             if name.startswith(".") or name.endswith(_SKIP_SUFFIXES):
                 continue
@@ -181,6 +187,13 @@ def python_inputs(spec: UnitSpec, project_packages=None) -> list[Path]:
     for pkg in _check_packages(project_packages):
         files.update(_package_files(pkg))
     return sorted(Path(f).resolve() for f in files)
+
+
+def python_listings(spec: UnitSpec, project_packages=None) -> list[Path]:
+    """The folders whose listings choose the files of :func:`python_inputs` and :func:`python_external_inputs`
+    (a file added to one of them is bundled): those of the trees walked and pythonfmu's package."""
+    trees = [spec.source_dir, *_check_packages(project_packages)]
+    return sorted({Path(root) for tree in trees for root, _ in _walk(tree)} | {PYTHONFMU_DIR})
 
 
 def python_external_inputs() -> list[Path]:

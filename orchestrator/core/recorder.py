@@ -653,7 +653,8 @@ def base_metadata(scenario, argv, record_format: str = DEFAULT_FORMAT) -> dict:
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "packages": package_versions(),
-        "fmus": {u.name: {"fmu": str(u.fmu_path), "sha256": sha256(u.fmu_path),
+        # the archive's SHA-256 taken as its description was read (resolve.read_interface), not hashed again
+        "fmus": {u.name: {"fmu": str(u.fmu_path), "sha256": u.interface.digest,
                           "step_s": u.step} for u in scenario.units.values()},
         "completed": False,
     }

@@ -25,8 +25,10 @@ def _err(msg):
 
 
 def cmd_validate(args) -> int:
-    from telecosim.orchestrator.front.runner import load_scenario, scenario_warnings   # lazy: the core, ~100 ms
-    scenario = load_scenario(args.scenario, log=print)
+    # lazy: the loading and the post-processing's checks, not the run's machinery (validate loads no unit)
+    from telecosim.orchestrator.core.loading import load_scenario
+    from telecosim.orchestrator.post.run_folder import scenario_warnings   # lazy: as above
+    scenario = load_scenario(args.scenario, log=print, native_loop=False)   # the C loop: a run's, not checked here
     unconnected = _unconnected_inputs(scenario)
     print(f"{args.scenario}: valid — {len(scenario.units)} units, {len(scenario.connections)} connections, "
           f"{len(scenario.channels)} channels, {len(scenario.inputs)} scripted inputs, "

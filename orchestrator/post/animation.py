@@ -41,6 +41,7 @@ from telecosim.models.poses import inverse
 from telecosim.orchestrator.core import interrupts
 from telecosim.orchestrator.core.recorder import METADATA_FILE, load_signals
 from telecosim.orchestrator.post.analysis import column_block
+from telecosim.orchestrator.post.run_folder import no_robot_side, unit_roles, video_skipped
 
 VIDEO_STEM = "animation"
 _CELL_REQUIRED = ("q_G", "q_C")
@@ -95,14 +96,6 @@ def ffmpeg_binary() -> str | None:
 # ------------------------------------------------------------------------------------- the run's data
 
 
-def unit_roles(meta: dict) -> dict[str, str]:
-    """FMU name (``SlaveCell``, ...) -> the scenario's instance name, from ``metadata.json``'s ``fmus``."""
-    roles = {}
-    for name, info in meta.get("fmus", {}).items():
-        roles.setdefault(Path(str(info.get("fmu", ""))).stem, name)
-    return roles
-
-
 def unit_parameters(meta: dict, name: str) -> dict:
     """The parameters the scenario gives unit ``name``: its own text's, then those of the scenarios it
     extends (``scenario_bases``) for names it does not set; {} if none or unreadable."""
@@ -154,8 +147,9 @@ class RunData:
 
 def missing_for_animation(run: RunData) -> str | None:
     """Why ``run`` cannot be animated, or None."""
-    if "SlaveCell" not in run.roles:
-        return "no robot side: no SlaveCell unit"
+    reason = no_robot_side(run.meta)
+    if reason:
+        return reason
     missing = [run.label("SlaveCell", v) for v in _CELL_REQUIRED if run.get("SlaveCell", v) is None]
     if missing:
         return "signals not recorded: " + ", ".join(missing) + " (add them to the scenario's record list)"
@@ -549,8 +543,7 @@ def video_for_run(run_dir, settings: AnimationSettings | None = None, *, progres
     try:
         info = animate_run(run_dir, settings, progress=progress, columns=columns, data=data)
     except AnimationSkipped as e:
-        note(f"video: skipped ({e})")
-        return {"video": None, "video_skipped": str(e)}
+        return video_skipped(str(e), note)
     except KeyboardInterrupt:   # Ctrl-C, SIGTERM, SIGHUP: the run's interrupt (exit 1), not a failed extra
         with interrupts.shielded():
             _remove_partial(run_dir)

@@ -52,10 +52,8 @@ def write_results(scenario: Scenario, run_dir: Path, meta: dict, summary: dict, 
             meta["plots"] = []
             not_done.clear()                      # nothing to analyze or show
         if "video" in not_done:
-            # lazy: the video needs matplotlib's animation and the renderer, only with --video
-            from telecosim.orchestrator.post.animation import video_for_run
             write_json_atomic(meta_path, meta)      # the video reads the metadata (which unit is which)
-            entries = video_for_run(run_dir, progress=video_progress, note=video_note or (lambda line: None))
+            entries = _video(run_dir, meta, video_progress, video_note or (lambda line: None))
             if entries.get("warnings"):
                 entries["warnings"] = meta.get("warnings", []) + entries["warnings"]
             meta.update(entries)
@@ -68,6 +66,38 @@ def write_results(scenario: Scenario, run_dir: Path, meta: dict, summary: dict, 
             mark_interrupted(meta, e, not_done)
             write_json_atomic(meta_path, meta)
     return meta
+
+
+ROBOT_UNIT = "SlaveCell"     # the FMU whose arms an animation draws (orchestrator/post/animation.py)
+
+
+def unit_roles(meta: dict) -> dict[str, str]:
+    """FMU name (``SlaveCell``, ...) -> the scenario's instance name, from ``metadata.json``'s ``fmus``."""
+    roles = {}
+    for name, info in meta.get("fmus", {}).items():
+        roles.setdefault(Path(str(info.get("fmu", ""))).stem, name)
+    return roles
+
+
+def no_robot_side(meta: dict) -> str | None:
+    """Why the run's metadata alone rules its animation out (no robot side), else None."""
+    return None if ROBOT_UNIT in unit_roles(meta) else f"no robot side: no {ROBOT_UNIT} unit"
+
+
+def video_skipped(reason: str, note) -> dict:
+    """The metadata entries of a run not animated, ``note`` told why."""
+    note(f"video: skipped ({reason})")
+    return {"video": None, "video_skipped": reason}
+
+
+def _video(run_dir: Path, meta: dict, progress: bool, note) -> dict:
+    """The video's metadata entries; a run without a robot side is told so without the animation's machinery."""
+    reason = no_robot_side(meta)
+    if reason:
+        return video_skipped(reason, note)
+    # lazy: the video needs matplotlib's animation and the renderer, only for a run with a robot side
+    from telecosim.orchestrator.post.animation import video_for_run
+    return video_for_run(run_dir, progress=progress, note=note)
 
 
 STAGE_TEXT = {"simulation": "starting the simulation", "summary": "computing the summary",

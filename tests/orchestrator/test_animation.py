@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from telecosim.orchestrator.post import animation
+from telecosim.orchestrator.post import animation, run_folder
 from telecosim.orchestrator.post.animation import AnimationSettings, AnimationSkipped, animate_run, video_for_run
 from telecosim.orchestrator.front.cli import build_parser
 from telecosim.orchestrator.core.recorder import load_signals, write_recording
@@ -130,6 +130,7 @@ def test_a_failing_animation_is_a_warning_and_the_run_still_succeeds(tmp_path, m
     def broken(*args, **kwargs):
         raise RuntimeError("encoder exploded")
     monkeypatch.setattr(animation, "animate_run", broken)
+    monkeypatch.setattr(run_folder, "no_robot_side", lambda meta: None)   # the animation asked, as with a robot side
     out, meta, notes = _haptic_run(tmp_path)
     assert meta["completed"] and meta["video"] is None
     assert meta["warnings"] == ["animation failed: RuntimeError: encoder exploded"]
