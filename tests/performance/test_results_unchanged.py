@@ -6,8 +6,9 @@ issue 16 (no latency, no tracker); `experiment1_short_defaults.csv.gz` is the sa
 Vision defaults. Both were rebased when the Vision unit's `polish_steps` made the pose estimates
 independent of the BLAS kernel (`polish_steps: 0` gives the previous recordings byte for byte, on the
 kernel they were made with; docs/determinism.md). A fresh run must reproduce them: same columns, same rows
-and every value within TOLERANCE. On the kernel they were recorded with the difference is 0.0; on the
-other kernels (test_blas_kernels.py) the closed loop grows last-bit differences to ~3e-12 in 3 s, while
+and every value within TOLERANCE. They were recorded with the controllers' Python maths: with today's native
+maths (``native_maths``, issue 30) the runs are 5.5e-14 and 8.7e-14 from them; with ``native_maths: false``
+the difference is 0.0 on the kernel they were recorded with; on the other kernels (test_blas_kernels.py) the closed loop grows last-bit differences to ~3e-12 in 3 s, while
 any change of the maths moves some signal by far more (vision noise alone is ~1e-4).
 """
 import gzip
