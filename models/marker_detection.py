@@ -314,6 +314,7 @@ class LeanTracking:
 
     def __post_init__(self):
         w = tuple(int(x) for x in self.threshold_windows)
+        object.__setattr__(self, "threshold_windows", w)   # a tuple of ints (hashable: a key of the detectors)
         if not w or any(x < 3 or x % 2 == 0 for x in w) or len(set(np.diff(w))) > 1 or (len(w) > 1 and w[1] <= w[0]):
             raise ValueError(f"threshold_windows must be odd sizes >= 3 px, ascending in equal steps, got "
                              f"{self.threshold_windows!r}")
