@@ -67,6 +67,8 @@ class RealtimePacer(Observer):
         self.every = period_ticks
         self.misses: list[float] = []      # lateness of the late periods only: memory grows with misses, not time
         self.start = None
+        self.work = np.full(max(int(periods), 0), np.nan, dtype=np.float32)   # each period's work, s (NaN: unmeasured)
+        self.resumed = None                # when the last wait ended: the current period's work began
 
     @classmethod
     def for_scenario(cls, scenario) -> RealtimePacer:
@@ -83,6 +85,9 @@ class RealtimePacer(Observer):
     def wait(self, k: int) -> None:
         """After the work of period k: hold until its end on the wall clock."""
         now = time.perf_counter()
+        if self.resumed is not None and 0 <= k < len(self.work):
+            self.work[k] = now - self.resumed
+        self.resumed = now
         if self.start is None:
             self.start = now - (k + 1) * self.period     # the first period defines the clock
             return
@@ -92,8 +97,9 @@ class RealtimePacer(Observer):
             return
         if deadline - now > self.SPIN_S:
             time.sleep(deadline - now - self.SPIN_S)
-        while time.perf_counter() < deadline:
+        while (now := time.perf_counter()) < deadline:
             pass
+        self.resumed = now
 
     def stats(self, periods_done: int) -> dict:
         misses = np.sort(np.array(self.misses[:periods_done]))
@@ -101,7 +107,18 @@ class RealtimePacer(Observer):
                 "miss_fraction": float(len(misses) / max(periods_done, 1)),
                 "max_lateness_ms": float(misses[-1] * 1e3) if len(misses) else 0.0,
                 "p99_lateness_ms": percentile_with_zeros(misses, periods_done, 99) * 1e3,
-                "period_ms": self.period * 1e3}
+                "period_ms": self.period * 1e3, **self.work_stats(periods_done)}
+
+    def work_stats(self, periods_done: int) -> dict:
+        """What the periods' work took (waits excluded): ``work_ms`` (median, p99, max) and ``headroom``, the
+        period over the mean work: about the real-time factor this run would have reached unpaced."""
+        work = self.work[:periods_done].astype(float)
+        work = work[np.isfinite(work)]
+        if not len(work):
+            return {}
+        return {"work_ms": {"median": float(np.median(work) * 1e3), "p99": float(np.percentile(work, 99) * 1e3),
+                            "max": float(work.max() * 1e3)},
+                "headroom": float(self.period / work.mean()) if work.mean() > 0 else math.inf}
 
 
 def percentile_with_zeros(late_sorted: np.ndarray, n: int, q: float) -> float:

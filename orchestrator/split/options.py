@@ -90,7 +90,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-pin", action="store_true", default=None,
                    help="real time: do not pin the haptic side to the last CPU and the other side to the rest")
     p.add_argument("--rt-priority", type=whole, metavar="N",
-                   help="real time: run the haptic side SCHED_FIFO at priority N (needs CAP_SYS_NICE)")
+                   help="real time: run the haptic side SCHED_FIFO at priority N, the robot side at N-1 and the "
+                   "processes its units start (the Vision worker) at N-2 (needs CAP_SYS_NICE)")
     p.add_argument("--nice", type=whole, metavar="N", help="real time: nice the haptic side by N (negative: "
                    "higher priority; needs CAP_SYS_NICE)")
 

@@ -179,10 +179,11 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
     ``run_dir``: where the units' folder parameters point (None: no unit files). ``on_started(processes)``
     is called once both run (the tests use it to kill or stop one). ``pin`` (default: in real time, on a
     machine of 2 CPUs or more): the haptic side on the last CPU, the other side on the rest (measured: letting
-    the robot side share the haptic CPU under SCHED_FIFO did not help it and cost the haptic side a 10 ms stall). ``rt_priority``
-    (SCHED_FIFO) and ``nice`` apply to the haptic side only, in real time only; what the OS refused is said
-    by ``warn(text)`` (default: on stderr) as soon as the side has started, and kept in the summary's
-    ``warnings``. Bad options are ``BadInput`` before anything is started."""
+    the robot side share the haptic CPU under SCHED_FIFO did not help it and cost the haptic side a 10 ms stall).
+    ``rt_priority`` (SCHED_FIFO): the haptic side's; the other side runs one below it, and the processes its
+    units start (the Vision worker) one below that. ``nice`` applies to the haptic side only. Both act in real
+    time only; what the OS refused is said by ``warn(text)`` (default: on stderr) as soon as the side has
+    started, and kept in the summary's ``warnings``. Bad options are ``BadInput`` before anything is started."""
     check_run(realtime, rt_priority, nice, peer_timeout, device, init_timeout)
     warnings = []
 
@@ -220,7 +221,7 @@ def run_split(scenario, out_dir: Path, *, plan: SplitPlan | None = None, sides: 
         deadline = time.monotonic() + START_TIMEOUT_S
         for sp in procs.values():
             sp.port = _read_port(sp, deadline)
-            for problem in scheduling_problems(sp, scheduling[sp.name]):
+            for problem in scheduling_problems(sp, scheduling[sp.name], rt_priority):
                 warned(problem)
         for sp in procs.values():
             sp.proc.stdin.write(f"PEER 127.0.0.1 {procs[plan.peer(sp.name)].port}\n")
@@ -266,18 +267,22 @@ def _scheduling(scenario, plan, realtime, pin, rt_priority, nice) -> dict:
     if (realtime if pin is None else pin) and len(cpus) >= 2:
         for side in plan.names:
             out[side]["cpus"] = cpus[-1:] if side == haptic else cpus[:-1]
-    if rt_priority:
-        out[haptic]["rt_priority"] = rt_priority
+    if rt_priority:              # the robot side one below the haptic side (its helpers one below it: side.py)
+        for side in plan.names:
+            out[side]["rt_priority"] = rt_priority if side == haptic else max(rt_priority - 1, 1)
     if nice:
         out[haptic]["nice"] = nice
     return out
 
 
-def scheduling_problems(side: SideProcess, asked: dict) -> list[str]:
-    """What a side was asked to apply of CPUs and priority and could not, one line each."""
+def scheduling_problems(side: SideProcess, asked: dict, rt_option: int | None = None) -> list[str]:
+    """What a side was asked to apply of CPUs and priority and could not, one line each (``rt_option``: the
+    --rt-priority given, where the side was asked for another priority)."""
     done = side.scheduling or {}
+    priority = asked.get("rt_priority")
     what = {"cpus_error": f"pinning to CPUs {asked.get('cpus')}",
-            "policy_error": f"--rt-priority {asked.get('rt_priority')} (SCHED_FIFO)",
+            "policy_error": f"--rt-priority {priority} (SCHED_FIFO)" if rt_option in (None, priority) else
+                            f"SCHED_FIFO {priority} (--rt-priority {rt_option}: the robot side runs one below)",
             "nice_error": f"--nice {asked.get('nice')}"}
     return [f"the {side.name} side runs without {what[key]}: {done[key]} (needs root or CAP_SYS_NICE, see "
             f"docs/split.md, Real time)" if key != "cpus_error" else

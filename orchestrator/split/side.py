@@ -152,6 +152,7 @@ class Side:
             self.sim.device = device
         self.window = window(plan, side)
         self.progress_every = max(1, self.peer.peer_window // 2) if not realtime else 1 << 62   # real time: heartbeats only
+        self.on_loaded = lambda: None     # called once the units are loaded, before the first tick
         self.done = -1
         self.sent_done = -2
         self.last_send = time.monotonic()
@@ -220,6 +221,7 @@ class Side:
                    "failed_unit": None, "failed_time": None, "blame": None, "mode": "realtime" if self.realtime
                    else "exact"}
         wall0 = time.perf_counter()
+        stepping = [None, None]           # when the first tick started, the last ended: the loop's own time
         ticks_done = 0
         started = []
         beating = threading.Event()
@@ -228,6 +230,7 @@ class Side:
             beater.start()
             try:
                 sim.load()
+                self.on_loaded()
                 self.peer.started = time.monotonic()      # the peer's first tick comes after this READY
                 self.transport.send(P.READY)
                 self.peer.wait(lambda: self.peer.ready, f"the {self.peer.name} side to initialize",
@@ -239,6 +242,7 @@ class Side:
                 obs.simulation_initialized(view)
                 started.append(obs)
             schedule = [(obs.every, obs.step_complete) for obs in observers]
+            stepping[0] = time.perf_counter()
             for n in range(scenario.duration_ticks):
                 self.before_tick(n)
                 sim.step_tick(n)
@@ -247,6 +251,7 @@ class Side:
                 for every, step_complete in schedule:
                     if ticks_done % every == 0:
                         step_complete(view, ticks_done)
+            stepping[1] = time.perf_counter()
             self.finish()
             summary["completed"] = True
         except UnitFailure as e:
@@ -265,8 +270,11 @@ class Side:
             with interrupts.shielded():
                 wall = time.perf_counter() - wall0
                 sim_time = ticks_done * scenario.base_step
+                stepped = (stepping[1] or time.perf_counter()) - stepping[0] if stepping[0] is not None else 0.0
                 summary.update(wall_time_s=wall, simulated_time_s=sim_time,
                                real_time_factor=(sim_time / wall) if wall > 0 else math.inf,
+                               stepping_wall_s=stepped,
+                               stepping_real_time_factor=(sim_time / stepped) if stepped > 0 else None,
                                channels=sim.channel_stats(), network=self.peer.net_stats(),
                                transport=self.transport.stats())
                 try:
@@ -301,14 +309,25 @@ def haptic_side(scenario, plan: SplitPlan) -> str:
     return min(plan.names, key=lambda s: pace_ticks(scenario, plan, s))
 
 
-class SleepingPacer(RealtimePacer):
+class SidePacer(RealtimePacer):
+    """A side's pacer: busy-waits (RealtimePacer), its clock started when the side starts its first tick.
+
+    Both sides start their first tick together (after each other's READY), so both clocks start then: a slow
+    first period (cold caches, the first camera frame) is lateness the side catches up, not an offset kept for
+    the whole run (RealtimePacer's clock starts at the end of the first period, minus one period)."""
+
+    def simulation_initialized(self, view) -> None:
+        self.start = self.resumed = time.perf_counter()
+
+
+class SleepingPacer(SidePacer):
     """The slower side's pacer: sleeps all but the last SPIN_S of a wait, leaving the CPU to the haptic side."""
 
     SPIN_S = 0.0003
 
 
-class FifoPacer(RealtimePacer):
-    """The haptic side's pacer under SCHED_FIFO: it sleeps to 250 us before the deadline, then spins.
+class FifoPacer(SidePacer):
+    """A side's pacer under SCHED_FIFO: it sleeps to 250 us before the deadline, then spins.
 
     A real-time task wakes up at once (it preempts every normal task), so sleeping costs little lateness,
     and a task that spins at 100 % would be throttled by the kernel (sched_rt_runtime_us: 950 ms of every
@@ -318,14 +337,14 @@ class FifoPacer(RealtimePacer):
 
 
 def pacer_for(side_sim: SideSimulation, plan: SplitPlan, side: str, fifo: bool = False) -> RealtimePacer:
-    """The haptic side busy-waits (as RealtimePacer does; under SCHED_FIFO it sleeps first); the other side
-    sleeps while it waits."""
+    """Under SCHED_FIFO a side sleeps, then spins; otherwise the haptic side busy-waits (as RealtimePacer does)
+    and the other side sleeps while it waits."""
     sc = side_sim.full
     pace = pace_ticks(sc, plan, side)
-    if side == haptic_side(sc, plan):
-        cls = FifoPacer if fifo else RealtimePacer
+    if fifo:
+        cls = FifoPacer
     else:
-        cls = SleepingPacer
+        cls = SidePacer if side == haptic_side(sc, plan) else SleepingPacer
     return cls(pace * sc.base_step, sc.duration_ticks // pace, pace)
 
 
@@ -340,8 +359,9 @@ def apply_scheduling(config: dict) -> dict:
         except (OSError, AttributeError) as e:
             done["cpus_error"] = str(e)
     if config.get("rt_priority"):
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(config["rt_priority"])))
+        try:         # the processes the units start (the Vision worker) do not inherit it: schedule_helpers
+            os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
+                                  os.sched_param(int(config["rt_priority"])))
             done["policy"] = f"SCHED_FIFO {int(config['rt_priority'])}"
         except (OSError, AttributeError) as e:
             done["policy_error"] = str(e)
@@ -351,6 +371,63 @@ def apply_scheduling(config: dict) -> dict:
         except OSError as e:
             done["nice_error"] = str(e)
     return done
+
+
+def helper_priority(config: dict) -> int:
+    """SCHED_FIFO priority of the processes a side's units start: one below the side's (0: none, SCHED_OTHER)."""
+    return max(int(config.get("rt_priority") or 0) - 1, 0)
+
+
+def schedule_helpers(priority: int) -> list[dict]:
+    """Every thread of the processes this side's units have started (the Vision worker, which renders the
+    camera frames) to SCHED_FIFO ``priority``: above everything else on the side's CPUs, so that a frame is
+    done before the side joins it, and below the side, which preempts it as soon as its period starts.
+    They run on the side's CPUs (inherited). What was applied, per process, or why not."""
+    done = []
+    for pid in _descendants(os.getpid()):
+        entry = {"pid": pid}
+        try:
+            for tid in map(int, os.listdir(f"/proc/{pid}/task")):
+                try:
+                    os.sched_setscheduler(tid, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
+                except ProcessLookupError:      # a thread that has just ended
+                    pass
+            entry["policy"] = _policy(pid)
+        except (OSError, AttributeError) as e:
+            entry["policy_error"] = str(e)
+        done.append(entry)
+    return done
+
+
+def _policy(pid: int) -> str:
+    """A process's scheduling policy and priority, as the kernel has them ("SCHED_FIFO 48")."""
+    policy = os.sched_getscheduler(pid) & ~os.SCHED_RESET_ON_FORK
+    names = {getattr(os, n): n for n in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH", "SCHED_IDLE")
+             if hasattr(os, n)}
+    return f"{names.get(policy, policy)} {os.sched_getparam(pid).sched_priority}"
+
+
+def _descendants(pid: int) -> list[int]:
+    """The processes started by ``pid``, and by them (each process's parent, from /proc/PID/stat)."""
+    children: dict[int, list[int]] = {}
+    try:
+        entries = list(os.scandir("/proc"))
+    except OSError:                             # no /proc: no helpers found
+        return []
+    for entry in entries:
+        if entry.name.isdigit():
+            try:
+                stat = Path(entry.path, "stat").read_text(encoding="utf-8", errors="replace")
+            except OSError:                     # ended meanwhile
+                continue
+            ppid = int(stat[stat.rindex(")") + 2:].split()[1])     # "pid (comm) state ppid ..."
+            children.setdefault(ppid, []).append(int(entry.name))
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return sorted(found)
 
 
 # ------------------------------------------------------------------ the child process
@@ -473,6 +550,8 @@ def _run_side(config_path: Path) -> int:
         runner = Side(scenario, plan, side, transport, realtime=realtime,
                       peer_timeout=config.get("peer_timeout", DEFAULT_PEER_TIMEOUT_S),
                       init_timeout=config.get("init_timeout", DEFAULT_INIT_TIMEOUT_S), device=config.get("device"))
+        if realtime and helper_priority(config) and "policy" in scheduling:
+            runner.on_loaded = lambda: scheduling.update(helpers=schedule_helpers(helper_priority(config)))
         recorder = Recorder.for_run(side_dir, runner.sim.scenario, realtime)
         observers = [recorder]
         if realtime:
