@@ -321,6 +321,7 @@ DELEGATED = {
 
 def main(argv=None) -> int:
     _escape_unencodable()
+    _no_collection_at_exit()
     try:
         try:
             return _run_command(argv)
@@ -331,6 +332,21 @@ def main(argv=None) -> int:
         if not _stdout_closed():
             raise
         return _silence_stdout()
+
+
+def _no_collection_at_exit() -> None:
+    """The interpreter's last act is a full garbage collection of what is left (~15-20 ms after a run: the
+    ~40 000 objects of numpy, fmpy, pyarrow and the scenario). Frozen at the exit (atexit, once), they are
+    left to the process's end: the atexit handlers and the finalizers (temporary folders, the FMU caches'
+    leases) run as before, and ``__del__`` of an object in a cycle at exit is not something Python promises."""
+    if not _FREEZE_AT_EXIT:
+        import atexit
+        import gc
+        atexit.register(gc.freeze)
+        _FREEZE_AT_EXIT.append(True)
+
+
+_FREEZE_AT_EXIT: list = []
 
 
 def _escape_unencodable() -> None:

@@ -9,7 +9,6 @@ The full records stay in ``metadata.json``: this module only reads ``meta``.
 from __future__ import annotations
 
 import math
-import textwrap
 
 WIDTH = 110
 GAP = "  "
@@ -56,6 +55,7 @@ def name_values(items: list[tuple[str, str]], indent: str = "    ") -> list[str]
 
 
 def wrapped(text: str, indent: str) -> list[str]:
+    import textwrap     # lazy: a few ms of every command's start, for the lines that need it (errors, side notes)
     return textwrap.wrap(text, WIDTH, initial_indent=indent, subsequent_indent=indent + "  ",
                          break_long_words=False, break_on_hyphens=False) or [indent]
 

@@ -149,7 +149,7 @@ def _cmdline(proc_dir: Path) -> bytes:
     ("starting the simulation", "telecosim.orchestrator.front.runner.Recorder.for_run", ["simulation", "summary", "plots", "video"]),
     ("computing the summary", "telecosim.orchestrator.post.analysis.summarize", ["summary", "plots", "video"]),
     ("writing the plots", "telecosim.orchestrator.post.plots.scenario_plots", ["plots", "video"]),
-    ("writing the video", "telecosim.orchestrator.post.animation.video_for_run", ["video"]),
+    ("writing the video", "telecosim.orchestrator.post.run_folder.no_robot_side", ["video"]),   # its first question
 ])
 def test_whatever_the_moment_of_the_signal_the_metadata_is_complete(tmp_path, project_fmus, monkeypatch, stage,
                                                                      target, not_done):
