@@ -21,8 +21,9 @@ CPU: the child's user + system time), the variants alternating run by run (harne
 
 The targets (issue 30): the run in at most 3x the bare start, and no slower than libcosim.
 ``--phases`` adds, for both trees, the phases of one run in the process (medians: the imports, the scenario
-loaded, the units loaded, the simulation, the results) and the costliest top-level imports
-(``python -X importtime``).
+loaded with the build's check and the descriptions, the units loaded, the simulation, the results), those of
+one validate (the CLI's imports, the command's, the scenario loaded, the checks), and the costliest top-level
+imports of each (``python -X importtime``).
 
 Byte-code: a user's interpreter keeps the compiled modules (__pycache__); a shell with
 PYTHONDONTWRITEBYTECODE set, as some here are, compiles every module edited since from source on every start.
@@ -134,8 +135,10 @@ def exported_system(tmp: Path) -> tuple[Path, list[str]] | None:
 
 # ------------------------------------------------------------------------------------- phases
 
-# One run in the process of the tree it is started in, its phases marked where each tree has the same names.
-PHASE_PROBE = r"""
+# The phases of one command in the process of the tree it is started in, marked where each tree has the same
+# names: the marks and the timed parts (PROBE_HEAD), the command's own (RUN_PHASES, VALIDATE_PHASES), the table
+# of their times (PROBE_TAIL).
+PROBE_HEAD = r"""
 import json, sys, time
 t_start, c_start = time.perf_counter(), time.process_time()
 marks = []
@@ -144,11 +147,6 @@ def mark(label):
 from pathlib import Path
 import numpy
 mark("import numpy")
-from telecosim.orchestrator.front import cli
-cli.build_parser()
-from telecosim.orchestrator.front import runner
-from telecosim.orchestrator.core import execution
-mark("import the CLI and the core")
 def after(owner, name, label):
     original = getattr(owner, name)
     def wrapper(*args, **kwargs):
@@ -164,7 +162,9 @@ def before(owner, name, label):
     setattr(owner, name, wrapper)
 spent = {}
 def inside(owner, name, label):
-    original = getattr(owner, name)
+    original = getattr(owner, name, None)
+    if original is None:                      # an older tree without this part
+        return
     def wrapper(*args, **kwargs):
         t, c = time.perf_counter(), time.process_time()
         try:
@@ -174,10 +174,19 @@ def inside(owner, name, label):
             total[0] += time.perf_counter() - t
             total[1] += time.process_time() - c
     setattr(owner, name, wrapper)
-from telecosim.orchestrator.core import resolve
+"""
+
+RUN_PHASES = r"""
+from telecosim.orchestrator.front import cli
+cli.build_parser()
+from telecosim.orchestrator.front import runner
+from telecosim.orchestrator.core import execution
+mark("import the CLI and the core")
+from telecosim.orchestrator.core import loading, resolve
+inside(loading, "build_project_units", "  of which: the build's check (build_project_units)")
 inside(resolve, "read_interface", "  of which: the FMUs' descriptions (read_interface)")
 inside(execution.Simulation, "_open", "  of which: the FMUs extracted and opened (Simulation._open)")
-after(runner, "base_metadata", "metadata started (versions, FMU hashes)")
+after(runner, "base_metadata", "metadata started (versions, platform, FMU digests)")
 after(execution.Simulation, "load", "units loaded (extracted, instantiated)")
 before(runner, "write_results", "simulated (recorder started, stepped, closed)")
 scenario = runner.load_scenario(sys.argv[1])
@@ -186,48 +195,76 @@ out = Path(sys.argv[2]); out.mkdir()
 meta = runner.run_to_folder(scenario, out, [], plots=False, video=True, video_note=lambda line: None)
 mark("results (summary, video check, metadata)")
 assert meta["completed"], meta["error"]
+"""
+
+# validate through the command line itself (its own imports are what is measured), its output discarded
+VALIDATE_PHASES = r"""
+import contextlib, io
+from telecosim.orchestrator.front import cli
+mark("import the CLI")
+from telecosim.orchestrator.core import loading, resolve
+inside(loading, "build_project_units", "  of which: the build's check (build_project_units)")
+inside(resolve, "read_interface", "  of which: the FMUs' descriptions (read_interface)")
+before(loading, "load_scenario", "the command's imports (parser, loading, checks)")
+after(loading, "load_scenario", "scenario loaded (parsed, build checked, resolved)")
+with contextlib.redirect_stdout(io.StringIO()):
+    code = cli.main(["validate", sys.argv[1]])
+assert code == 0, code
+mark("checks (warnings, the split's plan) printed")
+"""
+
+PROBE_TAIL = r"""
 phases, last = {}, (t_start, c_start)
 for label, t, c in marks:
     phases[label] = [t - last[0], c - last[1]]
     last = (t, c)
 phases["total in the process"] = [last[0] - t_start, last[1] - c_start]
-within = {"scenario loaded": "descriptions", "units loaded": "extracted"}   # each phase followed by its parts
+within = {"scenario loaded": ("check", "descriptions"), "units loaded": ("extracted",)}   # each phase, its parts
 ordered = {}
 for label, value in phases.items():
     ordered[label] = value
-    ordered.update((k, v) for k, v in spent.items() if within.get(label.split(" (")[0], "-") in k)
+    ordered.update((k, v) for k, v in spent.items() if any(w in k for w in within.get(label.split(" (")[0], ())))
 print(json.dumps(ordered))
 """
+PROBES = {"run": PROBE_HEAD + RUN_PHASES + PROBE_TAIL, "validate": PROBE_HEAD + VALIDATE_PHASES + PROBE_TAIL}
 
 
 def phase_table(configs: dict, tmp: Path, pycache: Path, repeats: int) -> None:
-    runs = alternate({label: (lambda k, label=label, tree=tree, extra=extra: run_python(
-        tree, PHASE_PROBE, ROOT / SCENARIO, tmp / f"phases-{label}-{k}".replace(" ", "_").replace(",", ""),
-        env={**child_env(tree, pycache), **extra}))
-        for label, (tree, extra) in configs.items()}, repeats)
-    names = list(runs["after"][0])
-    rows = []
-    for name in names:
-        wall = medians(runs, lambda r, name=name: r.get(name, [0.0, 0.0])[0])
-        cpu = medians(runs, lambda r, name=name: r.get(name, [0.0, 0.0])[1])
-        rows.append([name] + [f"{1000 * wall[label]:.0f} / {1000 * cpu[label]:.0f} ms" for label in configs])
-    print_table(["phase (wall / CPU)", *configs], rows,
-                f"\nthe phases of one run in its process ({SCENARIO}, --no-plots), medians of {repeats}")
-    for label, (tree, extra) in configs.items():
-        if extra:
-            continue
-        print(f"\ncostliest top-level imports of the run ({label}, python -X importtime, one run):")
-        for name, us in top_imports(tree, tmp / f"importtime-{label}", pycache):
-            print(f"  {name:<48} {us / 1000:6.1f} ms")
+    """For the run and for validate: the phases in the process (medians), each tree side by side, and the costliest
+    top-level imports of each tree's command."""
+    for command, probe in PROBES.items():
+        runs = alternate({label: (lambda k, label=label, tree=tree, extra=extra: run_python(
+            tree, probe, ROOT / SCENARIO, tmp / f"phases-{command}-{label}-{k}".replace(" ", "_").replace(",", ""),
+            env={**child_env(tree, pycache), **extra}))
+            for label, (tree, extra) in configs.items()}, repeats)
+        names = list(dict.fromkeys(name for label in configs for name in runs[label][0]))
+        rows = []
+        for name in names:
+            wall = medians(runs, lambda r, name=name: r.get(name, [0.0, 0.0])[0])
+            cpu = medians(runs, lambda r, name=name: r.get(name, [0.0, 0.0])[1])
+            rows.append([name] + [f"{1000 * wall[label]:.0f} / {1000 * cpu[label]:.0f} ms" for label in configs])
+        what = "run (--no-plots)" if command == "run" else command
+        print_table(["phase (wall / CPU)", *configs], rows,
+                    f"\nthe phases of one {what} in its process ({SCENARIO}), medians of {repeats}, "
+                    f"load average {load_average()}")
+    for command, argv in (("run", ["run", SCENARIO, "--no-plots", "--quiet", "--out"]),
+                          ("validate", ["validate", SCENARIO])):
+        for label, (tree, extra) in configs.items():
+            if extra:
+                continue
+            print(f"\ncostliest top-level imports of {command} ({label}, python -X importtime, one process):")
+            for name, us in top_imports(tree, argv, tmp / f"importtime-{command}-{label}", pycache):
+                print(f"  {name:<48} {us / 1000:6.1f} ms")
 
 
-def top_imports(tree: Path, out: Path, pycache: Path, count: int = 14) -> list[tuple[str, int]]:
-    """The top-level imports of one run by cumulative time (µs), costliest first."""
-    proc = subprocess.run([sys.executable, "-X", "importtime", "-c", CLI, "run", SCENARIO, "--out", str(out),
-                           "--no-plots", "--quiet"], cwd=tree, env=child_env(tree, pycache), capture_output=True,
-                          text=True, encoding="utf-8")
+def top_imports(tree: Path, argv: list[str], out: Path, pycache: Path, count: int = 14) -> list[tuple[str, int]]:
+    """The top-level imports of one command (``argv``; one ending in ``--out`` is given ``out``) by cumulative
+    time (µs), costliest first."""
+    argv = [*argv, str(out)] if argv[-1] == "--out" else argv
+    proc = subprocess.run([sys.executable, "-X", "importtime", "-c", CLI, *argv], cwd=tree,
+                          env=child_env(tree, pycache), capture_output=True, text=True, encoding="utf-8")
     if proc.returncode != 0:
-        raise SystemExit(f"the importtime run in {tree} failed:\n{proc.stderr[-3000:]}")
+        raise SystemExit(f"the importtime {argv[0]} in {tree} failed:\n{proc.stderr[-3000:]}")
     found = []
     for line in proc.stderr.splitlines():
         match = re.match(r"import time:\s+\d+ \|\s+(\d+) \| (\S.*)$", line)   # depth 0: no indent
