@@ -275,6 +275,8 @@ def test_an_rt_priority_that_cannot_be_applied_is_reported(tmp_path, project_fmu
                        timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert done.returncode == 0, done.stderr
     assert "warning: the operator side runs without --rt-priority 50 (SCHED_FIFO): " in done.stderr, done.stderr
+    assert ("warning: the robot side runs without SCHED_FIFO 49 (--rt-priority 50: the robot side runs one below): "
+            in done.stderr), done.stderr
     meta = json.loads((out / "metadata.json").read_text(encoding="utf-8"))
     assert any("--rt-priority 50" in w for w in meta["warnings"])
     assert "policy_error" in meta["split"]["sides"]["operator"]["scheduling"]
