@@ -206,6 +206,10 @@ def test_a_current_fmu_is_known_by_its_stamp_without_its_declaration_and_an_edit
     assert build() == (False, 0)
     monkeypatch.setattr(builder, "project_version", lambda: "0.0.0+another")
     assert build() == (True, 1), "another project version"
+    monkeypatch.setattr(builder, "PROJECT_ROOT", ROOT)
+    assert not builder.stamped_current("PSPM", out), "a record taken for another checkout names other files"
+    monkeypatch.setattr(builder, "PROJECT_ROOT", Path("/"))
+    assert builder.stamped_current("PSPM", out)
     monkeypatch.setenv("CC", "gcc")
     assert not builder.stamped_current("PSPM", out), "another $CC"
     (out / "PSPM.fmu").write_bytes(b"not the unit")

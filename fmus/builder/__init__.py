@@ -17,6 +17,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,12 +91,19 @@ def _listings(spec: UnitSpec) -> list[Path]:
 
 def input_times(spec: UnitSpec, context: str, fmi_version: str = "2.0") -> dict:
     """What the fingerprint of ``spec`` is taken from, as the file system tells it without reading a file: the
-    fingerprint's other terms (``context``, the unit's kind), the path, size and modification time of each
-    input and of the compiler's executable, and the modification time of each folder of :func:`_listings`."""
+    fingerprint's other terms (``context``, the unit's kind), where the inputs were looked for, the path, size
+    and modification time of each input and of the compiler's executable, and the modification time of each
+    folder of :func:`_listings`."""
     files = sorted(set(_inputs(spec, fmi_version)) | set(_external_inputs(spec)))
-    return {"context": context, "kind": spec.kind, "compiler": compiler_times(),
+    return {"context": context, "kind": spec.kind, "where": locations(), "compiler": compiler_times(),
             "files": [[str(f), *size_and_time(f)] for f in files],
             "listings": [[str(d), size_and_time(d)[1]] for d in sorted(set(_listings(spec)))]}
+
+
+def locations() -> list[str]:
+    """Where the inputs are looked for: the project, the build folder, the interpreter's environment. A record
+    taken elsewhere (a checkout copied with its build folder, another environment) names other files."""
+    return [str(PROJECT_ROOT), str(paths.build_dir()), sys.prefix]
 
 
 def compiler_times() -> list:
@@ -148,7 +156,7 @@ def stamped_current(name: str, out_dir: Path = DEFAULT_OUT, fmi_version: str = "
         from telecosim.fmus.builder import native_maths   # lazy: the robot's C++ maths, Python units only
         native_maths.current_library()
     times = {"context": build_context(name, kind, fmi_version, project_version()), "kind": kind,
-             "compiler": compiler_times(), "files": [[str(f), *size_and_time(f)] for f in files],
+             "where": locations(), "compiler": compiler_times(), "files": [[str(f), *size_and_time(f)] for f in files],
              "listings": [[str(d), size_and_time(d)[1]] for d in folders]}
     return unchanged_since_stamped(times_file, fmu, digest, times)
 
