@@ -231,6 +231,9 @@ class Side:
             try:
                 sim.load()
                 self.on_loaded()
+                for obs in observers:         # before READY: what they take (a recorder's file: tens of ms)
+                    obs.simulation_initialized(view)       # must not delay the first tick after it
+                    started.append(obs)
                 self.peer.started = time.monotonic()      # the peer's first tick comes after this READY
                 self.transport.send(P.READY)
                 self.peer.wait(lambda: self.peer.ready, f"the {self.peer.name} side to initialize",
@@ -238,9 +241,10 @@ class Side:
             finally:
                 beating.set()
                 beater.join()
+            go = time.perf_counter()              # both sides start now: each has the other's READY
             for obs in observers:
-                obs.simulation_initialized(view)
-                started.append(obs)
+                if hasattr(obs, "start_clock"):
+                    obs.start_clock(go)
             schedule = [(obs.every, obs.step_complete) for obs in observers]
             stepping[0] = time.perf_counter()
             for n in range(scenario.duration_ticks):
@@ -310,14 +314,15 @@ def haptic_side(scenario, plan: SplitPlan) -> str:
 
 
 class SidePacer(RealtimePacer):
-    """A side's pacer: busy-waits (RealtimePacer), its clock started when the side starts its first tick.
+    """A side's pacer: busy-waits (RealtimePacer), its clock started by the side when it has the peer's READY.
 
-    Both sides start their first tick together (after each other's READY), so both clocks start then: a slow
-    first period (cold caches, the first camera frame) is lateness the side catches up, not an offset kept for
-    the whole run (RealtimePacer's clock starts at the end of the first period, minus one period)."""
+    Both sides start together then, so their clocks agree: a slow first period (cold caches, the first camera
+    frame) is lateness the side catches up, not an offset between the sides for the whole run, which the cue's
+    age would show (RealtimePacer's clock starts at the end of the first period, minus one period)."""
 
-    def simulation_initialized(self, view) -> None:
-        self.start = self.resumed = time.perf_counter()
+    def start_clock(self, t: float) -> None:
+        """Period 0 starts at ``t`` (time.perf_counter)."""
+        self.start = self.resumed = t
 
 
 class SleepingPacer(SidePacer):

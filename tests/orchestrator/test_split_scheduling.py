@@ -83,11 +83,11 @@ def test_a_sides_helper_processes_do_not_inherit_its_priority_and_get_the_one_be
     assert got["helpers"] == [{"pid": got["pid"], "policy": "SCHED_FIFO 19"}]
 
 
-def test_a_sides_pacer_starts_its_clock_at_the_first_tick():
+def test_a_sides_pacer_starts_its_clock_when_the_side_starts():
     """A first period five times too long is late, and so is the next (the clock is not moved to suit it)."""
     for cls in (SleepingPacer, FifoPacer):
         pacer = cls(0.002, 10, 1)
-        pacer.simulation_initialized(None)
+        pacer.start_clock(time.perf_counter())
         time.sleep(0.01)
         pacer.wait(0)
         pacer.wait(1)
