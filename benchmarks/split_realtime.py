@@ -1,7 +1,7 @@
 """Experiment 1 with rendered images, paced to the wall clock: one process against the split run.
 
     .venv/bin/python benchmarks/split_realtime.py [--duration 60] [--only single|split] [--rt-priority N]
-                                                  [--unpaced] [--baseline REV [--repeats K]]
+                                                  [--unpaced | --only unpaced] [--baseline REV [--repeats K]]
 
 With ``--rt-priority N`` a third run repeats the split with the haptic side SCHED_FIFO at priority N (the
 robot side at N - 1, its Vision worker at N - 2; needs root or CAP_SYS_NICE).
@@ -117,13 +117,13 @@ def measure(args, tmp: Path) -> list[dict]:
     scenario = _scenario(args.duration)
     pin = False if args.no_pin else None
     records = []
-    if args.unpaced:
+    if args.unpaced or args.only == "unpaced":
         (tmp / "unpaced").mkdir()
         records.append(run_unpaced(args.duration, tmp / "unpaced"))
-    if args.only != "split":
+    if args.only in (None, "single"):
         (tmp / "single").mkdir()
         records.append(run_single(scenario, tmp / "single"))
-    if args.only != "single":
+    if args.only in (None, "split"):
         (tmp / "split").mkdir()
         records.append(run_split(scenario, tmp / "split", None, pin, args.peer_timeout, "split, busy-wait"))
         if args.rt_priority:
@@ -172,7 +172,7 @@ def _child_argv(args) -> list[str]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=60.0)
-    p.add_argument("--only", choices=("single", "split"))
+    p.add_argument("--only", choices=("single", "split", "unpaced"))
     p.add_argument("--rt-priority", type=int)
     p.add_argument("--no-pin", action="store_true")
     p.add_argument("--peer-timeout", type=float, default=10.0,

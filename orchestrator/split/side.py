@@ -18,8 +18,8 @@ a packet sent later than n - L cannot arrive by n. Initialization follows the li
 the post-initialization value (INIT) of a remote producer listed before it, as it would see it through
 ``link.held`` in one process; the waits only go backwards in one order, so they cannot deadlock.
 
-Real time (``--realtime``). Each side paces itself (RealtimePacer at its own fastest rate). No side ever
-waits for the other: before each tick it takes what has arrived and the consumer uses the newest packet it
+Real time (``--realtime``). Each side paces itself (a RealtimePacer at its own fastest rate), its clock started
+once it has the peer's READY, so both start together. No side ever waits for the other: before each tick it takes what has arrived and the consumer uses the newest packet it
 has. What the real network did on top of the scenario's channel (lost, reordered, late: arrived after its
 scheduled delivery tick) is counted per link.
 """
