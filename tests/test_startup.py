@@ -82,6 +82,19 @@ def test_validate_imports_none_of_them_nor_the_run_s_machinery(tmp_path):
     assert found["modules"] == [], "validate imports only the loading and the checks"
 
 
+def test_the_exit_collects_none_of_what_a_command_leaves(tmp_path):
+    """The objects left at the exit are frozen (the interpreter's last collection skips them), after main
+    returned: a handler registered before main runs after main's (atexit: last in, first out)."""
+    code = ("import atexit, gc, sys; atexit.register(lambda: print('frozen', gc.get_freeze_count())); "
+            "from telecosim.orchestrator.front.cli import main; code = main(sys.argv[1:]); "
+            "print('before the exit', gc.get_freeze_count()); sys.exit(code)")
+    proc = subprocess.run([sys.executable, "-c", code, "validate", str(HAPTIC)], cwd=tmp_path, capture_output=True,
+                          text=True, encoding="utf-8", timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    before, frozen = (int(line.split()[-1]) for line in proc.stdout.strip().splitlines()[-2:])
+    assert before == 0 and frozen > 10_000
+
+
 def test_plots_import_matplotlib(tmp_path):
     """The check above sees what a run imports: the run that draws its plots imports matplotlib."""
     found = command_imports(tmp_path, "run", HAPTIC, "--out", tmp_path / "run", "--quiet")

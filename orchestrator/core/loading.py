@@ -9,8 +9,8 @@ campaign, the export, the benchmarks and the tests) shares of the master core.
   master above it).
 
 A run into a folder, with its analyses and plots, is ``telecosim.orchestrator.front.runner.run_to_folder``.
-Loading imports no part of the run (the master, the native loop, fmpy's C interface): ``telecosim validate``
-loads a scenario and runs nothing.
+Loading imports no part of the run (the master, the native loop, the FMU loader, the recorder): ``telecosim
+validate`` loads a scenario and runs nothing.
 """
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ def build_project_units(scenario: Scenario, log=None, native_loop: bool = True) 
 
 def build_native_loop(log=None) -> None:
     """The master's C loop where it is missing or stale (a fresh install): without it a run steps in Python."""
-    from telecosim.orchestrator.core import native_loop   # lazy: ctypes, fmpy's C interface; a run's only
+    from telecosim.orchestrator.core import native_loop   # lazy: the C loop and the FMU loader, a run's only
     if not isinstance(native_loop.load_library(), str):
         return
     try:
@@ -86,7 +86,7 @@ def build_native_loop(log=None) -> None:
 
 def build_project(out_dir: Path | None = None, names=None, force: bool = False, log=print) -> list[BuildResult]:
     """Build (incrementally) the named units, or every unit and the native loop; returns the units' results."""
-    from telecosim.orchestrator.core import native_loop   # lazy: ctypes, fmpy's C interface; a run's only
+    from telecosim.orchestrator.core import native_loop   # lazy: the C loop and the FMU loader, a run's only
     results = build_all(Path(out_dir) if out_dir else DEFAULT_OUT, names=names, force=force, log=log)
     if not names:
         library, rebuilt = native_loop.build(force=force)

@@ -6,6 +6,7 @@ Exit codes: 0 success, 1 a run failed (unit error, NaN, interrupted),
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -334,19 +335,15 @@ def main(argv=None) -> int:
         return _silence_stdout()
 
 
+@functools.cache
 def _no_collection_at_exit() -> None:
     """The interpreter's last act is a full garbage collection of what is left (~15-20 ms after a run: the
     ~40 000 objects of numpy, fmpy, pyarrow and the scenario). Frozen at the exit (atexit, once), they are
     left to the process's end: the atexit handlers and the finalizers (temporary folders, the FMU caches'
     leases) run as before, and ``__del__`` of an object in a cycle at exit is not something Python promises."""
-    if not _FREEZE_AT_EXIT:
-        import atexit
-        import gc
-        atexit.register(gc.freeze)
-        _FREEZE_AT_EXIT.append(True)
-
-
-_FREEZE_AT_EXIT: list = []
+    import atexit
+    import gc
+    atexit.register(gc.freeze)
 
 
 def _escape_unencodable() -> None:
