@@ -72,7 +72,7 @@ class Interface:
 def read_interface(fmu_path: Path) -> Interface:
     """The FMU's variables, after the archive checks of ``fmu_loader`` (raises BadFmu, UnsafeArchive); the checked
     description is kept per archive content (orchestrator/fmi/fmu_cache.py), ``digest`` is that content's SHA-256."""
-    from telecosim.orchestrator.fmi import fmu_cache
+    from telecosim.orchestrator.fmi import fmu_cache   # lazy, like the loader below: loaded when an FMU is read
 
     def read(path):
         from fmpy import read_model_description

@@ -272,7 +272,7 @@ def decode(objects: list):
     made = []
     for name, _ in objects:
         if name == "ArrayElement":
-            from telecosim.orchestrator.fmi.fmu_loader import ArrayElement
+            from telecosim.orchestrator.fmi.fmu_loader import ArrayElement   # lazy: fmu_loader imports fmpy (~30 ms)
             made.append(object.__new__(ArrayElement))
         else:
             made.append(object.__new__(classes[name]))
@@ -313,7 +313,7 @@ class UnitFolders:
 
     def folder(self, fmu_path: Path, digest: str | None, name: str) -> Path:
         """The unit's extracted FMU; ``digest``: the SHA-256 its description was checked under (None: now's)."""
-        from telecosim.orchestrator.fmi.fmu_loader import safe_extract
+        from telecosim.orchestrator.fmi.fmu_loader import safe_extract   # lazy: fmu_loader imports fmpy (~30 ms)
         if enabled():
             lease = lease_folder(Path(fmu_path), digest)
             if lease is not None:
@@ -410,7 +410,7 @@ def _open_lease(entry: Path, digest: str, copy: int) -> _Lease | None:
 def _extract_entry(fmu_path: Path, digest: str, data: bytes | None, root: Path, entry: Path) -> bytes:
     """Extract the archive (its bytes, which must have ``digest``) into a temporary folder in ``root``, read-only,
     with its manifest, and rename it to ``entry`` unless another process did first."""
-    from telecosim.orchestrator.fmi.fmu_loader import BadFmu, safe_extract
+    from telecosim.orchestrator.fmi.fmu_loader import BadFmu, safe_extract   # lazy: fmu_loader imports fmpy (~30 ms)
     if data is None:
         found, data = archive_digest(fmu_path)
         if found != digest:
