@@ -19,9 +19,9 @@ the post-initialization value (INIT) of a remote producer listed before it, as i
 ``link.held`` in one process; the waits only go backwards in one order, so they cannot deadlock.
 
 Real time (``--realtime``). Each side paces itself (a RealtimePacer at its own fastest rate), its clock started
-once it has the peer's READY, so both start together. No side ever waits for the other: before each tick it takes what has arrived and the consumer uses the newest packet it
-has. What the real network did on top of the scenario's channel (lost, reordered, late: arrived after its
-scheduled delivery tick) is counted per link.
+once it has the peer's READY, so both start together. No side ever waits for the other: before each tick it
+takes what has arrived and the consumer uses the newest packet it has. What the real network did on top of the
+scenario's channel (lost, reordered, late: arrived after its scheduled delivery tick) is counted per link.
 """
 from __future__ import annotations
 
@@ -388,16 +388,37 @@ def schedule_helpers(priority: int) -> list[dict]:
     camera frames) to SCHED_FIFO ``priority``: above everything else on the side's CPUs, so that a frame is
     done before the side joins it, and below the side, which preempts it as soon as its period starts.
     They run on the side's CPUs (inherited). What was applied, per process, or why not."""
+    def fifo(tid):
+        os.sched_setscheduler(tid, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
+    return _each_helper_thread(fifo, lambda pid: {"policy": _policy(pid)})
+
+
+HELPER_NICE = 10
+"""Real time without SCHED_FIFO: the processes a side's units start are niced by this (no privilege needed), so
+that the side, on the same CPU, preempts them (measured: the robot side's late periods 12-14 % -> 5 %, at load
+1.6; against other work at nice 0 the worker then gets less of the CPU)."""
+
+
+def nice_helpers(increment: int) -> list[dict]:
+    """Every thread of the processes this side's units have started niced by ``increment`` (at most 19)."""
+    def nice(tid):
+        os.setpriority(os.PRIO_PROCESS, tid, min(os.getpriority(os.PRIO_PROCESS, tid) + increment, 19))
+    return _each_helper_thread(nice, lambda pid: {"nice": os.getpriority(os.PRIO_PROCESS, pid)})
+
+
+def _each_helper_thread(apply, report) -> list[dict]:
+    """``apply(tid)`` to every thread of every descendant of this process; per process ``report(pid)`` (what the
+    kernel has now) or the error."""
     done = []
     for pid in _descendants(os.getpid()):
         entry = {"pid": pid}
         try:
             for tid in map(int, os.listdir(f"/proc/{pid}/task")):
                 try:
-                    os.sched_setscheduler(tid, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
+                    apply(tid)
                 except ProcessLookupError:      # a thread that has just ended
                     pass
-            entry["policy"] = _policy(pid)
+            entry.update(report(pid))
         except (OSError, AttributeError) as e:
             entry["policy_error"] = str(e)
         done.append(entry)
@@ -555,8 +576,10 @@ def _run_side(config_path: Path) -> int:
         runner = Side(scenario, plan, side, transport, realtime=realtime,
                       peer_timeout=config.get("peer_timeout", DEFAULT_PEER_TIMEOUT_S),
                       init_timeout=config.get("init_timeout", DEFAULT_INIT_TIMEOUT_S), device=config.get("device"))
-        if realtime and helper_priority(config) and "policy" in scheduling:
+        if realtime and "policy" in scheduling and helper_priority(config):
             runner.on_loaded = lambda: scheduling.update(helpers=schedule_helpers(helper_priority(config)))
+        elif realtime and "policy" not in scheduling:
+            runner.on_loaded = lambda: scheduling.update(helpers=nice_helpers(HELPER_NICE))
         recorder = Recorder.for_run(side_dir, runner.sim.scenario, realtime)
         observers = [recorder]
         if realtime:

@@ -83,6 +83,31 @@ def test_a_sides_helper_processes_do_not_inherit_its_priority_and_get_the_one_be
     assert got["helpers"] == [{"pid": got["pid"], "policy": "SCHED_FIFO 19"}]
 
 
+_NICED = r"""
+import json, os, subprocess, sys
+from telecosim.orchestrator.split.side import nice_helpers
+child = subprocess.Popen([sys.executable, "-c", "import threading, time; "
+                          "threading.Thread(target=time.sleep, args=(30,), daemon=True).start(); "
+                          "print('up', flush=True); time.sleep(30)"], stdout=subprocess.PIPE, text=True)
+child.stdout.readline()
+helpers = nice_helpers(10)
+nices = sorted({os.getpriority(os.PRIO_PROCESS, int(t)) for t in os.listdir(f"/proc/{child.pid}/task")})
+again = nice_helpers(15)
+child.kill()
+print(json.dumps({"helpers": helpers, "nices": nices, "again": again, "pid": child.pid}))
+"""
+
+
+def test_without_a_priority_a_sides_helper_processes_are_niced():
+    """Real time without SCHED_FIFO: every thread of the processes a side's units start niced by 10 (at most 19),
+    which needs no privilege, so that the side preempts them on its CPU."""
+    proc = subprocess.run([sys.executable, "-c", _NICED], capture_output=True, text=True, encoding="utf-8", timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["helpers"] == [{"pid": got["pid"], "nice": 10}] and got["nices"] == [10]
+    assert got["again"] == [{"pid": got["pid"], "nice": 19}]
+
+
 def test_a_sides_pacer_starts_its_clock_when_the_side_starts():
     """A first period five times too long is late, and so is the next (the clock is not moved to suit it)."""
     for cls in (SleepingPacer, FifoPacer):
@@ -122,3 +147,11 @@ def test_a_realtime_split_with_a_priority_schedules_both_sides_and_the_vision_wo
     for side in sides.values():
         assert 0 < side["stepping_wall_s"] < side["wall_time_s"]
         assert side["realtime"]["work_ms"]["max"] > 0
+
+
+def test_a_realtime_split_without_a_priority_nices_the_vision_worker(tmp_path, project_fmus):
+    meta = R.run_split_to_folder(_experiment1(0.3), tmp_path, ["test"], realtime=True, plots=False)
+    assert meta["completed"], meta["error"]
+    robot = meta["split"]["sides"]["robot"]["scheduling"]
+    assert "policy" not in robot
+    assert [h["nice"] for h in robot["helpers"]] == [10]
