@@ -498,7 +498,7 @@ def test_a_tampered_folder_is_extracted_again_and_one_in_use_is_left_alone(cache
     (binary.parent / "extra.so").write_bytes(b"x")
     import subprocess as sp
     child = sp.run([sys.executable, "-c", _LEASE_CHILD, str(cache.root), str(fmu), digest, "0"],
-                   capture_output=True, text=True, timeout=120)
+                   capture_output=True, text=True, encoding="utf-8", timeout=120)
     assert child.returncode == 0, child.stderr
     assert json.loads(child.stdout)["lease"] is None, "another process leaves the held folder and extracts privately"
     assert (binary.parent / "extra.so").exists()
@@ -568,7 +568,7 @@ def test_two_processes_extracting_at_once_end_with_one_whole_folder(cache, tmp_p
     fmu = _pspm_copy(tmp_path, project_fmus)
     digest = fmu_cache.archive_digest(fmu)[0]
     children = [subprocess.Popen([sys.executable, "-c", _LEASE_CHILD, str(cache.root), str(fmu), digest, "1"],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, encoding="utf-8") for _ in range(2)]
     deadline = time.monotonic() + 120
     while len(list(tmp_path.glob("ready-*"))) < 2 and time.monotonic() < deadline:
         time.sleep(0.01)
