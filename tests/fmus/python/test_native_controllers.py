@@ -6,19 +6,16 @@ now and then at or near its singularity, the estimates now and then too old): th
 models/shared_control (bit for bit); the native law checked on its own equations (the image / direction task
 it must achieve, J qd = twist); a library that cannot be used leaves the Python path, with a warning.
 """
-import importlib.util
-import sys
-
 import numpy as np
 import pytest
 
-from telecosim.fmus.spec import FMUS_DIR
 from telecosim.models import native
 from telecosim.models import shared_control as sc
 from telecosim.models.camera import project_point
-from telecosim.models.cell import CellConfig, initial_state
 from telecosim.models.kinematics import ArmKinematics
-from telecosim.models.poses import inverse, matrix_from_quat, pose_vector
+from telecosim.models.poses import matrix_from_quat
+
+from .conftest import make_robot_unit as make, start_estimates as start
 
 OUTPUTS = {"GripperController": ("qd_G", "s", "d", "v_G", "w_G", "task_error", "speed_scale", "holding"),
            "CameraController": ("qd_C", "p", "image_error", "v_C", "w_C", "holding")}
@@ -28,33 +25,6 @@ FRAME = {"GripperController": "gripper_tcp", "CameraController": "camera_optical
 CASES = [("GripperController", {}), ("GripperController", {"k_G": 0.0, "qd_limit": [0.2] * 6}),
          ("CameraController", {}), ("CameraController", {"compensate_gripper": False}),
          ("CameraController", {"k_rest": 0.0, "qd_limit": [0.05] * 6})]
-
-
-def unit_class(name):
-    module_name = f"_native_controllers_{name}"
-    if module_name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(module_name, FMUS_DIR / "robot_side" / name / "unit.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[module_name] = module        # PyUnit finds unit.yaml next to the module's file
-        spec.loader.exec_module(module)
-    return getattr(sys.modules[module_name], name)
-
-
-def start():
-    """The true poses of the gripper and the object in the camera frame at the cell's start, and the state."""
-    cfg = CellConfig()
-    st = initial_state(cfg)
-    T_C_inv = inverse(st.T_world_C)
-    G, O = pose_vector(T_C_inv @ st.T_world_G), pose_vector(T_C_inv @ cfg.T_world_object())
-    return {"cam_p_G": G[:3], "cam_q_G": G[3:], "cam_p_O": O[:3], "cam_q_O": O[3:]}, st
-
-
-def make(name, parameters, inputs):
-    unit = unit_class(name)(instance_name=name)
-    for key, value in {**parameters, **inputs}.items():
-        setattr(unit, key, value)
-    unit.setup()
-    return unit
 
 
 def steps(name, n=300, seed=4):

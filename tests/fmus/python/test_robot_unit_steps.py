@@ -6,48 +6,16 @@ estimates change at the camera's rate, the joints, lambda and v_G every step. He
 beside a twin that computes everything at every step (its memo cleared before each step), on inputs where
 each estimate changes alone in turn: the outputs must agree bit for bit at every step.
 """
-import importlib.util
-import sys
-
 import numpy as np
 import pytest
 
-from telecosim.fmus.spec import FMUS_DIR
-from telecosim.models.cell import CellConfig, initial_state
-from telecosim.models.poses import inverse, pose_vector
+from .conftest import make_robot_unit as make, start_estimates
 
 OUTPUTS = {"GripperController": ("qd_G", "s", "d", "v_G", "w_G", "task_error", "speed_scale", "holding"),
            "CameraController": ("qd_C", "p", "image_error", "v_C", "w_C", "holding", "quality_H")}
 ESTIMATES = ("cam_p_G", "cam_q_G", "cam_p_O", "cam_q_O")
 PER_STEP = {"GripperController": ("q_G", "lambda", "age_G", "age_O"),
             "CameraController": ("q_C", "v_G", "age_G", "age_O")}
-
-
-def unit_class(name):
-    module_name = f"_robot_unit_steps_{name}"
-    if module_name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(module_name, FMUS_DIR / "robot_side" / name / "unit.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[module_name] = module        # PyUnit finds unit.yaml next to the module's file
-        spec.loader.exec_module(module)
-    return getattr(sys.modules[module_name], name)
-
-
-def start_estimates():
-    """The true poses of the gripper and the object in the camera frame at the cell's start."""
-    cfg = CellConfig()
-    st = initial_state(cfg)
-    T_C_inv = inverse(st.T_world_C)
-    G, O = pose_vector(T_C_inv @ st.T_world_G), pose_vector(T_C_inv @ cfg.T_world_object())
-    return {"cam_p_G": G[:3], "cam_q_G": G[3:], "cam_p_O": O[:3], "cam_q_O": O[3:]}, st
-
-
-def make(name, parameters, inputs):
-    unit = unit_class(name)(instance_name=name)
-    for key, value in {**parameters, **inputs}.items():
-        setattr(unit, key, value)
-    unit.setup()
-    return unit
 
 
 def outputs(unit, name) -> bytes:
