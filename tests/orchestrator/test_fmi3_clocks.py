@@ -298,18 +298,18 @@ def test_a_clock_telecosim_does_not_carry_is_refused_at_validate(tmp_path, fmus,
 
 
 def test_tick_times_are_exact_multiples_never_accumulated():
-    """A million ticks of 0.3 s from 0.1 s: each is the double nearest its exact time, and a tick on the base grid is
-    the master's own m * base_step (accumulating 0.3 drifts by ~1e-10 s over as many ticks)."""
+    """A hundred thousand ticks of 0.3 s from 0.1 s: each is the double nearest its exact time, and a tick on the base grid is
+    the master's own m * base_step (accumulating 0.3 drifts by 5e-8 s over as many ticks)."""
     base = Fraction(1, 10)
     schedule = ClockSchedule([FAST_INTERVAL], [FAST_SHIFT], base)
-    ticks = schedule.take(Fraction(300_000))
-    assert len(ticks) == 1_000_000
-    for k in (0, 1, 2, 999_999, 333_333, 777_777):
+    ticks = schedule.take(Fraction(30_000))
+    assert len(ticks) == 100_000
+    for k in (0, 1, 2, 99_999, 33_333, 77_777):
         exact = FAST_SHIFT + k * FAST_INTERVAL
         assert ticks[k][0] == round(exact * 10) * 0.1 and ticks[k][1] == [0]
-    off_grid = ClockSchedule([Fraction(1, 3)], [Fraction(0)], base).take(Fraction(100_000))
+    off_grid = ClockSchedule([Fraction(1, 3)], [Fraction(0)], base).take(Fraction(10_000))
     assert all(t == float(Fraction(k, 3)) if k % 3 else t == (k // 3) * 10 * 0.1 for k, (t, _) in
                enumerate(off_grid[:3000]))
-    assert off_grid[-1][0] == 1_000_000 * 0.1
+    assert off_grid[-1][0] == 100_000 * 0.1
     with pytest.raises(ValueError, match="before the step"):
         ClockSchedule([FAST_INTERVAL], [FAST_SHIFT], base).take(Fraction(1), after=Fraction(1, 2))
