@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from telecosim.models.shared_control import MU_MAX, SINGULAR_EPS
+
 LIBRARY = "libtelecosim_robot_maths.so"
 SOURCE = Path(__file__).resolve().with_name("robot_maths.cpp")
 #: |native - Python| bound on the controllers' outputs (rad/s, m/s, rad/s), declared for the switch; measured
@@ -139,6 +141,16 @@ class NativeArm:
                "joint velocities")
         return qd
 
+
+
+def arm_or_warn(kinematics, frame: str, warn) -> NativeArm | None:
+    """The native arm of a controller unit with shared_control's damping, or None (the Python path runs) after
+    ``warn`` said why the library cannot be used."""
+    try:
+        return NativeArm(kinematics, frame, MU_MAX, SINGULAR_EPS)
+    except NativeMathsUnavailable as e:
+        warn(f"native_maths: {e}; the Python path runs")
+        return None
 
 class GripperStep:
     """One native call per GripperController step, on the unit's own arrays (fixed for its lifetime):

@@ -4,12 +4,11 @@ import numpy as np
 from telecosim.fmus.fmi_python.pyunit import ParameterError, PyUnit
 from telecosim.models.camera import project_point
 from telecosim.models.kinematics import ArmKinematics
-from telecosim.models.native import CameraStep, NativeArm, NativeMathsUnavailable
+from telecosim.models.native import CameraStep, arm_or_warn
 from telecosim.models.poses import homogeneous, is_orientation, matrix_from_quat, norm
 from telecosim.models.shared_control import (camera_interaction_matrix, camera_quality_twist, camera_rest_twist,
                                              camera_twist_from, camera_twist_printed_from, image_null_projector,
-                                             joint_velocities, pseudo_inverse, uniform_speed_scale, MU_MAX,
-                                             SINGULAR_EPS)
+                                             joint_velocities, pseudo_inverse, uniform_speed_scale)
 from telecosim.models.visual_quality import VisualQualityParams, visual_quality
 
 QUALITY = VisualQualityParams()   # the index of models/visual_quality.py with its defaults
@@ -39,12 +38,8 @@ class CameraController(PyUnit):
     def _native_step(self) -> CameraStep | None:
         """The per-step maths in one native call (models/native) on this unit's arrays; None where the library
         is unavailable (said in a warning: the Python path runs)."""
-        try:
-            arm = NativeArm(self._arm, "camera_optical", MU_MAX, SINGULAR_EPS)
-        except NativeMathsUnavailable as e:
-            self.log_warning(f"native_maths: {e}; the Python path runs")
-            return None
-        return CameraStep(arm, self.q_C, self.v_G, self.p_d, self._q_rest, self.qd_limit, self.k_C, self.k_rest,
+        arm = arm_or_warn(self._arm, "camera_optical", self.log_warning)
+        return arm and CameraStep(arm, self.q_C, self.v_G, self.p_d, self._q_rest, self.qd_limit, self.k_C, self.k_rest,
                           self.compensate_gripper, self.qd_C, self.v_C, self.w_C)
 
     def _measured(self) -> bool:

@@ -3,11 +3,11 @@ import numpy as np
 
 from telecosim.fmus.fmi_python.pyunit import ParameterError, PyUnit
 from telecosim.models.kinematics import ArmKinematics
-from telecosim.models.native import GripperStep, NativeArm, NativeMathsUnavailable
+from telecosim.models.native import GripperStep, arm_or_warn
 from telecosim.models.poses import is_orientation, matrix_from_quat
 from telecosim.models.shared_control import (direction_and_distance, direction_error, gripper_primary_twist,
                                              gripper_twist_from, joint_velocities, null_space_basis,
-                                             relative_position, uniform_speed_scale, MU_MAX, SINGULAR_EPS)
+                                             relative_position, uniform_speed_scale)
 
 
 class GripperController(PyUnit):
@@ -29,12 +29,8 @@ class GripperController(PyUnit):
     def _native_step(self) -> GripperStep | None:
         """The per-step maths in one native call (models/native) on this unit's arrays; None where the library
         is unavailable (said in a warning: the Python path runs)."""
-        try:
-            arm = NativeArm(self._arm, "gripper_tcp", MU_MAX, SINGULAR_EPS)
-        except NativeMathsUnavailable as e:
-            self.log_warning(f"native_maths: {e}; the Python path runs")
-            return None
-        return GripperStep(arm, self.q_G, getattr(self, "lambda"), self.qd_limit, self.qd_G, self.v_G, self.w_G)
+        arm = arm_or_warn(self._arm, "gripper_tcp", self.log_warning)
+        return arm and GripperStep(arm, self.q_G, getattr(self, "lambda"), self.qd_limit, self.qd_G, self.v_G, self.w_G)
 
     def _measured(self) -> bool:
         """Pose estimates that name a scene: not the zeros of a master before its first exchange."""
